@@ -1,0 +1,1 @@
+"""The `lfd` command line (thin: parse the sub-command, compose the config, dispatch)."""

@@ -1,0 +1,216 @@
+"""`lfd train | eval` (``demos`` and ``report`` arrive with their issues).
+
+``lfd train`` hands its arguments to Hydra unchanged, so overrides, ``-m`` sweeps, ``--cfg job``
+and ``--help`` behave as Hydra documents. Errors of lfd's own (:class:`lfd.errors.LfdError`) print
+one line and exit with status 2; Hydra's composition errors exit with status 1 and name the key.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+USAGE = """usage: lfd <command> [args]
+
+commands:
+  train [overrides]            train (Hydra overrides: algo=td3 env=hopper seed=3 algo.batch_size=512)
+                               -m for sweeps, --cfg job to print the config, --help for groups
+  eval <run_dir|checkpoint> [episodes=N deterministic=true video=false seed=S device=cpu out=DIR]
+
+examples:
+  lfd train                                    # SAC+HER on FetchReach, about a minute on a CPU
+  lfd train algo=td3 env=hopper trainer.total_steps=200000
+  lfd train -m algo=sac_her,td3_her seed=0,1,2
+  lfd train resume=runs/sac_her/fetch_reach/<stamp>
+  lfd eval runs/sac_her/fetch_reach/<stamp> episodes=50
+"""
+
+EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130
+
+
+def conf_dir() -> Path:
+    """conf/ beside cli/ in a checkout (and editable installs); lfd/conf inside an installed wheel."""
+    checkout = Path(__file__).resolve().parent.parent / "conf"
+    if (checkout / "train.yaml").is_file():
+        return checkout
+    import lfd
+
+    return Path(lfd.__file__).resolve().parent / "conf"
+
+
+def fail(message: str, code: int = EXIT_USER_ERROR) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(USAGE)
+        return 0
+    if argv[0] in ("-V", "--version"):
+        import lfd
+
+        print(f"lfd {lfd.__version__}")
+        return 0
+    command, args = argv[0], argv[1:]
+    from lfd.errors import LfdError
+
+    try:
+        if command == "train":
+            return train_command(args)
+        if command == "eval":
+            return eval_command(args)
+        if command in ("demos", "report"):
+            return fail(f"`lfd {command}` is not implemented yet (see the issue tracker)")
+        return fail(f"unknown command '{command}'; valid: eval, train (lfd --help)")
+    except LfdError as exc:
+        return fail(str(exc), EXIT_INTERRUPTED if type(exc).__name__ == "Interrupted" else EXIT_USER_ERROR)
+    except KeyboardInterrupt:
+        return fail("interrupted; the last complete checkpoint and all metrics up to it are kept",
+                    EXIT_INTERRUPTED)
+
+
+# ----------------------------------------------------------------------------------------- train
+_failures: list[str] = []
+
+
+def _train_task(cfg) -> None:
+    """Hydra's task function: one job (a single run, or one job of a sweep)."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    from lfd.errors import LfdError
+    from lfd.train import train
+
+    hc = HydraConfig.get()
+    try:
+        train(cfg, Path(hc.runtime.output_dir), list(hc.overrides.task))
+    except LfdError as exc:
+        if hc.mode == RunMode.MULTIRUN:  # a failed job is reported, and the sweep goes on
+            print(f"error: job {hc.job.num} ({hc.job.override_dirname}): {exc}", file=sys.stderr)
+            _failures.append(f"{hc.job.num}: {exc}")
+            return
+        # SystemExit passes through Hydra's own reporting, which would print a traceback.
+        raise SystemExit(fail(str(exc), EXIT_INTERRUPTED if type(exc).__name__ == "Interrupted"
+                              else EXIT_USER_ERROR)) from None
+
+
+def _one_line(exc: BaseException) -> str:
+    """Hydra's composition errors, which span several lines, as one line with the key's name."""
+    parts = []
+    while exc is not None:
+        text = " ".join(line.strip() for line in str(exc).splitlines()
+                        if line.strip() and not line.strip().startswith(("provider=", "Config search path")))
+        if text and text not in parts:
+            parts.append(text)
+        exc = exc.__cause__ or exc.__context__
+    return "; ".join(parts[:2])  # deeper causes repeat omegaconf's internals ('$VALUE' templates)
+
+
+def check_overrides(args: list[str]) -> None:
+    """Compose once before Hydra runs, so a bad option or key is one line, not a report.
+
+    Sweeps (-m) and Hydra's own flags are left to Hydra, which composes them job by job.
+    """
+    if any(a.startswith("-") for a in args):
+        return
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from lfd.errors import LfdError
+
+    overrides = [a for a in args if not a.startswith("hydra.")]
+    from omegaconf import OmegaConf
+
+    try:
+        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+            cfg = compose(config_name="train", overrides=overrides)
+    except Exception as exc:
+        raise LfdError(_one_line(exc)) from None
+    finally:
+        GlobalHydra.instance().clear()
+    try:  # resolves every interpolation and fails on a required value left unset (???)
+        OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    except Exception as exc:
+        key = getattr(exc, "full_key", "") or "?"
+        raise LfdError(f"{key}: {str(exc).splitlines()[0]} (env=gym needs env.id=..., e.g. env.id=Pendulum-v1)"
+                       if "env" in key else f"{key}: {str(exc).splitlines()[0]}") from None
+    if not any(a.startswith("resume=") for a in args):
+        _check_writable(Path(cfg.runs_root))
+
+
+def _check_writable(root: Path) -> None:
+    from lfd.errors import LfdError
+
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        probe = root / f".lfd-write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise LfdError(f"runs_root={root} is not writable ({exc.strerror}); set runs_root= to a writable "
+                       "directory") from None
+
+
+def train_command(args: list[str]) -> int:
+    import hydra
+    from omegaconf import OmegaConf
+
+    from lfd.config import register_schemas
+    from lfd.envs.make import slug
+    from lfd.errors import LfdError
+
+    register_schemas()
+    if not OmegaConf.has_resolver("slug"):
+        OmegaConf.register_new_resolver("slug", slug)
+    resume = [a.split("=", 1)[1] for a in args if a.startswith("resume=")]
+    if resume:
+        from lfd.runs.run_dir import is_run_dir
+
+        run_dir = Path(resume[-1])
+        if not is_run_dir(run_dir):
+            raise LfdError(f"resume={run_dir} is not an lfd run directory (no config.yaml and run.json)")
+        # Continue in the same directory; Hydra's record of the first composition stays as it was.
+        args = args + [f"hydra.run.dir={run_dir}", "hydra.output_subdir=null"]
+    check_overrides(args)
+    _failures.clear()
+    sys.argv = ["lfd train", *args]
+    os.environ.setdefault("HYDRA_FULL_ERROR", "0")
+    hydra.main(config_path=str(conf_dir()), config_name="train", version_base="1.3")(_train_task)()
+    if _failures:
+        return fail(f"{len(_failures)} sweep job(s) failed: " + "; ".join(_failures))
+    return 0
+
+
+# ------------------------------------------------------------------------------------------ eval
+def eval_command(args: list[str]) -> int:
+    if any(a in ("-h", "--help") for a in args):
+        print(USAGE)
+        return 0
+    from lfd.eval_run import evaluate_checkpoint, parse_eval_args
+
+    result = evaluate_checkpoint(parse_eval_args(args))
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"lfd eval: {result['algo']} on {result['env_id']} (step {result['step']})")
+    for column in ("episodes", "return mean", "return std", "success rate", "episode length"):
+        table.add_column(column, justify="right")
+    success = "-" if result["success_rate"] is None else f"{result['success_rate']:.2f}"
+    table.add_row(str(result["episodes"]), f"{result['return_mean']:.3f}", f"{result['return_std']:.3f}",
+                  success, f"{result['length_mean']:.1f}")
+    console = Console()
+    console.print(table)
+    console.print(f"wrote {result['eval_json']}" + (f" and {result['video']}" if "video" in result else ""))
+    return 0
+
+
+def entry() -> None:
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    entry()

@@ -1,0 +1,2 @@
+# No domain randomisation: the simulator as shipped.
+name: none

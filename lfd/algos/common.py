@@ -1,0 +1,67 @@
+"""Pieces the off-policy updates share: actors, target-network averaging, state round trips."""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from lfd.models.mlp import mlp
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SAC's usual clamp on the Gaussian's log std
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+class DeterministicActor(nn.Module):
+    """a = tanh(MLP(s)): actions in [-1, 1] (TD3, DDPG)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], act: str):
+        super().__init__()
+        self.net = mlp(obs_dim, hidden, act_dim, act)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs))
+
+
+class TanhGaussianActor(nn.Module):
+    """a = tanh(u), u ~ N(mu(s), sigma(s)): SAC's squashed Gaussian policy."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], act: str):
+        super().__init__()
+        self.net = mlp(obs_dim, hidden, 2 * act_dim, act)
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Returns (action, log pi(action | obs))."""
+        mean, log_std = self.net(obs).chunk(2, dim=-1)
+        log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+        # u = mean + std * eps; log N(u; mean, std) needs only eps, not (u - mean) / std again.
+        eps = torch.zeros_like(mean) if deterministic else torch.randn_like(mean)
+        u = mean + log_std.exp() * eps
+        # The tanh change of variables, log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)),
+        # written in the form that stays finite for large |u|.
+        log_prob = (-0.5 * eps.pow(2) - log_std - 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
+        return torch.tanh(u), log_prob - _HALF_LOG_2PI * mean.shape[-1]
+
+
+@torch.no_grad()
+def polyak_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """target <- (1 - tau) target + tau source, as one fused op over all parameters."""
+    torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
+
+
+def adam(params: Iterable[torch.Tensor], lr: float) -> torch.optim.Adam:
+    # fused: one kernel for all parameters' moments and steps; about 3x faster than the default
+    # per-tensor loop for small networks on a CPU, where updates are overhead-bound.
+    return torch.optim.Adam(params, lr=lr, fused=True)
+
+
+def step_on(loss: torch.Tensor, params: list[torch.Tensor], optimizer: torch.optim.Optimizer) -> None:
+    """Gradient step on ``params`` only: autograd.grad computes no gradients for other networks
+    the loss flows through (e.g. the critic inside an actor loss), and leaves theirs untouched."""
+    grads = torch.autograd.grad(loss, params)
+    for p, g in zip(params, grads):
+        p.grad = g
+    optimizer.step()

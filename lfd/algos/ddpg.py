@@ -1,0 +1,61 @@
+"""Deep Deterministic Policy Gradient.
+
+Lillicrap et al. (2016), "Continuous control with deep reinforcement learning".
+
+    y   = r + gamma (1 - terminated) Q'(s', mu'(s'))
+    L_Q = mean (Q(s, a) - y)^2;   L_mu = -mean Q(s, mu(s));   polyak-averaged targets every step
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+
+from lfd.algos.common import DeterministicActor, adam, polyak_update, step_on
+from lfd.data.replay import Batch
+from lfd.models.mlp import QEnsemble
+
+
+class DDPG:
+    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
+        self.cfg, self.normalizer, self.device = cfg, normalizer, device
+        hidden, act = list(model_cfg.hidden), model_cfg.activation
+        self.actor = DeterministicActor(obs_dim, act_dim, hidden, act).to(device)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic = QEnsemble(1, obs_dim, act_dim, hidden, act).to(device)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = adam(self.actor.parameters(), cfg.actor_lr)
+        self.critic_opt = adam(self.critic.parameters(), cfg.critic_lr)
+        self.actor_params = list(self.actor.parameters())
+        self.critic_params = list(self.critic.parameters())
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        action = self.actor(self.normalizer(obs))
+        if not deterministic:
+            action = (action + self.cfg.exploration_noise * torch.randn_like(action)).clamp(-1.0, 1.0)
+        return action
+
+    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
+        obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
+        with torch.no_grad():
+            next_q = self.critic_target(next_obs, self.actor_target(next_obs))[0]
+            target = batch.reward + self.cfg.gamma * (1.0 - batch.terminated) * next_q
+        q = self.critic(obs, batch.action)[0]
+        critic_loss = (q - target).pow(2).mean()
+        step_on(critic_loss, self.critic_params, self.critic_opt)
+
+        actor_loss = -self.critic(obs, self.actor(obs))[0].mean()
+        step_on(actor_loss, self.actor_params, self.actor_opt)
+        polyak_update(self.critic_target, self.critic, self.cfg.tau)
+        polyak_update(self.actor_target, self.actor, self.cfg.tau)
+        return {"critic_loss": critic_loss.detach(), "actor_loss": actor_loss.detach(), "q": q.detach().mean()}
+
+    def state_dict(self) -> dict:
+        return {name: getattr(self, name).state_dict() for name in
+                ("actor", "actor_target", "critic", "critic_target", "actor_opt", "critic_opt")}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name, value in state.items():
+            getattr(self, name).load_state_dict(value)

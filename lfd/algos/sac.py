@@ -1,0 +1,82 @@
+"""Soft Actor-Critic with automatic entropy tuning.
+
+Haarnoja, Zhou, Abbeel, Levine (2018), "Soft Actor-Critic: Off-Policy Maximum Entropy Deep RL with a
+Stochastic Actor"; and Haarnoja et al. (2018b), "Soft Actor-Critic Algorithms and Applications" for the
+learned temperature alpha with target entropy -dim(A).
+
+    y      = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s')),  a' ~ pi(.|s')
+    L_Q    = sum_i mean (Q_i(s, a) - y)^2
+    L_pi   = mean (alpha log pi(a~|s) - min_i Q_i(s, a~)),                         a~ ~ pi(.|s)
+    L_alpha = -mean log(alpha) (log pi(a~|s) + target_entropy)
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import torch
+
+from lfd.algos.common import TanhGaussianActor, adam, polyak_update, step_on
+from lfd.data.replay import Batch
+from lfd.models.mlp import QEnsemble
+
+
+class SAC:
+    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
+        self.cfg, self.normalizer, self.device = cfg, normalizer, device
+        hidden, act = list(model_cfg.hidden), model_cfg.activation
+        self.actor = TanhGaussianActor(obs_dim, act_dim, hidden, act).to(device)
+        self.critic = QEnsemble(2, obs_dim, act_dim, hidden, act).to(device)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.log_alpha = torch.tensor(math.log(cfg.init_alpha), device=device, requires_grad=True)
+        self.target_entropy = float(-act_dim if cfg.target_entropy is None else cfg.target_entropy)
+        self.actor_opt = adam(self.actor.parameters(), cfg.actor_lr)
+        self.critic_opt = adam(self.critic.parameters(), cfg.critic_lr)
+        self.alpha_opt = adam([self.log_alpha], cfg.alpha_lr)
+        self.actor_params = list(self.actor.parameters())
+        self.critic_params = list(self.critic.parameters())
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        return self.actor(self.normalizer(obs), deterministic)[0]
+
+    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
+        obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
+        alpha = self.log_alpha.detach().exp()
+        with torch.no_grad():
+            next_action, next_log_prob = self.actor(next_obs)
+            next_q = self.critic_target(next_obs, next_action).min(0).values - alpha * next_log_prob
+            target = batch.reward + self.cfg.gamma * (1.0 - batch.terminated) * next_q
+        q = self.critic(obs, batch.action)
+        critic_loss = (q - target).pow(2).mean(1).sum()
+        step_on(critic_loss, self.critic_params, self.critic_opt)
+
+        action, log_prob = self.actor(obs)
+        actor_loss = (alpha * log_prob - self.critic(obs, action).min(0).values).mean()
+        step_on(actor_loss, self.actor_params, self.actor_opt)
+
+        metrics = {"critic_loss": critic_loss.detach(), "actor_loss": actor_loss.detach(),
+                   "q": q.detach().mean(), "entropy": -log_prob.detach().mean(), "alpha": alpha}
+        if self.cfg.autotune_alpha:
+            alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+            step_on(alpha_loss, [self.log_alpha], self.alpha_opt)
+            metrics["alpha_loss"] = alpha_loss.detach()
+        polyak_update(self.critic_target, self.critic, self.cfg.tau)
+        return metrics
+
+    def state_dict(self) -> dict:
+        return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+                "critic_target": self.critic_target.state_dict(), "log_alpha": self.log_alpha.detach(),
+                "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+                "alpha_opt": self.alpha_opt.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.alpha_opt.load_state_dict(state["alpha_opt"])

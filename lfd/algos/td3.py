@@ -1,0 +1,80 @@
+"""Twin Delayed DDPG.
+
+Fujimoto, van Hoof, Meger (2018), "Addressing Function Approximation Error in Actor-Critic Methods".
+Three changes to DDPG: twin critics with the minimum in the target, target policy smoothing
+(clipped noise on the target action), and actor/target updates every ``policy_delay`` critic steps.
+
+    a'  = clip(mu'(s') + clip(eps, -c, c), -1, 1),  eps ~ N(0, sigma)
+    y   = r + gamma (1 - terminated) min_i Q'_i(s', a')
+    L_Q = sum_i mean (Q_i(s, a) - y)^2;   L_mu = -mean Q_1(s, mu(s))
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+
+from lfd.algos.common import DeterministicActor, adam, polyak_update, step_on
+from lfd.data.replay import Batch
+from lfd.models.mlp import QEnsemble
+
+
+class TD3:
+    n_critics = 2
+
+    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
+        self.cfg, self.normalizer, self.device = cfg, normalizer, device
+        hidden, act = list(model_cfg.hidden), model_cfg.activation
+        self.actor = DeterministicActor(obs_dim, act_dim, hidden, act).to(device)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic = QEnsemble(self.n_critics, obs_dim, act_dim, hidden, act).to(device)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = adam(self.actor.parameters(), cfg.actor_lr)
+        self.critic_opt = adam(self.critic.parameters(), cfg.critic_lr)
+        self.actor_params = list(self.actor.parameters())
+        self.critic_params = list(self.critic.parameters())
+        self.updates = 0
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        action = self.actor(self.normalizer(obs))
+        if not deterministic:
+            action = (action + self.cfg.exploration_noise * torch.randn_like(action)).clamp(-1.0, 1.0)
+        return action
+
+    def target_action(self, next_obs: torch.Tensor) -> torch.Tensor:
+        action = self.actor_target(next_obs)
+        noise = (self.cfg.target_noise * torch.randn_like(action)).clamp(
+            -self.cfg.target_noise_clip, self.cfg.target_noise_clip)
+        return (action + noise).clamp(-1.0, 1.0)
+
+    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
+        obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
+        with torch.no_grad():
+            next_q = self.critic_target(next_obs, self.target_action(next_obs)).min(0).values
+            target = batch.reward + self.cfg.gamma * (1.0 - batch.terminated) * next_q
+        q = self.critic(obs, batch.action)
+        critic_loss = (q - target).pow(2).mean(1).sum()
+        step_on(critic_loss, self.critic_params, self.critic_opt)
+        metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean()}
+
+        self.updates += 1
+        if self.updates % self.cfg.policy_delay == 0:
+            actor_loss = -self.critic(obs, self.actor(obs))[0].mean()
+            step_on(actor_loss, self.actor_params, self.actor_opt)
+            polyak_update(self.critic_target, self.critic, self.cfg.tau)
+            polyak_update(self.actor_target, self.actor, self.cfg.tau)
+            metrics["actor_loss"] = actor_loss.detach()
+        return metrics
+
+    def state_dict(self) -> dict:
+        return {"actor": self.actor.state_dict(), "actor_target": self.actor_target.state_dict(),
+                "critic": self.critic.state_dict(), "critic_target": self.critic_target.state_dict(),
+                "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+                "updates": torch.tensor(self.updates)}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name in ("actor", "actor_target", "critic", "critic_target", "actor_opt", "critic_opt"):
+            getattr(self, name).load_state_dict(state[name])
+        self.updates = int(state["updates"])

@@ -1,0 +1,49 @@
+"""Builds the objects a run needs from its config: shared by ``lfd train``, ``lfd eval`` and resume."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from lfd.envs.make import EnvSpec
+from lfd.errors import LfdError, one_of
+from lfd.models.normalizer import RunningNormalizer
+from lfd.registry import lookup
+
+REWARDS = ("task",)
+RANDOMISATIONS = ("none",)
+
+
+def resolve_device(name: str) -> torch.device:
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise LfdError(f"device={name} asked for, but torch sees no CUDA device; use device=cpu")
+    try:
+        return torch.device(name)
+    except RuntimeError:
+        raise LfdError(f"unknown device '{name}'; examples: cpu, cuda, cuda:0") from None
+
+
+def check_compatible(cfg, spec: EnvSpec) -> None:
+    """Errors for combinations that cannot work, before any env step or network is built."""
+    entry = lookup(cfg.algo.name)
+    if cfg.reward.name not in REWARDS:
+        raise one_of("reward", cfg.reward.name, REWARDS)
+    if cfg.randomisation.name not in RANDOMISATIONS:
+        raise one_of("randomisation", cfg.randomisation.name, RANDOMISATIONS)
+    if entry.actions == "continuous" and spec.discrete:
+        raise LfdError(f"algo {cfg.algo.name} needs continuous actions; env {cfg.env.name} "
+                       f"({cfg.env.id}) has {spec.act_dim} discrete actions")
+    if not spec.discrete and not (np.all(np.isfinite(spec.action_low)) and np.all(np.isfinite(spec.action_high))):
+        raise LfdError(f"env {cfg.env.id} has unbounded actions; lfd's actors need a bounded Box")
+    if cfg.algo.replay.sampler == "her" and not spec.goal:
+        raise LfdError(f"algo {cfg.algo.name} uses HER, which needs a goal-conditioned env; "
+                       f"{cfg.env.id} has no achieved/desired goal: use algo={cfg.algo.name.removesuffix('_her')}")
+
+
+def build_agent(cfg, spec: EnvSpec, device: torch.device):
+    """The agent and the input normaliser it owns."""
+    check_compatible(cfg, spec)
+    normalizer = RunningNormalizer(spec.obs_dim, clip=cfg.env.normalize_clip,
+                                   enabled=cfg.env.normalize_obs, device=device)
+    agent = lookup(cfg.algo.name).agent(cfg.algo, cfg.model, spec.obs_dim, spec.act_dim, normalizer, device)
+    return agent, normalizer

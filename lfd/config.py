@@ -1,0 +1,157 @@
+"""Typed schemas for every config group.
+
+Each dataclass is the single place a hyperparameter is declared, with its default and a comment
+saying what it does. The YAML files under ``conf/`` select a schema and override only what their
+variant changes, so ``lfd train --cfg job`` shows every value a run will use. Hydra merges the YAML
+into these schemas, which makes a misspelt key or a wrong type fail at compose time with the key's
+name. Sizes that come from the environment (observation and action dims, goal keys) are never
+declared here: they are read from the environment when the run starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+
+# ----------------------------------------------------------------------------------------- env
+@dataclass
+class EnvConfig:
+    name: str = MISSING  # short name used in run directories, e.g. fetch_reach
+    id: str = MISSING  # gymnasium id, e.g. FetchReach-v4; any registered id works via env.id=...
+    kwargs: dict[str, Any] = field(default_factory=dict)  # passed to gymnasium.make
+    num_envs: int = 1  # parallel environments; env steps count all of them
+    vector_mode: str = "sync"  # sync (one process) or async (one process per env)
+    normalize_obs: bool = False  # running mean/std of policy inputs, saved with checkpoints
+    normalize_clip: float = 5.0  # normalised inputs are clipped to [-clip, clip]
+    max_episode_steps: Optional[int] = None  # null keeps the env's own TimeLimit
+    budget: int = 10_000  # default trainer.total_steps for this env: a first look, not a result
+
+
+# ---------------------------------------------------------------------------------------- model
+@dataclass
+class ModelConfig:
+    name: str = "mlp"
+    hidden: list[int] = field(default_factory=lambda: [256, 256])  # hidden layer widths
+    activation: str = "relu"  # relu | tanh | elu | gelu
+
+
+# --------------------------------------------------------------------------------------- replay
+@dataclass
+class ReplayConfig:
+    capacity: int = 1_000_000  # transitions kept (oldest overwritten first)
+    sampler: str = "uniform"  # uniform | her
+    her_strategy: str = "future"  # future | final | episode (only for sampler=her)
+    her_k: int = 4  # relabelled goals per real goal: a fraction k/(k+1) of each batch is relabelled
+
+
+# ----------------------------------------------------------------------------------------- algo
+@dataclass
+class OffPolicyConfig:
+    name: str = MISSING  # the algorithm's registry key (same as its conf/algo file name)
+    batch_size: int = 256
+    gamma: float = 0.99  # discount
+    tau: float = 0.005  # polyak factor for target networks
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    learning_starts: int = 1000  # env steps of uniform random actions before the first update
+    train_every: int = 1  # env steps (per env) between update phases
+    updates_per_step: float = 1.0  # gradient updates per env step (num_envs counted)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+
+
+@dataclass
+class SACConfig(OffPolicyConfig):
+    name: str = "sac"
+    alpha_lr: float = 3e-4  # learning rate of log(alpha)
+    init_alpha: float = 1.0  # initial entropy temperature
+    autotune_alpha: bool = True  # tune alpha towards target_entropy (Haarnoja et al. 2018b)
+    target_entropy: Optional[float] = None  # null: -dim(action)
+
+
+@dataclass
+class TD3Config(OffPolicyConfig):
+    name: str = "td3"
+    policy_delay: int = 2  # critic updates per actor/target update
+    exploration_noise: float = 0.1  # std of Gaussian action noise while collecting (actions in [-1, 1])
+    target_noise: float = 0.2  # std of target policy smoothing noise
+    target_noise_clip: float = 0.5
+
+
+@dataclass
+class DDPGConfig(OffPolicyConfig):
+    name: str = "ddpg"
+    exploration_noise: float = 0.1  # std of Gaussian action noise while collecting (actions in [-1, 1])
+
+
+# ------------------------------------------------------------------------ reward / randomisation
+@dataclass
+class RewardConfig:
+    name: str = "task"  # task: the environment's own reward (mixing terms arrive with GAIL)
+
+
+@dataclass
+class RandomisationConfig:
+    name: str = "none"  # none: the simulator as shipped (domain randomisation arrives later)
+
+
+# ------------------------------------------------------------------------------ logger / trainer
+@dataclass
+class WandbConfig:
+    mode: str = "disabled"  # disabled | offline | online (online needs an account)
+    project: str = "lfd"
+    entity: Optional[str] = None
+
+
+@dataclass
+class LoggerConfig:
+    tensorboard: bool = True  # TensorBoard events in <run>/tb
+    wandb: WandbConfig = field(default_factory=WandbConfig)
+    live: str = "auto"  # auto (rich display on a terminal, plain lines otherwise) | rich | plain
+
+
+@dataclass
+class TrainerConfig:
+    total_steps: int = "${env.budget}"  # type: ignore[assignment]  # env steps of the whole run
+    log_every: int = 1000  # env steps between metric lines
+    eval_every: int = 2000  # env steps between evaluations (0: only at the end)
+    eval_episodes: int = 10  # episodes per evaluation, deterministic policy
+    checkpoint_every: int = 10_000  # env steps between checkpoints (one is always written at the end)
+    keep_checkpoints: int = 3  # older step_<n> directories are deleted (0 keeps all)
+    save_replay: bool = True  # put the replay buffer in checkpoints so resume is exact
+
+
+@dataclass
+class TrainConfig:
+    algo: Any = MISSING
+    env: EnvConfig = MISSING
+    model: ModelConfig = MISSING
+    reward: RewardConfig = MISSING
+    randomisation: RandomisationConfig = MISSING
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    trainer: TrainerConfig = field(default_factory=TrainerConfig)
+    seed: int = 0  # seeds numpy, torch, python's random and the environments
+    device: str = "cpu"  # cpu | cuda | cuda:N
+    threads: int = 1  # torch intra-op threads; 1 avoids oversubscription in sweeps
+    runs_root: str = "runs"  # run directories go under here
+    resume: Optional[str] = None  # a run directory to continue
+    deterministic_torch: bool = False  # torch.use_deterministic_algorithms (slower on GPU)
+
+
+ALGO_SCHEMAS = {"sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig}
+
+
+def register_schemas() -> None:
+    """Put the schemas in Hydra's ConfigStore, where conf/*.yaml find them by their defaults."""
+    cs = ConfigStore.instance()
+    cs.store(name="train_schema", node=TrainConfig)
+    for name, schema in ALGO_SCHEMAS.items():
+        cs.store(group="schema/algo", name=name, node=schema)
+    cs.store(group="schema/env", name="env", node=EnvConfig)
+    cs.store(group="schema/model", name="mlp", node=ModelConfig)
+    cs.store(group="schema/reward", name="task", node=RewardConfig)
+    cs.store(group="schema/randomisation", name="none", node=RandomisationConfig)
+    cs.store(group="schema/logger", name="logger", node=LoggerConfig)

@@ -1,0 +1,146 @@
+"""Environment construction: one place that turns the ``env`` config into gymnasium envs.
+
+Training always runs on a vector env (``env.num_envs`` copies, sync or async) with same-step
+autoreset, so the final observation of an episode arrives with the step that ended it. Goal-dict
+envs (Fetch) keep their dict; :func:`policy_input` concatenates ``observation`` and
+``desired_goal`` for the networks, so algorithms that do not use goals see a flat vector.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import io
+import re
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+
+from lfd.errors import LfdError
+
+GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
+
+
+def register_robotics() -> None:
+    """Register gymnasium-robotics (Fetch); gymnasium 1.x no longer does this by plugin."""
+    if "FetchReach-v4" in gym.registry:
+        return
+    # gymnasium_robotics prints an unrelated Adroit notice to stderr on import; keep the CLI clean.
+    with contextlib.redirect_stderr(io.StringIO()):
+        import gymnasium_robotics
+    gym.register_envs(gymnasium_robotics)
+
+
+def slug(text: str) -> str:
+    """A run-directory-safe name for an env id: 'LunarLanderContinuous-v3' -> 'lunarlandercontinuous-v3'."""
+    return re.sub(r"[^a-z0-9_.-]+", "_", str(text).lower())
+
+
+def _make_one(env_id: str, kwargs: dict, max_episode_steps: Optional[int], render_mode=None) -> gym.Env:
+    register_robotics()
+    extra = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
+    try:
+        env = gym.make(env_id, render_mode=render_mode, **extra, **kwargs)
+    except gym.error.NameNotFound as exc:
+        raise LfdError(f"gymnasium does not know env id '{env_id}' ({exc})") from None
+    except gym.error.Error as exc:
+        raise LfdError(f"cannot make env '{env_id}': {exc}") from None
+    except TypeError as exc:
+        raise LfdError(f"cannot make env '{env_id}' with env.kwargs={kwargs}: {exc}") from None
+    if isinstance(env.observation_space, gym.spaces.Dict) and is_goal_space(env.observation_space):
+        return env
+    if not isinstance(env.observation_space, (gym.spaces.Box, gym.spaces.Discrete)):
+        env = gym.wrappers.FlattenObservation(env)
+    return env
+
+
+def is_goal_space(space: gym.Space) -> bool:
+    return isinstance(space, gym.spaces.Dict) and all(k in space.spaces for k in GOAL_KEYS)
+
+
+def make_env(env_cfg, render_mode=None) -> gym.Env:
+    """A single env (evaluation, video)."""
+    return _make_one(env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, render_mode)
+
+
+def make_vec_env(env_cfg) -> gym.vector.VectorEnv:
+    """``env.num_envs`` copies with same-step autoreset; async runs one process per copy."""
+    if env_cfg.num_envs < 1:
+        raise LfdError(f"env.num_envs must be >= 1, got {env_cfg.num_envs}")
+    # Fail here, in this process, with a clear message, rather than inside a worker.
+    probe = make_env(env_cfg)
+    probe.close()
+    fn = functools.partial(_make_one, env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps)
+    fns = [fn] * env_cfg.num_envs
+    kwargs = {"autoreset_mode": AutoresetMode.SAME_STEP}
+    if env_cfg.vector_mode == "sync":
+        return gym.vector.SyncVectorEnv(fns, **kwargs)
+    if env_cfg.vector_mode == "async":
+        return gym.vector.AsyncVectorEnv(fns, context="spawn", **kwargs)
+    raise LfdError(f"unknown env.vector_mode '{env_cfg.vector_mode}'; valid: async, sync")
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """The sizes an algorithm needs, read off the env at run time (never written in YAML)."""
+
+    obs_dim: int  # size of the policy input (observation + desired goal for goal envs)
+    act_dim: int
+    action_low: np.ndarray
+    action_high: np.ndarray
+    discrete: bool
+    goal: bool  # a goal dict with compute_reward: HER can relabel it
+    obs_shape: tuple  # the raw observation (the 'observation' entry for goal envs)
+    goal_dim: int
+
+    @staticmethod
+    def of(env: gym.Env | gym.vector.VectorEnv) -> "EnvSpec":
+        obs_space = getattr(env, "single_observation_space", env.observation_space)
+        act_space = getattr(env, "single_action_space", env.action_space)
+        goal = is_goal_space(obs_space)
+        if goal:
+            obs_shape = obs_space["observation"].shape
+            goal_dim = int(np.prod(obs_space["desired_goal"].shape))
+        else:
+            obs_shape = obs_space.shape if obs_space.shape else (1,)
+            goal_dim = 0
+        discrete = isinstance(act_space, gym.spaces.Discrete)
+        if discrete:
+            act_dim, low, high = int(act_space.n), np.zeros(1), np.zeros(1)
+        elif isinstance(act_space, gym.spaces.Box):
+            act_dim = int(np.prod(act_space.shape))
+            low, high = act_space.low.astype(np.float64), act_space.high.astype(np.float64)
+        else:
+            raise LfdError(f"unsupported action space {act_space}")
+        return EnvSpec(int(np.prod(obs_shape)) + goal_dim, act_dim, low, high, discrete, goal,
+                       tuple(obs_shape), goal_dim)
+
+    def to_env_action(self, action: np.ndarray) -> np.ndarray:
+        """Map actions from the networks' [-1, 1] to the env's bounds."""
+        return self.action_low + (np.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (self.action_high - self.action_low)
+
+    def to_unit_action(self, env_action: np.ndarray) -> np.ndarray:
+        return 2.0 * (env_action - self.action_low) / (self.action_high - self.action_low) - 1.0
+
+
+def policy_input(obs: Any) -> np.ndarray:
+    """The networks' input: the observation, with the desired goal appended for goal envs."""
+    if isinstance(obs, dict):
+        return np.concatenate([obs["observation"], obs["desired_goal"]], axis=-1).astype(np.float32)
+    return np.asarray(obs, dtype=np.float32)
+
+
+def describe_space(space: gym.Space) -> dict:
+    """A JSON description of a space, kept in checkpoints' meta.json."""
+    if isinstance(space, gym.spaces.Dict):
+        return {"type": "Dict", "spaces": {k: describe_space(v) for k, v in space.spaces.items()}}
+    if isinstance(space, gym.spaces.Discrete):
+        return {"type": "Discrete", "n": int(space.n)}
+    if isinstance(space, gym.spaces.Box):
+        low, high = float(np.min(space.low)), float(np.max(space.high))
+        return {"type": "Box", "shape": list(space.shape), "dtype": str(space.dtype),  # JSON has no inf
+                "low": low if np.isfinite(low) else None, "high": high if np.isfinite(high) else None}
+    return {"type": type(space).__name__}

@@ -1,0 +1,88 @@
+"""`lfd eval <run_dir|checkpoint>`: rebuild env and policy from what is on disk, and evaluate."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import torch
+from omegaconf import OmegaConf
+
+from lfd.errors import LfdError
+
+
+@dataclass
+class EvalConfig:
+    path: str = ""  # a run directory (its latest checkpoint) or one checkpoints/step_<n>/ directory
+    episodes: int = 10
+    deterministic: bool = True  # the policy's mean action; false samples as in training
+    seed: Optional[int] = None  # null: the run's evaluation seeds (seed + 1,000,000 + episode)
+    video: bool = False  # an mp4 of the episodes through MuJoCo's offscreen renderer
+    device: str = "cpu"
+    threads: int = 1
+    out: Optional[str] = None  # where eval.json goes; null: the run dir (or the checkpoint dir)
+
+
+def parse_eval_args(args: list[str]) -> EvalConfig:
+    positional = [a for a in args if "=" not in a]
+    dotlist = [a for a in args if "=" in a]
+    if len(positional) > 1:
+        raise LfdError(f"lfd eval takes one run directory or checkpoint, got {len(positional)}: {positional}")
+    schema = OmegaConf.structured(EvalConfig)
+    try:
+        cfg = OmegaConf.merge(schema, OmegaConf.from_dotlist(dotlist))
+    except Exception as exc:  # omegaconf's errors carry the key; keep their first line
+        raise LfdError(f"lfd eval: {str(exc).splitlines()[0]}; valid keys: "
+                       f"{', '.join(EvalConfig.__dataclass_fields__)}") from None
+    if positional:
+        cfg.path = positional[0]
+    if not cfg.path:
+        raise LfdError("lfd eval needs a run directory or checkpoint: lfd eval runs/<algo>/<env>/<stamp>")
+    if cfg.episodes < 1:
+        raise LfdError(f"episodes must be >= 1, got {cfg.episodes}")
+    return OmegaConf.to_object(cfg)
+
+
+def evaluate_checkpoint(ecfg: EvalConfig) -> dict:
+    if ecfg.video:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported by an env
+    from lfd.build import build_agent, resolve_device
+    from lfd.envs.make import EnvSpec, make_env
+    from lfd.loops.off_policy import EVAL_SEED_OFFSET
+    from lfd.policy import Policy
+    from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
+    from lfd.runs.evaluate import evaluate
+
+    torch.set_num_threads(ecfg.threads)
+    ckpt = resolve_checkpoint(ecfg.path)
+    state, meta, _ = load_checkpoint(ckpt)
+    if "config" not in meta:
+        raise LfdError(f"{ckpt}/meta.json has no config: not an lfd checkpoint")
+    cfg = OmegaConf.create(meta["config"])
+    device = resolve_device(ecfg.device)
+    env = make_env(cfg.env, render_mode="rgb_array" if ecfg.video else None)
+    spec = EnvSpec.of(env)
+    if spec.obs_dim != meta.get("obs_dim", spec.obs_dim):
+        raise LfdError(f"the env {cfg.env.id} no longer matches the checkpoint's observation size")
+    agent, normalizer = build_agent(cfg, spec, device)
+    try:
+        agent.load_state_dict(state["agent"])
+        normalizer.load_state_dict(state["normalizer"])
+    except (KeyError, RuntimeError) as exc:
+        raise LfdError(f"checkpoint {ckpt} does not fit its own config ({exc.__class__.__name__})") from None
+    seed = cfg.seed + EVAL_SEED_OFFSET if ecfg.seed is None else ecfg.seed
+    run_dir = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt
+    out_dir = Path(ecfg.out) if ecfg.out else (run_dir if Path(ecfg.path).resolve() == run_dir.resolve() else ckpt)
+    video_path = out_dir / f"eval_{ckpt.name}.mp4" if ecfg.video else None
+    result = evaluate(Policy(agent, spec, device), env, ecfg.episodes, seed, ecfg.deterministic, video_path,
+                      fps=int(round(1.0 / env.unwrapped.dt)) if hasattr(env.unwrapped, "dt") else 30)
+    env.close()
+    result.update(checkpoint=str(ckpt), step=meta["step"], algo=meta["algo"], env_id=meta["env_id"],
+                  deterministic=ecfg.deterministic, seed=seed)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "eval.json").write_text(json.dumps(result, indent=2))
+    result["eval_json"] = str(out_dir / "eval.json")
+    return result

@@ -1,0 +1,37 @@
+"""The algorithm registry: every ``conf/algo/<name>.yaml`` has an entry here (a test checks both ways).
+
+An entry names the update (one class per file in ``lfd/algos``) and the loop family that drives
+it. Variants such as ``sac_her`` share an update and differ only in their YAML (here: the sampler).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lfd.algos.ddpg import DDPG
+from lfd.algos.sac import SAC
+from lfd.algos.td3 import TD3
+from lfd.errors import one_of
+
+
+@dataclass(frozen=True)
+class AlgoEntry:
+    agent: type
+    loop: str  # which loop in lfd/loops drives it
+    actions: str  # continuous | discrete
+
+
+ALGORITHMS: dict[str, AlgoEntry] = {
+    "sac": AlgoEntry(SAC, "off_policy", "continuous"),
+    "sac_her": AlgoEntry(SAC, "off_policy", "continuous"),
+    "td3": AlgoEntry(TD3, "off_policy", "continuous"),
+    "td3_her": AlgoEntry(TD3, "off_policy", "continuous"),
+    "ddpg": AlgoEntry(DDPG, "off_policy", "continuous"),
+    "ddpg_her": AlgoEntry(DDPG, "off_policy", "continuous"),
+}
+
+
+def lookup(name: str) -> AlgoEntry:
+    if name not in ALGORITHMS:
+        raise one_of("algo", name, ALGORITHMS)
+    return ALGORITHMS[name]
