@@ -71,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return fail("interrupted; the last complete checkpoint and all metrics up to it are kept",
                     EXIT_INTERRUPTED)
+    except SystemExit as exc:  # Hydra exits for --help, --cfg and its own errors
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
 
 
 # ----------------------------------------------------------------------------------------- train

@@ -1,0 +1,56 @@
+"""Helpers the benchmark scripts share: run `lfd train` as a subprocess, read its run directory."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+RESULTS = ROOT / "bench" / "results"
+
+
+def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> Path:
+    """Run `lfd train` with the given overrides; return the run directory it made."""
+    runs_root.mkdir(parents=True, exist_ok=True)
+    before = set(runs_root.rglob("run.json"))
+    cmd = [sys.executable, "-m", "cli.main", "train", *overrides, f"runs_root={runs_root}", "logger.live=plain",
+           "logger.tensorboard=false"]
+    proc = subprocess.run(cmd, cwd=ROOT, env={**os.environ, **(env or {})}, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
+    (new,) = set(runs_root.rglob("run.json")) - before
+    return new.parent
+
+
+def metrics(run_dir: Path) -> list[dict]:
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
+
+
+def eval_curve(run_dir: Path, key: str = "eval/return") -> list[tuple[int, float, float]]:
+    """(step, wall_time, value) of every evaluation."""
+    return [(m["step"], m["wall_time"], m[key]) for m in metrics(run_dir) if key in m]
+
+
+def train_sps(run_dir: Path) -> float:
+    """Median env steps/s over the log lines after learning started (each line's own window)."""
+    values = [m["sps"] for m in metrics(run_dir) if "sps" in m and m.get("updates", 0) > 0]
+    return statistics.median(values[1:] if len(values) > 2 else values)
+
+
+def machine() -> dict:
+    return {"host": platform.node(), "cpus": os.cpu_count(), "python": platform.python_version(),
+            "date": time.strftime("%Y-%m-%d %H:%M")}
+
+
+def write_result(name: str, result: dict) -> Path:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}.json"
+    path.write_text(json.dumps({"machine": machine(), **result}, indent=2))
+    print(f"wrote {path}")
+    return path

@@ -1,0 +1,52 @@
+"""Shared fixtures. Every test runs offline, on 1 torch thread, in a temporary runs root."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+import torch
+
+torch.set_num_threads(1)
+os.environ.setdefault("WANDB_MODE", "disabled")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from cli.main import main  # noqa: E402
+
+QUIET = ["logger.live=plain", "logger.tensorboard=false"]
+
+
+class CliResult:
+    def __init__(self, code: int, out: str, err: str, runs_root: Path):
+        self.code, self.out, self.err, self.runs_root = code, out, err, runs_root
+
+    @property
+    def run_dirs(self) -> list[Path]:
+        return sorted(p.parent for p in self.runs_root.rglob("run.json"))
+
+    @property
+    def run_dir(self) -> Path:
+        (only,) = self.run_dirs
+        return only
+
+
+@pytest.fixture
+def lfd(tmp_path, capsys):
+    """Run the real CLI in this process: lfd("train", "algo=td3", ...) -> CliResult."""
+
+    def run(*args: str, runs_root: Path | None = None) -> CliResult:
+        root = runs_root or tmp_path / "runs"
+        argv = list(args)
+        if argv and argv[0] == "train" and not any(a.startswith("resume=") for a in argv):
+            argv[1:1] = [f"runs_root={root}", *QUIET]  # before any --flag: argparse wants them first
+        code = main(argv)
+        captured = capsys.readouterr()
+        return CliResult(code, captured.out, captured.err, root)
+
+    return run
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]

@@ -1,0 +1,97 @@
+"""The config groups and the CLI's answers to bad input (one line, non-zero exit, no traceback)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+import yaml
+
+from cli.main import conf_dir
+from lfd.envs.make import register_robotics
+from lfd.registry import ALGORITHMS
+
+CONF = conf_dir()
+
+
+def test_algo_configs_match_the_registry():
+    files = {p.stem for p in (CONF / "algo").glob("*.yaml")}
+    assert files == set(ALGORITHMS)
+    for path in (CONF / "algo").glob("*.yaml"):
+        assert yaml.safe_load(path.read_text())["name"] == path.stem
+
+
+def test_every_env_config_names_a_registered_gymnasium_id():
+    register_robotics()
+    for path in (CONF / "env").glob("*.yaml"):
+        data = yaml.safe_load(path.read_text())
+        if path.stem in ("gym", "fetch"):
+            continue
+        assert data["name"] == path.stem
+        gym.spec(data["id"])  # raises if gymnasium does not know it
+
+
+def test_cfg_job_prints_every_hyperparameter(lfd):
+    result = lfd("train", "algo=td3", "env=hopper", "algo.batch_size=512", "--cfg", "job")
+    assert result.code == 0
+    cfg = yaml.safe_load(result.out)
+    assert cfg["algo"]["batch_size"] == 512
+    assert cfg["algo"]["policy_delay"] == 2  # declared in the schema, visible without a YAML entry
+    assert cfg["env"]["id"] == "Hopper-v5"
+
+
+def test_fetch_is_an_alias_of_pick_and_place(lfd):
+    result = lfd("train", "env=fetch", "--cfg", "job")
+    assert yaml.safe_load(result.out)["env"]["id"] == "FetchPickAndPlace-v4"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["algo=nope"], "Could not find 'algo/nope'"),
+    (["env=nope"], "Available options in 'env'"),
+    (["algo.batchsize=3"], "algo.batchsize"),
+    (["algo.batch_size=abc"], "could not be converted to Integer"),
+    (["typo_key=1"], "typo_key"),
+    (["env=gym"], "env.id"),
+    (["env=gym", "env.id=NoSuchEnv-v0"], "gymnasium does not know env id 'NoSuchEnv-v0'"),
+    (["algo=sac_her", "env=hopper"], "needs a goal-conditioned env"),
+    (["algo=sac", "env=cartpole"], "needs continuous actions"),
+    (["env.vector_mode=threads", "algo=sac", "env=pendulum"], "env.vector_mode"),
+    (["model.activation=swish", "algo=sac", "env=pendulum"], "model.activation"),
+    (["algo.replay.her_strategy=past"], "her_strategy"),
+])
+def test_bad_train_input_is_one_line_and_exit_2(lfd, args, message):
+    result = lfd("train", "preset=smoke", *args)
+    assert result.code == 2
+    assert message in result.err
+    assert "Traceback" not in result.err + result.out
+    assert result.err.strip().count("\n") == 0 and result.err.startswith("error: ")
+
+
+def test_algo_error_lists_the_valid_options(lfd):
+    result = lfd("train", "algo=nope")
+    assert "sac_her" in result.err and "td3" in result.err
+
+
+def test_unwritable_runs_root(lfd, tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    result = lfd("train", "preset=smoke", runs_root=blocker / "runs")
+    assert result.code == 2 and "not writable" in result.err
+
+
+def test_resume_of_a_directory_that_is_not_a_run(lfd, tmp_path):
+    result = lfd("train", f"resume={tmp_path}")
+    assert result.code == 2 and "not an lfd run directory" in result.err
+
+
+def test_unknown_command(lfd):
+    result = lfd("fly")
+    assert result.code == 2 and "unknown command 'fly'" in result.err
+
+
+def test_eval_errors(lfd, tmp_path):
+    assert "no such run directory" in lfd("eval", str(tmp_path / "missing")).err
+    assert "holds no checkpoint" in lfd("eval", str(tmp_path)).err
+    result = lfd("eval", str(tmp_path), "episodez=3")
+    assert result.code == 2 and "episodez" in result.err

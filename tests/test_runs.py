@@ -1,0 +1,169 @@
+"""Every algo through the real CLI, and what a run directory holds afterwards."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from conftest import read_jsonl
+from lfd.registry import ALGORITHMS
+from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
+
+
+@pytest.mark.parametrize("algo", sorted(ALGORITHMS))
+def test_every_algo_runs_end_to_end(lfd, algo):
+    env = "fetch_reach" if algo.endswith("_her") else "pendulum"
+    result = lfd("train", f"algo={algo}", f"env={env}", "preset=smoke")
+    assert result.code == 0, result.err
+    run = result.run_dir
+    assert run.parts[-3:-1] == (algo, env) and run.name.endswith("-s0")
+    events = read_jsonl(run / "metrics.jsonl")
+    train_lines = [e for e in events if "sps" in e]
+    evals = [e for e in events if "eval/return" in e]
+    assert [e["step"] for e in train_lines] == [100, 200, 300]
+    assert train_lines[-1]["updates"] == 200  # one update per env step after learning_starts=100
+    assert "train/critic_loss" in train_lines[-1] and all("wall_time" in e for e in events)
+    assert [e["step"] for e in evals] == [200, 300]
+    if env == "fetch_reach":
+        assert "eval/success" in evals[-1] and "train/success" in train_lines[-1]
+    status = json.loads((run / "run.json").read_text())
+    assert status["status"] == "done" and status["step"] == 300 and status["algo"] == algo
+    assert (run / "config.yaml").is_file() and (run / ".hydra" / "overrides.yaml").is_file()
+    assert (run / "checkpoints" / "latest").read_text().strip() == "step_300"
+    state, meta, replay = load_checkpoint(resolve_checkpoint(run), with_replay=True)
+    assert meta["step"] == 300 and meta["algo"] == algo and meta["config"]["algo"]["name"] == algo
+    assert int(replay["rows_written"]) == 300
+    assert not (run / "checkpoints" / "step_200" / "replay.pt").exists()  # only the newest keeps replay
+
+
+def test_vectorised_envs_count_every_step(lfd):
+    result = lfd("train", "algo=sac", "env=pendulum", "preset=smoke", "env.num_envs=4")
+    assert result.code == 0, result.err
+    events = read_jsonl(result.run_dir / "metrics.jsonl")
+    last = [e for e in events if "sps" in e][-1]
+    assert last["step"] == 300 and last["updates"] == 200
+
+
+def test_async_envs_give_the_same_numbers_as_sync(lfd, tmp_path):
+    """The loop runs updates while async envs simulate, in the same order as with sync envs."""
+    args = ["train", "algo=td3", "env=pendulum", "preset=smoke", "env.num_envs=2"]
+    sync = lfd(*args, "env.vector_mode=sync", runs_root=tmp_path / "sync")
+    asyn = lfd(*args, "env.vector_mode=async", runs_root=tmp_path / "async")
+    assert sync.code == asyn.code == 0, asyn.err
+    strip = lambda events: [{k: v for k, v in e.items() if k not in ("wall_time", "sps")} for e in events]  # noqa: E731
+    assert strip(read_jsonl(sync.run_dir / "metrics.jsonl")) == strip(read_jsonl(asyn.run_dir / "metrics.jsonl"))
+
+
+def test_same_seed_same_metrics_other_seed_other_metrics(lfd, tmp_path):
+    def run(seed, root):
+        result = lfd("train", "algo=sac_her", "preset=smoke", f"seed={seed}", runs_root=tmp_path / root)
+        assert result.code == 0, result.err
+        return [{k: v for k, v in e.items() if k not in ("wall_time", "sps")}
+                for e in read_jsonl(result.run_dir / "metrics.jsonl")]
+
+    first, again, other = run(3, "a"), run(3, "b"), run(4, "c")
+    assert first == again
+    assert first != other
+
+
+def test_resume_continues_the_same_run(lfd):
+    first = lfd("train", "algo=td3", "env=pendulum", "preset=smoke")
+    run = first.run_dir
+    resumed = lfd("train", f"resume={run}", "trainer.total_steps=500")
+    assert resumed.code == 0, resumed.err
+    assert first.run_dirs == [run]  # no second directory
+    events = read_jsonl(run / "metrics.jsonl")
+    steps = [e["step"] for e in events if "sps" in e]
+    assert steps == [100, 200, 300, 400, 500]
+    updates = [e["updates"] for e in events if "sps" in e]
+    assert updates == [0, 100, 200, 300, 400]  # counters continue; no new random warm-up
+    assert json.loads((run / "run.json").read_text())["step"] == 500
+    state, _, replay = load_checkpoint(resolve_checkpoint(run), with_replay=True)
+    assert int(replay["rows_written"]) == 500 and state["counters"]["step"] == 500
+
+
+def test_resume_refuses_a_conflicting_override(lfd):
+    run = lfd("train", "algo=td3", "env=pendulum", "preset=smoke").run_dir
+    for override, key in [("algo.gamma=0.5", "algo.gamma"), ("algo=sac", "algo"), ("seed=7", "seed")]:
+        result = lfd("train", f"resume={run}", override)
+        assert result.code == 2 and f"conflicts with the run's {key}=" in result.err
+
+
+def test_corrupt_and_half_written_checkpoints(lfd):
+    run = lfd("train", "algo=sac", "env=pendulum", "preset=smoke").run_dir
+    ckpts = run / "checkpoints"
+    # A crash mid-write leaves a temporary directory and the old pointer: loading ignores it.
+    (ckpts / ".step_400.tmp").mkdir()
+    (ckpts / ".step_400.tmp" / "state.pt").write_bytes(b"partial")
+    assert resolve_checkpoint(run).name == "step_300"
+    # A dangling pointer falls back to the newest complete checkpoint.
+    (ckpts / "latest").write_text("step_999\n")
+    assert resolve_checkpoint(run).name == "step_300"
+    # A truncated state file is one clear error, in eval and in resume.
+    data = (ckpts / "step_300" / "state.pt").read_bytes()
+    (ckpts / "step_300" / "state.pt").write_bytes(data[: len(data) // 2])
+    result = lfd("eval", str(run), "episodes=1")
+    assert result.code == 2 and "corrupt or truncated" in result.err
+    result = lfd("train", f"resume={run}", "trainer.total_steps=400")
+    assert result.code == 2 and "corrupt or truncated" in result.err
+
+
+def test_checkpoint_round_trip_gives_identical_actions(lfd):
+    from omegaconf import OmegaConf
+
+    from lfd.build import build_agent
+    from lfd.envs.make import EnvSpec, make_env
+    from lfd.policy import Policy
+
+    run = lfd("train", "algo=sac_her", "preset=smoke").run_dir
+    state, meta, _ = load_checkpoint(resolve_checkpoint(run))
+    cfg = OmegaConf.create(meta["config"])
+    env = make_env(cfg.env)
+    spec = EnvSpec.of(env)
+    obs = [env.reset(seed=i)[0] for i in range(5)]
+    actions = []
+    for _ in range(2):
+        agent, normalizer = build_agent(cfg, spec, torch.device("cpu"))
+        agent.load_state_dict(state["agent"])
+        normalizer.load_state_dict(state["normalizer"])
+        actions.append([Policy(agent, spec, torch.device("cpu")).act(o) for o in obs])
+    fresh, _ = build_agent(cfg, spec, torch.device("cpu"))
+    untrained = [Policy(fresh, spec, torch.device("cpu")).act(o) for o in obs]
+    for a, b, c in zip(*actions, untrained):
+        assert (a == b).all() and not (a == c).all()
+    assert normalizer.count > 0  # the normaliser's statistics came from the checkpoint
+
+
+def test_eval_rebuilds_from_a_run_dir_or_a_lone_checkpoint(lfd, tmp_path):
+    run = lfd("train", "algo=sac_her", "preset=smoke").run_dir
+    result = lfd("eval", str(run), "episodes=3")
+    assert result.code == 0, result.err
+    report = json.loads((run / "eval.json").read_text())
+    assert report["episodes"] == 3 and len(report["returns"]) == 3 and report["step"] == 300
+    assert report["success_rate"] is not None and "return mean" in result.out
+    # A checkpoint handed to someone else, without its run directory, is enough.
+    lone = tmp_path / "handed_over"
+    shutil.copytree(run / "checkpoints" / "step_300", lone)
+    result = lfd("eval", str(lone), "episodes=3")
+    assert result.code == 0, result.err
+    assert json.loads((lone / "eval.json").read_text())["returns"] == report["returns"]
+
+
+def test_eval_video(lfd):
+    run = lfd("train", "algo=sac_her", "preset=smoke").run_dir
+    result = lfd("eval", str(run), "episodes=1", "video=true")
+    assert result.code == 0, result.err
+    video = run / "eval_step_300.mp4"
+    assert video.is_file() and video.stat().st_size > 1000
+
+
+def test_installed_entry_point_and_help():
+    out = subprocess.run([shutil.which("lfd") or "lfd", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "lfd train" in out.stdout
+    out = subprocess.run([sys.executable, "-m", "cli.main", "train", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "algo: " in out.stdout  # Hydra's own help lists the groups
