@@ -87,10 +87,14 @@ def _train_task(cfg) -> None:
     from lfd.errors import LfdError
     from lfd.train import train
 
+    from lfd.runs.run_dir import record_failure
+
     hc = HydraConfig.get()
     try:
         train(cfg, Path(hc.runtime.output_dir), list(hc.overrides.task))
     except LfdError as exc:
+        if not cfg.resume:
+            record_failure(Path(hc.runtime.output_dir), str(exc))
         if hc.mode == RunMode.MULTIRUN:  # a failed job is reported, and the sweep goes on
             print(f"error: job {hc.job.num} ({hc.job.override_dirname}): {exc}", file=sys.stderr)
             _failures.append(f"{hc.job.num}: {exc}")

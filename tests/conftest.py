@@ -40,7 +40,16 @@ def lfd(tmp_path, capsys):
         root = runs_root or tmp_path / "runs"
         argv = list(args)
         if argv and argv[0] == "train" and not any(a.startswith("resume=") for a in argv):
-            argv[1:1] = [f"runs_root={root}", *QUIET]  # before any --flag: argparse wants them first
+            # Hydra's argparse wants flags first and the overrides together after them.
+            flags, overrides, rest = [], [], iter(argv[1:])
+            for arg in rest:
+                if arg in ("-m", "--multirun"):
+                    flags.append(arg)
+                elif arg in ("--cfg", "-c"):
+                    flags += [arg, next(rest)]
+                else:
+                    overrides.append(arg)
+            argv = ["train", *flags, *overrides, f"runs_root={root}", *QUIET]
         code = main(argv)
         captured = capsys.readouterr()
         return CliResult(code, captured.out, captured.err, root)

@@ -167,3 +167,10 @@ def test_installed_entry_point_and_help():
     assert out.returncode == 0 and "lfd train" in out.stdout
     out = subprocess.run([sys.executable, "-m", "cli.main", "train", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "algo: " in out.stdout  # Hydra's own help lists the groups
+
+
+def test_a_sweep_reports_a_failed_job_and_runs_the_others(lfd):
+    result = lfd("train", "-m", "algo=sac,sac_her", "env=pendulum", "preset=smoke")
+    assert result.code == 2 and "1 sweep job(s) failed" in result.err
+    statuses = {p.name.split("-")[1]: json.loads((p / "run.json").read_text())["status"] for p in result.run_dirs}
+    assert statuses == {"sac": "done", "sac_her": "failed"}

@@ -1,0 +1,67 @@
+"""Evaluation: N episodes of a policy on a single env, with fixed episode seeds.
+
+Episode i of every evaluation starts from ``reset(seed=seed + i)``, so successive evaluations in a
+run compare the policy on the same start states and the learning curve is not reset noise.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from lfd.errors import LfdError
+
+
+def evaluate(policy, env, episodes: int, seed: int, deterministic: bool = True,
+             video_path: Optional[Path] = None, fps: int = 25) -> dict:
+    returns, lengths, successes, frames = [], [], [], []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed + i)
+        done, total, length, info = False, 0.0, 0, {}
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy.act(obs, deterministic))
+            total += float(reward)
+            length += 1
+            done = terminated or truncated
+            if video_path is not None:
+                frames.append(_render(env))
+        returns.append(total)
+        lengths.append(length)
+        if "is_success" in info:
+            successes.append(float(info["is_success"]))
+    result = {"episodes": episodes, "return_mean": float(np.mean(returns)),
+              "return_std": float(np.std(returns)), "length_mean": float(np.mean(lengths)),
+              "success_rate": float(np.mean(successes)) if successes else None,
+              "returns": [round(r, 4) for r in returns]}
+    if video_path is not None:
+        write_video(video_path, frames, fps)
+        result["video"] = str(video_path)
+    return result
+
+
+def _render(env) -> np.ndarray:
+    try:
+        frame = env.render()
+    except Exception as exc:  # mujoco raises plain Exceptions when no GL context can be made
+        raise LfdError(f"cannot render offscreen (MUJOCO_GL={_gl()}): {exc}; "
+                       "install EGL or OSMesa, or run without video=true") from None
+    if frame is None:
+        raise LfdError("the env returned no frame: it does not support render_mode='rgb_array'")
+    return frame
+
+
+def _gl() -> str:
+    import os
+
+    return os.environ.get("MUJOCO_GL", "unset")
+
+
+def write_video(path: Path, frames: list, fps: int) -> None:
+    import imageio.v2 as imageio
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with imageio.get_writer(str(path), fps=fps, codec="libx264", macro_block_size=1) as writer:
+        for frame in frames:
+            writer.append_data(frame)

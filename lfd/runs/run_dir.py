@@ -1,0 +1,94 @@
+"""A self-describing run directory.
+
+    <run>/config.yaml        the resolved config this run uses (what `lfd eval` and resume rebuild from)
+    <run>/run.json           status (running | done | failed | interrupted), step, command, versions, times
+    <run>/metrics.jsonl      one JSON object per log event
+    <run>/checkpoints/       step_<n>/{state.pt, replay.pt, meta.json} and `latest`
+    <run>/tb/                TensorBoard events;  <run>/.hydra/  Hydra's own record of the composition
+    <run>/eval.json          written by `lfd eval`
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+import lfd
+from lfd.errors import LfdError
+from lfd.runs.checkpoint import _write_atomic, save_checkpoint
+
+
+def config_hash(cfg) -> str:
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    plain.pop("resume", None)
+    return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def is_run_dir(path: Path) -> bool:
+    return (path / "config.yaml").is_file() and (path / "run.json").is_file()
+
+
+def load_run_config(path: Path):
+    try:
+        return OmegaConf.load(path / "config.yaml")
+    except Exception as exc:
+        raise LfdError(f"cannot read {path / 'config.yaml'}: {exc.__class__.__name__}") from None
+
+
+class Run:
+    def __init__(self, path: Path, cfg, env_meta: dict):
+        self.path = Path(path)
+        self.cfg = cfg
+        self.checkpoints = self.path / "checkpoints"
+        self.meta = {"lfd_version": lfd.__version__, "algo": cfg.algo.name, "env": cfg.env.name,
+                     "env_id": cfg.env.id, "seed": cfg.seed, "config_hash": config_hash(cfg),
+                     "torch": torch.__version__, **env_meta,
+                     # The config travels with every checkpoint: one step_<n>/ handed to a colleague
+                     # is enough to rebuild the env and the policy.
+                     "config": OmegaConf.to_container(cfg, resolve=True)}
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            probe = self.path / ".write_test"
+            probe.write_text("")
+            probe.unlink()
+        except OSError as exc:
+            raise LfdError(f"cannot write the run directory {self.path}: {exc.strerror}; "
+                           "set runs_root= to a writable place") from None
+
+    def write_config(self) -> None:
+        _write_atomic(self.path / "config.yaml", OmegaConf.to_yaml(self.cfg, resolve=True))
+
+    def write_status(self, status: str, **extra) -> None:
+        record_path = self.path / "run.json"
+        record = json.loads(record_path.read_text()) if record_path.exists() else {
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "command": " ".join(sys.argv),
+            "host": platform.node(), "python": platform.python_version(),
+            **{k: v for k, v in self.meta.items() if k != "config"}}  # config.yaml holds the config
+        record.update(status=status, updated=time.strftime("%Y-%m-%dT%H:%M:%S"), pid=os.getpid(), **extra)
+        _write_atomic(record_path, json.dumps(record, indent=2))
+
+    def save_checkpoint(self, step: int, state: dict, replay: dict | None) -> Path:
+        return save_checkpoint(self.checkpoints, step, state, self.meta, replay,
+                               keep=self.cfg.trainer.keep_checkpoints)
+
+
+def record_failure(path: Path, error: str) -> None:
+    """Mark a run that failed, also one that failed before it could write anything else, so that
+    a sweep's directory shows every job, failed ones included."""
+    record_path = Path(path) / "run.json"
+    try:
+        record = json.loads(record_path.read_text()) if record_path.exists() else {
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "command": " ".join(sys.argv)}
+        record.update(status="failed", error=error, updated=time.strftime("%Y-%m-%dT%H:%M:%S"))
+        Path(path).mkdir(parents=True, exist_ok=True)
+        _write_atomic(record_path, json.dumps(record, indent=2))
+    except OSError:
+        pass  # the directory itself is unwritable: the error message on stderr is all there is
