@@ -174,3 +174,14 @@ def test_a_sweep_reports_a_failed_job_and_runs_the_others(lfd):
     assert result.code == 2 and "1 sweep job(s) failed" in result.err
     statuses = {p.name.split("-")[1]: json.loads((p / "run.json").read_text())["status"] for p in result.run_dirs}
     assert statuses == {"sac": "done", "sac_her": "failed"}
+
+
+def test_video_without_a_working_gl_is_one_line(lfd, tmp_path):
+    run = lfd("train", "algo=sac_her", "preset=smoke").run_dir
+    out = subprocess.run([sys.executable, "-m", "cli.main", "eval", str(run), "episodes=1", "video=true"],
+                         capture_output=True, text=True, env={**__import__("os").environ, "MUJOCO_GL": "osmesa"})
+    if out.returncode == 0:  # a machine with OSMesa installed renders
+        assert (run / "eval_step_300.mp4").is_file()
+    else:
+        assert out.returncode == 2 and "MUJOCO_GL=osmesa" in out.stderr and "Traceback" not in out.stderr
+        assert out.stderr.strip().count("\n") == 0

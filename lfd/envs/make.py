@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import io
+import os
 import re
 from dataclasses import dataclass
 from typing import Any, Optional
@@ -24,10 +25,21 @@ from lfd.errors import LfdError
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
 
 
+def _import_mujoco() -> None:
+    """mujoco sets up its GL backend at import: a MUJOCO_GL that cannot work fails right there."""
+    try:
+        import mujoco  # noqa: F401
+    except Exception as exc:  # PyOpenGL raises AttributeError, ImportError, ... depending on backend
+        gl = os.environ.get("MUJOCO_GL", "unset")
+        raise LfdError(f"mujoco cannot start with MUJOCO_GL={gl} ({exc.__class__.__name__}: {exc}); "
+                       "no such GL library here: use MUJOCO_GL=egl, or unset it when not rendering") from None
+
+
 def register_robotics() -> None:
     """Register gymnasium-robotics (Fetch); gymnasium 1.x no longer does this by plugin."""
     if "FetchReach-v4" in gym.registry:
         return
+    _import_mujoco()
     # gymnasium_robotics prints an unrelated Adroit notice to stderr on import; keep the CLI clean.
     with contextlib.redirect_stderr(io.StringIO()):
         import gymnasium_robotics

@@ -42,11 +42,20 @@ def evaluate(policy, env, episodes: int, seed: int, deterministic: bool = True,
 
 
 def _render(env) -> np.ndarray:
-    try:
-        frame = env.render()
-    except Exception as exc:  # mujoco raises plain Exceptions when no GL context can be made
-        raise LfdError(f"cannot render offscreen (MUJOCO_GL={_gl()}): {exc}; "
-                       "install EGL or OSMesa, or run without video=true") from None
+    import contextlib
+    import io
+
+    error = None
+    # A viewer whose GL context failed also raises in its __del__ when the exception is freed
+    # (gymnasium's OffScreenViewer); that second report goes to the discarded buffer.
+    with contextlib.redirect_stderr(io.StringIO()):
+        try:
+            frame = env.render()
+        except Exception as exc:  # mujoco raises plain Exceptions when no GL context can be made
+            error = f"{exc}".strip().rstrip(".")
+    if error is not None:
+        raise LfdError(f"cannot render offscreen (MUJOCO_GL={_gl()}): {error}; "
+                       "install EGL or OSMesa, or run without video=true")
     if frame is None:
         raise LfdError("the env returned no frame: it does not support render_mode='rgb_array'")
     return frame

@@ -87,6 +87,8 @@ def record_failure(path: Path, error: str) -> None:
     try:
         record = json.loads(record_path.read_text()) if record_path.exists() else {
             "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "command": " ".join(sys.argv)}
+        if record.get("status") in ("failed", "interrupted"):
+            return  # the run recorded how it ended itself
         record.update(status="failed", error=error, updated=time.strftime("%Y-%m-%dT%H:%M:%S"))
         Path(path).mkdir(parents=True, exist_ok=True)
         _write_atomic(record_path, json.dumps(record, indent=2))
