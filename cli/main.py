@@ -17,6 +17,9 @@ commands:
   train [overrides]            train (Hydra overrides: algo=td3 env=hopper seed=3 algo.batch_size=512)
                                -m for sweeps, --cfg job to print the config, --help for groups
   eval <run_dir|checkpoint> [episodes=N deterministic=true video=false seed=S device=cpu out=DIR]
+  demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
+  demos info <dataset_id> [root=DIR]
+  demos validate <dataset_id> env=<env> [root=DIR]
 
 examples:
   lfd train                                    # SAC+HER on FetchReach, about a minute on a CPU
@@ -63,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
             return train_command(args)
         if command == "eval":
             return eval_command(args)
-        if command in ("demos", "report"):
+        if command == "demos":
+            return demos_command(args)
+        if command == "report":
             return fail(f"`lfd {command}` is not implemented yet (see the issue tracker)")
         return fail(f"unknown command '{command}'; valid: eval, train (lfd --help)")
     except LfdError as exc:
@@ -181,6 +186,8 @@ def train_command(args: list[str]) -> int:
             raise LfdError(f"resume={run_dir} is not an lfd run directory (no config.yaml and run.json)")
         # Continue in the same directory; Hydra's record of the first composition stays as it was.
         args = args + [f"hydra.run.dir={run_dir}", "hydra.output_subdir=null"]
+    # `demos=<dataset id>` is shorthand for demos.dataset=<id> (ids contain '/', so demos is no group).
+    args = [f"demos.dataset={a.split('=', 1)[1]}" if a.startswith("demos=") else a for a in args]
     check_overrides(args)
     _failures.clear()
     sys.argv = ["lfd train", *args]
@@ -189,6 +196,88 @@ def train_command(args: list[str]) -> int:
     if _failures:
         return fail(f"{len(_failures)} sweep job(s) failed: " + "; ".join(_failures))
     return 0
+
+
+# ----------------------------------------------------------------------------------------- demos
+def _compose(config_name: str, overrides: list[str]):
+    """Hydra's compose API (no run directory, no logging setup), with errors as one line."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from lfd.config import register_schemas
+    from lfd.errors import LfdError
+
+    register_schemas()
+    try:
+        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+            return compose(config_name=config_name, overrides=overrides)
+    except Exception as exc:
+        raise LfdError(_one_line(exc)) from None
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def demos_command(args: list[str]) -> int:
+    from rich.console import Console
+
+    from lfd.errors import LfdError
+
+    console = Console()
+    if not args or args[0] in ("-h", "--help"):
+        print(USAGE)
+        return 0
+    verb, rest = args[0], args[1:]
+    positional = [a for a in rest if "=" not in a]
+    options = dict(a.split("=", 1) for a in rest if "=" in a)
+    if verb == "collect":
+        from omegaconf import OmegaConf
+        from rich.progress import Progress
+
+        from lfd.demos_cmd import collect_command
+
+        cfg = _compose("demos_collect", rest)
+        try:
+            OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+        except Exception as exc:
+            raise LfdError(f"{getattr(exc, 'full_key', '?')}: {str(exc).splitlines()[0]}") from None
+        with Progress(console=console, transient=True, disable=not console.is_terminal) as bar:
+            task = bar.add_task(f"collect {cfg.env.name}", total=cfg.episodes)
+            summary = collect_command(cfg, progress=lambda s: bar.update(task, completed=s.episodes))
+        _print_summary(console, f"collected {summary['dataset_id']}", summary)
+        return 0
+    if verb in ("info", "validate"):
+        if len(positional) != 1:
+            raise LfdError(f"lfd demos {verb} takes one dataset id, e.g. fetch_reach/scripted-v0")
+        unknown = set(options) - ({"root"} if verb == "info" else {"root", "env", "episodes"})
+        if unknown:
+            raise LfdError(f"lfd demos {verb}: unknown option(s) {', '.join(sorted(unknown))}")
+        if verb == "info":
+            from lfd.demos_cmd import info_command
+
+            _print_summary(console, positional[0], info_command(positional[0], options.get("root")))
+            return 0
+        from lfd.demos_cmd import validate_command
+
+        if "env" not in options:
+            raise LfdError("lfd demos validate needs env=<env>, e.g. env=fetch_reach")
+        env_cfg = _compose("demos_collect", [f"env={options['env']}"]).env
+        result = validate_command(positional[0], env_cfg, options.get("root"), int(options.get("episodes", 5)))
+        _print_summary(console, f"validate {positional[0]}", result)
+        if not result["valid"]:
+            reason = ("it records no simulator states" if not result["sim_states"] else
+                      f"replaying recorded states misses by {result['max_replay_error']:.2g}")
+            raise LfdError(f"dataset {positional[0]} matches {env_cfg.id}'s spaces, but {reason}")
+        return 0
+    raise LfdError(f"unknown demos command '{verb}'; valid: collect, info, validate")
+
+
+def _print_summary(console, title: str, summary: dict) -> None:
+    from rich.table import Table
+
+    table = Table(title=title, show_header=False)
+    for key, value in summary.items():
+        table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+    console.print(table)
 
 
 # ------------------------------------------------------------------------------------------ eval

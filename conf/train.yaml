@@ -9,6 +9,7 @@ defaults:
   - reward: task
   - randomisation: none
   - logger: default
+  - expert: scripted
   - optional preset: null  # preset=smoke: a few hundred steps, for tests and a quick look
   - _self_
 

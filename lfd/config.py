@@ -87,6 +87,33 @@ class DDPGConfig(OffPolicyConfig):
     exploration_noise: float = 0.1  # std of Gaussian action noise while collecting (actions in [-1, 1])
 
 
+# ------------------------------------------------------------------------------- demos / expert
+@dataclass
+class DemosConfig:
+    dataset: Optional[str] = None  # a Minari dataset id, e.g. fetch_reach/scripted-v0 (`demos=<id>` sets it)
+    episodes: Optional[int] = None  # a subset of this many episodes, chosen by seed (null: all)
+    root: Optional[str] = None  # Minari's data root (null: $MINARI_DATASETS_PATH or ~/.minari/datasets)
+
+
+@dataclass
+class ExpertConfig:
+    name: str = "scripted"  # scripted | checkpoint | random
+    path: Optional[str] = None  # checkpoint: an lfd run directory or checkpoints/step_<n>
+    noise: float = 0.0  # std of Gaussian noise on the expert's actions while collecting
+
+
+@dataclass
+class CollectConfig:
+    env: EnvConfig = MISSING
+    expert: ExpertConfig = MISSING
+    episodes: int = 100  # episodes to keep
+    seed: int = 0  # episode i is reset with seed + attempt number
+    success_only: bool = True  # drop failed episodes (for envs that report is_success)
+    max_attempts: Optional[int] = None  # give up after this many episodes (null: 10 x episodes)
+    dataset: Optional[str] = None  # null: <env.name>/<expert.name>-v0
+    root: Optional[str] = None  # Minari's data root (null: $MINARI_DATASETS_PATH or ~/.minari/datasets)
+
+
 # ------------------------------------------------------------------------ reward / randomisation
 @dataclass
 class RewardConfig:
@@ -132,6 +159,8 @@ class TrainConfig:
     reward: RewardConfig = MISSING
     randomisation: RandomisationConfig = MISSING
     logger: LoggerConfig = field(default_factory=LoggerConfig)
+    demos: DemosConfig = field(default_factory=DemosConfig)
+    expert: ExpertConfig = field(default_factory=ExpertConfig)  # DAgger's teacher
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     seed: int = 0  # seeds numpy, torch, python's random and the environments
     device: str = "cpu"  # cpu | cuda | cuda:N
@@ -148,6 +177,7 @@ def register_schemas() -> None:
     """Put the schemas in Hydra's ConfigStore, where conf/*.yaml find them by their defaults."""
     cs = ConfigStore.instance()
     cs.store(name="train_schema", node=TrainConfig)
+    cs.store(name="collect_schema", node=CollectConfig)
     for name, schema in ALGO_SCHEMAS.items():
         cs.store(group="schema/algo", name=name, node=schema)
     cs.store(group="schema/env", name="env", node=EnvConfig)

@@ -49,35 +49,25 @@ def parse_eval_args(args: list[str]) -> EvalConfig:
 def evaluate_checkpoint(ecfg: EvalConfig) -> dict:
     if ecfg.video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported by an env
-    from lfd.build import build_agent, resolve_device
-    from lfd.envs.make import EnvSpec, make_env
+    from lfd.envs.make import make_env
     from lfd.loops.off_policy import EVAL_SEED_OFFSET
-    from lfd.policy import Policy
+    from lfd.policy import load_policy
     from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
     from lfd.runs.evaluate import evaluate
 
     torch.set_num_threads(ecfg.threads)
     ckpt = resolve_checkpoint(ecfg.path)
-    state, meta, _ = load_checkpoint(ckpt)
+    _, meta, _ = load_checkpoint(ckpt)
     if "config" not in meta:
         raise LfdError(f"{ckpt}/meta.json has no config: not an lfd checkpoint")
     cfg = OmegaConf.create(meta["config"])
-    device = resolve_device(ecfg.device)
     env = make_env(cfg.env, render_mode="rgb_array" if ecfg.video else None)
-    spec = EnvSpec.of(env)
-    if spec.obs_dim != meta.get("obs_dim", spec.obs_dim):
-        raise LfdError(f"the env {cfg.env.id} no longer matches the checkpoint's observation size")
-    agent, normalizer = build_agent(cfg, spec, device)
-    try:
-        agent.load_state_dict(state["agent"])
-        normalizer.load_state_dict(state["normalizer"])
-    except (KeyError, RuntimeError) as exc:
-        raise LfdError(f"checkpoint {ckpt} does not fit its own config ({exc.__class__.__name__})") from None
+    policy = load_policy(ckpt, env, ecfg.device)
     seed = cfg.seed + EVAL_SEED_OFFSET if ecfg.seed is None else ecfg.seed
     run_dir = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt
     out_dir = Path(ecfg.out) if ecfg.out else (run_dir if Path(ecfg.path).resolve() == run_dir.resolve() else ckpt)
     video_path = out_dir / f"eval_{ckpt.name}.mp4" if ecfg.video else None
-    result = evaluate(Policy(agent, spec, device), env, ecfg.episodes, seed, ecfg.deterministic, video_path,
+    result = evaluate(policy, env, ecfg.episodes, seed, ecfg.deterministic, video_path,
                       fps=int(round(1.0 / env.unwrapped.dt)) if hasattr(env.unwrapped, "dt") else 30)
     env.close()
     result.update(checkpoint=str(ckpt), step=meta["step"], algo=meta["algo"], env_id=meta["env_id"],

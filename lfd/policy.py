@@ -24,3 +24,40 @@ class Policy:
         action = self.agent.act(x, deterministic).cpu().numpy()
         action = self.spec.to_env_action(action[0] if single else action)
         return action.astype(np.float32)
+
+
+def load_policy(path, env=None, device: str = "cpu"):
+    """A Policy rebuilt from an lfd run directory or checkpoint (config and weights from disk).
+
+    Returns the policy; ``policy.cfg`` and ``policy.meta`` say what it was trained on. With ``env``
+    given, its spaces must match the checkpoint's.
+    """
+    from omegaconf import OmegaConf
+
+    from lfd.build import build_agent, resolve_device
+    from lfd.envs.make import make_env
+    from lfd.errors import LfdError
+    from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
+
+    ckpt = resolve_checkpoint(path)
+    state, meta, _ = load_checkpoint(ckpt)
+    if "config" not in meta:
+        raise LfdError(f"{ckpt}/meta.json has no config: not an lfd checkpoint")
+    cfg = OmegaConf.create(meta["config"])
+    probe = env if env is not None else make_env(cfg.env)
+    spec = EnvSpec.of(probe)
+    if (spec.obs_dim, spec.act_dim) != (meta.get("obs_dim", spec.obs_dim), meta.get("act_dim", spec.act_dim)):
+        raise LfdError(f"checkpoint {ckpt} was trained on {meta['env_id']} (obs {meta.get('obs_dim')}, "
+                       f"actions {meta.get('act_dim')}); this env has obs {spec.obs_dim}, actions {spec.act_dim}")
+    dev = resolve_device(device)
+    agent, normalizer = build_agent(cfg, spec, dev)
+    try:
+        agent.load_state_dict(state["agent"])
+        normalizer.load_state_dict(state["normalizer"])
+    except (KeyError, RuntimeError) as exc:
+        raise LfdError(f"checkpoint {ckpt} does not fit its own config ({exc.__class__.__name__})") from None
+    if env is None:
+        probe.close()
+    policy = Policy(agent, spec, dev)
+    policy.cfg, policy.meta, policy.checkpoint = cfg, meta, ckpt
+    return policy

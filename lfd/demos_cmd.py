@@ -1,0 +1,72 @@
+"""`lfd demos collect | info | validate`."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from lfd.data.demos import (collect, dataset_info, minari_root, open_dataset, check_spaces, restore_sim_state,
+                            write_dataset)
+from lfd.envs.experts import make_expert
+from lfd.envs.make import make_env
+from lfd.errors import LfdError
+
+
+def collect_command(cfg, progress=None) -> dict:
+    """Roll out the expert, keep (successful) episodes, write the dataset; returns a summary."""
+    env = make_env(cfg.env)
+    expert = make_expert(cfg.expert.name, env, cfg.env.id, cfg.expert.path, cfg.expert.noise, cfg.seed)
+    dataset_id = cfg.dataset or f"{cfg.env.name}/{cfg.expert.name}-v0"
+    root = minari_root(cfg.root)
+    if (root / dataset_id).exists():  # before rolling anything out
+        raise LfdError(f"dataset {dataset_id} already exists under {root}; pick another id "
+                       "(dataset=<namespace>/<name>-v<N>) or delete it")
+    noisy = cfg.expert.noise > 0
+    buffers, stats = collect(env, lambda obs: expert.act(obs, deterministic=not noisy), cfg.episodes, cfg.seed,
+                             cfg.success_only, cfg.max_attempts, progress)
+    expert_success = float(np.mean(stats.successes)) if stats.successes else None
+    description = json.dumps({"made_by": "lfd demos collect", "expert": OmegaConf.to_container(cfg.expert),
+                              "env": cfg.env.id, "success_only": cfg.success_only, "attempts": stats.attempts,
+                              "success_rate": expert_success, "sim_states": bool(buffers[0].infos),
+                              "kept_success_rate": 1.0 if cfg.success_only and stats.successes else expert_success})
+    path = write_dataset(dataset_id, buffers, env, root, f"lfd-{cfg.expert.name}", description)
+    env.close()
+    return {"dataset_id": dataset_id, "path": str(path), "episodes": stats.episodes, "attempts": stats.attempts,
+            "steps": stats.steps, "expert_success_rate": expert_success,
+            "return_mean": float(np.mean(stats.returns)), "seconds": stats.seconds,
+            "steps_per_s": stats.steps / max(stats.seconds, 1e-9),
+            "attempted_steps_per_s": stats.steps * stats.attempts / max(stats.episodes, 1) / max(stats.seconds, 1e-9)}
+
+
+def info_command(dataset_id: str, root: str | None = None) -> dict:
+    return dataset_info(dataset_id, root)
+
+
+def validate_command(dataset_id: str, env_cfg, root: str | None = None, episodes: int = 5) -> dict:
+    """Spaces match the env, and replaying recorded states with recorded actions reproduces the
+    recorded next observations (the check that demo-state resets will work)."""
+    env = make_env(env_cfg)
+    dataset = open_dataset(dataset_id, minari_root(root))
+    check_spaces(dataset, env, dataset_id)
+    worst, checked = 0.0, 0
+    has_states = True
+    for ep in dataset.iterate_episodes(episode_indices=list(range(min(episodes, dataset.total_episodes)))):
+        if not ep.infos or "qpos" not in ep.infos:
+            has_states = False
+            break
+        env.reset(seed=0)
+        for t in range(0, len(ep.actions), max(1, len(ep.actions) // 10)):
+            restore_sim_state(env, {k: v[t] for k, v in ep.infos.items()}, elapsed_steps=t)
+            obs, *_ = env.step(ep.actions[t])
+            recorded = ep.observations
+            if isinstance(obs, dict):
+                diff = max(float(np.max(np.abs(obs[k] - recorded[k][t + 1]))) for k in obs)
+            else:
+                diff = float(np.max(np.abs(obs - recorded[t + 1])))
+            worst, checked = max(worst, diff), checked + 1
+    env.close()
+    ok = has_states and worst < 1e-3
+    return {"dataset_id": dataset_id, "env_id": env_cfg.id, "spaces_match": True, "sim_states": has_states,
+            "replayed_steps": checked, "max_replay_error": worst, "valid": ok}

@@ -1,0 +1,136 @@
+"""Experts behind the same ``act(obs) -> action`` seam as learned policies.
+
+Scripted Fetch experts are stateless: the phase of the task is read off the observation, so the
+expert can label any state a learner visits (DAgger) and not only states of its own rollouts.
+Fetch actions are end-effector displacements (x 0.05 m per step) plus a gripper command
+(+1 opens, -1 closes); the observation starts with the gripper position, then (for the object
+tasks) the object position, its position relative to the gripper, and the two finger positions.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from lfd.errors import LfdError, one_of
+
+
+def _clip(v: np.ndarray) -> np.ndarray:
+    return np.clip(v, -1.0, 1.0)
+
+
+def reach_expert(obs: dict) -> np.ndarray:
+    """Proportional control of the gripper towards the goal (solves FetchReach)."""
+    grip = obs["observation"][:3]
+    return np.concatenate([_clip((obs["desired_goal"] - grip) * 10.0), [0.0]])
+
+
+def pick_and_place_expert(obs: dict) -> np.ndarray:
+    """Approach above the object, descend with the gripper open, close, carry it to the goal."""
+    o, goal = obs["observation"], obs["desired_goal"]
+    grip, obj = o[:3], o[3:6]
+    fingers = o[9] + o[10]
+    rel = obj - grip
+    above = obj + np.array([0.0, 0.0, 0.03])
+    grasped = np.linalg.norm(rel) < 0.02 and fingers < 0.055
+    if grasped:
+        return np.concatenate([_clip((goal - obj) * 6.0), [-1.0]])
+    if np.linalg.norm(rel[:2]) > 0.01:  # not over the object yet: go above it, gripper open
+        return np.concatenate([_clip((above - grip) * 10.0), [1.0]])
+    if rel[2] < -0.005:  # over it: descend, open
+        return np.concatenate([_clip((obj - grip) * 10.0), [1.0]])
+    return np.array([0.0, 0.0, 0.0, -1.0])  # at the object: close
+
+
+def push_expert(obs: dict) -> np.ndarray:
+    """Get behind the block on the side opposite the goal, descend, push it to the goal and stop.
+
+    Succeeds in about 90% of episodes (blocks that slide off the line are not recovered): collect
+    with successful-episodes-only filtering.
+    """
+    o, goal = obs["observation"], obs["desired_goal"]
+    grip, obj = o[:3], o[3:6]
+    to_goal = goal[:2] - obj[:2]
+    distance = np.linalg.norm(to_goal)
+    if distance < 0.02:  # there: stand still, the block has momentum enough
+        return np.zeros(4)
+    direction = to_goal / distance
+    behind = obj.copy()
+    behind[:2] -= direction * 0.05
+    offset = behind - grip
+    if np.linalg.norm(offset[:2]) > 0.02:  # travel to the spot behind the block, above the table
+        if grip[2] < obj[2] + 0.03 and np.linalg.norm(offset[:2]) > 0.04:
+            return np.concatenate([_clip(np.array([0.0, 0.0, obj[2] + 0.06 - grip[2]]) * 10.0), [-1.0]])
+        target = behind + np.array([0.0, 0.0, 0.05])
+        return np.concatenate([_clip((target - grip) * 10.0), [-1.0]])
+    if grip[2] > obj[2] + 0.01:  # behind it: descend to the block's height
+        return np.concatenate([_clip(offset * 10.0), [-1.0]])
+    # Push along the line to the goal, slowing down near it, correcting sideways drift.
+    speed = np.clip(distance * 3.0, 0.15, 0.6)
+    lateral = offset[:2] - np.dot(offset[:2], direction) * direction
+    move = direction * speed + lateral * 10.0
+    return np.concatenate([_clip(move), [_clip(np.array([offset[2] * 10.0]))[0]], [-1.0]])
+
+
+SCRIPTED: dict[str, Callable[[dict], np.ndarray]] = {
+    "FetchReach": reach_expert,
+    "FetchPickAndPlace": pick_and_place_expert,
+    "FetchPush": push_expert,
+}
+
+
+def scripted_expert_for(env_id: str) -> Callable[[dict], np.ndarray]:
+    base = env_id.split("-")[0].removesuffix("Dense")
+    if base not in SCRIPTED:
+        raise LfdError(f"no scripted expert for {env_id}; envs with one: "
+                       f"{', '.join(f'{k}-v4' for k in sorted(SCRIPTED))} (and their Dense variants)")
+    return SCRIPTED[base]
+
+
+class ScriptedExpert:
+    """A scripted controller with optional Gaussian action noise (more diverse demonstrations)."""
+
+    def __init__(self, env_id: str, noise: float = 0.0, rng: np.random.Generator | None = None):
+        self.fn = scripted_expert_for(env_id)
+        self.noise, self.rng = noise, rng or np.random.default_rng(0)
+
+    def act(self, obs, deterministic: bool = True) -> np.ndarray:
+        batched = isinstance(obs, dict) and np.ndim(obs["observation"]) == 2
+        if batched:
+            action = np.stack([self.fn({k: v[i] for k, v in obs.items()})
+                               for i in range(len(obs["observation"]))])
+        else:
+            action = self.fn(obs)
+        if self.noise > 0 and not deterministic:
+            action = action + self.noise * self.rng.standard_normal(action.shape)
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+
+class RandomExpert:
+    """Uniform random actions: the 0 of normalised scores."""
+
+    def __init__(self, action_space, seed: int = 0):
+        self.space = action_space
+        self.space.seed(seed)
+
+    def act(self, obs, deterministic: bool = True):
+        return self.space.sample()
+
+
+EXPERT_KINDS = ("scripted", "checkpoint", "random")
+
+
+def make_expert(kind: str, env, env_id: str, path: str | None = None, noise: float = 0.0, seed: int = 0):
+    """The expert named by config: scripted, checkpoint (an lfd run dir or checkpoint), or random."""
+    if kind == "scripted":
+        return ScriptedExpert(env_id, noise, np.random.default_rng(seed))
+    if kind == "random":
+        return RandomExpert(env.action_space, seed)
+    if kind == "checkpoint":
+        if not path:
+            raise LfdError("expert=checkpoint needs expert.path=<run dir or checkpoint>")
+        from lfd.policy import load_policy
+
+        return load_policy(path, env)
+    raise one_of("expert", kind, EXPERT_KINDS)
