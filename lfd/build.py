@@ -35,7 +35,11 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
                        f"({cfg.env.id}) has {spec.act_dim} discrete actions")
     if not spec.discrete and not (np.all(np.isfinite(spec.action_low)) and np.all(np.isfinite(spec.action_high))):
         raise LfdError(f"env {cfg.env.id} has unbounded actions; lfd's actors need a bounded Box")
-    if cfg.algo.replay.sampler == "her" and not spec.goal:
+    if entry.loop == "offline" and not cfg.demos.dataset:
+        raise LfdError(f"algo {cfg.algo.name} learns from demonstrations: give demos=<dataset id> "
+                       "(make one with `lfd demos collect`)")
+    replay = getattr(cfg.algo, "replay", None)
+    if replay is not None and replay.sampler == "her" and not spec.goal:
         raise LfdError(f"algo {cfg.algo.name} uses HER, which needs a goal-conditioned env; "
                        f"{cfg.env.id} has no achieved/desired goal: use algo={cfg.algo.name.removesuffix('_her')}")
 

@@ -114,6 +114,41 @@ class CollectConfig:
     root: Optional[str] = None  # Minari's data root (null: $MINARI_DATASETS_PATH or ~/.minari/datasets)
 
 
+@dataclass
+class BCConfig:
+    name: str = "bc"
+    policy: str = "gaussian"  # gaussian: maximum likelihood of a state-dependent Gaussian | deterministic: MSE
+    batch_size: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    max_updates: int = 5000  # gradient steps (the metrics' step counts these)
+    holdout_fraction: float = 0.1  # episodes held out for early stopping (at least one when there are two)
+    check_every: int = 250  # updates between held-out action-error checks
+    patience: int = 8  # checks without improvement before stopping; the best weights are kept
+    eval_every: int = 1000  # updates between environment evaluations (0: only at the end)
+
+
+@dataclass
+class BCRNNConfig(BCConfig):
+    name: str = "bc_rnn"
+    window: int = 10  # past observations the GRU sees (robomimic's BC-RNN uses 10)
+    # robomimic uses a 2 x 400 LSTM; a 1 x 128 GRU trains ~10x faster on a CPU (set these to match it)
+    rnn_hidden: int = 128
+    rnn_layers: int = 1
+
+
+@dataclass
+class DAggerConfig(BCConfig):
+    name: str = "dagger"
+    iterations: int = 8  # rounds of: roll out, label with the expert, aggregate, retrain
+    episodes_per_iteration: int = 5  # learner rollouts labelled per round
+    initial_expert_episodes: int = 5  # expert-only episodes before the first round (when no demos are given)
+    beta0: float = 1.0  # probability the expert acts at round 0 ...
+    beta_decay: float = 0.5  # ... times this each round: beta_i = beta0 * decay^i (Ross et al.'s schedule)
+    updates_per_iteration: int = 1000  # BC updates on the aggregate after each round
+    max_updates: int = 1000  # updates before the first round
+
+
 # ------------------------------------------------------------------------ reward / randomisation
 @dataclass
 class RewardConfig:
@@ -170,7 +205,8 @@ class TrainConfig:
     deterministic_torch: bool = False  # torch.use_deterministic_algorithms (slower on GPU)
 
 
-ALGO_SCHEMAS = {"sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig}
+ALGO_SCHEMAS = {"sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
+                "dagger": DAggerConfig}
 
 
 def register_schemas() -> None:

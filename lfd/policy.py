@@ -17,6 +17,11 @@ class Policy:
     def __init__(self, agent, spec: EnvSpec, device: torch.device):
         self.agent, self.spec, self.device = agent, spec, device
 
+    def reset(self) -> None:
+        """Start of an episode: recurrent policies clear their observation history."""
+        if hasattr(self.agent, "reset"):
+            self.agent.reset()
+
     def act(self, obs, deterministic: bool = True) -> np.ndarray:
         x = policy_input(obs)
         single = x.ndim == 1

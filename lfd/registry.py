@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from lfd.algos.bc import BC
+from lfd.algos.bc_rnn import BCRNN
 from lfd.algos.ddpg import DDPG
 from lfd.algos.sac import SAC
 from lfd.algos.td3 import TD3
@@ -28,6 +30,9 @@ ALGORITHMS: dict[str, AlgoEntry] = {
     "td3_her": AlgoEntry(TD3, "off_policy", "continuous"),
     "ddpg": AlgoEntry(DDPG, "off_policy", "continuous"),
     "ddpg_her": AlgoEntry(DDPG, "off_policy", "continuous"),
+    "bc": AlgoEntry(BC, "offline", "continuous"),
+    "bc_rnn": AlgoEntry(BCRNN, "offline", "continuous"),
+    "dagger": AlgoEntry(BC, "dagger", "continuous"),
 }
 
 

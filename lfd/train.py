@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import numpy as np
 import torch
 from omegaconf import OmegaConf
 
@@ -17,6 +18,11 @@ from lfd.build import build_agent, check_compatible, resolve_device
 from lfd.data.replay import HerSampler, ReplayStorage, UniformSampler
 from lfd.envs.make import EnvSpec, describe_space, make_env, make_vec_env
 from lfd.errors import LfdError, one_of
+from lfd.data.demos import load_demos, run_episode
+from lfd.data.supervised import SupervisedData, split_episodes
+from lfd.envs.experts import make_expert
+from lfd.envs.make import policy_input
+from lfd.loops.imitation import DAgger, OfflineBC
 from lfd.loops.off_policy import Interrupted, OffPolicyTrainer
 from lfd.policy import Policy
 from lfd.registry import lookup
@@ -73,8 +79,8 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         run_dir = Path(cfg.resume)
         cfg = resume_config(cfg, run_dir, overrides)
     entry = lookup(cfg.algo.name)
-    if entry.loop != "off_policy":
-        raise LfdError(f"algo {cfg.algo.name}: loop {entry.loop} is not available yet")
+    if cfg.resume and entry.loop != "off_policy":
+        raise LfdError(f"resume is not supported for algo {cfg.algo.name} (imitation runs are short: rerun it)")
     torch.set_num_threads(cfg.threads)
     device = resolve_device(cfg.device)
     if cfg.deterministic_torch:
@@ -93,25 +99,38 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     else:
         run.write_config()
     run.write_status("running")
-
-    envs = make_vec_env(cfg.env)
     agent, normalizer = build_agent(cfg, spec, device)
-    storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.act_dim, spec.goal_dim)
-    sampler = make_sampler(cfg.algo.replay, storage, rng, eval_env, device)
+    policy = Policy(agent, spec, device)
+    closers = [eval_env.close]
+    if entry.loop == "off_policy":
+        envs = make_vec_env(cfg.env)
+        closers.append(envs.close)
+        storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.act_dim, spec.goal_dim)
+        sampler = make_sampler(cfg.algo.replay, storage, rng, eval_env, device)
+        total = cfg.trainer.total_steps
+    else:
+        total = cfg.algo.max_updates
+        if entry.loop == "dagger":
+            total += cfg.algo.iterations * cfg.algo.updates_per_iteration
     logger = MetricsLogger(run.path, cfg.logger, f"{cfg.algo.name}-{cfg.env.name}-s{cfg.seed}",
                            OmegaConf.to_container(cfg, resolve=True), resume=checkpoint is not None)
+    closers.insert(0, logger.close)
     display = None
     try:
-        trainer = OffPolicyTrainer(cfg, run, envs, eval_env, spec, agent, Policy(agent, spec, device),
-                                   normalizer, storage, sampler, rng, logger, None)
+        if entry.loop == "off_policy":
+            trainer = OffPolicyTrainer(cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage,
+                                       sampler, rng, logger, None)
+        else:
+            trainer = build_imitation(cfg, entry.loop, run, agent, policy, normalizer, spec, eval_env, rng,
+                                      logger, closers)
         if checkpoint is not None:
             state, _, replay = load_checkpoint(checkpoint, with_replay=True)
             trainer.load_state_dict(state, replay)
             log.info("resumed %s from %s (step %d)", run.path, checkpoint.name, trainer.counters.step)
             if cfg.trainer.save_replay and replay is None:
                 log.warning("the checkpoint has no replay buffer: training continues with an empty one")
-        display = LiveDisplay(cfg.trainer.total_steps, trainer.counters.step, cfg.logger.live,
-                              title=f"{cfg.algo.name} {cfg.env.name}")
+        start = trainer.counters.step if entry.loop == "off_policy" else 0
+        display = LiveDisplay(total, start, cfg.logger.live, title=f"{cfg.algo.name} {cfg.env.name}")
         trainer.display = display
         result = trainer.train()
     except BaseException as exc:
@@ -121,13 +140,38 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     finally:
         if display is not None:
             display.close()
-        logger.close()
-        envs.close()
-        eval_env.close()
-    run.write_status("done", step=trainer.counters.step, final_eval=_summary(result))
+        for close in closers:
+            close()
+    run.write_status("done", step=result["step"], final_eval=_summary(result))
     log.info("run %s: eval return %.3f, success %s after %d steps", run.path, result["return_mean"],
-             result["success_rate"], trainer.counters.step)
+             result["success_rate"], result["step"])
     return result
+
+
+def build_imitation(cfg, loop: str, run, agent, policy, normalizer, spec, eval_env, rng, logger, closers):
+    """BC, BC-RNN (offline, from demos) and DAgger (from an expert, optionally seeded with demos)."""
+    window = getattr(cfg.algo, "window", 1)
+    demos = None
+    if cfg.demos.dataset:
+        demos = load_demos(cfg.demos.dataset, eval_env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
+        normalizer.update(demos.obs)  # normalisation statistics from the demonstrations
+    common = dict(run=run, agent=agent, policy=policy, normalizer=normalizer, eval_env=eval_env, rng=rng,
+                  logger=logger, display=None)
+    if loop == "offline":
+        train_data, holdout = split_episodes(demos, spec, cfg.algo.holdout_fraction, rng, window)
+        return OfflineBC(cfg, train_data=train_data, holdout=holdout, **common)
+    env = make_env(cfg.env)
+    closers.append(env.close)
+    expert = make_expert(cfg.expert.name, env, cfg.env.id, cfg.expert.path, 0.0, cfg.seed)
+    if demos is not None:
+        data = SupervisedData(demos.obs, spec.to_unit_action(demos.actions), demos.episode_starts, window)
+    else:  # DAgger's round 0: expert-only episodes
+        data = SupervisedData(np.zeros((0, spec.obs_dim)), np.zeros((0, spec.act_dim)), np.zeros(0, np.int64))
+        for i in range(cfg.algo.initial_expert_episodes):
+            obs, actions, *_ = run_episode(env, expert.act, seed=cfg.seed + 20_000 + i)
+            data.extend(policy_input(obs)[:-1], spec.to_unit_action(actions))
+        normalizer.update(data.obs)
+    return DAgger(cfg, train_data=data, expert=expert, env=env, spec=spec, **common)
 
 
 def _summary(result: dict) -> dict:

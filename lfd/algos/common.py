@@ -58,6 +58,10 @@ def adam(params: Iterable[torch.Tensor], lr: float) -> torch.optim.Adam:
     return torch.optim.Adam(params, lr=lr, fused=True)
 
 
+def adam_w(params: Iterable[torch.Tensor], lr: float, weight_decay: float = 0.0) -> torch.optim.AdamW:
+    return torch.optim.AdamW(params, lr=lr, weight_decay=weight_decay, fused=True)
+
+
 def step_on(loss: torch.Tensor, params: list[torch.Tensor], optimizer: torch.optim.Optimizer) -> None:
     """Gradient step on ``params`` only: autograd.grad computes no gradients for other networks
     the loss flows through (e.g. the critic inside an actor loss), and leaves theirs untouched."""

@@ -19,6 +19,8 @@ def evaluate(policy, env, episodes: int, seed: int, deterministic: bool = True,
     returns, lengths, successes, frames = [], [], [], []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
+        if hasattr(policy, "reset"):
+            policy.reset()
         done, total, length, info = False, 0.0, 0, {}
         while not done:
             obs, reward, terminated, truncated, info = env.step(policy.act(obs, deterministic))

@@ -1,0 +1,98 @@
+"""Behaviour cloning: supervised learning of the expert's actions.
+
+Pomerleau (1989), "ALVINN"; as maximum likelihood (Bain & Sammut 1995; the source notes):
+theta* = argmax sum_i log pi_theta(a_i | s_i). Two policies:
+
+    gaussian       pi(a|s) = N(tanh(mu(s)), sigma(s)^2):  L = mean sum_j [ (a_j - mu_j)^2 / 2 sigma_j^2 + log sigma_j ]
+    deterministic  a = tanh(mu(s)):                        L = mean ||a - mu(s)||^2   (unit-covariance Gaussian)
+
+Actions are in the networks' [-1, 1] units. Acting uses the mean; ``act(deterministic=False)``
+samples from the Gaussian.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from lfd.algos.common import adam_w
+from lfd.errors import one_of
+from lfd.models.mlp import mlp
+
+POLICIES = ("gaussian", "deterministic")
+
+
+@dataclass
+class BCBatch:
+    obs: torch.Tensor  # (B, obs_dim), or (B, window, obs_dim) for recurrent policies
+    action: torch.Tensor  # (B, act_dim) in [-1, 1]
+
+
+class GaussianHead(nn.Module):
+    """Maps features to (mean, log std) of a Gaussian over actions; the mean is squashed to [-1, 1]."""
+
+    def __init__(self, in_dim: int, act_dim: int, hidden: list[int], act: str, gaussian: bool):
+        super().__init__()
+        self.gaussian = gaussian
+        self.net = mlp(in_dim, hidden, 2 * act_dim if gaussian else act_dim, act)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        out = self.net(x)
+        if not self.gaussian:
+            return torch.tanh(out), None
+        mean, log_std = out.chunk(2, dim=-1)
+        return torch.tanh(mean), log_std.clamp(-5.0, 2.0)
+
+
+def bc_loss(mean: torch.Tensor, log_std: torch.Tensor | None, action: torch.Tensor) -> torch.Tensor:
+    if log_std is None:
+        return (mean - action).pow(2).sum(-1).mean()
+    return (0.5 * ((action - mean) * torch.exp(-log_std)).pow(2) + log_std).sum(-1).mean()
+
+
+class BC:
+    recurrent = False
+
+    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
+        if cfg.policy not in POLICIES:
+            raise one_of("algo.policy", cfg.policy, POLICIES)
+        self.cfg, self.normalizer, self.device = cfg, normalizer, device
+        self.policy = GaussianHead(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation,
+                                   cfg.policy == "gaussian").to(device)
+        self.optimizer = adam_w(self.policy.parameters(), cfg.lr, cfg.weight_decay)
+
+    def _forward(self, obs: torch.Tensor):
+        return self.policy(self.normalizer(obs))
+
+    def reset(self) -> None:
+        """Called at the start of each episode (recurrent policies clear their history)."""
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        mean, log_std = self._forward(obs)
+        if deterministic or log_std is None:
+            return mean
+        return (mean + log_std.exp() * torch.randn_like(mean)).clamp(-1.0, 1.0)
+
+    def update(self, batch: BCBatch) -> dict[str, torch.Tensor]:
+        mean, log_std = self._forward(batch.obs)
+        loss = bc_loss(mean, log_std, batch.action)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        return {"bc_loss": loss.detach(), "action_mse": (mean.detach() - batch.action).pow(2).sum(-1).mean()}
+
+    @torch.no_grad()
+    def action_error(self, batch: BCBatch) -> float:
+        """Mean squared error of the mean action on held-out data (early stopping's criterion)."""
+        mean, _ = self._forward(batch.obs)
+        return float((mean - batch.action).pow(2).sum(-1).mean())
+
+    def state_dict(self) -> dict:
+        return {"policy": self.policy.state_dict(), "optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.policy.load_state_dict(state["policy"])
+        self.optimizer.load_state_dict(state["optimizer"])
