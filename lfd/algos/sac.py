@@ -42,17 +42,23 @@ class SAC:
         return self.actor(self.normalizer(obs), deterministic)[0]
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
-        obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
+        n = batch.obs.shape[0]
+        both = self.normalizer(torch.cat([batch.obs, batch.next_obs]))
+        obs, next_obs = both[:n], both[n:]
         alpha = self.log_alpha.detach().exp()
+        # One actor pass over s and s' (as SB3, the policy's actions are drawn before the critic
+        # step): a~ for the actor loss keeps its graph, a' for the target is detached.
+        actions, log_probs = self.actor(both)
+        action, log_prob = actions[:n], log_probs[:n]
         with torch.no_grad():
-            next_action, next_log_prob = self.actor(next_obs)
+            next_action, next_log_prob = actions[n:].detach(), log_probs[n:].detach()
             next_q = self.critic_target(next_obs, next_action).min(0).values - alpha * next_log_prob
             target = batch.reward + self.cfg.gamma * (1.0 - batch.terminated) * next_q
         q = self.critic(obs, batch.action)
         critic_loss = (q - target).pow(2).mean(1).sum()
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
-        action, log_prob = self.actor(obs)
+        # The actor loss sees the critic after its step.
         actor_loss = (alpha * log_prob - self.critic(obs, action).min(0).values).mean()
         step_on(actor_loss, self.actor_params, self.actor_opt)
 

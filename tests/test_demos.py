@@ -1,0 +1,150 @@
+"""Experts, Minari datasets (collect, load, info, validate), simulator-state restore, bad input."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from lfd.data.demos import collect, load_demos, restore_sim_state, run_episode, write_dataset
+from lfd.envs.experts import ScriptedExpert
+from lfd.envs.make import register_robotics
+from lfd.errors import LfdError
+
+
+@pytest.fixture
+def minari_root(tmp_path, monkeypatch):
+    root = tmp_path / "minari"
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    return root
+
+
+def success_rate(env_id: str, episodes: int) -> float:
+    register_robotics()
+    env, expert = gym.make(env_id), ScriptedExpert(env_id)
+    return float(np.mean([run_episode(env, expert.act, seed)[-1] for seed in range(episodes)]))
+
+
+@pytest.mark.parametrize("env_id", ["FetchReach-v4", "FetchPush-v4", "FetchPickAndPlace-v4", "FetchPushDense-v4"])
+def test_scripted_experts_solve_their_tasks(env_id):
+    assert success_rate(env_id, 20) >= 0.9
+
+
+def test_collect_then_load_gives_identical_arrays(lfd, minari_root):
+    import minari
+
+    result = lfd("demos", "collect", "env=fetch_reach", "episodes=3", "seed=5")
+    assert result.code == 0, result.err
+    assert "fetch_reach/scripted-v0" in minari.list_local_datasets()
+    dataset = minari.load_dataset("fetch_reach/scripted-v0")
+    assert dataset.total_episodes == 3 and dataset.total_steps == 150
+    register_robotics()
+    env = gym.make("FetchReach-v4")
+    expert = ScriptedExpert("FetchReach-v4")
+    for i, episode in enumerate(dataset.iterate_episodes()):
+        obs, actions, rewards, *_ = run_episode(env, expert.act, seed=5 + i)
+        np.testing.assert_array_equal(episode.actions, actions)
+        np.testing.assert_array_equal(episode.rewards, rewards)
+        for key in obs:
+            np.testing.assert_array_equal(episode.observations[key], obs[key])
+        assert set(episode.infos) >= {"qpos", "qvel", "mocap_pos", "mocap_quat", "goal", "time"}
+        assert len(episode.infos["qpos"]) == len(episode.actions) + 1  # one state per observation
+    demos = load_demos("fetch_reach/scripted-v0", env)
+    assert demos.obs.shape == (150, 13) and demos.num_episodes == 3
+    np.testing.assert_allclose(demos.obs[:50, 10:], episode_goal(dataset, 0), rtol=1e-6)  # float32 inputs
+    subset = load_demos("fetch_reach/scripted-v0", env, episodes=2, seed=1)
+    assert subset.episode_ids == load_demos("fetch_reach/scripted-v0", env, episodes=2, seed=1).episode_ids
+    assert len(subset) == 100
+
+
+def episode_goal(dataset, index):
+    episode = next(dataset.iterate_episodes(episode_indices=[index]))
+    return episode.observations["desired_goal"][:-1]
+
+
+@pytest.mark.parametrize("env_id", ["FetchPush-v4", "FetchPickAndPlace-v4"])
+def test_restoring_a_recorded_state_reproduces_the_next_observation(env_id):
+    register_robotics()
+    env = gym.make(env_id)
+    obs, actions, _, _, _, states, _ = run_episode(env, ScriptedExpert(env_id).act, seed=3)
+    env.reset(seed=99)  # somewhere else entirely
+    for t in np.random.default_rng(0).permutation(len(actions))[:15]:  # in any order
+        restore_sim_state(env, {k: v[t] for k, v in states.items()}, elapsed_steps=int(t))
+        nxt, *_ , truncated, _ = env.step(actions[t])
+        for key in nxt:
+            np.testing.assert_allclose(nxt[key], obs[key][t + 1], atol=1e-9)
+        assert truncated == (t + 1 == len(actions))  # the TimeLimit counter was restored too
+
+
+def test_validate_replays_states(lfd, minari_root):
+    assert lfd("demos", "collect", "env=fetch_push", "episodes=2").code == 0
+    result = lfd("demos", "validate", "fetch_push/scripted-v0", "env=fetch_push")
+    assert result.code == 0 and "max_replay_error" in result.out
+    result = lfd("demos", "validate", "fetch_push/scripted-v0", "env=fetch_reach")
+    assert result.code == 2 and "observation space" in result.err and "FetchReach-v4" in result.err
+
+
+def test_info_reports_the_dataset(lfd, minari_root):
+    assert lfd("demos", "collect", "env=fetch_reach", "episodes=2", "dataset=mine/reach-v3").code == 0
+    result = lfd("demos", "info", "mine/reach-v3")
+    assert result.code == 0 and "FetchReach-v4" in result.out and "100" in result.out
+
+
+def test_bad_demos_input(lfd, minari_root):
+    assert lfd("demos", "collect", "env=fetch_reach", "episodes=2").code == 0
+    cases = [
+        (["demos", "info", "nope/none-v0"], "local datasets: fetch_reach/scripted-v0"),
+        (["demos", "collect", "env=hopper"], "no scripted expert for Hopper-v5"),
+        (["demos", "collect", "env=fetch_reach", "episodes=2"], "already exists"),
+        (["demos", "collect", "env=fetch_reach", "dataset=bad id"], "not of Minari's form"),
+        (["demos", "collect", "expert=checkpoint"], "expert.path"),
+        (["train", "algo=bc", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "demos.episodes=9"],
+         "has 2 episodes"),
+        (["train", "algo=bc", "env=fetch_push", "demos=fetch_reach/scripted-v0"], "observation space"),
+        (["train", "algo=bc", "env=fetch_reach"], "give demos=<dataset id>"),
+    ]
+    for args, message in cases:
+        result = lfd(*args)
+        assert result.code == 2, (args, result.err)
+        assert message in result.err and "Traceback" not in result.err, (args, result.err)
+
+
+def test_a_corrupt_dataset_is_one_clear_error(lfd, minari_root):
+    assert lfd("demos", "collect", "env=fetch_reach", "episodes=2").code == 0
+    data = minari_root / "fetch_reach" / "scripted-v0" / "data" / "main_data.hdf5"
+    data.write_bytes(data.read_bytes()[:2000])
+    result = lfd("train", "algo=bc", "env=fetch_reach", "demos=fetch_reach/scripted-v0")
+    assert result.code == 2 and "corrupt or unreadable" in result.err
+
+
+def test_an_interrupted_collection_leaves_nothing_under_the_id(minari_root, monkeypatch):
+    import minari
+
+    register_robotics()
+    env = gym.make("FetchReach-v4")
+    buffers, _ = collect(env, ScriptedExpert("FetchReach-v4").act, 2, 0, True)
+
+    def crash(dataset_id, buffer, **kwargs):  # dies after Minari has started writing
+        real(dataset_id, buffer[:1], **kwargs)
+        raise KeyboardInterrupt
+
+    real = minari.create_dataset_from_buffers
+    monkeypatch.setattr(minari, "create_dataset_from_buffers", crash)
+    with pytest.raises(KeyboardInterrupt):
+        write_dataset("fetch_reach/scripted-v0", buffers, env, minari_root, "scripted", "test")
+    assert not (minari_root / "fetch_reach" / "scripted-v0").exists()
+    assert not any(p.name.startswith(".lfd-partial") for p in minari_root.iterdir())
+    monkeypatch.setattr(minari, "create_dataset_from_buffers", real)
+    write_dataset("fetch_reach/scripted-v0", buffers, env, minari_root, "scripted", "test")  # the id is free
+    assert minari.load_dataset("fetch_reach/scripted-v0").total_episodes == 2
+
+
+def test_success_only_drops_failures(minari_root):
+    register_robotics()
+    env = gym.make("FetchPush-v4")
+    rng = np.random.default_rng(0)
+    random_act = lambda obs: rng.uniform(-1, 1, 4)  # noqa: E731  (fails almost always)
+    with pytest.raises(LfdError, match="only 0 of 2 episodes succeeded"):
+        collect(env, random_act, 2, 0, success_only=True, max_attempts=3)
+    buffers, stats = collect(env, random_act, 2, 0, success_only=False)
+    assert len(buffers) == 2 and stats.attempts == 2

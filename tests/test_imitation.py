@@ -1,0 +1,105 @@
+"""Behaviour cloning, BC-RNN and DAgger."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import torch
+
+from lfd.algos.bc import bc_loss
+from lfd.data.supervised import SupervisedData
+
+
+def test_gaussian_bc_loss_is_the_negative_log_likelihood():
+    mean, log_std, action = torch.randn(8, 3), torch.randn(8, 3) * 0.3, torch.randn(8, 3)
+    nll = -torch.distributions.Normal(mean, log_std.exp()).log_prob(action).sum(-1).mean()
+    constant = 0.5 * np.log(2 * np.pi) * 3
+    torch.testing.assert_close(bc_loss(mean, log_std, action), nll - constant)
+    torch.testing.assert_close(bc_loss(mean, None, action), (mean - action).pow(2).sum(-1).mean())
+
+
+def test_windows_stop_at_episode_starts():
+    obs = np.arange(10, dtype=np.float32)[:, None]  # two episodes: steps 0-3 and 4-9
+    data = SupervisedData(obs, np.zeros((10, 1)), np.array([0, 4]), window=3)
+    batch = data.batch(np.array([0, 1, 4, 5, 9]))
+    np.testing.assert_array_equal(batch.obs[..., 0].numpy(),
+                                  [[0, 0, 0], [0, 0, 1], [4, 4, 4], [4, 4, 5], [7, 8, 9]])
+
+
+def test_bc_learns_fetch_reach_from_20_scripted_demos(lfd, tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=fetch_reach", "episodes=20").code == 0
+    result = lfd("train", "algo=bc", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "algo.max_updates=2000",
+                 "trainer.eval_episodes=20")
+    assert result.code == 0, result.err
+    final = json.loads((result.run_dir / "run.json").read_text())["final_eval"]
+    assert final["success_rate"] >= 0.9
+    events = [json.loads(x) for x in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert any("holdout/action_mse" in e for e in events)
+    assert lfd("eval", str(result.run_dir), "episodes=2").code == 0  # a BC run is evaluated like any other
+
+
+def test_bc_rnn_trains_and_acts_through_the_cli(lfd, tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=fetch_reach", "episodes=4").code == 0
+    result = lfd("train", "algo=bc_rnn", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "algo.max_updates=100",
+                 "algo.check_every=50", "algo.window=4", "trainer.eval_episodes=2")
+    assert result.code == 0, result.err
+    events = [json.loads(x) for x in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
+    mse = [e["train/action_mse"] for e in events if "train/action_mse" in e]
+    assert mse[-1] < mse[0]  # it learns something
+
+
+def test_dagger_labels_the_states_the_learner_visits(lfd, tmp_path):
+    """With beta = 0 the learner drives; every visited state is stored with the expert's action."""
+    import gymnasium as gym
+    from omegaconf import OmegaConf
+
+    from lfd.config import DAggerConfig
+    from lfd.envs.experts import ScriptedExpert
+    from lfd.envs.make import EnvSpec, policy_input, register_robotics
+    from lfd.loops.imitation import DAgger
+
+    register_robotics()
+    env = gym.make("FetchReach-v4")
+    spec = EnvSpec.of(env)
+
+    class StandStill:  # a learner that never moves: its states differ from any expert episode
+        def reset(self):
+            pass
+
+        def act(self, obs, deterministic=True):
+            return np.zeros(4, np.float32)
+
+    class NoNormalizer:
+        def update(self, x):
+            pass
+
+    expert = ScriptedExpert("FetchReach-v4")
+    data = SupervisedData(np.zeros((0, 13)), np.zeros((0, 4)), np.zeros(0, np.int64))
+    cfg = OmegaConf.create({"algo": OmegaConf.structured(DAggerConfig), "seed": 0})
+    loop = DAgger(cfg, run=None, agent=None, policy=StandStill(), normalizer=NoNormalizer(), train_data=data,
+                  eval_env=None, rng=np.random.default_rng(0), logger=None, display=None, expert=expert, env=env,
+                  spec=spec)
+    loop.rollout_and_label(beta=0.0, seed=7)
+    assert len(data) == 50
+    obs, _ = env.reset(seed=7)
+    first = policy_input(obs)
+    np.testing.assert_allclose(data.obs, np.repeat(first[None], 50, 0), atol=0.01)  # it stood (nearly) still
+    relabelled = [expert.act({"observation": x[:10], "desired_goal": x[10:]}) for x in data.obs]
+    np.testing.assert_allclose(data.actions, relabelled, atol=1e-5)  # each state got the expert's action
+    loop.rollout_and_label(beta=1.0, seed=7)  # the expert drives: the states move towards the goal
+    assert len(data) == 100 and np.abs(data.obs[-1, :3] - first[:3]).max() > 0.02
+
+
+def test_dagger_through_the_cli_aggregates_labels_each_round(lfd):
+    result = lfd("train", "algo=dagger", "env=fetch_reach", "algo.iterations=2", "algo.episodes_per_iteration=2",
+                 "algo.initial_expert_episodes=1", "algo.max_updates=100", "algo.updates_per_iteration=100",
+                 "trainer.eval_episodes=2")
+    assert result.code == 0, result.err
+    events = [json.loads(x) for x in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
+    labels = [e["expert_labels"] for e in events if "eval/return" in e]
+    assert labels == [50, 150, 250]
+    betas = [e["dagger/beta"] for e in events if "dagger/beta" in e and "eval/return" in e]
+    assert betas == [1.0, 0.5]
