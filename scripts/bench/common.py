@@ -28,6 +28,30 @@ def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> P
     return new.parent
 
 
+def raw_env_rate(env_id: str, steps: int = 3000) -> float:
+    """Random-action env steps/s, resets included: the ceiling any training loop on this env has."""
+    import gymnasium as gym
+
+    sys.path.insert(0, str(ROOT))
+    from lfd.envs.make import register_robotics
+
+    register_robotics()
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(100):  # warm-up: the first calls pay for lazy initialisation
+        env.step(env.action_space.sample())
+    env.reset(seed=1)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - t0
+    env.close()
+    return steps / elapsed
+
+
 def metrics(run_dir: Path) -> list[dict]:
     return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
 

@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, metrics, run_lfd, train_sps, write_result  # noqa: E402
+from common import ROOT, metrics, raw_env_rate, run_lfd, train_sps, write_result  # noqa: E402
 
 ENV_ID = "FetchReach-v4"
 LEARNING_STARTS = 1000
@@ -56,24 +56,7 @@ def window_median(rates: list[float]) -> float:
 # ------------------------------------------------------------------------------ raw env ceiling
 def raw_env_sps(steps: int) -> float:
     """Random-action env steps/s (resets included): what training could reach with free updates."""
-    import gymnasium as gym
-    import gymnasium_robotics
-
-    gym.register_envs(gymnasium_robotics)
-    env = gym.make(ENV_ID)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    for _ in range(100):  # warm-up: first calls pay for lazy initialisation
-        env.step(env.action_space.sample())
-    env.reset(seed=1)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            env.reset()
-    elapsed = time.perf_counter() - t0
-    env.close()
-    return steps / elapsed
+    return raw_env_rate(ENV_ID, steps)
 
 
 # ------------------------------------------------------------------------------------------ lfd

@@ -19,26 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, run_lfd, write_result  # noqa: E402
-
-
-def raw_rate(env_id: str, steps: int = 3000) -> float:
-    import gymnasium as gym
-
-    from lfd.envs.make import register_robotics
-
-    register_robotics()
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    t = time.perf_counter()
-    for _ in range(steps):
-        _, _, term, trunc, _ = env.step(env.action_space.sample())
-        if term or trunc:
-            env.reset()
-    return steps / (time.perf_counter() - t)
+from common import ROOT, raw_env_rate, run_lfd, write_result  # noqa: E402
 
 
 def main() -> None:
@@ -57,13 +39,12 @@ def main() -> None:
         if out.returncode != 0:
             raise SystemExit(out.stderr)
         collect_s = time.perf_counter() - t
-        from lfd.config import EnvConfig  # noqa: F401  (import check only)
         import yaml
 
         env_id = yaml.safe_load((ROOT / "conf" / "env" / f"{env}.yaml").read_text())["id"]
         steps = max(sizes) * 50
         results["collection"] = {"episodes": max(sizes), "wall_s_incl_startup": collect_s,
-                                 "steps_per_s_incl_startup": steps / collect_s, "raw_env_steps_per_s": raw_rate(env_id)}
+                                 "steps_per_s_incl_startup": steps / collect_s, "raw_env_steps_per_s": raw_env_rate(env_id)}
         print(f"collection: {steps} steps in {collect_s:.1f} s incl. process start "
               f"({steps / collect_s:.0f} steps/s; raw env {results['collection']['raw_env_steps_per_s']:.0f})")
         dataset = f"{env}/scripted-v0"
