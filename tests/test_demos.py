@@ -148,3 +148,12 @@ def test_success_only_drops_failures(minari_root):
         collect(env, random_act, 2, 0, success_only=True, max_attempts=3)
     buffers, stats = collect(env, random_act, 2, 0, success_only=False)
     assert len(buffers) == 2 and stats.attempts == 2
+
+
+def test_a_trained_run_is_an_expert(lfd, minari_root):
+    run = lfd("train", "algo=td3", "env=pendulum", "preset=smoke").run_dir
+    result = lfd("demos", "collect", "env=pendulum", "expert=checkpoint", f"expert.path={run}", "episodes=2")
+    assert result.code == 0, result.err
+    result = lfd("demos", "collect", "env=fetch_reach", "expert=checkpoint", f"expert.path={run}",
+                 "dataset=x/y-v0")
+    assert result.code == 2 and "was trained on Pendulum-v1" in result.err
