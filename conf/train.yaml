@@ -11,6 +11,7 @@ defaults:
   - logger: default
   - expert: scripted
   - optional preset: null  # preset=smoke: a few hundred steps, for tests and a quick look
+  - optional preset_algo@algo: ${preset}_${algo}  # the preset's settings for this algo, if any
   - _self_
 
 seed: 0

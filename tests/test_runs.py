@@ -15,7 +15,26 @@ from lfd.registry import ALGORITHMS
 from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
 
 
-@pytest.mark.parametrize("algo", sorted(ALGORITHMS))
+OFF_POLICY = sorted(name for name, entry in ALGORITHMS.items() if entry.loop == "off_policy")
+IMITATION = sorted(name for name, entry in ALGORITHMS.items() if entry.loop != "off_policy")
+
+
+@pytest.mark.parametrize("algo", IMITATION)
+def test_every_imitation_algo_runs_end_to_end(lfd, algo, tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=fetch_reach", "episodes=3").code == 0
+    demos = [] if algo == "dagger" else ["demos=fetch_reach/scripted-v0"]
+    result = lfd("train", f"algo={algo}", "env=fetch_reach", "preset=smoke", *demos)
+    assert result.code == 0, result.err
+    events = read_jsonl(result.run_dir / "metrics.jsonl")
+    assert [e["step"] for e in events if "train/bc_loss" in e] == [100, 200, 300]
+    assert [e["step"] for e in events if "eval/return" in e][-1] == 300
+    status = json.loads((result.run_dir / "run.json").read_text())
+    assert status["status"] == "done" and status["step"] == 300
+    assert (result.run_dir / "checkpoints" / "latest").read_text().strip() == "step_300"
+
+
+@pytest.mark.parametrize("algo", OFF_POLICY)
 def test_every_algo_runs_end_to_end(lfd, algo):
     env = "fetch_reach" if algo.endswith("_her") else "pendulum"
     result = lfd("train", f"algo={algo}", f"env={env}", "preset=smoke")
