@@ -38,6 +38,17 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
     if entry.loop == "offline" and not cfg.demos.dataset:
         raise LfdError(f"algo {cfg.algo.name} learns from demonstrations: give demos=<dataset id> "
                        "(make one with `lfd demos collect`)")
+    demo_share, bc_weight = getattr(cfg.algo, "demo_share", 0.0), getattr(cfg.algo, "bc_weight", 0.0)
+    resets = getattr(cfg.algo, "demo_reset_prob", 0.0)
+    if (demo_share > 0 or bc_weight > 0 or resets > 0) and not cfg.demos.dataset:
+        raise LfdError(f"algo {cfg.algo.name} uses demonstrations (demo_share={demo_share}, bc_weight={bc_weight}, "
+                       f"demo_reset_prob={resets}): give demos=<dataset id>")
+    if bc_weight > 0 and demo_share <= 0:
+        raise LfdError("algo.bc_weight > 0 needs demo rows in each batch: set algo.demo_share (e.g. 0.125)")
+    if resets > 0 and cfg.env.vector_mode != "sync":
+        raise LfdError("algo.demo_reset_prob > 0 restores simulator states in-process: use env.vector_mode=sync")
+    if not 0.0 <= resets <= 1.0:
+        raise LfdError(f"algo.demo_reset_prob must be in [0, 1], got {resets}")
     replay = getattr(cfg.algo, "replay", None)
     if replay is not None and replay.sampler == "her" and not spec.goal:
         raise LfdError(f"algo {cfg.algo.name} uses HER, which needs a goal-conditioned env; "

@@ -61,6 +61,11 @@ class OffPolicyConfig:
     train_every: int = 1  # env steps (per env) between update phases
     updates_per_step: float = 1.0  # gradient updates per env step (num_envs counted)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
+    # RL with demonstrations (Nair et al. 2018); all off unless demos=<dataset id> is given.
+    demo_share: float = 0.0  # fraction of each batch drawn from the demos (Nair et al.: 128 of 1024)
+    bc_weight: float = 0.0  # weight of the behaviour-cloning loss on demo rows, relative to -mean Q
+    q_filter: bool = True  # apply the BC loss only where Q(s, a_demo) > Q(s, pi(s))
+    demo_reset_prob: float = 0.0  # fraction of training episodes started from a recorded demo state
 
 
 @dataclass

@@ -15,7 +15,7 @@ import torch
 from omegaconf import OmegaConf
 
 from lfd.build import build_agent, check_compatible, resolve_device
-from lfd.data.replay import HerSampler, ReplayStorage, UniformSampler
+from lfd.data.replay import DemoMixSampler, HerSampler, ReplayStorage, UniformSampler, demo_storage
 from lfd.envs.make import EnvSpec, describe_space, make_env, make_vec_env
 from lfd.errors import LfdError, one_of
 from lfd.data.demos import load_demos, run_episode
@@ -23,7 +23,7 @@ from lfd.data.supervised import SupervisedData, split_episodes
 from lfd.envs.experts import make_expert
 from lfd.envs.make import policy_input
 from lfd.loops.imitation import DAgger, OfflineBC
-from lfd.loops.off_policy import Interrupted, OffPolicyTrainer
+from lfd.loops.off_policy import DemoResets, Interrupted, OffPolicyTrainer
 from lfd.policy import Policy
 from lfd.registry import lookup
 from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
@@ -107,6 +107,15 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         closers.append(envs.close)
         storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.act_dim, spec.goal_dim)
         sampler = make_sampler(cfg.algo.replay, storage, rng, eval_env, device)
+        demo_resets = None
+        if cfg.demos.dataset:  # RL with demonstrations (Nair et al. 2018)
+            demos = load_demos(cfg.demos.dataset, eval_env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
+            normalizer.update(demos.obs)
+            if cfg.algo.demo_share > 0:
+                demo_sampler = make_sampler(cfg.algo.replay, demo_storage(demos, spec), rng, eval_env, device)
+                sampler = DemoMixSampler(sampler, demo_sampler, cfg.algo.demo_share)
+            if cfg.algo.demo_reset_prob > 0:
+                demo_resets = DemoResets(demos, cfg.algo.demo_reset_prob, rng)
         total = cfg.trainer.total_steps
     else:
         total = cfg.algo.max_updates
@@ -119,7 +128,7 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     try:
         if entry.loop == "off_policy":
             trainer = OffPolicyTrainer(cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage,
-                                       sampler, rng, logger, None)
+                                       sampler, rng, logger, None, demo_resets)
         else:
             trainer = build_imitation(cfg, entry.loop, run, agent, policy, normalizer, spec, eval_env, rng,
                                       logger, closers)

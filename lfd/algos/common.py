@@ -69,3 +69,20 @@ def step_on(loss: torch.Tensor, params: list[torch.Tensor], optimizer: torch.opt
     for p, g in zip(params, grads):
         p.grad = g
     optimizer.step()
+
+
+def bc_term(batch, policy_action: torch.Tensor, q_demo: torch.Tensor, q_policy: torch.Tensor,
+            q_filter: bool) -> tuple[torch.Tensor, dict]:
+    """Nair et al. (2018)'s behaviour-cloning loss on the batch's demo rows, with the Q-filter.
+
+    L_BC = sum_demo ||pi(s) - a_demo||^2 * 1[Q(s, a_demo) > Q(s, pi(s))] / (demo rows), the mask
+    applied only with ``q_filter``: the actor imitates a demonstrated action only where the critic
+    judges it better than the actor's own.
+    """
+    demo = batch.demo
+    n_demo = demo.sum().clamp(min=1.0)
+    passes = (q_demo > q_policy).float().detach() if q_filter else torch.ones_like(demo)
+    mask = demo * passes
+    loss = (mask * (policy_action - batch.action).pow(2).sum(-1)).sum() / n_demo
+    return loss, {"bc_loss": loss.detach(), "q_filter_pass": (mask.sum() / n_demo).detach(),
+                  "demo_share": demo.mean()}

@@ -12,7 +12,7 @@ import copy
 
 import torch
 
-from lfd.algos.common import DeterministicActor, adam, polyak_update, step_on
+from lfd.algos.common import DeterministicActor, adam, bc_term, polyak_update, step_on
 from lfd.data.replay import Batch
 from lfd.models.mlp import QEnsemble
 
@@ -46,11 +46,25 @@ class DDPG:
         critic_loss = (q - target).pow(2).mean()
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
-        actor_loss = -self.critic(obs, self.actor(obs))[0].mean()
+        policy_action = self.actor(obs)
+        q_policy = self.critic(obs, policy_action)[0]
+        actor_loss = -q_policy.mean()
+        metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean()}
+        if batch.demo is not None and self.cfg.bc_weight > 0:
+            bc, bc_metrics = bc_term(batch, policy_action, self.q_now(obs, batch.action), q_policy.detach(),
+                                     self.cfg.q_filter)
+            actor_loss = actor_loss + self.cfg.bc_weight * bc
+            metrics.update(bc_metrics)
         step_on(actor_loss, self.actor_params, self.actor_opt)
         polyak_update(self.critic_target, self.critic, self.cfg.tau)
         polyak_update(self.actor_target, self.actor, self.cfg.tau)
-        return {"critic_loss": critic_loss.detach(), "actor_loss": actor_loss.detach(), "q": q.detach().mean()}
+        metrics["actor_loss"] = actor_loss.detach()
+        return metrics
+
+    @torch.no_grad()
+    def q_now(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """The critic's current value of (s, a), for the Q-filter (after this update's critic step)."""
+        return self.critic(obs, action)[0]
 
     def state_dict(self) -> dict:
         return {name: getattr(self, name).state_dict() for name in

@@ -17,7 +17,7 @@ import math
 
 import torch
 
-from lfd.algos.common import TanhGaussianActor, adam, polyak_update, step_on
+from lfd.algos.common import TanhGaussianActor, adam, bc_term, polyak_update, step_on
 from lfd.data.replay import Batch
 from lfd.models.mlp import QEnsemble
 
@@ -59,17 +59,27 @@ class SAC:
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
         # The actor loss sees the critic after its step.
-        actor_loss = (alpha * log_prob - self.critic(obs, action).min(0).values).mean()
+        q_policy = self.critic(obs, action).min(0).values
+        actor_loss = (alpha * log_prob - q_policy).mean()
+        metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean(),
+                   "entropy": -log_prob.detach().mean(), "alpha": alpha}
+        if batch.demo is not None and self.cfg.bc_weight > 0:  # BC on the sampled action a~
+            bc, bc_metrics = bc_term(batch, action, self.q_now(obs, batch.action), q_policy.detach(), self.cfg.q_filter)
+            actor_loss = actor_loss + self.cfg.bc_weight * bc
+            metrics.update(bc_metrics)
         step_on(actor_loss, self.actor_params, self.actor_opt)
-
-        metrics = {"critic_loss": critic_loss.detach(), "actor_loss": actor_loss.detach(),
-                   "q": q.detach().mean(), "entropy": -log_prob.detach().mean(), "alpha": alpha}
+        metrics["actor_loss"] = actor_loss.detach()
         if self.cfg.autotune_alpha:
             alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             step_on(alpha_loss, [self.log_alpha], self.alpha_opt)
             metrics["alpha_loss"] = alpha_loss.detach()
         polyak_update(self.critic_target, self.critic, self.cfg.tau)
         return metrics
+
+    @torch.no_grad()
+    def q_now(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """The critic's current value of (s, a), for the Q-filter (after this update's critic step)."""
+        return self.critic(obs, action).min(0).values
 
     def state_dict(self) -> dict:
         return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),

@@ -271,6 +271,7 @@ class Demos:
     terminations: np.ndarray
     truncations: np.ndarray
     episode_starts: np.ndarray  # index into the arrays where each episode begins
+    next_achieved_goal: Optional[np.ndarray] = None  # goal envs: (N, goal_dim), for HER on demos
     raw_obs: Optional[dict] = None  # goal envs: the dict entries, each (N + episodes, ...) incl. final obs
     states: Optional[dict] = None  # simulator states per observation (N + episodes rows)
     returns: list = field(default_factory=list)
@@ -306,7 +307,7 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
     except Exception as exc:
         raise LfdError(f"dataset {dataset_id} is corrupt or unreadable ({exc.__class__.__name__})") from None
     goal = is_goal_space(env.observation_space)
-    obs, nxt, acts, rews, terms, truncs, starts, raw, states = [], [], [], [], [], [], [], [], []
+    obs, nxt, acts, rews, terms, truncs, starts, raw, states, ach = [], [], [], [], [], [], [], [], [], []
     returns, successes, n = [], [], 0
     for ep in eps:
         flat = policy_input(ep.observations)
@@ -321,12 +322,14 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
         returns.append(float(np.sum(ep.rewards)))
         if goal:
             raw.append(ep.observations)
+            ach.append(np.asarray(ep.observations["achieved_goal"][1:], dtype=np.float32))
         if ep.infos and "qpos" in ep.infos:
             states.append(ep.infos)
     cat = lambda items: {k: np.concatenate([i[k] for i in items]) for k in items[0]} if items else None  # noqa: E731
     return Demos(dataset_id, ids, np.concatenate(obs).astype(np.float32), np.concatenate(acts),
                  np.concatenate(rews), np.concatenate(nxt).astype(np.float32), np.concatenate(terms),
-                 np.concatenate(truncs), np.asarray(starts), cat(raw), cat(states), returns, successes)
+                 np.concatenate(truncs), np.asarray(starts), np.concatenate(ach) if ach else None, cat(raw),
+                 cat(states), returns, successes)
 
 
 def dataset_info(dataset_id: str, root: Optional[str] = None) -> dict:

@@ -28,6 +28,7 @@ class Batch:
     terminated: torch.Tensor  # 1.0 where the episode really ended: no bootstrapping
     weight: Optional[torch.Tensor] = None  # importance weights (prioritised samplers)
     index: Optional[np.ndarray] = None  # where the samples came from, for priority updates
+    demo: Optional[torch.Tensor] = None  # 1.0 for rows drawn from demonstrations (demo-mix samplers)
 
 
 class ReplayStorage:
@@ -206,3 +207,42 @@ class HerSampler:
         achieved = s.fields["next_achieved_goal"][rows % s.rows, envs]
         reward = np.asarray(self.compute_reward(achieved, goal, {}), dtype=np.float32)
         return _to_batch(s, rows, envs, goal, reward, self.device)
+
+
+class DemoMixSampler:
+    """A fixed share of every batch from demonstrations, the rest from the agent's own replay.
+
+    Nair et al. (2018) drew 128 of each 1024 transitions from a separate demo buffer that is never
+    overwritten. Both parts use their own sampler (so demo transitions get HER relabelling too)
+    and the batch carries a ``demo`` mask for the behaviour-cloning term.
+    """
+
+    def __init__(self, replay_sampler, demo_sampler, demo_share: float):
+        if not 0.0 < demo_share < 1.0:
+            raise LfdError(f"algo.demo_share must be in (0, 1), got {demo_share}")
+        self.replay, self.demos, self.demo_share = replay_sampler, demo_sampler, demo_share
+
+    def sample(self, batch_size: int) -> Batch:
+        n_demo = max(1, int(round(self.demo_share * batch_size)))
+        own, demo = self.replay.sample(batch_size - n_demo), self.demos.sample(n_demo)
+        cat = lambda a, b: torch.cat([a, b])  # noqa: E731
+        mask = torch.cat([torch.zeros(batch_size - n_demo), torch.ones(n_demo)]).to(own.obs.device)
+        return Batch(obs=cat(own.obs, demo.obs), action=cat(own.action, demo.action),
+                     reward=cat(own.reward, demo.reward), next_obs=cat(own.next_obs, demo.next_obs),
+                     terminated=cat(own.terminated, demo.terminated), demo=mask)
+
+
+def demo_storage(demos, spec) -> ReplayStorage:
+    """Demonstrations as a replay storage of their own (one env, episodes in order, never evicted)."""
+    storage = ReplayStorage(len(demos), 1, spec.obs_shape, spec.act_dim, spec.goal_dim)
+    obs_dim = int(np.prod(spec.obs_shape))
+    for sl in demos.episode_slices():
+        for t in range(sl.start, sl.stop):
+            row = {"obs": demos.obs[t, :obs_dim][None], "next_obs": demos.next_obs[t, :obs_dim][None],
+                   "action": spec.to_unit_action(demos.actions[t])[None], "reward": demos.rewards[t:t + 1],
+                   "terminated": demos.terminations[t:t + 1]}
+            if spec.goal_dim:
+                row["desired_goal"] = demos.obs[t, obs_dim:][None]
+                row["next_achieved_goal"] = demos.next_achieved_goal[t][None]
+            storage.add(row, np.array([t == sl.stop - 1]))
+    return storage

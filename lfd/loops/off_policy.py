@@ -63,7 +63,7 @@ class EpisodeStats:
 
 class OffPolicyTrainer:
     def __init__(self, cfg, run, envs, eval_env, spec: EnvSpec, agent, policy, normalizer, storage,
-                 sampler, rng: np.random.Generator, logger, display):
+                 sampler, rng: np.random.Generator, logger, display, demo_resets=None):
         self.cfg, self.run, self.envs, self.eval_env, self.spec = cfg, run, envs, eval_env, spec
         self.agent, self.policy, self.normalizer = agent, policy, normalizer
         self.storage, self.sampler, self.rng = storage, sampler, rng
@@ -76,6 +76,7 @@ class OffPolicyTrainer:
         self.update_metrics = MeanAccumulator()
         self.stop_requested = False
         self.last_eval: dict = {}
+        self.demo_resets = demo_resets
 
     # ------------------------------------------------------------------------ checkpoint state
     def state_dict(self) -> dict:
@@ -162,6 +163,8 @@ class OffPolicyTrainer:
         done = np.logical_or(terminated, truncated)
         final_obs = _final_observations(next_obs, info, done)
         self.storage.add(self._transition(obs, unit_action, reward, final_obs, terminated), done)
+        if self.demo_resets is not None:
+            next_obs = self.demo_resets.apply(self.envs, next_obs, done)
         self.normalizer.update(policy_input(obs))
 
         ep_return += reward
@@ -203,6 +206,8 @@ class OffPolicyTrainer:
         metrics.update(self.episode_stats.pop())
         metrics.update({"sps": round(sps, 1), "updates": self.counters.updates,
                         "episodes": self.counters.episodes})
+        if self.demo_resets is not None:
+            metrics["train/demo_resets"] = self.demo_resets.count
         self.logger.log(self.counters.step, self.counters.wall_time, metrics)
         self.display.update(self.counters.step, sps=sps)
 
@@ -218,6 +223,48 @@ class OffPolicyTrainer:
                             eval_success=result["success_rate"])
         self.last_eval = {**result, "step": self.counters.step}
         return self.last_eval
+
+
+class DemoResets:
+    """Start a fraction of training episodes from a state of a demonstration (Nair et al. 2018).
+
+    The state is drawn uniformly over the demo's steps; the goal becomes that demo's final
+    achieved goal; the episode then runs its full length. Needs sync envs (the simulator of the
+    sub-env is written directly) and demos that recorded simulator states.
+    """
+
+    def __init__(self, demos, prob: float, rng: np.random.Generator):
+        from lfd.errors import LfdError
+
+        if demos.states is None or "qpos" not in demos.states:
+            raise LfdError(f"dataset {demos.dataset_id} has no recorded simulator states: demo resets are impossible")
+        self.demos, self.prob, self.rng = demos, prob, rng
+        self.count = 0
+        # Rows of states: each episode has one more observation (its final one) than actions.
+        self.slices = demos.episode_slices()
+        self.state_starts = np.asarray([sl.start + i for i, sl in enumerate(self.slices)])
+
+    def apply(self, envs, next_obs, done: np.ndarray):
+        from lfd.data.demos import restore_sim_state
+
+        for i in np.flatnonzero(done):
+            if self.rng.random() >= self.prob:
+                continue
+            e = int(self.rng.integers(len(self.slices)))
+            length = self.slices[e].stop - self.slices[e].start
+            t = int(self.rng.integers(length))
+            row = self.state_starts[e] + t
+            state = {k: v[row] for k, v in self.demos.states.items()}
+            if self.demos.raw_obs is not None:  # the goal: where this demonstration ended up
+                state["goal"] = self.demos.raw_obs["achieved_goal"][self.state_starts[e] + length]
+            obs = restore_sim_state(envs.envs[i], state, elapsed_steps=0)
+            if isinstance(next_obs, dict):
+                for k in next_obs:
+                    next_obs[k][i] = obs[k]
+            else:
+                next_obs[i] = obs
+            self.count += 1
+        return next_obs
 
 
 def _next_multiple(step: int, every: int) -> float:

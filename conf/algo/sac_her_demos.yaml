@@ -1,0 +1,21 @@
+# SAC + HER + demonstrations (Nair et al. 2018): a demo share of every batch (HER-relabelled too),
+# a behaviour-cloning loss on demo rows with the Q-filter, and episodes reset to demo states.
+# Needs demos=<dataset id>. Ablations are plain overrides: algo.q_filter=false algo.demo_reset_prob=0
+# algo.bc_weight=0 algo.demo_share=0.
+defaults:
+  - /schema/algo/sac@_here_
+  - _self_
+
+name: sac_her_demos
+gamma: 0.98          # 1 - 1/T for 50-step Fetch episodes (HER baselines)
+actor_lr: 1.0e-3
+critic_lr: 1.0e-3
+batch_size: 512
+replay:
+  sampler: her
+  her_strategy: future
+  her_k: 4
+demo_share: 0.125    # Nair et al.: 128 of each 1024
+bc_weight: 1.0
+q_filter: true
+demo_reset_prob: 0.1

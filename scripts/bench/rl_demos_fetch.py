@@ -1,0 +1,50 @@
+"""TD3 + HER + demos (Nair et al. 2018) on FetchPickAndPlace (or FetchPush) from 100 scripted demos.
+
+    python scripts/bench/rl_demos_fetch.py [env=fetch_pick_and_place] [steps=300000] [demos=100]
+        [algo=td3_her_demos] [eval_every=5000] [seed=0] [extra overrides ...]
+
+Prints eval success against env steps and wall time, and the first step at >= 0.9 success.
+Extra `key=value` arguments that contain a dot are passed to `lfd train` (ablations:
+algo.q_filter=false, algo.bc_weight=0, algo.demo_reset_prob=0, algo=td3_her for no demos).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import ROOT, eval_curve, run_lfd, train_sps, write_result  # noqa: E402
+
+
+def main() -> None:
+    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    env, algo = args.get("env", "fetch_pick_and_place"), args.get("algo", "td3_her_demos")
+    steps, n_demos, seed = int(args.get("steps", 300_000)), int(args.get("demos", 100)), int(args.get("seed", 0))
+    extra = [f"{k}={v}" for k, v in args.items() if "." in k]
+    with tempfile.TemporaryDirectory() as tmp:
+        environ = {"MINARI_DATASETS_PATH": str(Path(tmp) / "minari")}
+        out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}",
+                              f"episodes={n_demos}"], cwd=ROOT, capture_output=True, text=True,
+                             env={**os.environ, **environ})
+        if out.returncode != 0:
+            raise SystemExit(out.stderr)
+        demos = [f"demos={env}/scripted-v0"] if "demos" in algo else []
+        run = run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", *demos, f"trainer.total_steps={steps}",
+                       f"trainer.eval_every={args.get('eval_every', 5000)}", "trainer.eval_episodes=20",
+                       "trainer.log_every=5000", "trainer.checkpoint_every=50000", *extra], Path(tmp) / "runs",
+                      env=environ)
+        curve = eval_curve(run, "eval/success")
+        first = next(((s, w) for s, w, v in curve if v >= 0.9), None)
+        for s, w, v in curve:
+            print(f"step {s:7d}  {w:7.0f} s  success {v:.2f}")
+        print(f"first >= 0.9: {first}; train steps/s median {train_sps(run):.0f}")
+        write_result("rl_demos_fetch", {"env": env, "algo": algo, "demos": n_demos, "steps": steps, "extra": extra,
+                                        "curve": curve, "first_at_0.9": first, "train_sps": train_sps(run)})
+
+
+if __name__ == "__main__":
+    main()
