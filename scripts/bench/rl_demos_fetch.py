@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -25,25 +24,27 @@ def main() -> None:
     env, algo = args.get("env", "fetch_pick_and_place"), args.get("algo", "td3_her_demos")
     steps, n_demos, seed = int(args.get("steps", 300_000)), int(args.get("demos", 100)), int(args.get("seed", 0))
     extra = [f"{k}={v}" for k, v in args.items() if "." in k]
-    with tempfile.TemporaryDirectory() as tmp:
-        environ = {"MINARI_DATASETS_PATH": str(Path(tmp) / "minari")}
-        out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}",
-                              f"episodes={n_demos}"], cwd=ROOT, capture_output=True, text=True,
-                             env={**os.environ, **environ})
-        if out.returncode != 0:
-            raise SystemExit(out.stderr)
-        demos = [f"demos={env}/scripted-v0"] if "demos" in algo else []
-        run = run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", *demos, f"trainer.total_steps={steps}",
-                       f"trainer.eval_every={args.get('eval_every', 5000)}", "trainer.eval_episodes=20",
-                       "trainer.log_every=5000", "trainer.checkpoint_every=50000", *extra], Path(tmp) / "runs",
-                      env=environ)
-        curve = eval_curve(run, "eval/success")
-        first = next(((s, w) for s, w, v in curve if v >= 0.9), None)
-        for s, w, v in curve:
-            print(f"step {s:7d}  {w:7.0f} s  success {v:.2f}")
-        print(f"first >= 0.9: {first}; train steps/s median {train_sps(run):.0f}")
-        write_result("rl_demos_fetch", {"env": env, "algo": algo, "demos": n_demos, "steps": steps, "extra": extra,
-                                        "curve": curve, "first_at_0.9": first, "train_sps": train_sps(run)})
+    # Kept (git-ignored) so a long run's curve can be read while it trains, or after a crash.
+    work = ROOT / "bench" / "work" / f"{algo}-{env}-s{seed}"
+    work.mkdir(parents=True, exist_ok=True)
+    environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
+    out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}",
+                          f"episodes={n_demos}", f"dataset={env}/scripted{n_demos}-v0"], cwd=ROOT,
+                         capture_output=True, text=True, env={**os.environ, **environ})
+    if out.returncode != 0 and "already exists" not in out.stderr:
+        raise SystemExit(out.stderr)
+    demos = [f"demos={env}/scripted{n_demos}-v0"] if "demos" in algo else []
+    run = run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", *demos, f"trainer.total_steps={steps}",
+                   f"trainer.eval_every={args.get('eval_every', 5000)}", "trainer.eval_episodes=20",
+                   "trainer.log_every=5000", "trainer.checkpoint_every=50000", *extra], work / "runs",
+                  env=environ)
+    curve = eval_curve(run, "eval/success")
+    first = next(((s, w) for s, w, v in curve if v >= 0.9), None)
+    for s, w, v in curve:
+        print(f"step {s:7d}  {w:7.0f} s  success {v:.2f}")
+    print(f"first >= 0.9: {first}; train steps/s median {train_sps(run):.0f}")
+    write_result("rl_demos_fetch", {"env": env, "algo": algo, "demos": n_demos, "steps": steps, "extra": extra,
+                                    "curve": curve, "first_at_0.9": first, "train_sps": train_sps(run)})
 
 
 if __name__ == "__main__":
