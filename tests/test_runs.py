@@ -35,9 +35,14 @@ def test_every_imitation_algo_runs_end_to_end(lfd, algo, tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("algo", OFF_POLICY)
-def test_every_algo_runs_end_to_end(lfd, algo):
-    env = "fetch_reach" if algo.endswith("_her") else "pendulum"
-    result = lfd("train", f"algo={algo}", f"env={env}", "preset=smoke")
+def test_every_algo_runs_end_to_end(lfd, algo, tmp_path, monkeypatch):
+    env = "fetch_reach" if "_her" in algo else "pendulum"
+    demos = []
+    if algo.endswith("_demos"):
+        monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+        assert lfd("demos", "collect", "env=fetch_reach", "episodes=3").code == 0
+        demos = ["demos=fetch_reach/scripted-v0"]
+    result = lfd("train", f"algo={algo}", f"env={env}", "preset=smoke", *demos)
     assert result.code == 0, result.err
     run = result.run_dir
     assert run.parts[-3:-1] == (algo, env) and run.name.endswith("-s0")
