@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 import torch
 
 from lfd.algos.bc import bc_loss
@@ -103,3 +104,24 @@ def test_dagger_through_the_cli_aggregates_labels_each_round(lfd):
     assert labels == [50, 150, 250]
     betas = [e["dagger/beta"] for e in events if "dagger/beta" in e and "eval/return" in e]
     assert betas == [1.0, 0.5]
+
+
+@pytest.mark.slow
+def test_dagger_beats_bc_at_equal_expert_labels_on_pick_and_place(lfd, tmp_path, monkeypatch):
+    """The benchmark's 100-demo row as a test (about 2 minutes: run with -m slow).
+
+    BC gets 100 scripted demos (5,000 labels); DAgger gets 50 demos plus 49 labelled learner
+    rollouts (4,900 labels). FetchPickAndPlace punishes BC's compounding errors at grasp time.
+    At 10 demos (500 labels) neither works and BC is ahead (0.18 vs 0.06 in the benchmark).
+    """
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=fetch_pick_and_place", "episodes=100").code == 0
+    common = ["env=fetch_pick_and_place", "demos=fetch_pick_and_place/scripted-v0", "trainer.eval_episodes=50"]
+    bc = lfd("train", "algo=bc", *common, "demos.episodes=100", "algo.max_updates=5000")
+    dagger = lfd("train", "algo=dagger", *common, "demos.episodes=50", "algo.iterations=8",
+                 "algo.episodes_per_iteration=6", "algo.max_updates=2000", "algo.updates_per_iteration=1000")
+    assert bc.code == dagger.code == 0, bc.err + dagger.err
+    bc_final = json.loads((bc.run_dirs[0] / "run.json").read_text())["final_eval"]
+    dagger_run = [d for d in dagger.run_dirs if "dagger" in d.parts][0]
+    dagger_final = json.loads((dagger_run / "run.json").read_text())["final_eval"]
+    assert dagger_final["success_rate"] > bc_final["success_rate"], (dagger_final, bc_final)
