@@ -49,7 +49,9 @@ def lfd(tmp_path, capsys):
                     flags += [arg, next(rest)]
                 else:
                     overrides.append(arg)
-            argv = ["train", *flags, *overrides, f"runs_root={root}", *QUIET]
+            given = {o.split("=", 1)[0] for o in overrides}
+            quiet = [q for q in QUIET if q.split("=", 1)[0] not in given]
+            argv = ["train", *flags, f"runs_root={root}", *quiet, *overrides]
         code = main(argv)
         captured = capsys.readouterr()
         return CliResult(code, captured.out, captured.err, root)

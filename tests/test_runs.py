@@ -209,3 +209,16 @@ def test_video_without_a_working_gl_is_one_line(lfd, tmp_path):
     else:
         assert out.returncode == 2 and "MUJOCO_GL=osmesa" in out.stderr and "Traceback" not in out.stderr
         assert out.stderr.strip().count("\n") == 0
+
+
+def test_tensorboard_wandb_offline_and_plain_progress_lines(lfd, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    result = lfd("train", "algo=sac", "env=pendulum", "preset=smoke", "logger.tensorboard=true",
+                 "logger.wandb.mode=offline", "logger.live=auto")
+    assert result.code == 0, result.err
+    run = result.run_dir
+    assert list((run / "tb").glob("events.out.tfevents.*"))
+    assert list((run / "wandb").glob("offline-run-*"))
+    # stdout is not a terminal here: the live display falls back to plain periodic lines
+    lines = [line for line in result.out.splitlines() if line.startswith("sac pendulum step ")]
+    assert any("step 300/300" in line and "steps/s" in line for line in lines)
