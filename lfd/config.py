@@ -43,9 +43,13 @@ class ModelConfig:
 @dataclass
 class ReplayConfig:
     capacity: int = 1_000_000  # transitions kept (oldest overwritten first)
-    sampler: str = "uniform"  # uniform | her
+    sampler: str = "uniform"  # uniform | her | per (proportional prioritised replay, Schaul et al. 2016)
     her_strategy: str = "future"  # future | final | episode (only for sampler=her)
     her_k: int = 4  # relabelled goals per real goal: a fraction k/(k+1) of each batch is relabelled
+    n_step: int = 1  # k-step returns, cut at terminations and episode ends (uniform and per samplers)
+    per_alpha: float = 0.6  # priority exponent (0: uniform)
+    per_beta0: float = 0.4  # importance-weight exponent at the start, annealed to 1 over the run
+    per_eps: float = 1e-6  # added to |TD error| so no transition's priority is zero
 
 
 # ----------------------------------------------------------------------------------------- algo

@@ -15,6 +15,7 @@ import torch
 from omegaconf import OmegaConf
 
 from lfd.build import build_agent, check_compatible, resolve_device
+from lfd.data.priority import PrioritizedSampler
 from lfd.data.replay import DemoMixSampler, HerSampler, ReplayStorage, UniformSampler, demo_storage
 from lfd.envs.make import EnvSpec, describe_space, make_env, make_vec_env
 from lfd.errors import LfdError, one_of
@@ -65,13 +66,22 @@ def resume_config(cfg, run_dir: Path, overrides: list[str]):
     return saved
 
 
-def make_sampler(replay_cfg, storage: ReplayStorage, rng, env, device):
+def make_sampler(algo_cfg, storage: ReplayStorage, rng, env, device, total_steps: int = 100_000):
+    replay_cfg = algo_cfg.replay
+    if replay_cfg.n_step < 1:
+        raise LfdError(f"algo.replay.n_step must be >= 1, got {replay_cfg.n_step}")
     if replay_cfg.sampler == "uniform":
-        return UniformSampler(storage, rng, device)
+        return UniformSampler(storage, rng, device, replay_cfg.n_step, algo_cfg.gamma)
     if replay_cfg.sampler == "her":
+        if replay_cfg.n_step > 1:
+            raise LfdError("algo.replay.n_step > 1 is not combined with HER (relabelled rewards would need "
+                           "recomputing along each k-step path); use n_step=1 or sampler=uniform|per")
         return HerSampler(storage, rng, env.unwrapped.compute_reward, replay_cfg.her_strategy,
                           replay_cfg.her_k, device)
-    raise one_of("algo.replay.sampler", replay_cfg.sampler, ("uniform", "her"))
+    if replay_cfg.sampler == "per":
+        return PrioritizedSampler(storage, rng, replay_cfg.per_alpha, replay_cfg.per_beta0, total_steps,
+                                  replay_cfg.per_eps, algo_cfg.gamma, replay_cfg.n_step, device)
+    raise one_of("algo.replay.sampler", replay_cfg.sampler, ("uniform", "her", "per"))
 
 
 def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
@@ -106,13 +116,16 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         envs = make_vec_env(cfg.env)
         closers.append(envs.close)
         storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.act_dim, spec.goal_dim)
-        sampler = make_sampler(cfg.algo.replay, storage, rng, eval_env, device)
+        sampler = make_sampler(cfg.algo, storage, rng, eval_env, device, cfg.trainer.total_steps)
         demo_resets = None
         if cfg.demos.dataset:  # RL with demonstrations (Nair et al. 2018)
             demos = load_demos(cfg.demos.dataset, eval_env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
             normalizer.update(demos.obs)
             if cfg.algo.demo_share > 0:
-                demo_sampler = make_sampler(cfg.algo.replay, demo_storage(demos, spec), rng, eval_env, device)
+                if cfg.algo.replay.sampler == "per":
+                    raise LfdError("prioritised replay with a fixed demo share is not built yet (DDPGfD's shared "
+                                   "prioritised pool is next); use algo.replay.sampler=uniform or her")
+                demo_sampler = make_sampler(cfg.algo, demo_storage(demos, spec), rng, eval_env, device)
                 sampler = DemoMixSampler(sampler, demo_sampler, cfg.algo.demo_share)
             if cfg.algo.demo_reset_prob > 0:
                 demo_resets = DemoResets(demos, cfg.algo.demo_reset_prob, rng)

@@ -59,6 +59,8 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["env.vector_mode=threads", "algo=sac", "env=pendulum"], "env.vector_mode"),
     (["model.activation=swish", "algo=sac", "env=pendulum"], "model.activation"),
     (["algo.replay.her_strategy=past"], "her_strategy"),
+    (["algo.replay.n_step=3"], "not combined with HER"),
+    (["algo.replay.sampler=rank", "algo=sac", "env=pendulum"], "algo.replay.sampler"),
 ])
 def test_bad_train_input_is_one_line_and_exit_2(lfd, args, message):
     result = lfd("train", "preset=smoke", *args)

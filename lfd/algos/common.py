@@ -71,6 +71,20 @@ def step_on(loss: torch.Tensor, params: list[torch.Tensor], optimizer: torch.opt
     optimizer.step()
 
 
+def td_target(batch, gamma: float, next_q: torch.Tensor) -> torch.Tensor:
+    """y = r + discount (1 - terminated) next_q; discount is gamma, or gamma^k for k-step batches."""
+    discount = gamma if batch.discount is None else batch.discount
+    return batch.reward + discount * (1.0 - batch.terminated) * next_q
+
+
+def weighted_td_loss(q: torch.Tensor, target: torch.Tensor, batch) -> tuple[torch.Tensor, torch.Tensor]:
+    """sum over critics of the (importance-weighted) mean squared TD error, and |TD error| per
+    sample (mean over critics) for prioritised replay. ``q`` is (critics, batch)."""
+    error = q - target
+    weighted = error.pow(2) if batch.weight is None else error.pow(2) * batch.weight
+    return weighted.mean(-1).sum(), error.detach().abs().mean(0)
+
+
 def bc_term(batch, policy_action: torch.Tensor, q_demo: torch.Tensor, q_policy: torch.Tensor,
             q_filter: bool) -> tuple[torch.Tensor, dict]:
     """Nair et al. (2018)'s behaviour-cloning loss on the batch's demo rows, with the Q-filter.

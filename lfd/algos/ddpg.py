@@ -12,7 +12,8 @@ import copy
 
 import torch
 
-from lfd.algos.common import DeterministicActor, adam, bc_term, polyak_update, step_on
+from lfd.algos.common import (DeterministicActor, adam, bc_term, polyak_update, step_on, td_target,
+                               weighted_td_loss)
 from lfd.data.replay import Batch
 from lfd.models.mlp import QEnsemble
 
@@ -41,9 +42,9 @@ class DDPG:
         obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
         with torch.no_grad():
             next_q = self.critic_target(next_obs, self.actor_target(next_obs))[0]
-            target = batch.reward + self.cfg.gamma * (1.0 - batch.terminated) * next_q
+            target = td_target(batch, self.cfg.gamma, next_q)
         q = self.critic(obs, batch.action)[0]
-        critic_loss = (q - target).pow(2).mean()
+        critic_loss, self.td_error = weighted_td_loss(q[None], target, batch)
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
         policy_action = self.actor(obs)

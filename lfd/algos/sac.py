@@ -17,7 +17,8 @@ import math
 
 import torch
 
-from lfd.algos.common import TanhGaussianActor, adam, bc_term, polyak_update, step_on
+from lfd.algos.common import (TanhGaussianActor, adam, bc_term, polyak_update, step_on, td_target,
+                               weighted_td_loss)
 from lfd.data.replay import Batch
 from lfd.models.mlp import QEnsemble
 
@@ -53,9 +54,9 @@ class SAC:
         with torch.no_grad():
             next_action, next_log_prob = actions[n:].detach(), log_probs[n:].detach()
             next_q = self.critic_target(next_obs, next_action).min(0).values - alpha * next_log_prob
-            target = batch.reward + self.cfg.gamma * (1.0 - batch.terminated) * next_q
+            target = td_target(batch, self.cfg.gamma, next_q)
         q = self.critic(obs, batch.action)
-        critic_loss = (q - target).pow(2).mean(1).sum()
+        critic_loss, self.td_error = weighted_td_loss(q, target, batch)
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
         # The actor loss sees the critic after its step.

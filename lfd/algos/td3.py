@@ -15,7 +15,8 @@ import copy
 
 import torch
 
-from lfd.algos.common import DeterministicActor, adam, bc_term, polyak_update, step_on
+from lfd.algos.common import (DeterministicActor, adam, bc_term, polyak_update, step_on, td_target,
+                               weighted_td_loss)
 from lfd.data.replay import Batch
 from lfd.models.mlp import QEnsemble
 
@@ -53,9 +54,9 @@ class TD3:
         obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
         with torch.no_grad():
             next_q = self.critic_target(next_obs, self.target_action(next_obs)).min(0).values
-            target = batch.reward + self.cfg.gamma * (1.0 - batch.terminated) * next_q
+            target = td_target(batch, self.cfg.gamma, next_q)
         q = self.critic(obs, batch.action)
-        critic_loss = (q - target).pow(2).mean(1).sum()
+        critic_loss, self.td_error = weighted_td_loss(q, target, batch)
         step_on(critic_loss, self.critic_params, self.critic_opt)
         metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean()}
 

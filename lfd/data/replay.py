@@ -29,6 +29,7 @@ class Batch:
     weight: Optional[torch.Tensor] = None  # importance weights (prioritised samplers)
     index: Optional[np.ndarray] = None  # where the samples came from, for priority updates
     demo: Optional[torch.Tensor] = None  # 1.0 for rows drawn from demonstrations (demo-mix samplers)
+    discount: Optional[torch.Tensor] = None  # gamma^k for k-step targets (None: the algo's gamma)
 
 
 class ReplayStorage:
@@ -145,18 +146,52 @@ def _to_batch(storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, goal: 
                  terminated=t(f["terminated"][pos, envs]), index=np.stack([rows, envs]))
 
 
-class UniformSampler:
-    """Every stored transition equally likely, with the reward it was stored with."""
+def n_step_targets(batch: Batch, storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, n: int,
+                   gamma: float, device) -> None:
+    """Turn a batch of 1-step transitions into n-step ones, in place.
 
-    def __init__(self, storage: ReplayStorage, rng: np.random.Generator, device="cpu"):
+    reward = sum_{j<k} gamma^j r_{t+j}, next_obs = s_{t+k}, terminated = terminated_{t+k-1},
+    discount = gamma^k, where k <= n stops early at a termination or at the episode's end (a
+    truncation, where the last next_obs is the true final observation and bootstrapping goes on).
+    """
+    f, R = storage.fields, storage.rows
+    end = storage.episode_end(rows, envs)
+    reward = f["reward"][rows % R, envs].astype(np.float64)
+    last, k = rows.copy(), np.ones(len(rows))
+    alive = f["terminated"][rows % R, envs] == 0
+    for j in range(1, n):
+        step = rows + j
+        ok = alive & (step < end)
+        reward = reward + np.where(ok, gamma ** j * f["reward"][step % R, envs], 0.0)
+        last = np.where(ok, step, last)
+        k = np.where(ok, j + 1, k)
+        alive = ok & (f["terminated"][step % R, envs] == 0)
+    obs_part = f["next_obs"][last % R, envs].reshape(len(rows), -1)
+    goal_part = batch.next_obs[:, obs_part.shape[1]:].cpu().numpy()
+    t = lambda x: torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(device)  # noqa: E731
+    batch.reward = t(reward)
+    batch.next_obs = t(np.concatenate([obs_part, goal_part], axis=1))
+    batch.terminated = t(f["terminated"][last % R, envs])
+    batch.discount = t(gamma ** k)
+
+
+class UniformSampler:
+    """Every stored transition equally likely, with the reward it was stored with (n-step optional)."""
+
+    def __init__(self, storage: ReplayStorage, rng: np.random.Generator, device="cpu", n_step: int = 1,
+                 gamma: float = 0.99):
         self.storage, self.rng, self.device = storage, rng, torch.device(device)
+        self.n_step, self.gamma = n_step, gamma
 
     def sample(self, batch_size: int) -> Batch:
         rows, envs = self.storage.sample_rows(self.rng, batch_size)
         goal = None
         if self.storage.goal_dim:
             goal = self.storage.fields["desired_goal"][rows % self.storage.rows, envs]
-        return _to_batch(self.storage, rows, envs, goal, None, self.device)
+        batch = _to_batch(self.storage, rows, envs, goal, None, self.device)
+        if self.n_step > 1:
+            n_step_targets(batch, self.storage, rows, envs, self.n_step, self.gamma, self.device)
+        return batch
 
 
 HER_STRATEGIES = ("future", "final", "episode")

@@ -195,8 +195,12 @@ class OffPolicyTrainer:
         self.counters.update_debt += self.algo.updates_per_step * self.n
         if (self.counters.step // self.n) % self.algo.train_every:
             return
+        prioritised = hasattr(self.sampler, "update_priorities")
         for _ in range(int(self.counters.update_debt)):
-            self.update_metrics.add(self.agent.update(self.sampler.sample(self.algo.batch_size)))
+            batch = self.sampler.sample(self.algo.batch_size)
+            self.update_metrics.add(self.agent.update(batch))
+            if prioritised:  # new priorities from this update's TD errors
+                self.sampler.update_priorities(batch.index, self.agent.td_error)
             self.counters.updates += 1
         self.counters.update_debt -= int(self.counters.update_debt)
 

@@ -1,0 +1,80 @@
+"""Prioritised replay (sum tree, importance weights) and n-step targets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from lfd.data.priority import PrioritizedSampler, SumTree
+from lfd.data.replay import ReplayStorage, UniformSampler
+
+
+def test_sum_tree_sums_and_finds():
+    tree = SumTree(5)  # padded to 8 leaves
+    tree.update(np.arange(5), np.array([1.0, 2.0, 0.0, 3.0, 4.0]))
+    assert tree.total == 10.0
+    np.testing.assert_array_equal(tree.find(np.array([0.0, 0.99, 1.0, 2.99, 3.0, 5.99, 6.0, 9.99])),
+                                  [0, 0, 1, 1, 3, 3, 4, 4])  # leaf 2 (priority 0) is never found
+    tree.update(np.array([4, 4]), np.array([1.0, 1.0]))  # duplicates in one update
+    assert tree.total == 7.0
+
+
+def storage_with(n: int, rewards=None, terminated=None, done=None) -> ReplayStorage:
+    s = ReplayStorage(n, 1, (1,), 1)
+    for i in range(n):
+        s.add({"obs": np.array([[i]]), "next_obs": np.array([[i + 1]]), "action": np.zeros((1, 1)),
+               "reward": np.array([0.0 if rewards is None else rewards[i]]),
+               "terminated": np.array([0.0 if terminated is None else terminated[i]])},
+              np.array([False if done is None else done[i]]))
+    return s
+
+
+def test_sampling_follows_priorities_and_weights_correct_for_it():
+    s = storage_with(4)
+    sampler = PrioritizedSampler(s, np.random.default_rng(0), alpha=1.0, beta0=1.0)
+    sampler.sample(4)  # admits the rows with the max priority
+    sampler.update_priorities(np.arange(4), torch.tensor([1.0, 2.0, 3.0, 4.0]) - 1e-6)
+    counts = np.zeros(4)
+    for _ in range(200):
+        batch = sampler.sample(100)
+        counts += np.bincount(batch.index, minlength=4)
+    np.testing.assert_allclose(counts / counts.sum(), [0.1, 0.2, 0.3, 0.4], atol=0.01)
+    # w_i = (N P(i))^-beta / max_j w_j with beta = 1: P = p/10, so w = (0.4 P)^-1 / (0.4 * 0.1)^-1
+    batch = sampler.sample(100)
+    probs = np.array([0.1, 0.2, 0.3, 0.4])[batch.index]
+    np.testing.assert_allclose(batch.weight.numpy(), (4 * probs) ** -1 / (4 * 0.1) ** -1, rtol=1e-5)
+
+
+def test_new_transitions_enter_with_the_largest_priority():
+    s = storage_with(2)
+    sampler = PrioritizedSampler(s, np.random.default_rng(0), alpha=1.0)
+    sampler.sample(2)
+    sampler.update_priorities(np.array([0, 1]), torch.tensor([5.0, 0.0]))
+    s2 = s  # append two more rows to the same storage (capacity 2 wraps: rows overwritten)
+    s2.add({"obs": np.array([[9]]), "next_obs": np.array([[9]]), "action": np.zeros((1, 1)), "reward": np.zeros(1),
+            "terminated": np.zeros(1)}, np.array([False]))
+    sampler.sample(2)
+    assert sampler.tree.leaves(np.array([0]))[0] == pytest.approx(5.0)  # the overwritten row got max priority
+
+
+def test_n_step_targets_stop_at_terminations_and_episode_ends():
+    gamma = 0.5
+    # episode A: steps 0-3, terminated at step 3; episode B: steps 4-6, truncated (ends, not terminal)
+    rewards = [1.0, 2.0, 3.0, 4.0, 10.0, 20.0, 30.0]
+    terminated = [0, 0, 0, 1, 0, 0, 0]
+    done = [False, False, False, True, False, False, True]
+    s = storage_with(7, rewards, terminated, done)
+    sampler = UniformSampler(s, np.random.default_rng(0), n_step=3, gamma=gamma)
+    from lfd.data.replay import _to_batch, n_step_targets
+
+    rows = np.arange(7)
+    batch = _to_batch(s, rows, np.zeros(7, np.int64), None, None, "cpu")
+    n_step_targets(batch, s, rows, np.zeros(7, np.int64), 3, gamma, "cpu")
+    expected_reward = [1 + 0.5 * 2 + 0.25 * 3, 2 + 0.5 * 3 + 0.25 * 4, 3 + 0.5 * 4, 4, 10 + 0.5 * 20 + 0.25 * 30,
+                       20 + 0.5 * 30, 30]
+    np.testing.assert_allclose(batch.reward.numpy(), expected_reward)
+    np.testing.assert_allclose(batch.discount.numpy(), [0.125, 0.125, 0.25, 0.5, 0.125, 0.25, 0.5])
+    np.testing.assert_array_equal(batch.terminated.numpy(), [0, 1, 1, 1, 0, 0, 0])  # truncation still bootstraps
+    np.testing.assert_array_equal(batch.next_obs.numpy()[:, 0], [3, 4, 4, 4, 7, 7, 7])
+    assert sampler.sample(16).discount is not None
