@@ -33,6 +33,9 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
     if entry.actions == "continuous" and spec.discrete:
         raise LfdError(f"algo {cfg.algo.name} needs continuous actions; env {cfg.env.name} "
                        f"({cfg.env.id}) has {spec.act_dim} discrete actions")
+    if entry.actions == "discrete" and not spec.discrete:
+        raise LfdError(f"algo {cfg.algo.name} needs discrete actions; env {cfg.env.name} ({cfg.env.id}) has "
+                       f"continuous ones: use sac, td3 or ddpg")
     if not spec.discrete and not (np.all(np.isfinite(spec.action_low)) and np.all(np.isfinite(spec.action_high))):
         raise LfdError(f"env {cfg.env.id} has unbounded actions; lfd's actors need a bounded Box")
     if entry.loop == "offline" and not cfg.demos.dataset:

@@ -55,25 +55,32 @@ class ReplayConfig:
 # ----------------------------------------------------------------------------------------- algo
 @dataclass
 class OffPolicyConfig:
+    """What the off-policy loop itself reads (every replay-based algorithm has these)."""
+
     name: str = MISSING  # the algorithm's registry key (same as its conf/algo file name)
     batch_size: int = 256
     gamma: float = 0.99  # discount
-    tau: float = 0.005  # polyak factor for target networks
-    actor_lr: float = 3e-4
-    critic_lr: float = 3e-4
     learning_starts: int = 1000  # env steps of uniform random actions before the first update
     train_every: int = 1  # env steps (per env) between update phases
     updates_per_step: float = 1.0  # gradient updates per env step (num_envs counted)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
-    # RL with demonstrations (Nair et al. 2018); all off unless demos=<dataset id> is given.
+    # Demonstrations; all off unless demos=<dataset id> is given.
     demo_share: float = 0.0  # fraction of each batch drawn from the demos (Nair et al.: 128 of 1024)
-    bc_weight: float = 0.0  # weight of the behaviour-cloning loss on demo rows, relative to -mean Q
-    q_filter: bool = True  # apply the BC loss only where Q(s, a_demo) > Q(s, pi(s))
     demo_reset_prob: float = 0.0  # fraction of training episodes started from a recorded demo state
+    pretrain_updates: int = 0  # updates on demo batches alone before any interaction (DQfD, DDPGfD)
 
 
 @dataclass
-class SACConfig(OffPolicyConfig):
+class ActorCriticConfig(OffPolicyConfig):
+    tau: float = 0.005  # polyak factor for target networks
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    bc_weight: float = 0.0  # Nair et al.'s behaviour-cloning loss on demo rows, relative to -mean Q
+    q_filter: bool = True  # apply the BC loss only where Q(s, a_demo) > Q(s, pi(s))
+
+
+@dataclass
+class SACConfig(ActorCriticConfig):
     name: str = "sac"
     alpha_lr: float = 3e-4  # learning rate of log(alpha)
     init_alpha: float = 1.0  # initial entropy temperature
@@ -82,7 +89,7 @@ class SACConfig(OffPolicyConfig):
 
 
 @dataclass
-class TD3Config(OffPolicyConfig):
+class TD3Config(ActorCriticConfig):
     name: str = "td3"
     policy_delay: int = 2  # critic updates per actor/target update
     exploration_noise: float = 0.1  # std of Gaussian action noise while collecting (actions in [-1, 1])
@@ -91,9 +98,36 @@ class TD3Config(OffPolicyConfig):
 
 
 @dataclass
-class DDPGConfig(OffPolicyConfig):
+class DDPGConfig(ActorCriticConfig):
     name: str = "ddpg"
     exploration_noise: float = 0.1  # std of Gaussian action noise while collecting (actions in [-1, 1])
+
+
+@dataclass
+class DQNConfig(OffPolicyConfig):
+    name: str = "dqn"
+    lr: float = 5e-4
+    target_update_every: int = 500  # updates between hard copies into the target network
+    double: bool = True  # double DQN target (van Hasselt et al. 2016)
+    dueling: bool = True  # value + advantage streams (Wang et al. 2016)
+    eps_start: float = 1.0  # epsilon-greedy exploration, linear from eps_start ...
+    eps_end: float = 0.05  # ... to eps_end ...
+    exploration_steps: int = 20_000  # ... over this many acting steps (after learning_starts)
+    huber: bool = True  # Huber TD loss (as in the Nature DQN); false: squared error
+    grad_clip: float = 10.0  # max gradient norm (0: no clipping)
+    margin_weight: float = 0.0  # DQfD's lambda2 on the large-margin loss (0: plain DQN)
+
+
+@dataclass
+class DQfDConfig(DQNConfig):
+    name: str = "dqfd"
+    n_step_loss: int = 10  # n of the n-step loss J_n (Hester et al.: 10)
+    n_step_weight: float = 1.0  # lambda1
+    margin_weight: float = 1.0  # lambda2 on J_E = max_a [Q(s,a) + l(a_E, a)] - Q(s, a_E), demo rows only
+    margin: float = 0.8  # l(a_E, a) for a != a_E
+    l2: float = 1e-5  # lambda3, as Adam weight decay
+    demo_share: float = 0.25  # fixed demo share of each batch (the paper: priorities with a demo bonus)
+    pretrain_updates: int = 2000  # demo-only updates before interaction
 
 
 # ------------------------------------------------------------------------------- demos / expert
@@ -214,7 +248,7 @@ class TrainConfig:
     deterministic_torch: bool = False  # torch.use_deterministic_algorithms (slower on GPU)
 
 
-ALGO_SCHEMAS = {"sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
+ALGO_SCHEMAS = {"sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig, "dqn": DQNConfig, "dqfd": DQfDConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
                 "dagger": DAggerConfig}
 
 

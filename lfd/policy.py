@@ -28,7 +28,7 @@ class Policy:
         x = torch.as_tensor(x[None] if single else x, device=self.device)
         action = self.agent.act(x, deterministic).cpu().numpy()
         action = self.spec.to_env_action(action[0] if single else action)
-        return action.astype(np.float32)
+        return action if self.spec.discrete else action.astype(np.float32)
 
 
 def load_policy(path, env=None, device: str = "cpu"):

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 from lfd.algos.bc import BC
 from lfd.algos.bc_rnn import BCRNN
 from lfd.algos.ddpg import DDPG
+from lfd.algos.dqfd import DQfD
+from lfd.algos.dqn import DQN
 from lfd.algos.sac import SAC
 from lfd.algos.td3 import TD3
 from lfd.errors import one_of
@@ -33,6 +35,8 @@ ALGORITHMS: dict[str, AlgoEntry] = {
     "sac_her_demos": AlgoEntry(SAC, "off_policy", "continuous"),
     "td3_her_demos": AlgoEntry(TD3, "off_policy", "continuous"),
     "ddpg_her_demos": AlgoEntry(DDPG, "off_policy", "continuous"),
+    "dqn": AlgoEntry(DQN, "off_policy", "discrete"),
+    "dqfd": AlgoEntry(DQfD, "off_policy", "discrete"),
     "bc": AlgoEntry(BC, "offline", "continuous"),
     "bc_rnn": AlgoEntry(BCRNN, "offline", "continuous"),
     "dagger": AlgoEntry(BC, "dagger", "continuous"),

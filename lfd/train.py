@@ -70,8 +70,9 @@ def make_sampler(algo_cfg, storage: ReplayStorage, rng, env, device, total_steps
     replay_cfg = algo_cfg.replay
     if replay_cfg.n_step < 1:
         raise LfdError(f"algo.replay.n_step must be >= 1, got {replay_cfg.n_step}")
+    extra_n = getattr(algo_cfg, "n_step_loss", 0)  # DQfD's J_n beside the 1-step loss
     if replay_cfg.sampler == "uniform":
-        return UniformSampler(storage, rng, device, replay_cfg.n_step, algo_cfg.gamma)
+        return UniformSampler(storage, rng, device, replay_cfg.n_step, algo_cfg.gamma, extra_n)
     if replay_cfg.sampler == "her":
         if replay_cfg.n_step > 1:
             raise LfdError("algo.replay.n_step > 1 is not combined with HER (relabelled rewards would need "
@@ -80,7 +81,7 @@ def make_sampler(algo_cfg, storage: ReplayStorage, rng, env, device, total_steps
                           replay_cfg.her_k, device)
     if replay_cfg.sampler == "per":
         return PrioritizedSampler(storage, rng, replay_cfg.per_alpha, replay_cfg.per_beta0, total_steps,
-                                  replay_cfg.per_eps, algo_cfg.gamma, replay_cfg.n_step, device)
+                                  replay_cfg.per_eps, algo_cfg.gamma, replay_cfg.n_step, device, extra_n)
     raise one_of("algo.replay.sampler", replay_cfg.sampler, ("uniform", "her", "per"))
 
 
@@ -115,7 +116,8 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     if entry.loop == "off_policy":
         envs = make_vec_env(cfg.env)
         closers.append(envs.close)
-        storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.act_dim, spec.goal_dim)
+        storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.stored_act_dim,
+                                spec.goal_dim)
         sampler = make_sampler(cfg.algo, storage, rng, eval_env, device, cfg.trainer.total_steps)
         demo_resets = None
         if cfg.demos.dataset:  # RL with demonstrations (Nair et al. 2018)

@@ -36,12 +36,13 @@ def test_every_imitation_algo_runs_end_to_end(lfd, algo, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("algo", OFF_POLICY)
 def test_every_algo_runs_end_to_end(lfd, algo, tmp_path, monkeypatch):
-    env = "fetch_reach" if "_her" in algo else "pendulum"
+    discrete = ALGORITHMS[algo].actions == "discrete"
+    env = "fetch_reach" if "_her" in algo else "cartpole" if discrete else "pendulum"
     demos = []
-    if algo.endswith("_demos"):
+    if algo.endswith("_demos") or algo == "dqfd":
         monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
-        assert lfd("demos", "collect", "env=fetch_reach", "episodes=3").code == 0
-        demos = ["demos=fetch_reach/scripted-v0"]
+        assert lfd("demos", "collect", f"env={env}", "episodes=3").code == 0
+        demos = [f"demos={env}/scripted-v0"]
     result = lfd("train", f"algo={algo}", f"env={env}", "preset=smoke", *demos)
     assert result.code == 0, result.err
     run = result.run_dir
@@ -49,9 +50,11 @@ def test_every_algo_runs_end_to_end(lfd, algo, tmp_path, monkeypatch):
     events = read_jsonl(run / "metrics.jsonl")
     train_lines = [e for e in events if "sps" in e]
     evals = [e for e in events if "eval/return" in e]
+    train_lines = [e for e in train_lines if e["step"] > 0]  # (step 0: DQfD's demo pre-training)
     assert [e["step"] for e in train_lines] == [100, 200, 300]
     assert train_lines[-1]["updates"] == 200  # one update per env step after learning_starts=100
-    assert "train/critic_loss" in train_lines[-1] and all("wall_time" in e for e in events)
+    assert ("train/td_loss" if discrete else "train/critic_loss") in train_lines[-1]
+    assert all("wall_time" in e for e in events)
     assert [e["step"] for e in evals] == [200, 300]
     if env == "fetch_reach":
         assert "eval/success" in evals[-1] and "train/success" in train_lines[-1]

@@ -59,12 +59,13 @@ class PrioritizedSampler:
     """Proportional prioritised sampling over a ReplayStorage (leaf = ring row * num_envs + env)."""
 
     def __init__(self, storage: ReplayStorage, rng: np.random.Generator, alpha: float = 0.6, beta0: float = 0.4,
-                 beta_steps: int = 100_000, eps: float = 1e-6, gamma: float = 0.99, n_step: int = 1, device="cpu"):
+                 beta_steps: int = 100_000, eps: float = 1e-6, gamma: float = 0.99, n_step: int = 1, device="cpu",
+                 extra_n_step: int = 0):
         if not 0.0 <= alpha <= 1.0 or not 0.0 <= beta0 <= 1.0:
             raise LfdError(f"prioritised replay needs alpha and beta0 in [0, 1], got {alpha}, {beta0}")
         self.storage, self.rng, self.device = storage, rng, torch.device(device)
         self.alpha, self.beta0, self.beta_steps, self.eps = alpha, beta0, beta_steps, eps
-        self.gamma, self.n_step = gamma, n_step
+        self.gamma, self.n_step, self.extra_n_step = gamma, n_step, extra_n_step
         self.tree = SumTree(storage.rows * storage.num_envs)
         self.max_priority = 1.0
         self.seen_rows = 0  # rows already given a priority
@@ -102,6 +103,8 @@ class PrioritizedSampler:
         batch = _to_batch(s, rows, envs, goal, None, self.device)
         if self.n_step > 1:
             n_step_targets(batch, s, rows, envs, self.n_step, self.gamma, self.device)
+        if self.extra_n_step > 1:
+            n_step_targets(batch, s, rows, envs, self.extra_n_step, self.gamma, self.device, attach=True)
         batch.weight = torch.as_tensor(weights, dtype=torch.float32, device=self.device)
         batch.index = leaves
         self.samples += 1

@@ -8,6 +8,7 @@ here, and demo-mixing or prioritised samplers plug in with the same ``sample(bat
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -30,6 +31,11 @@ class Batch:
     index: Optional[np.ndarray] = None  # where the samples came from, for priority updates
     demo: Optional[torch.Tensor] = None  # 1.0 for rows drawn from demonstrations (demo-mix samplers)
     discount: Optional[torch.Tensor] = None  # gamma^k for k-step targets (None: the algo's gamma)
+    # An n-step view of the same rows beside the 1-step one (DQfD's J_n uses both).
+    n_reward: Optional[torch.Tensor] = None
+    n_next_obs: Optional[torch.Tensor] = None
+    n_terminated: Optional[torch.Tensor] = None
+    n_discount: Optional[torch.Tensor] = None
 
 
 class ReplayStorage:
@@ -147,8 +153,9 @@ def _to_batch(storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, goal: 
 
 
 def n_step_targets(batch: Batch, storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, n: int,
-                   gamma: float, device) -> None:
-    """Turn a batch of 1-step transitions into n-step ones, in place.
+                   gamma: float, device, attach: bool = False) -> None:
+    """Turn a batch of 1-step transitions into n-step ones, in place (``attach``: put the n-step
+    view in the ``n_*`` fields and keep the 1-step one).
 
     reward = sum_{j<k} gamma^j r_{t+j}, next_obs = s_{t+k}, terminated = terminated_{t+k-1},
     discount = gamma^k, where k <= n stops early at a termination or at the episode's end (a
@@ -169,19 +176,21 @@ def n_step_targets(batch: Batch, storage: ReplayStorage, rows: np.ndarray, envs:
     obs_part = f["next_obs"][last % R, envs].reshape(len(rows), -1)
     goal_part = batch.next_obs[:, obs_part.shape[1]:].cpu().numpy()
     t = lambda x: torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(device)  # noqa: E731
-    batch.reward = t(reward)
-    batch.next_obs = t(np.concatenate([obs_part, goal_part], axis=1))
-    batch.terminated = t(f["terminated"][last % R, envs])
-    batch.discount = t(gamma ** k)
+    values = (t(reward), t(np.concatenate([obs_part, goal_part], axis=1)), t(f["terminated"][last % R, envs]),
+              t(gamma ** k))
+    if attach:
+        batch.n_reward, batch.n_next_obs, batch.n_terminated, batch.n_discount = values
+    else:
+        batch.reward, batch.next_obs, batch.terminated, batch.discount = values
 
 
 class UniformSampler:
     """Every stored transition equally likely, with the reward it was stored with (n-step optional)."""
 
     def __init__(self, storage: ReplayStorage, rng: np.random.Generator, device="cpu", n_step: int = 1,
-                 gamma: float = 0.99):
+                 gamma: float = 0.99, extra_n_step: int = 0):
         self.storage, self.rng, self.device = storage, rng, torch.device(device)
-        self.n_step, self.gamma = n_step, gamma
+        self.n_step, self.gamma, self.extra_n_step = n_step, gamma, extra_n_step
 
     def sample(self, batch_size: int) -> Batch:
         rows, envs = self.storage.sample_rows(self.rng, batch_size)
@@ -191,6 +200,8 @@ class UniformSampler:
         batch = _to_batch(self.storage, rows, envs, goal, None, self.device)
         if self.n_step > 1:
             n_step_targets(batch, self.storage, rows, envs, self.n_step, self.gamma, self.device)
+        if self.extra_n_step > 1:
+            n_step_targets(batch, self.storage, rows, envs, self.extra_n_step, self.gamma, self.device, attach=True)
         return batch
 
 
@@ -260,21 +271,23 @@ class DemoMixSampler:
     def sample(self, batch_size: int) -> Batch:
         n_demo = max(1, int(round(self.demo_share * batch_size)))
         own, demo = self.replay.sample(batch_size - n_demo), self.demos.sample(n_demo)
-        cat = lambda a, b: torch.cat([a, b])  # noqa: E731
-        mask = torch.cat([torch.zeros(batch_size - n_demo), torch.ones(n_demo)]).to(own.obs.device)
-        return Batch(obs=cat(own.obs, demo.obs), action=cat(own.action, demo.action),
-                     reward=cat(own.reward, demo.reward), next_obs=cat(own.next_obs, demo.next_obs),
-                     terminated=cat(own.terminated, demo.terminated), demo=mask)
+        joined = {}
+        for f in dataclasses.fields(Batch):
+            a, b = getattr(own, f.name), getattr(demo, f.name)
+            if isinstance(a, torch.Tensor) and isinstance(b, torch.Tensor):
+                joined[f.name] = torch.cat([a, b])
+        joined["demo"] = torch.cat([torch.zeros(batch_size - n_demo), torch.ones(n_demo)]).to(own.obs.device)
+        return Batch(**joined)
 
 
 def demo_storage(demos, spec) -> ReplayStorage:
     """Demonstrations as a replay storage of their own (one env, episodes in order, never evicted)."""
-    storage = ReplayStorage(len(demos), 1, spec.obs_shape, spec.act_dim, spec.goal_dim)
+    storage = ReplayStorage(len(demos), 1, spec.obs_shape, spec.stored_act_dim, spec.goal_dim)
     obs_dim = int(np.prod(spec.obs_shape))
     for sl in demos.episode_slices():
         for t in range(sl.start, sl.stop):
             row = {"obs": demos.obs[t, :obs_dim][None], "next_obs": demos.next_obs[t, :obs_dim][None],
-                   "action": spec.to_unit_action(demos.actions[t])[None], "reward": demos.rewards[t:t + 1],
+                   "action": spec.to_stored_action(demos.actions[t])[None], "reward": demos.rewards[t:t + 1],
                    "terminated": demos.terminations[t:t + 1]}
             if spec.goal_dim:
                 row["desired_goal"] = demos.obs[t, obs_dim:][None]

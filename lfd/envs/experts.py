@@ -73,29 +73,57 @@ def push_expert(obs: dict) -> np.ndarray:
     return np.concatenate([_clip(move), [_clip(np.array([offset[2] * 10.0]))[0]], [-1.0]])
 
 
-SCRIPTED: dict[str, Callable[[dict], np.ndarray]] = {
+def mountain_car_expert(obs: np.ndarray) -> int:
+    """Push in the direction of the velocity: pumps energy until the car crests the hill (about -120)."""
+    return 2 if obs[1] >= 0 else 0
+
+
+def cartpole_expert(obs: np.ndarray) -> int:
+    """Push towards where the pole is falling (angle plus a share of its angular velocity): 500/500."""
+    return 1 if obs[2] + 0.5 * obs[3] + 0.01 * obs[1] > 0 else 0
+
+
+def acrobot_expert(obs: np.ndarray) -> int:
+    """Torque in the direction the second link swings: pumps energy, reaches the line in ~80 steps."""
+    return 2 if obs[5] > 0 else 0
+
+
+SCRIPTED: dict[str, Callable] = {
     "FetchReach": reach_expert,
     "FetchPickAndPlace": pick_and_place_expert,
     "FetchPush": push_expert,
+    "MountainCar": mountain_car_expert,
+    "CartPole": cartpole_expert,
+    "Acrobot": acrobot_expert,
 }
+DISCRETE = ("MountainCar", "CartPole", "Acrobot")
 
 
 def scripted_expert_for(env_id: str) -> Callable[[dict], np.ndarray]:
     base = env_id.split("-")[0].removesuffix("Dense")
     if base not in SCRIPTED:
-        raise LfdError(f"no scripted expert for {env_id}; envs with one: "
-                       f"{', '.join(f'{k}-v4' for k in sorted(SCRIPTED))} (and their Dense variants)")
+        raise LfdError(f"no scripted expert for {env_id}; envs with one: Fetch{{Reach,Push,PickAndPlace}}-v4 "
+                       "(and Dense), MountainCar-v0, CartPole-v1, Acrobot-v1")
     return SCRIPTED[base]
 
 
 class ScriptedExpert:
     """A scripted controller with optional Gaussian action noise (more diverse demonstrations)."""
 
-    def __init__(self, env_id: str, noise: float = 0.0, rng: np.random.Generator | None = None):
+    def __init__(self, env_id: str, noise: float = 0.0, rng: np.random.Generator | None = None,
+                 n_actions: int | None = None):
         self.fn = scripted_expert_for(env_id)
+        self.discrete, self.n_actions = env_id.split("-")[0] in DISCRETE, n_actions
         self.noise, self.rng = noise, rng or np.random.default_rng(0)
 
-    def act(self, obs, deterministic: bool = True) -> np.ndarray:
+    def act(self, obs, deterministic: bool = True):
+        if self.discrete:  # noise: a random action with probability `noise`
+            obs = np.asarray(obs)
+            action = np.array([self.fn(o) for o in obs]) if obs.ndim == 2 else np.int64(self.fn(obs))
+            if self.noise > 0 and not deterministic:
+                flip = self.rng.random(np.shape(action)) < self.noise
+                action = np.where(flip, self.rng.integers(0, self.n_actions, np.shape(action)), action)
+            return action
         batched = isinstance(obs, dict) and np.ndim(obs["observation"]) == 2
         if batched:
             action = np.stack([self.fn({k: v[i] for k, v in obs.items()})
@@ -124,7 +152,7 @@ EXPERT_KINDS = ("scripted", "checkpoint", "random")
 def make_expert(kind: str, env, env_id: str, path: str | None = None, noise: float = 0.0, seed: int = 0):
     """The expert named by config: scripted, checkpoint (an lfd run dir or checkpoint), or random."""
     if kind == "scripted":
-        return ScriptedExpert(env_id, noise, np.random.default_rng(seed))
+        return ScriptedExpert(env_id, noise, np.random.default_rng(seed), getattr(env.action_space, "n", None))
     if kind == "random":
         return RandomExpert(env.action_space, seed)
     if kind == "checkpoint":

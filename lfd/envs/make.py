@@ -130,8 +130,21 @@ class EnvSpec:
         return EnvSpec(int(np.prod(obs_shape)) + goal_dim, act_dim, low, high, discrete, goal,
                        tuple(obs_shape), goal_dim)
 
+    @property
+    def stored_act_dim(self) -> int:
+        """Width of an action in replay: the index for discrete actions, the vector otherwise."""
+        return 1 if self.discrete else self.act_dim
+
+    def to_stored_action(self, env_action) -> np.ndarray:
+        """An env action as replay stores it: in [-1, 1] units, or the index as a float in a (.., 1) array."""
+        if self.discrete:
+            return np.asarray(env_action, dtype=np.float32)[..., None]
+        return self.to_unit_action(env_action)
+
     def to_env_action(self, action: np.ndarray) -> np.ndarray:
-        """Map actions from the networks' [-1, 1] to the env's bounds."""
+        """Map the networks' actions to the env: [-1, 1] to the Box bounds, or (.., 1) indices to ints."""
+        if self.discrete:
+            return np.asarray(action)[..., 0].astype(np.int64)
         return self.action_low + (np.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (self.action_high - self.action_low)
 
     def to_unit_action(self, env_action: np.ndarray) -> np.ndarray:

@@ -110,6 +110,8 @@ class OffPolicyTrainer:
         t_start, t_log, step_log = time.perf_counter(), time.perf_counter(), self.counters.step
         wall_offset = self.counters.wall_time
         previous_handler = signal.signal(signal.SIGINT, self._request_stop)
+        if self.counters.updates == 0 and self.algo.pretrain_updates > 0:
+            self._pretrain()
         try:
             while self.counters.step < total and not self.stop_requested:
                 obs, ep_return, ep_length = self._iteration(obs, ep_return, ep_length)
@@ -136,6 +138,19 @@ class OffPolicyTrainer:
         self.save()
         return result
 
+    def _pretrain(self) -> None:
+        """Updates on demonstration batches alone, before the first env step (DQfD, DDPGfD)."""
+        from lfd.data.replay import DemoMixSampler
+
+        if not isinstance(self.sampler, DemoMixSampler):
+            raise LfdError("algo.pretrain_updates > 0 needs demos in the batches: demos=<id> and algo.demo_share > 0")
+        for _ in range(self.algo.pretrain_updates):
+            batch = self.sampler.demos.sample(self.algo.batch_size)
+            batch.demo = torch.ones_like(batch.reward)
+            self.update_metrics.add(self.agent.update(batch))
+        metrics = {f"pretrain/{k}": v for k, v in self.update_metrics.pop().items()}
+        self.logger.log(0, 0.0, {**metrics, "pretrain/updates": self.algo.pretrain_updates})
+
     def _request_stop(self, signum, frame) -> None:
         if self.stop_requested:  # a second Ctrl-C: stop now, keeping the last complete checkpoint
             raise KeyboardInterrupt
@@ -149,7 +164,10 @@ class OffPolicyTrainer:
         modes give the same numbers for the same seed.
         """
         if self.counters.step < self.algo.learning_starts:
-            unit_action = self.rng.uniform(-1.0, 1.0, size=(self.n, self.spec.act_dim))
+            if self.spec.discrete:
+                unit_action = self.rng.integers(0, self.spec.act_dim, size=(self.n, 1)).astype(np.float32)
+            else:
+                unit_action = self.rng.uniform(-1.0, 1.0, size=(self.n, self.spec.act_dim))
         else:
             unit_action = self.agent.act(torch.as_tensor(policy_input(obs), device=self.agent.device)).cpu().numpy()
         env_action = self.spec.to_env_action(unit_action)
