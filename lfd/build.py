@@ -63,5 +63,7 @@ def build_agent(cfg, spec: EnvSpec, device: torch.device):
     check_compatible(cfg, spec)
     normalizer = RunningNormalizer(spec.obs_dim, clip=cfg.env.normalize_clip,
                                    enabled=cfg.env.normalize_obs, device=device)
-    agent = lookup(cfg.algo.name).agent(cfg.algo, cfg.model, spec.obs_dim, spec.act_dim, normalizer, device)
+    entry = lookup(cfg.algo.name)
+    extra = {"discrete": spec.discrete} if entry.actions == "any" else {}  # BC: Gaussian or categorical
+    agent = entry.agent(cfg.algo, cfg.model, spec.obs_dim, spec.act_dim, normalizer, device, **extra)
     return agent, normalizer

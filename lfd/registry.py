@@ -22,7 +22,7 @@ from lfd.errors import one_of
 class AlgoEntry:
     agent: type
     loop: str  # which loop in lfd/loops drives it
-    actions: str  # continuous | discrete
+    actions: str  # continuous | discrete | any
 
 
 ALGORITHMS: dict[str, AlgoEntry] = {
@@ -37,9 +37,9 @@ ALGORITHMS: dict[str, AlgoEntry] = {
     "ddpg_her_demos": AlgoEntry(DDPG, "off_policy", "continuous"),
     "dqn": AlgoEntry(DQN, "off_policy", "discrete"),
     "dqfd": AlgoEntry(DQfD, "off_policy", "discrete"),
-    "bc": AlgoEntry(BC, "offline", "continuous"),
+    "bc": AlgoEntry(BC, "offline", "any"),
     "bc_rnn": AlgoEntry(BCRNN, "offline", "continuous"),
-    "dagger": AlgoEntry(BC, "dagger", "continuous"),
+    "dagger": AlgoEntry(BC, "dagger", "any"),
 }
 
 

@@ -188,12 +188,12 @@ def build_imitation(cfg, loop: str, run, agent, policy, normalizer, spec, eval_e
     closers.append(env.close)
     expert = make_expert(cfg.expert.name, env, cfg.env.id, cfg.expert.path, 0.0, cfg.seed)
     if demos is not None:
-        data = SupervisedData(demos.obs, spec.to_unit_action(demos.actions), demos.episode_starts, window)
+        data = SupervisedData(demos.obs, spec.to_stored_action(demos.actions), demos.episode_starts, window)
     else:  # DAgger's round 0: expert-only episodes
-        data = SupervisedData(np.zeros((0, spec.obs_dim)), np.zeros((0, spec.act_dim)), np.zeros(0, np.int64))
+        data = SupervisedData(np.zeros((0, spec.obs_dim)), np.zeros((0, spec.stored_act_dim)), np.zeros(0, np.int64))
         for i in range(cfg.algo.initial_expert_episodes):
             obs, actions, *_ = run_episode(env, expert.act, seed=cfg.seed + 20_000 + i)
-            data.extend(policy_input(obs)[:-1], spec.to_unit_action(actions))
+            data.extend(policy_input(obs)[:-1], spec.to_stored_action(actions))
         normalizer.update(data.obs)
     return DAgger(cfg, train_data=data, expert=expert, env=env, spec=spec, **common)
 

@@ -37,7 +37,7 @@ def test_bc_learns_fetch_reach_from_20_scripted_demos(lfd, tmp_path, monkeypatch
     final = json.loads((result.run_dir / "run.json").read_text())["final_eval"]
     assert final["success_rate"] >= 0.9
     events = [json.loads(x) for x in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
-    assert any("holdout/action_mse" in e for e in events)
+    assert any("holdout/action_error" in e for e in events)
     assert lfd("eval", str(result.run_dir), "episodes=2").code == 0  # a BC run is evaluated like any other
 
 
@@ -48,7 +48,7 @@ def test_bc_rnn_trains_and_acts_through_the_cli(lfd, tmp_path, monkeypatch):
                  "algo.check_every=50", "algo.window=4", "trainer.eval_episodes=2")
     assert result.code == 0, result.err
     events = [json.loads(x) for x in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
-    mse = [e["train/action_mse"] for e in events if "train/action_mse" in e]
+    mse = [e["train/action_error"] for e in events if "train/action_error" in e]
     assert mse[-1] < mse[0]  # it learns something
 
 
@@ -125,3 +125,13 @@ def test_dagger_beats_bc_at_equal_expert_labels_on_pick_and_place(lfd, tmp_path,
     dagger_run = [d for d in dagger.run_dirs if "dagger" in d.parts][0]
     dagger_final = json.loads((dagger_run / "run.json").read_text())["final_eval"]
     assert dagger_final["success_rate"] > bc_final["success_rate"], (dagger_final, bc_final)
+
+
+def test_categorical_bc_clones_the_cartpole_expert(lfd, tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=cartpole", "episodes=4").code == 0
+    result = lfd("train", "algo=bc", "env=cartpole", "demos=cartpole/scripted-v0", "algo.max_updates=1000",
+                 "trainer.eval_episodes=5")
+    assert result.code == 0, result.err
+    assert json.loads((result.run_dir / "run.json").read_text())["final_eval"]["return_mean"] >= 475
+    assert lfd("train", "algo=bc_rnn", "env=cartpole", "demos=cartpole/scripted-v0").code == 2

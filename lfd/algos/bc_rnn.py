@@ -15,9 +15,7 @@ import torch
 from torch import nn
 
 from lfd.algos.bc import BC, GaussianHead
-from lfd.algos.common import adam_w
-from lfd.errors import one_of
-from lfd.algos.bc import POLICIES
+from lfd.errors import LfdError
 
 
 class RecurrentPolicy(nn.Module):
@@ -35,14 +33,16 @@ class RecurrentPolicy(nn.Module):
 class BCRNN(BC):
     recurrent = True
 
-    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
-        if cfg.policy not in POLICIES:
-            raise one_of("algo.policy", cfg.policy, POLICIES)
-        self.cfg, self.normalizer, self.device = cfg, normalizer, device
-        self.policy = RecurrentPolicy(obs_dim, act_dim, cfg.rnn_hidden, cfg.rnn_layers, list(model_cfg.hidden),
-                                      model_cfg.activation, cfg.policy == "gaussian").to(device)
-        self.optimizer = adam_w(self.policy.parameters(), cfg.lr, cfg.weight_decay)
+    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
+                 discrete: bool = False):
+        if discrete:
+            raise LfdError("bc_rnn supports continuous actions only; use algo=bc for discrete ones")
+        super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device)
         self.history: deque | None = None
+
+    def make_policy(self, obs_dim: int, act_dim: int, model_cfg) -> nn.Module:
+        return RecurrentPolicy(obs_dim, act_dim, self.cfg.rnn_hidden, self.cfg.rnn_layers, list(model_cfg.hidden),
+                               model_cfg.activation, self.cfg.policy == "gaussian")
 
     def reset(self) -> None:
         self.history = None

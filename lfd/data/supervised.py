@@ -1,7 +1,7 @@
 """(observation, expert action) data for imitation: demos, or states labelled by an expert (DAgger).
 
 Observations are policy inputs (goal envs: observation ++ desired goal); actions are in the
-networks' [-1, 1] units. With ``window > 1`` a sample is the last ``window`` observations of its
+networks' [-1, 1] units, or (N, 1) float indices for discrete actions. With ``window > 1`` a sample is the last ``window`` observations of its
 episode, padded at the start by repeating the first observation.
 """
 
@@ -69,6 +69,6 @@ def split_episodes(demos, spec, holdout_fraction: float, rng: np.random.Generato
         obs = np.concatenate([demos.obs[slices[i]] for i in ids])
         act = np.concatenate([demos.actions[slices[i]] for i in ids])
         starts = np.cumsum([0] + [slices[i].stop - slices[i].start for i in ids[:-1]])
-        return SupervisedData(obs, spec.to_unit_action(act), starts, window)
+        return SupervisedData(obs, spec.to_stored_action(act), starts, window)
 
     return take(train), take(hold)

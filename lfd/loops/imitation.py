@@ -81,7 +81,7 @@ class OfflineBC(ImitationLoop):
             extra = {}
             if self.holdout is not None:
                 error = self.agent.action_error(self.holdout.all(self.agent.device))
-                extra["holdout/action_mse"] = error
+                extra["holdout/action_error"] = error
                 if error < best:
                     best, best_state, bad_checks = error, copy.deepcopy(self.agent.state_dict()), 0
                 else:
@@ -93,7 +93,7 @@ class OfflineBC(ImitationLoop):
                 break
         if best_state is not None:
             self.agent.load_state_dict(best_state)  # the weights with the lowest held-out error
-        self.extra["holdout/best_action_mse"] = best if best_state is not None else None
+        self.extra["holdout/best_action_error"] = best if best_state is not None else None
         result = self.evaluate()
         self.save()
         return result
@@ -120,7 +120,7 @@ class DAgger(ImitationLoop):
             expert_action = self.expert.act(obs)
             learner_action = self.policy.act(obs)
             inputs.append(policy_input(obs))
-            labels.append(self.spec.to_unit_action(expert_action))
+            labels.append(self.spec.to_stored_action(expert_action))
             action = expert_action if self.rng.random() < beta else learner_action
             obs, _, terminated, truncated, _ = self.env.step(action)
             done = terminated or truncated
