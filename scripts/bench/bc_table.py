@@ -84,7 +84,7 @@ def main() -> None:
             scaled = (ret - rand) / (expert_return - rand)
             rows[n] = {"return": ret, "scaled": scaled}
             print(f"BC {env} {n:3d} trajectories: return {ret:9.1f}  scaled {scaled:5.2f}")
-    print(f"expert return {expert_eval['return_mean']:.1f}, random {rand:.1f}")
+    print(f"expert return {expert_return:.1f}, random {rand:.1f}")
     write_result("bc_table", {"env": env, "expert": "scripted" if scripted else str(expert), "expert_return": expert_return,
                               "random_return": rand, "rows": rows})
 
