@@ -7,8 +7,8 @@ import json
 import numpy as np
 from omegaconf import OmegaConf
 
-from lfd.data.demos import (collect, dataset_info, minari_root, open_dataset, check_spaces, restore_sim_state,
-                            write_dataset)
+from lfd.data.demos import (check_dataset_id, check_spaces, collect, dataset_info, minari_root, open_dataset,
+                            restore_sim_state, write_dataset)
 from lfd.envs.experts import make_expert
 from lfd.envs.make import make_env
 from lfd.errors import LfdError
@@ -19,6 +19,7 @@ def collect_command(cfg, progress=None) -> dict:
     env = make_env(cfg.env)
     expert = make_expert(cfg.expert.name, env, cfg.env.id, cfg.expert.path, cfg.expert.noise, cfg.seed)
     dataset_id = cfg.dataset or f"{cfg.env.name}/{cfg.expert.name}-v0"
+    check_dataset_id(dataset_id)  # before rolling anything out
     root = minari_root(cfg.root)
     if (root / dataset_id).exists():  # before rolling anything out
         raise LfdError(f"dataset {dataset_id} already exists under {root}; pick another id "

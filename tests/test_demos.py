@@ -97,6 +97,7 @@ def test_bad_demos_input(lfd, minari_root):
         (["demos", "collect", "env=hopper"], "no scripted expert for Hopper-v5"),
         (["demos", "collect", "env=fetch_reach", "episodes=2"], "already exists"),
         (["demos", "collect", "env=fetch_reach", "dataset=bad id"], "not of Minari's form"),
+        (["demos", "collect", "env=fetch_reach", "dataset=t/p1-v0"], "not of Minari's form"),
         (["demos", "collect", "expert=checkpoint"], "expert.path"),
         (["train", "algo=bc", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "demos.episodes=9"],
          "has 2 episodes"),
@@ -155,5 +156,5 @@ def test_a_trained_run_is_an_expert(lfd, minari_root):
     result = lfd("demos", "collect", "env=pendulum", "expert=checkpoint", f"expert.path={run}", "episodes=2")
     assert result.code == 0, result.err
     result = lfd("demos", "collect", "env=fetch_reach", "expert=checkpoint", f"expert.path={run}",
-                 "dataset=x/y-v0")
+                 "dataset=xx/y-v0")
     assert result.code == 2 and "was trained on Pendulum-v1" in result.err

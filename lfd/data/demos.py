@@ -202,17 +202,22 @@ def write_dataset(dataset_id: str, buffers: list, env: gym.Env, root: Path, algo
             if not (final.parent / meta.name).exists():
                 shutil.copy(meta, final.parent / meta.name)
         os.replace(staging / dataset_id, final)
+    except (OSError, ValueError) as exc:  # a full disk, an unwritable root, Minari refusing the data
+        raise LfdError(f"could not write dataset {dataset_id} under {root}: {exc}") from None
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return final
 
 
 def check_dataset_id(dataset_id: str) -> None:
-    import re
+    """Minari's own parser decides (it rejects, e.g., one-letter namespaces and a missing -v<N>)."""
+    from minari.dataset.minari_dataset import parse_dataset_id
 
-    if not re.fullmatch(r"([\w.-]+/)*[\w.]+(-[\w.]+)*-v\d+", dataset_id):
+    try:
+        parse_dataset_id(dataset_id)
+    except ValueError:
         raise LfdError(f"dataset id '{dataset_id}' is not of Minari's form <namespace>/<name>-v<N>, "
-                       "e.g. fetch_reach/scripted-v0")
+                       "e.g. fetch_reach/scripted-v0") from None
 
 
 # --------------------------------------------------------------------------------------- loading
