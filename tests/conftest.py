@@ -61,3 +61,8 @@ def lfd(tmp_path, capsys):
 
 def read_jsonl(path: Path) -> list[dict]:
     return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+
+
+def final_eval(run_dir: Path) -> dict:
+    """The final evaluation a finished run recorded in its run.json."""
+    return json.loads((Path(run_dir) / "run.json").read_text())["final_eval"]

@@ -11,6 +11,8 @@ import torch
 from lfd.algos.bc import bc_loss
 from lfd.data.supervised import SupervisedData
 
+from conftest import final_eval
+
 
 def test_gaussian_bc_loss_is_the_negative_log_likelihood():
     mean, log_std, action = torch.randn(8, 3), torch.randn(8, 3) * 0.3, torch.randn(8, 3)
@@ -28,13 +30,18 @@ def test_windows_stop_at_episode_starts():
                                   [[0, 0, 0], [0, 0, 1], [4, 4, 4], [4, 4, 5], [7, 8, 9]])
 
 
-def test_bc_learns_fetch_reach_from_20_scripted_demos(lfd, tmp_path, monkeypatch):
+def clone(lfd, tmp_path, monkeypatch, env: str, episodes: int, *overrides: str):
+    """Collect scripted demos for ``env`` and run BC on them; returns the CLI result."""
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
-    assert lfd("demos", "collect", "env=fetch_reach", "episodes=20").code == 0
-    result = lfd("train", "algo=bc", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "algo.max_updates=2000",
-                 "trainer.eval_episodes=20")
+    assert lfd("demos", "collect", f"env={env}", f"episodes={episodes}").code == 0
+    result = lfd("train", "algo=bc", f"env={env}", f"demos={env}/scripted-v0", *overrides)
     assert result.code == 0, result.err
-    final = json.loads((result.run_dir / "run.json").read_text())["final_eval"]
+    return result
+
+
+def test_bc_learns_fetch_reach_from_20_scripted_demos(lfd, tmp_path, monkeypatch):
+    result = clone(lfd, tmp_path, monkeypatch, "fetch_reach", 20, "algo.max_updates=2000", "trainer.eval_episodes=20")
+    final = final_eval(result.run_dir)
     assert final["success_rate"] >= 0.9
     events = [json.loads(x) for x in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
     assert any("holdout/action_error" in e for e in events)
@@ -121,17 +128,13 @@ def test_dagger_beats_bc_at_equal_expert_labels_on_pick_and_place(lfd, tmp_path,
     dagger = lfd("train", "algo=dagger", *common, "demos.episodes=50", "algo.iterations=8",
                  "algo.episodes_per_iteration=6", "algo.max_updates=2000", "algo.updates_per_iteration=1000")
     assert bc.code == dagger.code == 0, bc.err + dagger.err
-    bc_final = json.loads((bc.run_dirs[0] / "run.json").read_text())["final_eval"]
+    bc_final = final_eval(bc.run_dirs[0])
     dagger_run = [d for d in dagger.run_dirs if "dagger" in d.parts][0]
-    dagger_final = json.loads((dagger_run / "run.json").read_text())["final_eval"]
+    dagger_final = final_eval(dagger_run)
     assert dagger_final["success_rate"] > bc_final["success_rate"], (dagger_final, bc_final)
 
 
 def test_categorical_bc_clones_the_cartpole_expert(lfd, tmp_path, monkeypatch):
-    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
-    assert lfd("demos", "collect", "env=cartpole", "episodes=4").code == 0
-    result = lfd("train", "algo=bc", "env=cartpole", "demos=cartpole/scripted-v0", "algo.max_updates=1000",
-                 "trainer.eval_episodes=5")
-    assert result.code == 0, result.err
-    assert json.loads((result.run_dir / "run.json").read_text())["final_eval"]["return_mean"] >= 475
+    result = clone(lfd, tmp_path, monkeypatch, "cartpole", 4, "algo.max_updates=1000", "trainer.eval_episodes=5")
+    assert final_eval(result.run_dir)["return_mean"] >= 475
     assert lfd("train", "algo=bc_rnn", "env=cartpole", "demos=cartpole/scripted-v0").code == 2
