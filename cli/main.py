@@ -43,6 +43,11 @@ def conf_dir() -> Path:
     return Path(lfd.__file__).resolve().parent / "conf"
 
 
+def exit_code(exc: Exception) -> int:
+    """130 for a run stopped by Ctrl-C (it saved a checkpoint), 2 for every other lfd error."""
+    return EXIT_INTERRUPTED if type(exc).__name__ == "Interrupted" else EXIT_USER_ERROR
+
+
 def fail(message: str, code: int = EXIT_USER_ERROR) -> int:
     print(f"error: {message}", file=sys.stderr)
     return code
@@ -72,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
             return fail(f"`lfd {command}` is not implemented yet (see the issue tracker)")
         return fail(f"unknown command '{command}'; valid: eval, train (lfd --help)")
     except LfdError as exc:
-        return fail(str(exc), EXIT_INTERRUPTED if type(exc).__name__ == "Interrupted" else EXIT_USER_ERROR)
+        return fail(str(exc), exit_code(exc))
     except KeyboardInterrupt:
         return fail("interrupted; the last complete checkpoint and all metrics up to it are kept",
                     EXIT_INTERRUPTED)
@@ -105,8 +110,7 @@ def _train_task(cfg) -> None:
             _failures.append(f"{hc.job.num}: {exc}")
             return
         # SystemExit passes through Hydra's own reporting, which would print a traceback.
-        raise SystemExit(fail(str(exc), EXIT_INTERRUPTED if type(exc).__name__ == "Interrupted"
-                              else EXIT_USER_ERROR)) from None
+        raise SystemExit(fail(str(exc), exit_code(exc))) from None
 
 
 def _one_line(exc: BaseException) -> str:

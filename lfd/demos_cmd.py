@@ -24,8 +24,7 @@ def collect_command(cfg, progress=None) -> dict:
     if (root / dataset_id).exists():  # before rolling anything out
         raise LfdError(f"dataset {dataset_id} already exists under {root}; pick another id "
                        "(dataset=<namespace>/<name>-v<N>) or delete it")
-    noisy = cfg.expert.noise > 0
-    buffers, stats = collect(env, lambda obs: expert.act(obs, deterministic=not noisy), cfg.episodes, cfg.seed,
+    buffers, stats = collect(env, expert.act, cfg.episodes, cfg.seed,
                              cfg.success_only, cfg.max_attempts, progress)
     expert_success = float(np.mean(stats.successes)) if stats.successes else None
     description = json.dumps({"made_by": "lfd demos collect", "expert": OmegaConf.to_container(cfg.expert),

@@ -52,12 +52,12 @@ def evaluate_checkpoint(ecfg: EvalConfig) -> dict:
     from lfd.envs.make import make_env
     from lfd.loops.off_policy import EVAL_SEED_OFFSET
     from lfd.policy import load_policy
-    from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
+    from lfd.runs.checkpoint import read_meta, resolve_checkpoint
     from lfd.runs.evaluate import evaluate
 
     torch.set_num_threads(ecfg.threads)
     ckpt = resolve_checkpoint(ecfg.path)
-    _, meta, _ = load_checkpoint(ckpt)
+    meta = read_meta(ckpt)  # the env is made from it before load_policy reads the weights
     if "config" not in meta:
         raise LfdError(f"{ckpt}/meta.json has no config: not an lfd checkpoint")
     cfg = OmegaConf.create(meta["config"])

@@ -158,3 +158,16 @@ def test_a_trained_run_is_an_expert(lfd, minari_root):
     result = lfd("demos", "collect", "env=fetch_reach", "expert=checkpoint", f"expert.path={run}",
                  "dataset=xx/y-v0")
     assert result.code == 2 and "was trained on Pendulum-v1" in result.err
+
+
+def test_expert_noise_diversifies_actions_within_bounds(minari_root):
+    from lfd.envs.experts import make_expert
+
+    register_robotics()
+    for env_id in ("FetchReach-v4", "CartPole-v1"):
+        env = gym.make(env_id)
+        clean, noisy = make_expert("scripted", env, env_id), make_expert("scripted", env, env_id, noise=0.3, seed=1)
+        obs, _ = env.reset(seed=0)
+        a, b = np.array([clean.act(obs) for _ in range(200)]), np.array([noisy.act(obs) for _ in range(200)])
+        assert (a == a[0]).all() and not (b == b[0]).all()
+        assert all(env.action_space.contains(np.asarray(x, dtype=env.action_space.dtype)) for x in b)

@@ -279,8 +279,6 @@ class Demos:
     next_achieved_goal: Optional[np.ndarray] = None  # goal envs: (N, goal_dim), for HER on demos
     raw_obs: Optional[dict] = None  # goal envs: the dict entries, each (N + episodes, ...) incl. final obs
     states: Optional[dict] = None  # simulator states per observation (N + episodes rows)
-    returns: list = field(default_factory=list)
-    successes: list = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -313,7 +311,7 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
         raise LfdError(f"dataset {dataset_id} is corrupt or unreadable ({exc.__class__.__name__})") from None
     goal = is_goal_space(env.observation_space)
     obs, nxt, acts, rews, terms, truncs, starts, raw, states, ach = [], [], [], [], [], [], [], [], [], []
-    returns, successes, n = [], [], 0
+    n = 0
     for ep in eps:
         flat = policy_input(ep.observations)
         obs.append(flat[:-1])
@@ -324,7 +322,6 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
         truncs.append(np.asarray(ep.truncations, dtype=np.float32))
         starts.append(n)
         n += len(ep.actions)
-        returns.append(float(np.sum(ep.rewards)))
         if goal:
             raw.append(ep.observations)
             ach.append(np.asarray(ep.observations["achieved_goal"][1:], dtype=np.float32))
@@ -334,13 +331,13 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
     return Demos(dataset_id, ids, np.concatenate(obs).astype(np.float32), np.concatenate(acts),
                  np.concatenate(rews), np.concatenate(nxt).astype(np.float32), np.concatenate(terms),
                  np.concatenate(truncs), np.asarray(starts), np.concatenate(ach) if ach else None, cat(raw),
-                 cat(states), returns, successes)
+                 cat(states))
 
 
 def dataset_info(dataset_id: str, root: Optional[str] = None) -> dict:
     root_path = minari_root(root)
     dataset = open_dataset(dataset_id, root_path)
-    returns, lengths, successes = [], [], []
+    returns, lengths = [], []
     try:
         for ep in dataset.iterate_episodes():
             returns.append(float(np.sum(ep.rewards)))
@@ -350,10 +347,10 @@ def dataset_info(dataset_id: str, root: Optional[str] = None) -> dict:
     meta_path = root_path / dataset_id / "data" / "metadata.json"
     meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
     lfd_meta = json.loads(meta.get("description") or "{}") if str(meta.get("description", "")).startswith("{") else {}
-    successes = lfd_meta.get("success_rate")
+
     return {"dataset_id": dataset_id, "path": str(root_path / dataset_id), "episodes": dataset.total_episodes,
             "steps": dataset.total_steps, "return_mean": float(np.mean(returns)), "return_std": float(np.std(returns)),
             "length_mean": float(np.mean(lengths)), "success_rate_of_kept": lfd_meta.get("kept_success_rate"),
-            "expert_success_rate": successes, "env_id": dataset.spec.env_spec.id if dataset.spec.env_spec else None,
+            "expert_success_rate": lfd_meta.get("success_rate"), "env_id": dataset.spec.env_spec.id if dataset.spec.env_spec else None,
             "observation_space": str(dataset.observation_space), "action_space": str(dataset.action_space),
             "algorithm": meta.get("algorithm_name"), "has_sim_states": lfd_meta.get("sim_states")}

@@ -108,31 +108,41 @@ def scripted_expert_for(env_id: str) -> Callable[[dict], np.ndarray]:
 
 
 class ScriptedExpert:
-    """A scripted controller with optional Gaussian action noise (more diverse demonstrations)."""
+    """A scripted controller behind the act(obs) seam (batched observations are handled row by row)."""
 
-    def __init__(self, env_id: str, noise: float = 0.0, rng: np.random.Generator | None = None,
-                 n_actions: int | None = None):
+    def __init__(self, env_id: str):
         self.fn = scripted_expert_for(env_id)
-        self.discrete, self.n_actions = env_id.split("-")[0] in DISCRETE, n_actions
-        self.noise, self.rng = noise, rng or np.random.default_rng(0)
+        self.discrete = env_id.split("-")[0] in DISCRETE
 
     def act(self, obs, deterministic: bool = True):
-        if self.discrete:  # noise: a random action with probability `noise`
+        if self.discrete:
             obs = np.asarray(obs)
-            action = np.array([self.fn(o) for o in obs]) if obs.ndim == 2 else np.int64(self.fn(obs))
-            if self.noise > 0 and not deterministic:
-                flip = self.rng.random(np.shape(action)) < self.noise
-                action = np.where(flip, self.rng.integers(0, self.n_actions, np.shape(action)), action)
-            return action
-        batched = isinstance(obs, dict) and np.ndim(obs["observation"]) == 2
-        if batched:
-            action = np.stack([self.fn({k: v[i] for k, v in obs.items()})
-                               for i in range(len(obs["observation"]))])
+            return np.array([self.fn(o) for o in obs]) if obs.ndim == 2 else np.int64(self.fn(obs))
+        if isinstance(obs, dict) and np.ndim(obs["observation"]) == 2:
+            action = np.stack([self.fn({k: v[i] for k, v in obs.items()}) for i in range(len(obs["observation"]))])
         else:
             action = self.fn(obs)
-        if self.noise > 0 and not deterministic:
-            action = action + self.noise * self.rng.standard_normal(action.shape)
         return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+
+class NoisyActions:
+    """Any expert with action noise, for more diverse demonstrations: Gaussian noise of std ``noise``
+    on [-1, 1]-scaled Box actions (clipped to the bounds), or a uniformly random action with
+    probability ``noise`` for discrete ones."""
+
+    def __init__(self, expert, action_space, noise: float, rng: np.random.Generator):
+        if noise < 0:
+            raise LfdError(f"expert.noise must be >= 0, got {noise}")
+        self.expert, self.space, self.noise, self.rng = expert, action_space, noise, rng
+
+    def act(self, obs, deterministic: bool = True):
+        action = self.expert.act(obs, deterministic)
+        if hasattr(self.space, "n"):
+            flip = self.rng.random(np.shape(action)) < self.noise
+            return np.where(flip, self.rng.integers(0, self.space.n, np.shape(action)), action)
+        half_range = (self.space.high - self.space.low) / 2.0
+        noisy = action + self.noise * half_range * self.rng.standard_normal(np.shape(action))
+        return np.clip(noisy, self.space.low, self.space.high).astype(np.float32)
 
 
 class RandomExpert:
@@ -150,15 +160,18 @@ EXPERT_KINDS = ("scripted", "checkpoint", "random")
 
 
 def make_expert(kind: str, env, env_id: str, path: str | None = None, noise: float = 0.0, seed: int = 0):
-    """The expert named by config: scripted, checkpoint (an lfd run dir or checkpoint), or random."""
+    """The expert named by config: scripted, checkpoint (an lfd run dir or checkpoint), or random;
+    wrapped in action noise when ``noise > 0``."""
     if kind == "scripted":
-        return ScriptedExpert(env_id, noise, np.random.default_rng(seed), getattr(env.action_space, "n", None))
-    if kind == "random":
-        return RandomExpert(env.action_space, seed)
-    if kind == "checkpoint":
+        expert = ScriptedExpert(env_id)
+    elif kind == "random":
+        expert = RandomExpert(env.action_space, seed)
+    elif kind == "checkpoint":
         if not path:
             raise LfdError("expert=checkpoint needs expert.path=<run dir or checkpoint>")
         from lfd.policy import load_policy
 
-        return load_policy(path, env)
-    raise one_of("expert", kind, EXPERT_KINDS)
+        expert = load_policy(path, env)
+    else:
+        raise one_of("expert", kind, EXPERT_KINDS)
+    return NoisyActions(expert, env.action_space, noise, np.random.default_rng(seed)) if noise > 0 else expert

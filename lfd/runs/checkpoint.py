@@ -87,12 +87,17 @@ def resolve_checkpoint(path: str | Path) -> Path:
     raise LfdError(f"{path} holds no checkpoint (expected checkpoints/step_<n>/ with meta.json)")
 
 
-def load_checkpoint(path: Path, with_replay: bool = False) -> tuple[dict, dict, Optional[dict]]:
-    """Returns (state, meta, replay or None). Any damage gives an LfdError naming the file."""
+def read_meta(path: Path) -> dict:
+    """The checkpoint's meta.json (cheap: no tensors are loaded)."""
     try:
-        meta = json.loads((path / "meta.json").read_text())
+        return json.loads((path / "meta.json").read_text())
     except (OSError, ValueError) as exc:
         raise LfdError(f"checkpoint {path} has no readable meta.json ({exc.__class__.__name__})") from None
+
+
+def load_checkpoint(path: Path, with_replay: bool = False) -> tuple[dict, dict, Optional[dict]]:
+    """Returns (state, meta, replay or None). Any damage gives an LfdError naming the file."""
+    meta = read_meta(path)
     state = _load_tensors(path / "state.pt")
     replay = None
     if with_replay and (path / "replay.pt").exists():
