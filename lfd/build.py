@@ -46,7 +46,12 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
     if (demo_share > 0 or bc_weight > 0 or resets > 0) and not cfg.demos.dataset:
         raise LfdError(f"algo {cfg.algo.name} uses demonstrations (demo_share={demo_share}, bc_weight={bc_weight}, "
                        f"demo_reset_prob={resets}): give demos=<dataset id>")
-    if bc_weight > 0 and demo_share <= 0:
+    sampler = getattr(getattr(cfg.algo, "replay", None), "sampler", None)
+    if sampler == "per_demos" and not cfg.demos.dataset:
+        raise LfdError("algo.replay.sampler=per_demos puts demonstrations in the prioritised pool: give demos=<id>")
+    if sampler == "per_demos" and demo_share > 0:
+        raise LfdError("algo.replay.sampler=per_demos decides the demo share by priority: set algo.demo_share=0")
+    if bc_weight > 0 and demo_share <= 0 and sampler != "per_demos":
         raise LfdError("algo.bc_weight > 0 needs demo rows in each batch: set algo.demo_share (e.g. 0.125)")
     if resets > 0 and cfg.env.vector_mode != "sync":
         raise LfdError("algo.demo_reset_prob > 0 restores simulator states in-process: use env.vector_mode=sync")

@@ -43,13 +43,16 @@ class ModelConfig:
 @dataclass
 class ReplayConfig:
     capacity: int = 1_000_000  # transitions kept (oldest overwritten first)
-    sampler: str = "uniform"  # uniform | her | per (proportional prioritised replay, Schaul et al. 2016)
+    # uniform | her | per (proportional prioritised replay, Schaul et al. 2016) | per_demos (DDPGfD:
+    # demos and agent data in one prioritised pool, demos never evicted; needs demos=<id>)
+    sampler: str = "uniform"
     her_strategy: str = "future"  # future | final | episode (only for sampler=her)
     her_k: int = 4  # relabelled goals per real goal: a fraction k/(k+1) of each batch is relabelled
     n_step: int = 1  # k-step returns, cut at terminations and episode ends (uniform and per samplers)
     per_alpha: float = 0.6  # priority exponent (0: uniform)
     per_beta0: float = 0.4  # importance-weight exponent at the start, annealed to 1 over the run
     per_eps: float = 1e-6  # added to |TD error| so no transition's priority is zero
+    per_demo_bonus: float = 1.0  # per_demos: eps_D added to demonstrations' priorities
 
 
 # ----------------------------------------------------------------------------------------- algo
@@ -101,6 +104,17 @@ class TD3Config(ActorCriticConfig):
 class DDPGConfig(ActorCriticConfig):
     name: str = "ddpg"
     exploration_noise: float = 0.1  # std of Gaussian action noise while collecting (actions in [-1, 1])
+
+
+@dataclass
+class DDPGfDConfig(DDPGConfig):
+    """DDPG from demonstrations (Vecerik et al. 2017); the replay is algo.replay.sampler=per_demos."""
+
+    name: str = "ddpgfd"
+    n_step_loss: int = 5  # n of the n-step critic loss, beside the 1-step one
+    n_step_weight: float = 1.0  # lambda1
+    priority_grad_weight: float = 1.0  # lambda3: priorities get lambda3 |grad_a Q(s, mu(s))|^2
+    pretrain_updates: int = 1000  # demo-only updates before interaction
 
 
 @dataclass
@@ -248,7 +262,7 @@ class TrainConfig:
     deterministic_torch: bool = False  # torch.use_deterministic_algorithms (slower on GPU)
 
 
-ALGO_SCHEMAS = {"sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig, "dqn": DQNConfig, "dqfd": DQfDConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
+ALGO_SCHEMAS = {"sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig, "ddpgfd": DDPGfDConfig, "dqn": DQNConfig, "dqfd": DQfDConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
                 "dagger": DAggerConfig}
 
 

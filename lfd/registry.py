@@ -35,6 +35,7 @@ ALGORITHMS: dict[str, AlgoEntry] = {
     "sac_her_demos": AlgoEntry(SAC, "off_policy", "continuous"),
     "td3_her_demos": AlgoEntry(TD3, "off_policy", "continuous"),
     "ddpg_her_demos": AlgoEntry(DDPG, "off_policy", "continuous"),
+    "ddpgfd": AlgoEntry(DDPG, "off_policy", "continuous"),
     "dqn": AlgoEntry(DQN, "off_policy", "discrete"),
     "dqfd": AlgoEntry(DQfD, "off_policy", "discrete"),
     "bc": AlgoEntry(BC, "offline", "any"),

@@ -15,7 +15,7 @@ import torch
 from omegaconf import OmegaConf
 
 from lfd.build import build_agent, check_compatible, resolve_device
-from lfd.data.priority import PrioritizedSampler
+from lfd.data.priority import PrioritizedDemoMixSampler, PrioritizedSampler
 from lfd.data.replay import DemoMixSampler, HerSampler, ReplayStorage, UniformSampler, demo_storage
 from lfd.envs.make import EnvSpec, describe_space, make_env, make_vec_env
 from lfd.errors import LfdError, one_of
@@ -82,7 +82,7 @@ def make_sampler(algo_cfg, storage: ReplayStorage, rng, env, device, total_steps
     if replay_cfg.sampler == "per":
         return PrioritizedSampler(storage, rng, replay_cfg.per_alpha, replay_cfg.per_beta0, total_steps,
                                   replay_cfg.per_eps, algo_cfg.gamma, replay_cfg.n_step, device, extra_n)
-    raise one_of("algo.replay.sampler", replay_cfg.sampler, ("uniform", "her", "per"))
+    raise one_of("algo.replay.sampler", replay_cfg.sampler, ("uniform", "her", "per", "per_demos"))
 
 
 def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
@@ -118,12 +118,19 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         closers.append(envs.close)
         storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.stored_act_dim,
                                 spec.goal_dim)
-        sampler = make_sampler(cfg.algo, storage, rng, eval_env, device, cfg.trainer.total_steps)
+        per_demos = cfg.algo.replay.sampler == "per_demos"  # built below, once the demos are loaded
+        sampler = None if per_demos else make_sampler(cfg.algo, storage, rng, eval_env, device, cfg.trainer.total_steps)
         demo_resets = None
         if cfg.demos.dataset:  # RL with demonstrations (Nair et al. 2018)
             demos = load_demos(cfg.demos.dataset, eval_env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
             normalizer.update(demos.obs)
-            if cfg.algo.demo_share > 0:
+            if per_demos:  # DDPGfD: demos and agent data in one prioritised pool
+                sampler = PrioritizedDemoMixSampler(
+                    storage, demo_storage(demos, spec), rng, cfg.algo.replay.per_demo_bonus,
+                    alpha=cfg.algo.replay.per_alpha, beta0=cfg.algo.replay.per_beta0,
+                    beta_steps=cfg.trainer.total_steps, eps=cfg.algo.replay.per_eps, gamma=cfg.algo.gamma,
+                    n_step=cfg.algo.replay.n_step, device=device, extra_n_step=getattr(cfg.algo, "n_step_loss", 0))
+            elif cfg.algo.demo_share > 0:
                 if cfg.algo.replay.sampler == "per":
                     raise LfdError("prioritised replay with a fixed demo share is not built yet (DDPGfD's shared "
                                    "prioritised pool is next); use algo.replay.sampler=uniform or her")

@@ -78,3 +78,37 @@ def test_n_step_targets_stop_at_terminations_and_episode_ends():
     np.testing.assert_array_equal(batch.terminated.numpy(), [0, 1, 1, 1, 0, 0, 0])  # truncation still bootstraps
     np.testing.assert_array_equal(batch.next_obs.numpy()[:, 0], [3, 4, 4, 4, 7, 7, 7])
     assert sampler.sample(16).discount is not None
+
+
+def test_ddpgfd_pool_holds_demos_for_good_and_lets_priorities_set_their_share():
+    from lfd.data.priority import PrioritizedDemoMixSampler
+
+    own, demos = storage_with(100), storage_with(20, rewards=[1.0] * 20)  # demo rows carry reward 1
+    sampler = PrioritizedDemoMixSampler(own, demos, np.random.default_rng(0), demo_bonus=1.0, alpha=1.0)
+    batch = sampler.sample(1200)
+    np.testing.assert_array_equal(batch.demo.numpy() == 1, batch.reward.numpy() == 1)  # rows and mask agree
+    # everything starts at priority 1 (+1 for demos): 20 * 2 of 100 + 20 * 2 = 40 / 140 of the mass
+    assert float(batch.demo.mean()) == pytest.approx(40 / 140, abs=0.03)
+    own_leaves = batch.index[batch.demo.numpy() == 0]
+    sampler.update_priorities(batch.index, torch.zeros(1200), np.where(batch.demo.numpy() == 1, 0.0, 3.0))
+    assert sampler.tree.leaves(own_leaves).min() == pytest.approx(3.0 + 1e-6)
+    assert sampler.tree.leaves(np.array([sampler.offset])) == pytest.approx(1.0 + 1e-6)  # eps_D stays
+    for _ in range(300):  # the agent's storage wraps many times; the demos are still there
+        own.add({k: np.zeros_like(v[:1]) for k, v in own.fields.items()}, np.array([False]))
+    assert float(sampler.sample(512).reward.sum()) > 0
+    assert float(sampler.sample_demos(64).demo.mean()) == 1.0
+
+
+def test_ddpg_reports_the_action_gradient_priority_term():
+    from omegaconf import OmegaConf
+
+    from lfd.algos.ddpg import DDPG
+    from lfd.config import DDPGfDConfig, ModelConfig
+    from lfd.data.replay import Batch
+    from lfd.models.normalizer import RunningNormalizer
+
+    agent = DDPG(OmegaConf.structured(DDPGfDConfig), OmegaConf.structured(ModelConfig(hidden=[8])), 3, 2,
+                 RunningNormalizer(3, enabled=False), torch.device("cpu"))
+    batch = Batch(torch.randn(16, 3), torch.rand(16, 2) * 2 - 1, torch.randn(16), torch.randn(16, 3), torch.zeros(16))
+    agent.update(batch)
+    assert agent.priority_extra.shape == (16,) and (agent.priority_extra >= 0).all() and agent.priority_extra.sum() > 0

@@ -37,9 +37,9 @@ def test_every_imitation_algo_runs_end_to_end(lfd, algo, tmp_path, monkeypatch):
 @pytest.mark.parametrize("algo", OFF_POLICY)
 def test_every_algo_runs_end_to_end(lfd, algo, tmp_path, monkeypatch):
     discrete = ALGORITHMS[algo].actions == "discrete"
-    env = "fetch_reach" if "_her" in algo else "cartpole" if discrete else "pendulum"
+    env = "fetch_reach" if "_her" in algo or algo == "ddpgfd" else "cartpole" if discrete else "pendulum"
     demos = []
-    if algo.endswith("_demos") or algo == "dqfd":
+    if algo.endswith("_demos") or algo in ("dqfd", "ddpgfd"):
         monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
         assert lfd("demos", "collect", f"env={env}", "episodes=3").code == 0
         demos = [f"demos={env}/scripted-v0"]

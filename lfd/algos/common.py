@@ -98,5 +98,4 @@ def bc_term(batch, policy_action: torch.Tensor, q_demo: torch.Tensor, q_policy: 
     passes = (q_demo > q_policy).float().detach() if q_filter else torch.ones_like(demo)
     mask = demo * passes
     loss = (mask * (policy_action - batch.action).pow(2).sum(-1)).sum() / n_demo
-    return loss, {"bc_loss": loss.detach(), "q_filter_pass": (mask.sum() / n_demo).detach(),
-                  "demo_share": demo.mean()}
+    return loss, {"bc_loss": loss.detach(), "q_filter_pass": (mask.sum() / n_demo).detach()}

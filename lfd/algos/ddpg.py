@@ -1,6 +1,9 @@
 """Deep Deterministic Policy Gradient.
 
-Lillicrap et al. (2016), "Continuous control with deep reinforcement learning".
+Lillicrap et al. (2016), "Continuous control with deep reinforcement learning". With DDPGfD's
+settings (Vecerik et al. 2017, "Leveraging Demonstrations for Deep RL on Robotics Problems with
+Sparse Rewards") it adds an n-step critic loss (batch.n_*) and reports lambda3 |grad_a Q|^2 per
+sample for the priorities; the replay (demos in a prioritised pool, with a bonus) is the sampler's.
 
     y   = r + gamma (1 - terminated) Q'(s', mu'(s'))
     L_Q = mean (Q(s, a) - y)^2;   L_mu = -mean Q(s, mu(s));   polyak-averaged targets every step
@@ -30,6 +33,7 @@ class DDPG:
         self.critic_opt = adam(self.critic.parameters(), cfg.critic_lr)
         self.actor_params = list(self.actor.parameters())
         self.critic_params = list(self.critic.parameters())
+        self.td_error, self.priority_extra = None, None
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
@@ -45,12 +49,24 @@ class DDPG:
             target = td_target(batch, self.cfg.gamma, next_q)
         q = self.critic(obs, batch.action)[0]
         critic_loss, self.td_error = weighted_td_loss(q[None], target, batch)
+        n_weight = getattr(self.cfg, "n_step_weight", 0.0)
+        if batch.n_reward is not None and n_weight > 0:  # DDPGfD: L_1 + lambda1 L_n
+            with torch.no_grad():
+                n_next = self.normalizer(batch.n_next_obs)
+                n_q = self.critic_target(n_next, self.actor_target(n_next))[0]
+                n_target = batch.n_reward + batch.n_discount * (1.0 - batch.n_terminated) * n_q
+            n_loss, _ = weighted_td_loss(q[None], n_target, batch)
+            critic_loss = critic_loss + n_weight * n_loss
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
         policy_action = self.actor(obs)
         q_policy = self.critic(obs, policy_action)[0]
         actor_loss = -q_policy.mean()
         metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean()}
+        grad_weight = getattr(self.cfg, "priority_grad_weight", 0.0)
+        if grad_weight > 0:  # DDPGfD's priority term, |grad_a Q(s, mu(s))|^2 per sample
+            (grad_a,) = torch.autograd.grad(q_policy.sum(), policy_action, retain_graph=True)
+            self.priority_extra = (grad_weight * grad_a.pow(2).sum(-1)).detach().cpu().numpy()
         if batch.demo is not None and self.cfg.bc_weight > 0:
             bc, bc_metrics = bc_term(batch, policy_action, self.q_now(obs, batch.action), q_policy.detach(),
                                      self.cfg.q_filter)

@@ -42,5 +42,5 @@ class DQfD(DQN):
         if batch.demo is not None and self.cfg.margin_weight > 0:
             j_e = margin_loss(q_all, batch.action, self.cfg.margin, batch.demo)
             loss = loss + self.cfg.margin_weight * j_e
-            metrics.update(margin_loss=j_e.detach(), demo_share=batch.demo.mean())
+            metrics["margin_loss"] = j_e.detach()
         return loss, metrics

@@ -110,8 +110,78 @@ class PrioritizedSampler:
         self.samples += 1
         return batch
 
-    def update_priorities(self, leaves: np.ndarray, td_abs: torch.Tensor) -> None:
-        """p = |delta| + eps, stored as p ** alpha."""
+    def update_priorities(self, leaves: np.ndarray, td_abs: torch.Tensor, extra: np.ndarray | None = None) -> None:
+        """p = |delta| + eps (+ extra), stored as p ** alpha."""
         p = td_abs.detach().cpu().numpy().astype(np.float64) + self.eps
+        if extra is not None:
+            p = p + extra
+        self.max_priority = max(self.max_priority, float(p.max()))
+        self.tree.update(leaves, p ** self.alpha)
+
+
+class PrioritizedDemoMixSampler(PrioritizedSampler):
+    """DDPGfD's replay (Vecerik et al. 2017): demonstrations and the agent's transitions in one
+    prioritised pool, demos never evicted and their priorities raised by ``demo_bonus`` (eps_D),
+    so the share of demos in each batch is decided by priorities rather than fixed.
+
+    Leaves [0, N) index the agent's storage, leaves [N, N + D) the demo storage.
+    """
+
+    def __init__(self, storage: ReplayStorage, demo_storage: ReplayStorage, rng, demo_bonus: float = 1.0,
+                 **kwargs):
+        super().__init__(storage, rng, **kwargs)
+        self.demos, self.demo_bonus = demo_storage, demo_bonus
+        self.offset = storage.rows * storage.num_envs
+        self.tree = SumTree(self.offset + len(demo_storage))
+        demo_leaves = self.offset + np.arange(len(demo_storage))
+        self.tree.update(demo_leaves, np.full(len(demo_leaves), (self.max_priority + demo_bonus) ** self.alpha))
+
+    def _part(self, storage: ReplayStorage, leaves: np.ndarray):
+        pos, envs = leaves // storage.num_envs, leaves % storage.num_envs
+        rows = pos + ((storage.rows_written - 1 - pos) // storage.rows) * storage.rows
+        goal = storage.fields["desired_goal"][pos, envs] if storage.goal_dim else None
+        batch = _to_batch(storage, rows, envs, goal, None, self.device)
+        if self.n_step > 1:
+            n_step_targets(batch, storage, rows, envs, self.n_step, self.gamma, self.device)
+        if self.extra_n_step > 1:
+            n_step_targets(batch, storage, rows, envs, self.extra_n_step, self.gamma, self.device, attach=True)
+        return batch
+
+    def sample(self, batch_size: int):
+        import dataclasses
+
+        from lfd.data.replay import Batch
+
+        self._admit_new_rows()
+        total = self.tree.total
+        values = (np.arange(batch_size) + self.rng.random(batch_size)) * (total / batch_size)
+        leaves = np.sort(np.minimum(self.tree.find(np.minimum(values, np.nextafter(total, 0))),
+                                    self.offset + len(self.demos) - 1))
+        is_demo = leaves >= self.offset
+        parts = [self._part(self.storage, leaves[~is_demo]), self._part(self.demos, leaves[is_demo] - self.offset)]
+        joined = {f.name: torch.cat([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(Batch)
+                  if all(isinstance(getattr(p, f.name), torch.Tensor) for p in parts)}
+        batch = Batch(**joined)
+        probs = self.tree.leaves(leaves) / total
+        weights = ((len(self.storage) + len(self.demos)) * probs) ** (-self.beta)
+        batch.weight = torch.as_tensor(weights / weights.max(), dtype=torch.float32, device=self.device)
+        batch.demo = torch.as_tensor(is_demo, dtype=torch.float32, device=self.device)
+        batch.index = leaves  # agent rows first, then demo rows: the same order as the batch
+        self.samples += 1
+        return batch
+
+    def sample_demos(self, batch_size: int):
+        """Demo rows only (pre-training), uniformly."""
+        batch = self._part(self.demos, self.rng.integers(0, len(self.demos), size=batch_size))
+        batch.demo = torch.ones(batch_size, device=self.device)
+        batch.index = None  # rows of the demo storage, not leaves: no priority updates from these
+        return batch
+
+    def update_priorities(self, leaves: np.ndarray, td_abs: torch.Tensor, extra: np.ndarray | None = None) -> None:
+        """p = delta^2 + extra (DDPGfD's lambda3 |grad_a Q|^2) + eps, plus eps_D for demo rows."""
+        p = td_abs.detach().cpu().numpy().astype(np.float64) ** 2 + self.eps
+        if extra is not None:
+            p = p + extra
+        p = p + np.where(leaves >= self.offset, self.demo_bonus, 0.0)
         self.max_priority = max(self.max_priority, float(p.max()))
         self.tree.update(leaves, p ** self.alpha)

@@ -279,6 +279,12 @@ class DemoMixSampler:
         joined["demo"] = torch.cat([torch.zeros(batch_size - n_demo), torch.ones(n_demo)]).to(own.obs.device)
         return Batch(**joined)
 
+    def sample_demos(self, batch_size: int) -> Batch:
+        """Demo rows only (pre-training before interaction)."""
+        batch = self.demos.sample(batch_size)
+        batch.demo = torch.ones_like(batch.reward)
+        return batch
+
 
 def demo_storage(demos, spec) -> ReplayStorage:
     """Demonstrations as a replay storage of their own (one env, episodes in order, never evicted)."""

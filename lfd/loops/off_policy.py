@@ -140,16 +140,25 @@ class OffPolicyTrainer:
 
     def _pretrain(self) -> None:
         """Updates on demonstration batches alone, before the first env step (DQfD, DDPGfD)."""
-        from lfd.data.replay import DemoMixSampler
-
-        if not isinstance(self.sampler, DemoMixSampler):
-            raise LfdError("algo.pretrain_updates > 0 needs demos in the batches: demos=<id> and algo.demo_share > 0")
+        if not hasattr(self.sampler, "sample_demos"):
+            raise LfdError("algo.pretrain_updates > 0 needs demos in the batches: demos=<id> with algo.demo_share > 0 "
+                           "or algo.replay.sampler=per_demos")
         for _ in range(self.algo.pretrain_updates):
-            batch = self.sampler.demos.sample(self.algo.batch_size)
-            batch.demo = torch.ones_like(batch.reward)
-            self.update_metrics.add(self.agent.update(batch))
+            self._learn(self.sampler.sample_demos(self.algo.batch_size))
         metrics = {f"pretrain/{k}": v for k, v in self.update_metrics.pop().items()}
         self.logger.log(0, 0.0, {**metrics, "pretrain/updates": self.algo.pretrain_updates})
+
+    def _learn(self, batch) -> None:
+        """One update, its metrics (plus the batch's demo share and importance weights), and new
+        priorities from its TD errors where the sampler keeps them (DDPGfD adds a gradient term)."""
+        metrics = self.agent.update(batch)
+        if batch.demo is not None:
+            metrics["demo_share"] = batch.demo.mean()
+        if batch.weight is not None:
+            metrics["is_weight_mean"] = batch.weight.mean()
+        self.update_metrics.add(metrics)
+        if batch.index is not None and hasattr(self.sampler, "update_priorities"):
+            self.sampler.update_priorities(batch.index, self.agent.td_error, getattr(self.agent, "priority_extra", None))
 
     def _request_stop(self, signum, frame) -> None:
         if self.stop_requested:  # a second Ctrl-C: stop now, keeping the last complete checkpoint
@@ -213,12 +222,8 @@ class OffPolicyTrainer:
         self.counters.update_debt += self.algo.updates_per_step * self.n
         if (self.counters.step // self.n) % self.algo.train_every:
             return
-        prioritised = hasattr(self.sampler, "update_priorities")
         for _ in range(int(self.counters.update_debt)):
-            batch = self.sampler.sample(self.algo.batch_size)
-            self.update_metrics.add(self.agent.update(batch))
-            if prioritised:  # new priorities from this update's TD errors
-                self.sampler.update_priorities(batch.index, self.agent.td_error)
+            self._learn(self.sampler.sample(self.algo.batch_size))
             self.counters.updates += 1
         self.counters.update_debt -= int(self.counters.update_debt)
 
