@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import statistics
 import subprocess
 import sys
@@ -18,14 +19,16 @@ RESULTS = ROOT / "bench" / "results"
 def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> Path:
     """Run `lfd train` with the given overrides; return the run directory it made."""
     runs_root.mkdir(parents=True, exist_ok=True)
-    before = set(runs_root.rglob("run.json"))
     cmd = [sys.executable, "-m", "cli.main", "train", *overrides, f"runs_root={runs_root}", "logger.live=plain",
            "logger.tensorboard=false"]
     proc = subprocess.run(cmd, cwd=ROOT, env={**os.environ, **(env or {})}, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
-    (new,) = set(runs_root.rglob("run.json")) - before
-    return new.parent
+    # The run names its directory in its last log line (robust to other runs writing beside it).
+    found = re.findall(r"\] - run (\S+): eval return", proc.stdout + proc.stderr)
+    if not found:
+        raise RuntimeError(f"{' '.join(cmd)}: no run directory in its output")
+    return Path(found[-1])
 
 
 def raw_env_rate(env_id: str, steps: int = 3000) -> float:
