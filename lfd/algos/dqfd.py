@@ -7,10 +7,10 @@ Hester et al. (2018), "Deep Q-learning from Demonstrations":
     J_E = max_a [Q(s, a) + l(a_E, a)] - Q(s, a_E),  l = 0 for a = a_E and `margin` (0.8) otherwise,
           on demonstration rows only (batch.demo)
 
-The L2 term is Adam's weight decay (1e-5). Demonstrations stay in their own storage for the whole
-run and supply a fixed share of each batch; the paper's variant instead puts them in the
-prioritised buffer with a priority bonus. The demo-only pre-training phase is the loop's
-``pretrain_updates``.
+The L2 term is Adam's weight decay (1e-5). By default demonstrations stay in their own storage
+for the whole run and supply a fixed share of each batch; the paper's form, demos in the
+prioritised buffer with a priority bonus, is ``algo.replay.sampler=per_demos algo.demo_share=0``.
+The demo-only pre-training phase is the loop's ``pretrain_updates``.
 """
 
 from __future__ import annotations
