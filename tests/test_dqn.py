@@ -85,3 +85,14 @@ def test_discrete_and_continuous_mismatches(lfd, tmp_path, monkeypatch):
     assert result.code == 2 and "observation space" in result.err
     result = lfd("train", "algo=dqfd", "env=mountain_car", "preset=smoke")
     assert result.code == 2 and "demos=<dataset id>" in result.err
+
+
+def test_dqfd_in_its_paper_form_shares_the_prioritised_pool(lfd, tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=cartpole", "episodes=2").code == 0
+    result = lfd("train", "algo=dqfd", "env=cartpole", "preset=smoke", "demos=cartpole/scripted-v0",
+                 "algo.replay.sampler=per_demos", "algo.demo_share=0")
+    assert result.code == 0, result.err
+    last = [e for e in read_jsonl(result.run_dir / "metrics.jsonl") if "sps" in e][-1]
+    assert 0.0 < last["train/demo_share"] < 1.0 and 0.0 < last["train/is_weight_mean"] <= 1.0
+    assert last["train/margin_loss"] >= 0
