@@ -11,7 +11,7 @@ from conftest import read_jsonl
 from lfd.algos.common import bc_term
 from lfd.data.demos import load_demos
 from lfd.data.replay import Batch, DemoMixSampler, HerSampler, ReplayStorage, UniformSampler, demo_storage
-from lfd.envs.make import EnvSpec, register_robotics, policy_input
+from lfd.envs.make import EnvSpec, register_robotics
 from lfd.errors import LfdError
 
 

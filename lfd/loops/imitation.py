@@ -11,7 +11,6 @@ import copy
 import time
 
 import numpy as np
-import torch
 
 from lfd.envs.make import policy_input
 from lfd.loops.off_policy import EVAL_SEED_OFFSET

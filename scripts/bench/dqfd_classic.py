@@ -9,7 +9,6 @@ within 10% of the scripted expert's return (MountainCar about -120, Acrobot abou
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys

@@ -23,7 +23,7 @@ def main() -> None:
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for env in envs:
-            run = run_lfd([f"algo=td3", f"env={env}", f"seed={seed}", f"trainer.total_steps={steps}",
+            run = run_lfd(["algo=td3", f"env={env}", f"seed={seed}", f"trainer.total_steps={steps}",
                            "algo.learning_starts=10000", f"trainer.eval_every={steps // 10}",
                            "trainer.eval_episodes=5", "trainer.log_every=5000",
                            f"trainer.checkpoint_every={steps}"], Path(tmp))
