@@ -122,8 +122,7 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         sampler = None if per_demos else make_sampler(cfg.algo, storage, rng, eval_env, device, cfg.trainer.total_steps)
         demo_resets = None
         if cfg.demos.dataset:  # RL with demonstrations (Nair et al. 2018)
-            demos = load_demos(cfg.demos.dataset, eval_env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
-            normalizer.update(demos.obs)
+            demos = run_demos(cfg, eval_env, normalizer)
             if per_demos:  # DDPGfD: demos and agent data in one prioritised pool
                 sampler = PrioritizedDemoMixSampler(
                     storage, demo_storage(demos, spec), rng, cfg.algo.replay.per_demo_bonus,
@@ -179,13 +178,19 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     return result
 
 
+def run_demos(cfg, env, normalizer):
+    """The run's demonstrations (demos=<id>), with the normaliser's statistics taken from them."""
+    demos = load_demos(cfg.demos.dataset, env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
+    normalizer.update(demos.obs)
+    return demos
+
+
 def build_imitation(cfg, loop: str, run, agent, policy, normalizer, spec, eval_env, rng, logger, closers):
     """BC, BC-RNN (offline, from demos) and DAgger (from an expert, optionally seeded with demos)."""
     window = getattr(cfg.algo, "window", 1)
     demos = None
     if cfg.demos.dataset:
-        demos = load_demos(cfg.demos.dataset, eval_env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
-        normalizer.update(demos.obs)  # normalisation statistics from the demonstrations
+        demos = run_demos(cfg, eval_env, normalizer)
     common = dict(run=run, agent=agent, policy=policy, normalizer=normalizer, eval_env=eval_env, rng=rng,
                   logger=logger, display=None)
     if loop == "offline":

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from lfd.data.replay import ReplayStorage, _to_batch, n_step_targets
+from lfd.data.replay import ReplayStorage, _to_batch, concat_batches, n_step_targets
 from lfd.errors import LfdError
 
 
@@ -85,27 +85,42 @@ class PrioritizedSampler:
     def beta(self) -> float:
         return min(1.0, self.beta0 + (1.0 - self.beta0) * self.samples / max(1, self.beta_steps))
 
-    def sample(self, batch_size: int):
-        self._admit_new_rows()
-        s, total = self.storage, self.tree.total
+    def _draw(self, batch_size: int, n_leaves: int) -> np.ndarray:
+        """Stratified: one leaf from each of batch_size equal slices of the total priority mass."""
+        total = self.tree.total
         if total <= 0:
             raise LfdError("cannot sample from an empty replay buffer")
-        # Stratified: one draw from each of batch_size equal slices of the total priority mass.
         values = (np.arange(batch_size) + self.rng.random(batch_size)) * (total / batch_size)
-        leaves = np.minimum(self.tree.find(np.minimum(values, np.nextafter(total, 0))), s.rows * s.num_envs - 1)
-        pos, envs = leaves // s.num_envs, leaves % s.num_envs
+        return np.minimum(self.tree.find(np.minimum(values, np.nextafter(total, 0))), n_leaves - 1)
+
+    def _weights(self, leaves: np.ndarray, n: int) -> torch.Tensor:
+        """w_i = (n P(i))^-beta / max_j w_j."""
+        weights = (n * self.tree.leaves(leaves) / self.tree.total) ** (-self.beta)
+        return torch.as_tensor(weights / weights.max(), dtype=torch.float32, device=self.device)
+
+    def _batch_from(self, storage: ReplayStorage, leaves: np.ndarray):
+        """The transitions at these leaves of ``storage`` (leaf = ring row * num_envs + env)."""
+        pos, envs = leaves // storage.num_envs, leaves % storage.num_envs
         # Back to unwrapped rows (the n-step targets and episode bounds work on those).
-        rows = pos + ((s.rows_written - 1 - pos) // s.rows) * s.rows
-        probs = self.tree.leaves(leaves) / total
-        weights = (len(s) * probs) ** (-self.beta)
-        weights = weights / weights.max()
-        goal = s.fields["desired_goal"][pos, envs] if s.goal_dim else None
-        batch = _to_batch(s, rows, envs, goal, None, self.device)
+        rows = pos + ((storage.rows_written - 1 - pos) // storage.rows) * storage.rows
+        goal = storage.fields["desired_goal"][pos, envs] if storage.goal_dim else None
+        batch = _to_batch(storage, rows, envs, goal, None, self.device)
         if self.n_step > 1:
-            n_step_targets(batch, s, rows, envs, self.n_step, self.gamma, self.device)
+            n_step_targets(batch, storage, rows, envs, self.n_step, self.gamma, self.device)
         if self.extra_n_step > 1:
-            n_step_targets(batch, s, rows, envs, self.extra_n_step, self.gamma, self.device, attach=True)
-        batch.weight = torch.as_tensor(weights, dtype=torch.float32, device=self.device)
+            n_step_targets(batch, storage, rows, envs, self.extra_n_step, self.gamma, self.device, attach=True)
+        return batch
+
+    def _store(self, leaves: np.ndarray, priority: np.ndarray) -> None:
+        self.max_priority = max(self.max_priority, float(priority.max()))
+        self.tree.update(leaves, priority ** self.alpha)
+
+    def sample(self, batch_size: int):
+        self._admit_new_rows()
+        s = self.storage
+        leaves = self._draw(batch_size, s.rows * s.num_envs)
+        batch = self._batch_from(s, leaves)
+        batch.weight = self._weights(leaves, len(s))
         batch.index = leaves
         self.samples += 1
         return batch
@@ -113,10 +128,7 @@ class PrioritizedSampler:
     def update_priorities(self, leaves: np.ndarray, td_abs: torch.Tensor, extra: np.ndarray | None = None) -> None:
         """p = |delta| + eps (+ extra), stored as p ** alpha."""
         p = td_abs.detach().cpu().numpy().astype(np.float64) + self.eps
-        if extra is not None:
-            p = p + extra
-        self.max_priority = max(self.max_priority, float(p.max()))
-        self.tree.update(leaves, p ** self.alpha)
+        self._store(leaves, p if extra is None else p + extra)
 
 
 class PrioritizedDemoMixSampler(PrioritizedSampler):
@@ -136,43 +148,21 @@ class PrioritizedDemoMixSampler(PrioritizedSampler):
         demo_leaves = self.offset + np.arange(len(demo_storage))
         self.tree.update(demo_leaves, np.full(len(demo_leaves), (self.max_priority + demo_bonus) ** self.alpha))
 
-    def _part(self, storage: ReplayStorage, leaves: np.ndarray):
-        pos, envs = leaves // storage.num_envs, leaves % storage.num_envs
-        rows = pos + ((storage.rows_written - 1 - pos) // storage.rows) * storage.rows
-        goal = storage.fields["desired_goal"][pos, envs] if storage.goal_dim else None
-        batch = _to_batch(storage, rows, envs, goal, None, self.device)
-        if self.n_step > 1:
-            n_step_targets(batch, storage, rows, envs, self.n_step, self.gamma, self.device)
-        if self.extra_n_step > 1:
-            n_step_targets(batch, storage, rows, envs, self.extra_n_step, self.gamma, self.device, attach=True)
-        return batch
-
     def sample(self, batch_size: int):
-        import dataclasses
-
-        from lfd.data.replay import Batch
-
         self._admit_new_rows()
-        total = self.tree.total
-        values = (np.arange(batch_size) + self.rng.random(batch_size)) * (total / batch_size)
-        leaves = np.sort(np.minimum(self.tree.find(np.minimum(values, np.nextafter(total, 0))),
-                                    self.offset + len(self.demos) - 1))
+        leaves = np.sort(self._draw(batch_size, self.offset + len(self.demos)))  # agent rows first
         is_demo = leaves >= self.offset
-        parts = [self._part(self.storage, leaves[~is_demo]), self._part(self.demos, leaves[is_demo] - self.offset)]
-        joined = {f.name: torch.cat([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(Batch)
-                  if all(isinstance(getattr(p, f.name), torch.Tensor) for p in parts)}
-        batch = Batch(**joined)
-        probs = self.tree.leaves(leaves) / total
-        weights = ((len(self.storage) + len(self.demos)) * probs) ** (-self.beta)
-        batch.weight = torch.as_tensor(weights / weights.max(), dtype=torch.float32, device=self.device)
+        batch = concat_batches([self._batch_from(self.storage, leaves[~is_demo]),
+                                self._batch_from(self.demos, leaves[is_demo] - self.offset)])
+        batch.weight = self._weights(leaves, len(self.storage) + len(self.demos))
         batch.demo = torch.as_tensor(is_demo, dtype=torch.float32, device=self.device)
-        batch.index = leaves  # agent rows first, then demo rows: the same order as the batch
+        batch.index = leaves  # in the batch's order
         self.samples += 1
         return batch
 
     def sample_demos(self, batch_size: int):
         """Demo rows only (pre-training), uniformly."""
-        batch = self._part(self.demos, self.rng.integers(0, len(self.demos), size=batch_size))
+        batch = self._batch_from(self.demos, self.rng.integers(0, len(self.demos), size=batch_size))
         batch.demo = torch.ones(batch_size, device=self.device)
         batch.index = None  # rows of the demo storage, not leaves: no priority updates from these
         return batch
@@ -182,6 +172,4 @@ class PrioritizedDemoMixSampler(PrioritizedSampler):
         p = td_abs.detach().cpu().numpy().astype(np.float64) ** 2 + self.eps
         if extra is not None:
             p = p + extra
-        p = p + np.where(leaves >= self.offset, self.demo_bonus, 0.0)
-        self.max_priority = max(self.max_priority, float(p.max()))
-        self.tree.update(leaves, p ** self.alpha)
+        self._store(leaves, p + np.where(leaves >= self.offset, self.demo_bonus, 0.0))

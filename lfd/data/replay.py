@@ -255,6 +255,13 @@ class HerSampler:
         return _to_batch(s, rows, envs, goal, reward, self.device)
 
 
+def concat_batches(parts: list[Batch]) -> Batch:
+    """One batch from several, row-wise; tensor fields that every part has are kept."""
+    joined = {f.name: torch.cat([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(Batch)
+              if all(isinstance(getattr(p, f.name), torch.Tensor) for p in parts)}
+    return Batch(**joined)
+
+
 class DemoMixSampler:
     """A fixed share of every batch from demonstrations, the rest from the agent's own replay.
 
@@ -270,14 +277,10 @@ class DemoMixSampler:
 
     def sample(self, batch_size: int) -> Batch:
         n_demo = max(1, int(round(self.demo_share * batch_size)))
-        own, demo = self.replay.sample(batch_size - n_demo), self.demos.sample(n_demo)
-        joined = {}
-        for f in dataclasses.fields(Batch):
-            a, b = getattr(own, f.name), getattr(demo, f.name)
-            if isinstance(a, torch.Tensor) and isinstance(b, torch.Tensor):
-                joined[f.name] = torch.cat([a, b])
-        joined["demo"] = torch.cat([torch.zeros(batch_size - n_demo), torch.ones(n_demo)]).to(own.obs.device)
-        return Batch(**joined)
+        own = self.replay.sample(batch_size - n_demo)
+        batch = concat_batches([own, self.demos.sample(n_demo)])
+        batch.demo = torch.cat([torch.zeros(batch_size - n_demo), torch.ones(n_demo)]).to(own.obs.device)
+        return batch
 
     def sample_demos(self, batch_size: int) -> Batch:
         """Demo rows only (pre-training before interaction)."""
