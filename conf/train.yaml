@@ -3,10 +3,10 @@
 # Every value and its meaning is declared in lfd/config.py; `lfd train --cfg job` prints them all.
 defaults:
   - train_schema
+  - reward: task  # before algo: algo=gail switches it to imitation (a command-line reward= still wins)
   - algo: sac_her
   - env: fetch_reach
   - model: mlp
-  - reward: task
   - randomisation: none
   - logger: default
   - expert: scripted

@@ -9,8 +9,8 @@ from lfd.envs.make import EnvSpec
 from lfd.errors import LfdError, one_of
 from lfd.models.normalizer import RunningNormalizer
 from lfd.registry import lookup
+from lfd.reward import check_reward_config
 
-REWARDS = ("task",)
 RANDOMISATIONS = ("none",)
 
 
@@ -26,8 +26,15 @@ def resolve_device(name: str) -> torch.device:
 def check_compatible(cfg, spec: EnvSpec) -> None:
     """Errors for combinations that cannot work, before any env step or network is built."""
     entry = lookup(cfg.algo.name)
-    if cfg.reward.name not in REWARDS:
-        raise one_of("reward", cfg.reward.name, REWARDS)
+    check_reward_config(cfg)
+    if getattr(cfg.algo, "adversary", "gail") == "airl" and entry.loop != "on_policy":
+        raise LfdError(f"algo.adversary=airl needs the policy's log-probabilities of demo actions: use an on-policy "
+                       f"algo (airl, ppo, trpo), not {cfg.algo.name}")
+    if cfg.reward.name != "task" and entry.loop not in ("off_policy", "on_policy"):
+        raise LfdError(f"reward={cfg.reward.name} needs an algorithm that learns from rewards; {cfg.algo.name} "
+                       "imitates actions directly (use reward=task)")
+    if getattr(cfg.algo, "bc_warmstart_updates", 0) > 0 and not cfg.demos.dataset:
+        raise LfdError("algo.bc_warmstart_updates > 0 clones demonstrations: give demos=<dataset id>")
     if cfg.randomisation.name not in RANDOMISATIONS:
         raise one_of("randomisation", cfg.randomisation.name, RANDOMISATIONS)
     if entry.actions == "continuous" and spec.discrete:

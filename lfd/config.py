@@ -71,6 +71,7 @@ class OffPolicyConfig:
     demo_share: float = 0.0  # fraction of each batch drawn from the demos (Nair et al.: 128 of 1024)
     demo_reset_prob: float = 0.0  # fraction of training episodes started from a recorded demo state
     pretrain_updates: int = 0  # updates on demo batches alone before any interaction (DQfD, DDPGfD)
+    adversary: str = "gail"  # the discriminator reward=imitation|mix trains: gail (airl needs an on-policy algo)
 
 
 @dataclass
@@ -144,6 +145,46 @@ class DQfDConfig(DQNConfig):
     pretrain_updates: int = 2000  # demo-only updates before interaction
 
 
+@dataclass
+class OnPolicyConfig:
+    """What the on-policy loop reads (PPO, TRPO, and GAIL/AIRL built on them)."""
+
+    name: str = MISSING
+    n_steps: int = 2048  # env steps per env in each rollout (rollout size: n_steps * env.num_envs)
+    gamma: float = 0.99
+    gae_lambda: float = 0.95  # GAE's lambda (Schulman et al. 2016)
+    normalize_advantage: bool = True
+    lr: float = 3e-4  # Adam step size (PPO: policy and value; TRPO: the BC warm start only)
+    log_std_init: float = 0.0  # initial log std of the Gaussian policy (continuous actions)
+    batch_size: int = 64  # minibatch size of the gradient steps
+    adversary: str = "gail"  # the discriminator reward=imitation|mix trains: gail | airl
+    demo_reset_prob: float = 0.0  # fraction of training episodes started from a recorded demo state
+    bc_warmstart_updates: int = 0  # maximum-likelihood steps on the demos before the first rollout
+
+
+@dataclass
+class PPOConfig(OnPolicyConfig):
+    name: str = "ppo"
+    epochs: int = 10  # passes over each rollout
+    clip: float = 0.2  # epsilon of the clipped ratio
+    vf_coef: float = 0.5
+    ent_coef: float = 0.0
+    max_grad_norm: float = 0.5  # 0: no clipping
+    target_kl: Optional[float] = None  # stop a rollout's epochs once approx KL > 1.5 target_kl (null: never)
+
+
+@dataclass
+class TRPOConfig(OnPolicyConfig):
+    name: str = "trpo"
+    max_kl: float = 0.01  # delta: the trust region's mean KL(pi_old || pi)
+    cg_iters: int = 10  # conjugate-gradient iterations for F x = g
+    cg_damping: float = 0.1  # F + damping * I
+    line_search_steps: int = 10
+    line_search_decay: float = 0.8  # step fraction shrinks by this each line-search step
+    vf_lr: float = 1e-3  # value network: Adam regression on the returns
+    vf_epochs: int = 5
+
+
 # ------------------------------------------------------------------------------- demos / expert
 @dataclass
 class DemosConfig:
@@ -208,8 +249,36 @@ class DAggerConfig(BCConfig):
 
 # ------------------------------------------------------------------------ reward / randomisation
 @dataclass
+class DiscriminatorConfig:
+    """The adversary behind reward=imitation|mix (GAIL's D, or AIRL's g and h)."""
+
+    input: str = "sa"  # sa: D(s, a) | s: D(s) | ss: D(s, s') (AIRL's g: sa or s)
+    # null: the whole policy input; or a list of indices and named fields, e.g. [object_pos, object_rot,
+    # desired_goal] on Fetch (Zhu et al.: hide the arm's proprioception); names: see the README
+    features: Optional[list[Any]] = None
+    hidden: list[int] = field(default_factory=lambda: [100, 100])  # the GAIL paper's 100 x 100 tanh
+    activation: str = "tanh"
+    lr: float = 3e-4
+    batch_size: int = 256  # policy rows and demo rows per discriminator step (each)
+    updates: int = 5  # discriminator steps per round: per rollout (on-policy) or per update_every steps
+    update_every: int = 50  # off-policy only: env steps between rounds
+    grad_penalty: float = 10.0  # lambda of (|grad logit| - 1)^2 on interpolates (DAC); 0: off
+    entropy_bonus: float = 0.0  # c_H on D's Bernoulli entropy (GAIL reference code: 1e-3)
+    spectral_norm: bool = False  # spectral normalisation of every linear layer
+    normalize: bool = True  # running mean/std of the discriminator's inputs
+    reward_form: str = "gail"  # gail: -log(1 - D) (>= 0) | log_d: log D (<= 0); AIRL always uses f - log pi
+    # DAC's absorbing state: terminations lead to a learned absorbing state valued r_abs / (1 - gamma),
+    # so neither reward form biases episodes towards ending or not ending (GAIL's discriminator only)
+    absorbing: bool = True
+
+
+@dataclass
 class RewardConfig:
-    name: str = "task"  # task: the environment's own reward (mixing terms arrive with GAIL)
+    name: str = "task"  # task | imitation | mix | learned
+    lam: float = 0.0  # mix: weight of the imitation term, r = lam r_imitation + (1 - lam) r_task
+    normalize: bool = False  # divide each term by its running std before mixing
+    path: Optional[str] = None  # learned: a finished gail/airl run (or checkpoint) whose reward is reused
+    discriminator: DiscriminatorConfig = field(default_factory=DiscriminatorConfig)
 
 
 @dataclass
@@ -262,7 +331,8 @@ class TrainConfig:
     deterministic_torch: bool = False  # torch.use_deterministic_algorithms (slower on GPU)
 
 
-ALGO_SCHEMAS = {"sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig, "ddpgfd": DDPGfDConfig, "dqn": DQNConfig, "dqfd": DQfDConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
+ALGO_SCHEMAS = {"ppo": PPOConfig, "trpo": TRPOConfig, "sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig,
+                "ddpgfd": DDPGfDConfig, "dqn": DQNConfig, "dqfd": DQfDConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
                 "dagger": DAggerConfig}
 
 

@@ -50,7 +50,7 @@ def evaluate_checkpoint(ecfg: EvalConfig) -> dict:
     if ecfg.video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported by an env
     from lfd.envs.make import make_env
-    from lfd.loops.off_policy import EVAL_SEED_OFFSET
+    from lfd.loops.base import EVAL_SEED_OFFSET
     from lfd.policy import load_policy
     from lfd.runs.checkpoint import read_meta, resolve_checkpoint
     from lfd.runs.evaluate import evaluate

@@ -13,8 +13,10 @@ from lfd.algos.bc_rnn import BCRNN
 from lfd.algos.ddpg import DDPG
 from lfd.algos.dqfd import DQfD
 from lfd.algos.dqn import DQN
+from lfd.algos.ppo import PPO
 from lfd.algos.sac import SAC
 from lfd.algos.td3 import TD3
+from lfd.algos.trpo import TRPO
 from lfd.errors import one_of
 
 
@@ -26,6 +28,12 @@ class AlgoEntry:
 
 
 ALGORITHMS: dict[str, AlgoEntry] = {
+    "ppo": AlgoEntry(PPO, "on_policy", "any"),
+    "trpo": AlgoEntry(TRPO, "on_policy", "any"),
+    "gail": AlgoEntry(PPO, "on_policy", "any"),  # PPO on reward=imitation (GAIL's discriminator)
+    "gail_trpo": AlgoEntry(TRPO, "on_policy", "any"),  # the original GAIL: TRPO policy steps
+    "airl": AlgoEntry(PPO, "on_policy", "any"),  # PPO on AIRL's discriminator
+    "gail_sac": AlgoEntry(SAC, "off_policy", "continuous"),  # off-policy adversarial imitation (DAC-style)
     "sac": AlgoEntry(SAC, "off_policy", "continuous"),
     "sac_her": AlgoEntry(SAC, "off_policy", "continuous"),
     "td3": AlgoEntry(TD3, "off_policy", "continuous"),

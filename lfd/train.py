@@ -24,7 +24,11 @@ from lfd.data.supervised import SupervisedData, split_episodes
 from lfd.envs.experts import make_expert
 from lfd.envs.make import policy_input
 from lfd.loops.imitation import DAgger, OfflineBC
-from lfd.loops.off_policy import DemoResets, Interrupted, OffPolicyTrainer
+from lfd.loops.base import Interrupted
+from lfd.loops.demo_resets import DemoResets
+from lfd.loops.off_policy import OffPolicyTrainer
+from lfd.loops.on_policy import OnPolicyTrainer
+from lfd.reward import build_reward
 from lfd.policy import Policy
 from lfd.registry import lookup
 from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
@@ -90,7 +94,7 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         run_dir = Path(cfg.resume)
         cfg = resume_config(cfg, run_dir, overrides)
     entry = lookup(cfg.algo.name)
-    if cfg.resume and entry.loop != "off_policy":
+    if cfg.resume and entry.loop not in ("off_policy", "on_policy"):
         raise LfdError(f"resume is not supported for algo {cfg.algo.name} (imitation runs are short: rerun it)")
     torch.set_num_threads(cfg.threads)
     device = resolve_device(cfg.device)
@@ -113,6 +117,7 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     agent, normalizer = build_agent(cfg, spec, device)
     policy = Policy(agent, spec, device)
     closers = [eval_env.close]
+    reward_fn = None
     if entry.loop == "off_policy":
         envs = make_vec_env(cfg.env)
         closers.append(envs.close)
@@ -120,9 +125,8 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
                                 spec.goal_dim)
         per_demos = cfg.algo.replay.sampler == "per_demos"  # built below, once the demos are loaded
         sampler = None if per_demos else make_sampler(cfg.algo, storage, rng, eval_env, device, cfg.trainer.total_steps)
-        demo_resets = None
-        if cfg.demos.dataset:  # RL with demonstrations (Nair et al. 2018)
-            demos = run_demos(cfg, eval_env, normalizer)
+        demos = run_demos(cfg, eval_env, normalizer) if cfg.demos.dataset else None
+        if demos is not None:  # RL with demonstrations (Nair et al. 2018)
             if per_demos:  # DDPGfD: demos and agent data in one prioritised pool
                 sampler = PrioritizedDemoMixSampler(
                     storage, demo_storage(demos, spec), rng, cfg.algo.replay.per_demo_bonus,
@@ -135,8 +139,17 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
                                    "prioritised pool is next); use algo.replay.sampler=uniform or her")
                 demo_sampler = make_sampler(cfg.algo, demo_storage(demos, spec), rng, eval_env, device)
                 sampler = DemoMixSampler(sampler, demo_sampler, cfg.algo.demo_share)
-            if cfg.algo.demo_reset_prob > 0:
-                demo_resets = DemoResets(demos, cfg.algo.demo_reset_prob, rng)
+        demo_resets = make_demo_resets(cfg, demos, rng)
+        reward_fn = build_reward(cfg, spec, demos, device)
+        total = cfg.trainer.total_steps
+    elif entry.loop == "on_policy":
+        envs = make_vec_env(cfg.env)
+        closers.append(envs.close)
+        demos = run_demos(cfg, eval_env, normalizer) if cfg.demos.dataset else None
+        demo_resets = make_demo_resets(cfg, demos, rng)
+        reward_fn = build_reward(cfg, spec, demos, device)
+        if cfg.algo.bc_warmstart_updates > 0 and checkpoint is None:
+            bc_warmstart(cfg, agent, spec, demos, device)
         total = cfg.trainer.total_steps
     else:
         total = cfg.algo.max_updates
@@ -149,7 +162,10 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     try:
         if entry.loop == "off_policy":
             trainer = OffPolicyTrainer(cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage,
-                                       sampler, rng, logger, None, demo_resets)
+                                       sampler, rng, logger, None, demo_resets, reward_fn)
+        elif entry.loop == "on_policy":
+            trainer = OnPolicyTrainer(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, None,
+                                      demo_resets, reward_fn)
         else:
             trainer = build_imitation(cfg, entry.loop, run, agent, policy, normalizer, spec, eval_env, rng,
                                       logger, closers)
@@ -159,7 +175,7 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
             log.info("resumed %s from %s (step %d)", run.path, checkpoint.name, trainer.counters.step)
             if cfg.trainer.save_replay and replay is None:
                 log.warning("the checkpoint has no replay buffer: training continues with an empty one")
-        start = trainer.counters.step if entry.loop == "off_policy" else 0
+        start = trainer.counters.step if entry.loop in ("off_policy", "on_policy") else 0
         display = LiveDisplay(total, start, cfg.logger.live, title=f"{cfg.algo.name} {cfg.env.name}")
         trainer.display = display
         result = trainer.train()
@@ -176,6 +192,23 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     log.info("run %s: eval return %.3f, success %s after %d steps", run.path, result["return_mean"],
              result["success_rate"], result["step"])
     return result
+
+
+def make_demo_resets(cfg, demos, rng):
+    """Demo-state resets for a fraction algo.demo_reset_prob of training episodes, or None."""
+    if getattr(cfg.algo, "demo_reset_prob", 0.0) <= 0:
+        return None
+    return DemoResets(demos, cfg.algo.demo_reset_prob, rng)
+
+
+def bc_warmstart(cfg, agent, spec, demos, device) -> None:
+    """Maximum-likelihood steps on the demos before an on-policy run's first rollout."""
+    obs = torch.as_tensor(demos.obs, dtype=torch.float32, device=device)
+    actions = torch.as_tensor(spec.to_stored_action(demos.actions), dtype=torch.float32, device=device)
+    generator = torch.Generator().manual_seed(cfg.seed)
+    metrics = agent.bc_warmstart(obs, actions.reshape(len(obs), -1), cfg.algo.bc_warmstart_updates,
+                                 cfg.algo.batch_size, generator)
+    log.info("BC warm start: %d updates, final NLL %.3f", cfg.algo.bc_warmstart_updates, metrics["bc_warmstart_nll"])
 
 
 def run_demos(cfg, env, normalizer):

@@ -60,7 +60,7 @@ def test_demo_share_of_each_batch_and_demo_storage(reach_demos):
 
 
 def test_demo_resets_start_episodes_from_recorded_states(reach_demos):
-    from lfd.loops.off_policy import DemoResets
+    from lfd.loops.demo_resets import DemoResets
 
     demos, _ = reach_demos
     envs = gym.vector.SyncVectorEnv([lambda: gym.make("FetchReach-v4")] * 2)

@@ -16,7 +16,7 @@ from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
 
 
 OFF_POLICY = sorted(name for name, entry in ALGORITHMS.items() if entry.loop == "off_policy")
-IMITATION = sorted(name for name, entry in ALGORITHMS.items() if entry.loop != "off_policy")
+IMITATION = sorted(name for name, entry in ALGORITHMS.items() if entry.loop in ("offline", "dagger"))
 
 
 @pytest.mark.parametrize("algo", IMITATION)
@@ -39,7 +39,7 @@ def test_every_algo_runs_end_to_end(lfd, algo, tmp_path, monkeypatch):
     discrete = ALGORITHMS[algo].actions == "discrete"
     env = "fetch_reach" if "_her" in algo or algo == "ddpgfd" else "cartpole" if discrete else "pendulum"
     demos = []
-    if algo.endswith("_demos") or algo in ("dqfd", "ddpgfd"):
+    if algo.endswith("_demos") or algo in ("dqfd", "ddpgfd", "gail_sac"):
         monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
         assert lfd("demos", "collect", f"env={env}", "episodes=3").code == 0
         demos = [f"demos={env}/scripted-v0"]

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from lfd.envs.make import policy_input
-from lfd.loops.off_policy import EVAL_SEED_OFFSET
+from lfd.loops.base import EVAL_SEED_OFFSET
 from lfd.runs.evaluate import evaluate
 from lfd.runs.metrics import MeanAccumulator
 from lfd.seeding import rng_state

@@ -42,7 +42,7 @@ def baseline_return(env_name: str, kind: str, episodes: int, seed: int) -> float
     sys.path.insert(0, str(ROOT))
     from lfd.envs.experts import RandomExpert, ScriptedExpert
     from lfd.envs.make import make_env
-    from lfd.loops.off_policy import EVAL_SEED_OFFSET
+    from lfd.loops.base import EVAL_SEED_OFFSET
     from lfd.runs.evaluate import evaluate
 
     env_id = yaml.safe_load((ROOT / "conf" / "env" / f"{env_name}.yaml").read_text())["id"]

@@ -1,0 +1,135 @@
+"""The policy and value networks the on-policy updates (PPO, TRPO) share, and the seam the
+on-policy loop drives: ``explore(obs) -> (action, log_prob, value)``, ``value(obs)``,
+``log_prob(obs, action)`` and ``act(obs, deterministic)``.
+
+Continuous actions are a diagonal Gaussian with a state-independent log std (Schulman et al.'s
+TRPO/PPO parameterisation), sampled unbounded in the networks' [-1, 1] action units; the env
+clips them (lfd.policy) and so do the discriminators. Discrete actions are a categorical over
+logits, stored as the index in a (.., 1) float column like every other lfd replay.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from lfd.algos.common import adam
+from lfd.models.mlp import mlp
+
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+class GaussianPolicy(nn.Module):
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], act: str, log_std_init: float):
+        super().__init__()
+        self.mean = mlp(obs_dim, hidden, act_dim, act)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+
+    def params(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.mean(obs), self.log_std.expand(obs.shape[0], -1)
+
+    def sample(self, obs: torch.Tensor, deterministic: bool) -> torch.Tensor:
+        mean, log_std = self.params(obs)
+        return mean if deterministic else mean + log_std.exp() * torch.randn_like(mean)
+
+    @staticmethod
+    def log_prob_of(dist: tuple, action: torch.Tensor) -> torch.Tensor:
+        mean, log_std = dist
+        z = (action - mean) * torch.exp(-log_std)
+        return (-0.5 * z.pow(2) - log_std - _HALF_LOG_2PI).sum(-1)
+
+    @staticmethod
+    def entropy_of(dist: tuple) -> torch.Tensor:
+        return (dist[1] + 0.5 + _HALF_LOG_2PI).sum(-1)
+
+    @staticmethod
+    def kl(old: tuple, new: tuple) -> torch.Tensor:
+        """KL(old || new) per state, in closed form."""
+        (m0, s0), (m1, s1) = old, new
+        return (s1 - s0 + (torch.exp(2 * s0) + (m0 - m1).pow(2)) / (2 * torch.exp(2 * s1)) - 0.5).sum(-1)
+
+
+class CategoricalPolicy(nn.Module):
+    def __init__(self, obs_dim: int, n_actions: int, hidden: list[int], act: str):
+        super().__init__()
+        self.logits = mlp(obs_dim, hidden, n_actions, act)
+
+    def params(self, obs: torch.Tensor) -> tuple[torch.Tensor]:
+        return (torch.log_softmax(self.logits(obs), -1),)
+
+    def sample(self, obs: torch.Tensor, deterministic: bool) -> torch.Tensor:
+        (log_p,) = self.params(obs)
+        index = log_p.argmax(-1) if deterministic else torch.multinomial(log_p.exp(), 1).squeeze(-1)
+        return index.unsqueeze(-1).float()
+
+    @staticmethod
+    def log_prob_of(dist: tuple, action: torch.Tensor) -> torch.Tensor:
+        return dist[0].gather(-1, action.long()).squeeze(-1)
+
+    @staticmethod
+    def entropy_of(dist: tuple) -> torch.Tensor:
+        return -(dist[0].exp() * dist[0]).sum(-1)
+
+    @staticmethod
+    def kl(old: tuple, new: tuple) -> torch.Tensor:
+        return (old[0].exp() * (old[0] - new[0])).sum(-1)
+
+
+class ActorValue:
+    """A stochastic policy and a state-value network over normalised inputs."""
+
+    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
+                 discrete: bool = False):
+        self.cfg, self.normalizer, self.device, self.discrete = cfg, normalizer, device, discrete
+        hidden, act = list(model_cfg.hidden), model_cfg.activation
+        if discrete:
+            self.pi = CategoricalPolicy(obs_dim, act_dim, hidden, act).to(device)
+        else:
+            self.pi = GaussianPolicy(obs_dim, act_dim, hidden, act, cfg.log_std_init).to(device)
+        self.vf = mlp(obs_dim, hidden, 1, act).to(device)
+        self.bc_opt = adam(self.pi.parameters(), cfg.lr)
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        return self.pi.sample(self.normalizer(obs), deterministic)
+
+    @torch.no_grad()
+    def explore(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        x = self.normalizer(obs)
+        action = self.pi.sample(x, deterministic=False)
+        return action, self.pi.log_prob_of(self.pi.params(x), action), self.vf(x).squeeze(-1)
+
+    @torch.no_grad()
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.vf(self.normalizer(obs)).squeeze(-1)
+
+    def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.pi.log_prob_of(self.pi.params(self.normalizer(obs)), action)
+
+    def bc_warmstart(self, obs: torch.Tensor, actions: torch.Tensor, updates: int, batch_size: int,
+                     generator: torch.Generator) -> dict:
+        """Maximum likelihood of the demonstrated actions before any RL (GAIL's optional BC start)."""
+        loss = torch.zeros(())
+        for _ in range(updates):
+            idx = torch.randint(0, obs.shape[0], (batch_size,), generator=generator)
+            loss = -self.log_prob(obs[idx], actions[idx]).mean()
+            self.bc_opt.zero_grad(set_to_none=True)
+            loss.backward()
+            self.bc_opt.step()
+        return {"bc_warmstart_nll": float(loss)}
+
+    def _base_state(self) -> dict:
+        return {"pi": self.pi.state_dict(), "vf": self.vf.state_dict()}
+
+    def _load_base(self, state: dict) -> None:
+        self.pi.load_state_dict(state["pi"])
+        self.vf.load_state_dict(state["vf"])
+
+
+def minibatches(n: int, batch_size: int, generator: torch.Generator):
+    """Index tensors covering a random permutation of range(n) in chunks of batch_size."""
+    perm = torch.randperm(n, generator=generator)
+    for start in range(0, n, batch_size):
+        yield perm[start:start + batch_size]

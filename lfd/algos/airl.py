@@ -1,0 +1,73 @@
+"""Adversarial Inverse Reinforcement Learning: a discriminator whose logit is a shaped reward.
+
+Fu, Luo, Levine (2018), "Learning Robust Rewards with Adversarial Inverse Reinforcement Learning".
+
+    f(s, a, s') = g(x) + gamma (1 - terminated) h(s') - h(s)       x = s (default) or (s, a)
+    D(s, a, s') = exp f / (exp f + pi(a|s)),   i.e.  logit D = f - log pi(a|s)
+
+D is trained with the same cross-entropy as GAIL (expert 1, policy 0; log pi under the current
+policy for both). The policy's reward is log D - log(1 - D) = f - log pi: the MaxEnt RL objective
+on f. The learned, exportable reward is g (state-only by default, so it transfers to new
+dynamics, as the paper argues); ``reward=learned`` retrains a fresh policy on it.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from lfd.algos.gail import DiscriminatorInput, bce_metrics, classifier
+from lfd.models.normalizer import RunningNormalizer
+
+
+class AIRLDiscriminator:
+    needs_log_prob = True
+
+    def __init__(self, dcfg, spec, device, gamma: float):
+        self.cfg, self.device, self.gamma = dcfg, device, gamma
+        self.g_inputs = DiscriminatorInput(dcfg.input if dcfg.input != "ss" else "s", dcfg.features, spec, device)
+        self.h_inputs = DiscriminatorInput("s", dcfg.features, spec, device)
+        self.g = classifier(self.g_inputs.dim, dcfg).to(device)
+        self.h = classifier(self.h_inputs.dim, dcfg).to(device)
+        self.g_norm = RunningNormalizer(self.g_inputs.dim, enabled=dcfg.normalize, device=device)
+        self.h_norm = RunningNormalizer(self.h_inputs.dim, enabled=dcfg.normalize, device=device)
+        self.opt = torch.optim.Adam(list(self.g.parameters()) + list(self.h.parameters()), lr=dcfg.lr)
+
+    def _g(self, rows: dict) -> torch.Tensor:
+        return self.g(self.g_norm(self.g_inputs(rows["obs"], rows["action"], rows["next_obs"]))).squeeze(-1)
+
+    def _h(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.h(self.h_norm(self.h_inputs(obs, None, None))).squeeze(-1)
+
+    def f(self, rows: dict) -> torch.Tensor:
+        return self._g(rows) + self.gamma * (1.0 - rows["terminated"]) * self._h(rows["next_obs"]) - self._h(rows["obs"])
+
+    @torch.no_grad()
+    def reward(self, rows: dict) -> torch.Tensor:
+        return self.f(rows) - rows["log_pi"]
+
+    @torch.no_grad()
+    def learned_reward(self, rows: dict) -> torch.Tensor:
+        return self._g(rows)
+
+    def update(self, policy: dict, expert: dict) -> dict:
+        for rows in (policy, expert):
+            self.g_norm.update(self.g_inputs(rows["obs"], rows["action"], rows["next_obs"]).cpu().numpy())
+            self.h_norm.update(self.h_inputs(rows["obs"], None, None).cpu().numpy())
+        logit_e = self.f(expert) - expert["log_pi"]
+        logit_p = self.f(policy) - policy["log_pi"]
+        loss, metrics = bce_metrics(logit_e, logit_p)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        return metrics
+
+    def state_dict(self) -> dict:
+        return {"g": self.g.state_dict(), "h": self.h.state_dict(), "g_norm": self.g_norm.state_dict(),
+                "h_norm": self.h_norm.state_dict(), "opt": self.opt.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.g.load_state_dict(state["g"])
+        self.h.load_state_dict(state["h"])
+        self.g_norm.load_state_dict(state["g_norm"])
+        self.h_norm.load_state_dict(state["h_norm"])
+        self.opt.load_state_dict(state["opt"])

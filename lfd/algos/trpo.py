@@ -1,0 +1,111 @@
+"""Trust Region Policy Optimisation: the natural-gradient policy step GAIL was published with.
+
+Schulman, Levine, Moritz, Jordan, Abbeel (2015), "Trust Region Policy Optimization"; used as the
+policy step of Ho & Ermon (2016), "Generative Adversarial Imitation Learning".
+
+    maximise  L(theta) = mean pi(a|s) / pi_old(a|s) A     s.t.  mean KL(pi_old || pi) <= delta
+
+The step direction x solves F x = g by conjugate gradient, F the Fisher matrix (Hessian of the
+mean KL, applied as Hessian-vector products, plus damping); the full step sqrt(2 delta / x'Fx) x
+is shrunk geometrically until the KL bound holds and the surrogate improves. The value network
+is fitted separately by Adam regression on the returns.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch.nn.utils import parameters_to_vector, vector_to_parameters
+
+from lfd.algos.actor_value import ActorValue, minibatches
+from lfd.algos.common import adam
+from lfd.data.rollout import RolloutBatch
+
+
+def conjugate_gradient(matvec, b: torch.Tensor, iters: int, tol: float = 1e-10) -> torch.Tensor:
+    """Solve A x = b for symmetric positive definite A given only x -> A x."""
+    x = torch.zeros_like(b)
+    r, p = b.clone(), b.clone()
+    rr = r @ r
+    for _ in range(iters):
+        ap = matvec(p)
+        alpha = rr / (p @ ap)
+        x += alpha * p
+        r -= alpha * ap
+        rr_new = r @ r
+        if rr_new < tol:
+            break
+        p = r + (rr_new / rr) * p
+        rr = rr_new
+    return x
+
+
+class TRPO(ActorValue):
+    def __init__(self, cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete=False):
+        super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete)
+        self.pi_params = list(self.pi.parameters())
+        self.vf_opt = adam(self.vf.parameters(), cfg.vf_lr)
+        self.generator = torch.Generator().manual_seed(0)
+
+    def update(self, data: RolloutBatch) -> dict:
+        cfg = self.cfg
+        obs = self.normalizer(data.obs)
+        adv = data.advantage
+        if cfg.normalize_advantage and len(adv) > 1:
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        with torch.no_grad():
+            old = tuple(t.detach() for t in self.pi.params(obs))
+
+        def surrogate() -> torch.Tensor:
+            log_prob = self.pi.log_prob_of(self.pi.params(obs), data.action)
+            return (torch.exp(log_prob - data.log_prob) * adv).mean()
+
+        def mean_kl() -> torch.Tensor:
+            return self.pi.kl(old, self.pi.params(obs)).mean()
+
+        loss = surrogate()
+        g = parameters_to_vector(torch.autograd.grad(loss, self.pi_params))
+        grad_kl = parameters_to_vector(torch.autograd.grad(mean_kl(), self.pi_params, create_graph=True))
+
+        def fisher_vector(v: torch.Tensor) -> torch.Tensor:
+            hv = torch.autograd.grad(grad_kl @ v, self.pi_params, retain_graph=True)
+            return parameters_to_vector(hv) + cfg.cg_damping * v
+
+        direction = conjugate_gradient(fisher_vector, g, cfg.cg_iters)
+        shs = 0.5 * direction @ fisher_vector(direction)
+        full_step = direction * torch.sqrt(2.0 * cfg.max_kl / shs.clamp(min=1e-12))
+        expected = g @ full_step
+        theta = parameters_to_vector(self.pi_params).detach()
+        accepted, kl, improvement, fraction = False, torch.zeros(()), torch.zeros(()), 1.0
+        with torch.no_grad():
+            for _ in range(cfg.line_search_steps):
+                vector_to_parameters(theta + fraction * full_step, self.pi_params)
+                improvement, kl = surrogate() - loss.detach(), mean_kl()
+                if kl <= cfg.max_kl and improvement > 0:
+                    accepted = True
+                    break
+                fraction *= cfg.line_search_decay
+            if not accepted:  # no step keeps the trust region: stay where we were
+                vector_to_parameters(theta, self.pi_params)
+
+        value_loss = torch.zeros(())
+        for _ in range(cfg.vf_epochs):
+            for idx in minibatches(len(data), cfg.batch_size, self.generator):
+                value_loss = (self.vf(obs[idx]).squeeze(-1) - data.ret[idx]).pow(2).mean()
+                self.vf_opt.zero_grad(set_to_none=True)
+                value_loss.backward()
+                self.vf_opt.step()
+        metrics = {"surrogate_gain": float(improvement) if accepted else 0.0, "kl": float(kl) if accepted else 0.0,
+                   "expected_gain": float(expected), "step_fraction": fraction if accepted else 0.0,
+                   "line_search_accepted": float(accepted), "value_loss": float(value_loss),
+                   "entropy": float(self.pi.entropy_of(self.pi.params(obs)).mean().detach())}
+        if not self.discrete:
+            metrics["std"] = float(self.pi.log_std.exp().mean())
+        return metrics
+
+    def state_dict(self) -> dict:
+        return {**self._base_state(), "vf_opt": self.vf_opt.state_dict(), "generator": self.generator.get_state()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self._load_base(state)
+        self.vf_opt.load_state_dict(state["vf_opt"])
+        self.generator.set_state(state["generator"])

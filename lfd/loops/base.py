@@ -1,0 +1,205 @@
+"""What every loop that steps environments shares: counters, the step-threshold schedule of logs,
+evaluations and checkpoints, Ctrl-C handling, and the bookkeeping of finished episodes.
+
+A loop family (off-policy, on-policy) subclasses :class:`EnvLoop` and writes ``_begin`` (reset
+the envs) and ``_iteration`` (step them, learn, advance ``counters.step``); the schedule here
+runs logs, evaluations and checkpoints whenever the step count crosses their thresholds.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lfd.errors import LfdError
+from lfd.runs.evaluate import evaluate
+from lfd.runs.metrics import MeanAccumulator
+from lfd.seeding import rng_state, set_rng_state
+
+EVAL_SEED_OFFSET = 1_000_000  # evaluation episodes never share seeds with training episodes
+
+
+class Interrupted(LfdError):
+    """Ctrl-C: the loop stopped at a consistent point and saved a checkpoint."""
+
+
+@dataclass
+class Counters:
+    """Everything about the loop's progress that a checkpoint must carry."""
+
+    step: int = 0  # env steps, all envs counted
+    updates: int = 0
+    episodes: int = 0
+    wall_time: float = 0.0  # seconds of training, summed over resumes
+    update_debt: float = 0.0  # fractional updates owed (updates_per_step need not be an integer)
+
+    def state_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class EpisodeStats:
+    """Returns, lengths and successes of the training episodes finished since the last log line."""
+
+    returns: list = field(default_factory=list)
+    lengths: list = field(default_factory=list)
+    successes: list = field(default_factory=list)
+
+    def pop(self) -> dict:
+        out = {}
+        if self.returns:
+            out = {"train/episode_return": float(np.mean(self.returns)),
+                   "train/episode_length": float(np.mean(self.lengths))}
+        if self.successes:
+            out["train/success"] = float(np.mean(self.successes))
+        self.returns, self.lengths, self.successes = [], [], []
+        return out
+
+
+class EnvLoop:
+    """The schedule and bookkeeping of a loop that trains by stepping ``envs``."""
+
+    def __init__(self, cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng: np.random.Generator,
+                 logger, display, demo_resets=None, reward_fn=None):
+        self.cfg, self.run, self.envs, self.eval_env, self.spec = cfg, run, envs, eval_env, spec
+        self.agent, self.policy, self.normalizer, self.rng = agent, policy, normalizer, rng
+        self.logger, self.display = logger, display
+        self.algo, self.trainer = cfg.algo, cfg.trainer
+        self.n = envs.num_envs
+        self.counters = Counters()
+        self.episode_stats = EpisodeStats()
+        self.update_metrics = MeanAccumulator()
+        self.stop_requested = False
+        self.last_eval: dict = {}
+        self.demo_resets = demo_resets
+        self.reward_fn = reward_fn  # None: the env's reward as it is
+        self.ep_return, self.ep_length = np.zeros(self.n), np.zeros(self.n, dtype=np.int64)
+
+    # ------------------------------------------------------------------------ checkpoint state
+    def state_dict(self) -> dict:
+        state = {"agent": self.agent.state_dict(), "normalizer": self.normalizer.state_dict(),
+                 "rng": rng_state(self.rng), "counters": self.counters.state_dict()}
+        if self.reward_fn is not None:
+            state["reward"] = self.reward_fn.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict, replay: dict | None) -> None:
+        self.agent.load_state_dict(state["agent"])
+        self.normalizer.load_state_dict(state["normalizer"])
+        set_rng_state(self.rng, state["rng"])
+        self.counters = Counters(**{k: type(getattr(Counters(), k))(v) for k, v in state["counters"].items()})
+        if self.reward_fn is not None and "reward" in state:
+            self.reward_fn.load_state_dict(state["reward"])
+
+    def save(self) -> None:
+        self.run.save_checkpoint(self.counters.step, self.state_dict(), None)
+
+    # ----------------------------------------------------------------------------------- loop
+    def _begin(self) -> None:
+        """Reset the envs (a resumed run starts new episodes with seeds it has not used before)."""
+        self.obs, _ = self.envs.reset(seed=self.cfg.seed + self.counters.step)
+
+    def _iteration(self) -> None:
+        raise NotImplementedError
+
+    def train(self) -> dict:
+        total = self.trainer.total_steps
+        next_log = _next_multiple(self.counters.step, self.trainer.log_every)
+        next_eval = _next_multiple(self.counters.step, self.trainer.eval_every)
+        next_ckpt = _next_multiple(self.counters.step, self.trainer.checkpoint_every)
+        t_start, t_log, step_log = time.perf_counter(), time.perf_counter(), self.counters.step
+        wall_offset = self.counters.wall_time
+        previous_handler = signal.signal(signal.SIGINT, self._request_stop)
+        try:
+            self._begin()
+            while self.counters.step < total and not self.stop_requested:
+                self._iteration()
+                self.counters.wall_time = wall_offset + time.perf_counter() - t_start
+                step = self.counters.step
+                if step >= next_log:
+                    sps = (step - step_log) / max(time.perf_counter() - t_log, 1e-9)
+                    self._log_train(sps)
+                    t_log, step_log = time.perf_counter(), step
+                    next_log = _next_multiple(step, self.trainer.log_every)
+                if step >= next_eval and step < total:
+                    self._evaluate()
+                    next_eval = _next_multiple(step, self.trainer.eval_every)
+                if step >= next_ckpt and step < total:
+                    self.save()
+                    next_ckpt = _next_multiple(step, self.trainer.checkpoint_every)
+        finally:
+            signal.signal(signal.SIGINT, previous_handler)
+        if self.stop_requested:
+            self.save()
+            raise Interrupted(f"interrupted at step {self.counters.step}; checkpoint saved; continue with "
+                              f"`lfd train resume={self.run.path}`")
+        result = self._evaluate()
+        self.save()
+        return result
+
+    def _request_stop(self, signum, frame) -> None:
+        if self.stop_requested:  # a second Ctrl-C: stop now, keeping the last complete checkpoint
+            raise KeyboardInterrupt
+        self.stop_requested = True
+
+    def _track_episodes(self, reward: np.ndarray, done: np.ndarray, info: dict) -> None:
+        """Add one step of env rewards (the task's, before any reward mix) to the running episodes."""
+        self.ep_return += reward
+        self.ep_length += 1
+        for i in np.flatnonzero(done):
+            self.episode_stats.returns.append(float(self.ep_return[i]))
+            self.episode_stats.lengths.append(int(self.ep_length[i]))
+            final_info = info.get("final_info", {})
+            if "is_success" in final_info:
+                self.episode_stats.successes.append(float(final_info["is_success"][i]))
+            self.ep_return[i], self.ep_length[i] = 0.0, 0
+            self.counters.episodes += 1
+
+    # ---------------------------------------------------------------------------- reporting
+    def _log_train(self, sps: float) -> None:
+        metrics = {f"train/{k}": v for k, v in self.update_metrics.pop().items()}
+        metrics.update(self.episode_stats.pop())
+        metrics.update({"sps": round(sps, 1), "updates": self.counters.updates,
+                        "episodes": self.counters.episodes})
+        if self.demo_resets is not None:
+            metrics["train/demo_resets"] = self.demo_resets.count
+        self.logger.log(self.counters.step, self.counters.wall_time, metrics)
+        self.display.update(self.counters.step, sps=sps)
+
+    def _evaluate(self) -> dict:
+        result = evaluate(self.policy, self.eval_env, self.trainer.eval_episodes,
+                          seed=self.cfg.seed + EVAL_SEED_OFFSET)
+        metrics = {"eval/return": result["return_mean"], "eval/return_std": result["return_std"],
+                   "eval/length": result["length_mean"]}
+        if result["success_rate"] is not None:
+            metrics["eval/success"] = result["success_rate"]
+        self.logger.log(self.counters.step, self.counters.wall_time, metrics)
+        self.display.update(self.counters.step, eval_return=result["return_mean"],
+                            eval_success=result["success_rate"])
+        self.last_eval = {**result, "step": self.counters.step}
+        return self.last_eval
+
+
+def _next_multiple(step: int, every: int) -> float:
+    """The first multiple of ``every`` above ``step`` (never, for every <= 0)."""
+    return float("inf") if every <= 0 else (step // every + 1) * every
+
+
+def final_observations(next_obs, info: dict, done: np.ndarray):
+    """``next_obs`` with the true last observation where an episode ended (same-step autoreset
+    puts the reset observation in ``next_obs`` and the final one in ``info['final_obs']``)."""
+    if not done.any():
+        return next_obs
+    if isinstance(next_obs, dict):
+        out = {k: v.copy() for k, v in next_obs.items()}
+        for i in np.flatnonzero(done):
+            for k in out:
+                out[k][i] = info["final_obs"][i][k]
+        return out
+    out = next_obs.copy()
+    for i in np.flatnonzero(done):
+        out[i] = info["final_obs"][i]
+    return out

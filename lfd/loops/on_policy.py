@@ -1,0 +1,66 @@
+"""The on-policy loop (PPO, TRPO; GAIL and AIRL when the reward is learned).
+
+Each iteration collects ``algo.n_steps`` steps from every env with the current policy, sets the
+rollout's reward (the task's, or the reward function's: a discriminator trained on this rollout
+against the demos, or a mix), computes GAE advantages and runs one policy update. Logs,
+evaluations and checkpoints follow the step schedule of :class:`EnvLoop`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from lfd.data.rollout import Rollout, RolloutBatch, gae
+from lfd.envs.make import policy_input
+from lfd.loops.base import EnvLoop, final_observations
+
+
+class OnPolicyTrainer(EnvLoop):
+    def __init__(self, cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, display,
+                 demo_resets=None, reward_fn=None):
+        super().__init__(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, display,
+                         demo_resets, reward_fn)
+        agent.generator.manual_seed(cfg.seed)
+
+    def _iteration(self) -> None:
+        agent, spec = self.agent, self.spec
+        rollout = Rollout(self.algo.n_steps, self.n, spec.obs_dim, spec.stored_act_dim)
+        obs = self.obs
+        for _ in range(self.algo.n_steps):
+            x = policy_input(obs)
+            action, log_prob, value = (t.cpu().numpy() for t in agent.explore(torch.as_tensor(x, device=agent.device)))
+            next_obs, reward, terminated, truncated, info = self.envs.step(spec.to_env_action(action))
+            done = np.logical_or(terminated, truncated)
+            final = policy_input(final_observations(next_obs, info, done))
+            rollout.add(x, action, log_prob, value, reward, final, terminated, done)
+            if self.demo_resets is not None:
+                next_obs = self.demo_resets.apply(self.envs, next_obs, done)
+            self._track_episodes(reward, done, info)
+            self.counters.step += self.n
+            obs = next_obs
+        self.obs = obs
+
+        metrics = {}
+        if self.reward_fn is None:
+            rollout.reward = rollout.task_reward
+        else:
+            rollout.reward, metrics = self.reward_fn.on_rollout(rollout, agent)
+        metrics.update(agent.update(self._batch(rollout)))
+        self.update_metrics.add(metrics)
+        self.counters.updates += 1
+        # After the update, so the rollout's log-probs and values were taken under one set of statistics.
+        self.normalizer.update(rollout.flat("obs"))
+
+    def _batch(self, rollout: Rollout) -> RolloutBatch:
+        device = self.agent.device
+        next_value = self.agent.value(torch.as_tensor(rollout.flat("next_obs"), device=device)).cpu().numpy()
+        next_value = next_value.reshape(rollout.reward.shape)
+        adv = gae(rollout.reward.astype(np.float32), rollout.value, next_value, rollout.terminated, rollout.done,
+                  self.algo.gamma, self.algo.gae_lambda)
+
+        def t(x):
+            return torch.as_tensor(x.reshape((-1,) + x.shape[2:]), device=device)
+
+        return RolloutBatch(t(rollout.obs), t(rollout.action), t(rollout.log_prob), t(rollout.value), t(adv),
+                            t(adv + rollout.value))

@@ -1,0 +1,192 @@
+"""GAIL, AIRL and the reward group: discriminator behaviour, reward conventions, the mix, learned
+rewards, and the one-line errors for rewards that cannot work."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from conftest import final_eval, read_jsonl
+from lfd.algos.airl import AIRLDiscriminator
+from lfd.algos.gail import GAILDiscriminator, feature_indices
+from lfd.config import DiscriminatorConfig, RewardConfig
+from lfd.envs.make import EnvSpec, make_env
+from lfd.reward import RewardFunction
+
+
+def spec_of(env_id: str) -> EnvSpec:
+    env = make_env(OmegaConf.create({"id": env_id, "kwargs": {}, "max_episode_steps": None}))
+    spec = EnvSpec.of(env)
+    env.close()
+    return spec
+
+
+def rows(obs, action, terminated=None):
+    n = obs.shape[0]
+    return {"obs": obs, "action": action, "next_obs": obs,
+            "terminated": torch.zeros(n) if terminated is None else terminated, "log_pi": torch.zeros(n)}
+
+
+def dcfg(**kw):
+    return OmegaConf.merge(OmegaConf.structured(DiscriminatorConfig), kw)
+
+
+def test_discriminator_loss_falls_on_separable_data():
+    spec = spec_of("Pendulum-v1")
+    disc = GAILDiscriminator(dcfg(), spec, torch.device("cpu"), 0.99)
+    gen = torch.Generator().manual_seed(0)
+    expert = rows(torch.randn(256, 3, generator=gen) + 2.0, torch.full((256, 1), 0.5))
+    policy = rows(torch.randn(256, 3, generator=gen) - 2.0, torch.full((256, 1), -0.5))
+    first = disc.update(policy, expert)["disc_loss"]
+    for _ in range(200):
+        last = disc.update(policy, expert)
+    assert last["disc_loss"] < 0.5 * first
+    assert last["disc_expert_acc"] > 0.95 and last["disc_policy_acc"] > 0.95
+    # D is the probability of "expert": expert rows get the larger reward, in both forms.
+    assert disc.reward(expert).mean() > disc.reward(policy).mean()
+
+
+def test_reward_forms_follow_the_documented_signs_and_scales():
+    spec = spec_of("Pendulum-v1")
+    batch = rows(torch.randn(64, 3), torch.rand(64, 1) * 2 - 1)
+    gail = GAILDiscriminator(dcfg(), spec, torch.device("cpu"), 0.99)
+    log_d = GAILDiscriminator(dcfg(reward_form="log_d"), spec, torch.device("cpu"), 0.99)
+    log_d.net.load_state_dict(gail.net.state_dict())
+    with torch.no_grad():
+        d = torch.sigmoid(gail.net(gail._x(batch)).squeeze(-1))
+    assert torch.all(gail.reward(batch) >= 0) and torch.allclose(gail.reward(batch), -torch.log(1 - d), atol=1e-5)
+    assert torch.all(log_d.reward(batch) <= 0) and torch.allclose(log_d.reward(batch), torch.log(d), atol=1e-5)
+
+
+def test_airl_reward_is_f_minus_log_pi_and_exports_g():
+    spec = spec_of("Pendulum-v1")
+    airl = AIRLDiscriminator(dcfg(input="s"), spec, torch.device("cpu"), 0.9)
+    batch = rows(torch.randn(16, 3), torch.zeros(16, 1), terminated=torch.tensor([0.0, 1.0] * 8))
+    batch["next_obs"] = torch.randn(16, 3)
+    batch["log_pi"] = torch.randn(16)
+    with torch.no_grad():
+        g, h, h_next = airl._g(batch), airl._h(batch["obs"]), airl._h(batch["next_obs"])
+    f = g + 0.9 * (1 - batch["terminated"]) * h_next - h
+    assert torch.allclose(airl.reward(batch), f - batch["log_pi"], atol=1e-6)
+    assert torch.allclose(airl.learned_reward(batch), g)
+
+
+class ConstantTerm:
+    needs_log_prob, absorbing = False, False
+
+    def reward(self, rows):
+        return rows["obs"][:, 0] * 3.0
+
+    learned_reward = reward
+
+
+@pytest.mark.parametrize("normalize", [False, True])
+def test_lam_zero_and_one_are_the_pure_rewards_exactly(normalize):
+    cfg = OmegaConf.merge(OmegaConf.structured(RewardConfig), {"normalize": normalize})
+    task = np.random.default_rng(0).standard_normal(50).astype(np.float32)
+    imitation = np.random.default_rng(1).standard_normal(50).astype(np.float32) * 4 + 1
+    pure = {}
+    for lam in (0.0, 1.0, 0.25):
+        fn = RewardFunction(cfg, ConstantTerm(), lam, False, None, "cpu", 0, 0.99)
+        pure[lam], _ = fn.combine(task, imitation)
+    if not normalize:
+        assert np.array_equal(pure[0.0], task) and np.array_equal(pure[1.0], imitation)
+        assert np.allclose(pure[0.25], 0.25 * imitation + 0.75 * task)
+    else:  # each term divided by its own running std: lam weighs terms of unit scale
+        assert np.allclose(pure[0.0], task / task.std(), atol=1e-5)
+        assert np.allclose(pure[1.0], imitation / imitation.std(), atol=1e-5)
+
+
+def test_absorbing_state_values_termination_as_forever():
+    spec = spec_of("CartPole-v1")
+    term = GAILDiscriminator(dcfg(), spec, torch.device("cpu"), 0.9)
+    cfg = OmegaConf.structured(RewardConfig)
+    fn = RewardFunction(cfg, term, 1.0, True, None, "cpu", 0, 0.9)
+    batch = rows(torch.randn(4, 4), torch.zeros(4, 1), terminated=torch.tensor([0.0, 1.0, 0.0, 1.0]))
+    scored, metrics = fn._score(batch)
+    plain = term.reward(batch).numpy()
+    r_abs = term.absorbing_reward()
+    assert metrics["reward/absorbing"] == r_abs
+    assert np.allclose(scored, plain + 0.9 * batch["terminated"].numpy() * r_abs / (1 - 0.9), atol=1e-5)
+
+
+def test_fetch_feature_names_select_the_object_and_hide_the_arm():
+    spec = spec_of("FetchPickAndPlace-v4")
+    idx = feature_indices(["object_pos", "object_rot", "desired_goal"], spec)
+    assert idx.tolist() == [3, 4, 5, 11, 12, 13, 25, 26, 27]
+    assert feature_indices([0, 7], spec).tolist() == [0, 7]
+    assert len(feature_indices(None, spec)) == spec.obs_dim
+
+
+def test_mix_and_learned_reward_end_to_end(lfd, tmp_path, monkeypatch):
+    """A GAIL run mixing in the task reward, then a fresh PPO on the reward that run learned."""
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=pendulum", "episodes=2").code == 0
+    gail = lfd("train", "algo=gail", "env=pendulum", "preset=smoke", "demos=pendulum/scripted-v0",
+               "reward=mix", "reward.lam=0.5", runs_root=tmp_path / "gail")
+    assert gail.code == 0, gail.err
+    train = [e for e in read_jsonl(gail.run_dir / "metrics.jsonl") if "sps" in e][-1]
+    assert train["train/reward/total"] == pytest.approx(
+        0.5 * train["train/reward/imitation"] + 0.5 * train["train/reward/task"], rel=1e-4, abs=1e-4)
+    ppo = lfd("train", "algo=ppo", "env=pendulum", "preset=smoke", "reward=learned",
+              f"reward.path={gail.run_dir}", runs_root=tmp_path / "ppo")
+    assert ppo.code == 0, ppo.err
+    train = [e for e in read_jsonl(ppo.run_dir / "metrics.jsonl") if "sps" in e][-1]
+    assert "train/reward/imitation" in train and "train/disc_loss" not in train  # frozen: no training
+
+
+def test_on_policy_demo_resets_start_episodes_from_demo_states(lfd, tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=fetch_reach", "episodes=3").code == 0
+    result = lfd("train", "algo=gail", "env=fetch_reach", "preset=smoke", "demos=fetch_reach/scripted-v0",
+                 "algo.demo_reset_prob=1.0", "reward.discriminator.features=[grip_pos,desired_goal]")
+    assert result.code == 0, result.err
+    train = [e for e in read_jsonl(result.run_dir / "metrics.jsonl") if "sps" in e]
+    assert train[-1]["train/demo_resets"] >= 6  # every episode after the first (50 steps each)
+
+
+def test_gail_imitates_cartpole_from_four_demos(lfd, tmp_path, monkeypatch):
+    """About 20 s. The log D reward (<= 0) with absorbing states: without them, log D teaches the
+    policy to end episodes at once; with them it has to imitate the expert to score."""
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=cartpole", "episodes=4").code == 0
+    result = lfd("train", "algo=gail", "env=cartpole", "demos=cartpole/scripted-v0", "model=mlp_small",
+                 "reward.discriminator.reward_form=log_d", "trainer.total_steps=25000", "trainer.eval_every=0",
+                 "trainer.eval_episodes=5")
+    assert result.code == 0, result.err
+    assert final_eval(result.run_dir)["return_mean"] >= 450
+
+
+@pytest.mark.parametrize("args, message", [
+    (["algo=gail", "reward=mix", "reward.lam=1.5"], "reward.lam must be in [0, 1]"),
+    (["algo=gail"], "reward=imitation trains a discriminator against demonstrations"),
+    (["algo=ppo", "reward=mix"], "give demos="),
+    (["algo=ppo", "reward=learned"], "reward=learned needs reward.path"),
+    (["algo=ppo", "reward=frobnicate"], "Could not find 'reward/frobnicate'"),
+    (["algo=gail_sac", "algo.adversary=airl", "demos=x/y-v0"], "algo.adversary=airl needs"),
+    (["algo=bc", "reward=imitation", "demos=x/y-v0"], "needs an algorithm that learns from rewards"),
+    (["algo=ppo", "algo.bc_warmstart_updates=10"], "clones demonstrations"),
+])
+def test_bad_reward_input_is_one_line_and_exit_2(lfd, args, message):
+    result = lfd("train", "env=pendulum", "preset=smoke", *args)
+    assert result.code == 2, result.err
+    assert message in result.err
+    assert result.err.strip().count("\n") == 0 and result.err.startswith("error: ")
+
+
+def test_bad_feature_mask_and_learned_path_are_one_line_errors(lfd, tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=pendulum", "episodes=2").code == 0
+    bad_key = lfd("train", "algo=gail", "env=pendulum", "preset=smoke", "demos=pendulum/scripted-v0",
+                  "reward.discriminator.features=[object_pos]")
+    assert bad_key.code == 2 and "unknown key 'object_pos'" in bad_key.err
+    bad_index = lfd("train", "algo=gail", "env=pendulum", "preset=smoke", "demos=pendulum/scripted-v0",
+                    "reward.discriminator.features=[7]")
+    assert bad_index.code == 2 and "index 7 is outside the policy input" in bad_index.err
+    plain = lfd("train", "algo=ppo", "env=pendulum", "preset=smoke", runs_root=tmp_path / "ppo")
+    assert plain.code == 0
+    no_reward = lfd("train", "algo=ppo", "env=pendulum", "preset=smoke", "reward=learned",
+                    f"reward.path={plain.run_dir}")
+    assert no_reward.code == 2 and "holds no learned reward" in no_reward.err
