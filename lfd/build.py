@@ -27,8 +27,9 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
     """Errors for combinations that cannot work, before any env step or network is built."""
     entry = lookup(cfg.algo.name)
     check_reward_config(cfg)
-    if getattr(cfg.algo, "adversary", "gail") == "airl" and entry.loop != "on_policy":
-        raise LfdError(f"algo.adversary=airl needs the policy's log-probabilities of demo actions: use an on-policy "
+    adversary = getattr(cfg.algo, "adversary", "gail")
+    if adversary in ("airl", "gcl") and entry.loop != "on_policy":
+        raise LfdError(f"algo.adversary={adversary} needs the policy's log-probabilities of demo actions: use an on-policy "
                        f"algo (airl, ppo, trpo), not {cfg.algo.name}")
     if cfg.reward.name != "task" and entry.loop not in ("off_policy", "on_policy"):
         raise LfdError(f"reward={cfg.reward.name} needs an algorithm that learns from rewards; {cfg.algo.name} "

@@ -157,7 +157,7 @@ class OnPolicyConfig:
     lr: float = 3e-4  # Adam step size (PPO: policy and value; TRPO: the BC warm start only)
     log_std_init: float = 0.0  # initial log std of the Gaussian policy (continuous actions)
     batch_size: int = 64  # minibatch size of the gradient steps
-    adversary: str = "gail"  # the discriminator reward=imitation|mix trains: gail | airl
+    adversary: str = "gail"  # the discriminator reward=imitation|mix trains: gail | airl | gcl
     demo_reset_prob: float = 0.0  # fraction of training episodes started from a recorded demo state
     bc_warmstart_updates: int = 0  # maximum-likelihood steps on the demos before the first rollout
 

@@ -33,6 +33,7 @@ ALGORITHMS: dict[str, AlgoEntry] = {
     "gail": AlgoEntry(PPO, "on_policy", "any"),  # PPO on reward=imitation (GAIL's discriminator)
     "gail_trpo": AlgoEntry(TRPO, "on_policy", "any"),  # the original GAIL: TRPO policy steps
     "airl": AlgoEntry(PPO, "on_policy", "any"),  # PPO on AIRL's discriminator
+    "gcl": AlgoEntry(PPO, "on_policy", "any"),  # PPO on guided cost learning's -cost
     "gail_sac": AlgoEntry(SAC, "off_policy", "continuous"),  # off-policy adversarial imitation (DAC-style)
     "sac": AlgoEntry(SAC, "off_policy", "continuous"),
     "sac_her": AlgoEntry(SAC, "off_policy", "continuous"),

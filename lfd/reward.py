@@ -21,7 +21,7 @@ import torch
 from lfd.errors import LfdError, one_of
 
 REWARDS = ("task", "imitation", "mix", "learned")
-ADVERSARIES = ("gail", "airl")
+ADVERSARIES = ("gail", "airl", "gcl")
 
 
 class RunningScale:
@@ -53,10 +53,11 @@ class RunningScale:
 def make_adversary(kind: str, dcfg, spec, device, gamma: float):
     from lfd.algos.airl import AIRLDiscriminator
     from lfd.algos.gail import GAILDiscriminator
+    from lfd.algos.gcl import GCLCost
 
     if kind not in ADVERSARIES:
         raise one_of("algo.adversary", kind, ADVERSARIES)
-    return (GAILDiscriminator if kind == "gail" else AIRLDiscriminator)(dcfg, spec, device, gamma)
+    return {"gail": GAILDiscriminator, "airl": AIRLDiscriminator, "gcl": GCLCost}[kind](dcfg, spec, device, gamma)
 
 
 class RewardFunction:

@@ -11,6 +11,7 @@ from omegaconf import OmegaConf
 from conftest import final_eval, read_jsonl
 from lfd.algos.airl import AIRLDiscriminator
 from lfd.algos.gail import GAILDiscriminator, feature_indices
+from lfd.algos.gcl import GCLCost
 from lfd.config import DiscriminatorConfig, RewardConfig
 from lfd.envs.make import EnvSpec, make_env
 from lfd.reward import RewardFunction
@@ -46,6 +47,24 @@ def test_discriminator_loss_falls_on_separable_data():
     assert last["disc_expert_acc"] > 0.95 and last["disc_policy_acc"] > 0.95
     # D is the probability of "expert": expert rows get the larger reward, in both forms.
     assert disc.reward(expert).mean() > disc.reward(policy).mean()
+
+
+def test_gcl_cost_falls_on_demos_and_rises_elsewhere():
+    """Policy samples from a uniform pi (log pi = log 1/2 per unit of [-1, 1]): after fitting, demo
+    pairs cost less than the policy's, and the reward -c ranks them the same way."""
+    spec = spec_of("Pendulum-v1")
+    gcl = GCLCost(dcfg(), spec, torch.device("cpu"), 0.99)
+    gen = torch.Generator().manual_seed(0)
+    expert = rows(torch.randn(256, 3, generator=gen) * 0.1 + 1.0, torch.full((256, 1), 0.8))
+    policy = rows(torch.randn(256, 3, generator=gen), torch.rand(256, 1, generator=gen) * 2 - 1)
+    policy["log_pi"] = torch.full((256,), float(np.log(0.5)))
+    expert["log_pi"] = torch.full((256,), float(np.log(0.5)))
+    first = gcl.update(policy, expert)["gcl_loss"]
+    for _ in range(200):
+        last = gcl.update(policy, expert)
+    assert last["gcl_loss"] < first
+    assert last["gcl_cost_expert"] < last["gcl_cost_policy"]
+    assert gcl.reward(expert).mean() > gcl.reward(policy).mean()
 
 
 def test_reward_forms_follow_the_documented_signs_and_scales():

@@ -16,7 +16,7 @@ from lfd.registry import ALGORITHMS
 from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
 
 ON_POLICY = sorted(name for name, entry in ALGORITHMS.items() if entry.loop == "on_policy")
-ADVERSARIAL = ("gail", "gail_trpo", "airl")
+ADVERSARIAL = ("gail", "gail_trpo", "airl", "gcl")
 
 
 @pytest.mark.parametrize("algo", ON_POLICY)
@@ -37,7 +37,8 @@ def test_every_on_policy_algo_runs_end_to_end(lfd, algo, tmp_path, monkeypatch):
     assert train[-1]["updates"] == 3
     assert ("train/policy_loss" if "trpo" not in algo else "train/line_search_accepted") in train[-1]
     if algo in ADVERSARIAL:
-        assert "train/disc_loss" in train[-1] and "train/reward/imitation" in train[-1]
+        assert ("train/gcl_loss" if algo == "gcl" else "train/disc_loss") in train[-1]
+        assert "train/reward/imitation" in train[-1]
     status = json.loads((run / "run.json").read_text())
     assert status["status"] == "done" and status["step"] == 384
     state, meta, _ = load_checkpoint(resolve_checkpoint(run))
