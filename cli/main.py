@@ -1,4 +1,4 @@
-"""`lfd train | eval` (``demos`` and ``report`` arrive with their issues).
+"""`lfd train | eval | demos | report | sweep`.
 
 ``lfd train`` hands its arguments to Hydra unchanged, so overrides, ``-m`` sweeps, ``--cfg job``
 and ``--help`` behave as Hydra documents. Errors of lfd's own (:class:`lfd.errors.LfdError`) print
@@ -20,11 +20,15 @@ commands:
   demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
   demos info <dataset_id> [root=DIR]
   demos validate <dataset_id> env=<env> [root=DIR]
+  report <dir> [<dir> ...] [metric=eval/return x=step|wall_time out=DIR allow_running=false]
+                               table, CSV, Markdown and learning curves over seeds (sweeps or any runs)
+  sweep status <dir>           done, failed, running and lost jobs of a sweep (exit 1 if any failed)
 
 examples:
   lfd train                                    # SAC+HER on FetchReach, about a minute on a CPU
   lfd train algo=td3 env=hopper trainer.total_steps=200000
-  lfd train -m algo=sac_her,td3_her seed=0,1,2
+  lfd train -m algo=sac_her,td3_her seed=0,1,2 hydra/launcher=joblib hydra.launcher.n_jobs=2
+  lfd report runs/multirun/<stamp> metric=eval/success
   lfd train resume=runs/sac_her/fetch_reach/<stamp>
   lfd eval runs/sac_her/fetch_reach/<stamp> episodes=50
 """
@@ -74,8 +78,10 @@ def main(argv: list[str] | None = None) -> int:
         if command == "demos":
             return demos_command(args)
         if command == "report":
-            return fail(f"`lfd {command}` is not implemented yet (see the issue tracker)")
-        return fail(f"unknown command '{command}'; valid: eval, train (lfd --help)")
+            return report_command(args)
+        if command == "sweep":
+            return sweep_command(args)
+        return fail(f"unknown command '{command}'; valid: train, eval, demos, report, sweep (lfd --help)")
     except LfdError as exc:
         return fail(str(exc), exit_code(exc))
     except KeyboardInterrupt:
@@ -86,11 +92,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 # ----------------------------------------------------------------------------------------- train
-_failures: list[str] = []
-
-
-def _train_task(cfg) -> None:
-    """Hydra's task function: one job (a single run, or one job of a sweep)."""
+def _train_task(cfg):
+    """Hydra's task function: one job (a single run, or one job of a sweep). Returns the final
+    evaluation's ``trainer.objective`` (what the Optuna sweeper maximises); None for a failed job."""
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
@@ -100,17 +104,29 @@ def _train_task(cfg) -> None:
     from lfd.runs.run_dir import record_failure
 
     hc = HydraConfig.get()
+    multirun = hc.mode == RunMode.MULTIRUN
+    if multirun:  # each job, in whatever process a launcher gives it: its own thread count
+        import torch
+
+        torch.set_num_threads(cfg.threads)
     try:
-        train(cfg, Path(hc.runtime.output_dir), list(hc.overrides.task))
+        result = train(cfg, Path(hc.runtime.output_dir), list(hc.overrides.task))
+        objective = result["success_rate"] if cfg.trainer.objective == "success" else result["return_mean"]
+        return float("nan") if objective is None else float(objective)
     except LfdError as exc:
         if not cfg.resume:
             record_failure(Path(hc.runtime.output_dir), str(exc))
-        if hc.mode == RunMode.MULTIRUN:  # a failed job is reported, and the sweep goes on
+        if multirun:  # a failed job is recorded in its run.json, and the sweep goes on
             print(f"error: job {hc.job.num} ({hc.job.override_dirname}): {exc}", file=sys.stderr)
-            _failures.append(f"{hc.job.num}: {exc}")
             return
         # SystemExit passes through Hydra's own reporting, which would print a traceback.
         raise SystemExit(fail(str(exc), exit_code(exc))) from None
+    except Exception as exc:  # a bug: in a sweep, the job is marked failed and the others go on
+        if not multirun:
+            raise
+        record_failure(Path(hc.runtime.output_dir), f"{type(exc).__name__}: {exc}")
+        print(f"error: job {hc.job.num} ({hc.job.override_dirname}) crashed: {type(exc).__name__}: {exc}",
+              file=sys.stderr)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -193,12 +209,35 @@ def train_command(args: list[str]) -> int:
     # `demos=<dataset id>` is shorthand for demos.dataset=<id> (ids contain '/', so demos is no group).
     args = [f"demos.dataset={a.split('=', 1)[1]}" if a.startswith("demos=") else a for a in args]
     check_overrides(args)
-    _failures.clear()
+    multirun = any(a in ("-m", "--multirun") for a in args)
+    sweep_dir = None
+    if multirun:  # a known sweep directory, so its jobs can be counted afterwards, whatever the launcher
+        given = [a.split("=", 1)[1] for a in args if a.startswith("hydra.sweep.dir=")]
+        root = next((a.split("=", 1)[1] for a in reversed(args) if a.startswith("runs_root=")), "runs")
+        import time
+
+        sweep_dir = Path(given[-1]) if given else Path(root) / "multirun" / time.strftime("%Y%m%d-%H%M%S")
+        if not given:
+            args = args + [f"hydra.sweep.dir={sweep_dir}"]
     sys.argv = ["lfd train", *args]
     os.environ.setdefault("HYDRA_FULL_ERROR", "0")
     hydra.main(config_path=str(conf_dir()), config_name="train", version_base="1.3")(_train_task)()
-    if _failures:
-        return fail(f"{len(_failures)} sweep job(s) failed: " + "; ".join(_failures))
+    if sweep_dir is not None:
+        return _sweep_summary(sweep_dir)
+    return 0
+
+
+def _sweep_summary(sweep_dir: Path) -> int:
+    """After a sweep: one line of job counts; a non-zero exit if any job failed or went missing."""
+    from lfd.report.report import sweep_status
+
+    jobs = sweep_status([sweep_dir]) if sweep_dir.exists() else {}
+    counts = ", ".join(f"{len(v)} {k}" for k, v in sorted(jobs.items())) or "no jobs"
+    print(f"sweep {sweep_dir}: {counts}", file=sys.stderr)
+    bad = {k: v for k, v in jobs.items() if k != "done"}
+    if bad:
+        return fail(f"sweep {sweep_dir}: " + "; ".join(f"{k}: {', '.join(p.name for p in v)}" for k, v in bad.items())
+                    + f" (lfd sweep status {sweep_dir})")
     return 0
 
 
@@ -305,6 +344,58 @@ def eval_command(args: list[str]) -> int:
     console.print(table)
     console.print(f"wrote {result['eval_json']}" + (f" and {result['video']}" if "video" in result else ""))
     return 0
+
+
+# ---------------------------------------------------------------------------------- report, sweep
+def report_command(args: list[str]) -> int:
+    if not args or any(a in ("-h", "--help") for a in args):
+        print(USAGE)
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    from lfd.errors import LfdError
+    from lfd.report.report import build_report, write_report
+
+    paths = [Path(a) for a in args if "=" not in a]
+    options = dict(a.split("=", 1) for a in args if "=" in a)
+    unknown = set(options) - {"metric", "x", "out", "allow_running"}
+    if unknown:
+        raise LfdError(f"lfd report: unknown option(s) {', '.join(sorted(unknown))}; valid: metric, x, out, allow_running")
+    if not paths:
+        raise LfdError("lfd report needs at least one directory of runs")
+    report = build_report(paths, options.get("metric", "eval/return"), options.get("x", "step"),
+                          options.get("allow_running", "false").lower() in ("1", "true", "yes"))
+    out = Path(options["out"]) if "out" in options else (paths[0] / "report" if len(paths) == 1 else Path("lfd-report"))
+    written = write_report(report, out)
+    table = Table(title=f"final {report['metric']} over seeds (IQM with 95% bootstrap interval)")
+    for column in ("group", "runs", "mean", "std", "IQM", "95% CI", "normalised", "step"):
+        table.add_column(column, justify="left" if column == "group" else "right")
+    for r in report["rows"]:
+        norm = "-" if r["iqm_normalised"] is None else f"{r['iqm_normalised']:.3f}"
+        table.add_row(r["group"], str(r["runs"]), f"{r['mean']:.4g}", f"{r['std']:.3g}", f"{r['iqm']:.4g}",
+                      f"[{r['iqm_ci_low']:.4g}, {r['iqm_ci_high']:.4g}]", norm, str(r["final_step"]))
+    console = Console()
+    console.print(table)
+    for note in report["notes"]:
+        console.print(f"note: {note}")
+    console.print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def sweep_command(args: list[str]) -> int:
+    from rich.console import Console
+
+    from lfd.errors import LfdError
+    from lfd.report.report import sweep_status
+
+    if len(args) != 2 or args[0] != "status":
+        raise LfdError("usage: lfd sweep status <sweep dir>")
+    jobs = sweep_status([Path(args[1])])
+    console = Console()
+    for status in sorted(jobs):
+        console.print(f"{status:12s} {len(jobs[status]):3d}  " + " ".join(p.name for p in jobs[status]))
+    return 1 if any(k in jobs for k in ("failed", "lost")) else 0
 
 
 def entry() -> None:

@@ -312,6 +312,7 @@ class TrainerConfig:
     checkpoint_every: int = 10_000  # env steps between checkpoints (one is always written at the end)
     keep_checkpoints: int = 3  # older step_<n> directories are deleted (0 keeps all)
     save_replay: bool = True  # put the replay buffer in checkpoints so resume is exact
+    objective: str = "return"  # what a sweep's job returns (the Optuna sweeper maximises it): return | success
 
 
 @dataclass

@@ -70,7 +70,7 @@ def test_gcl_cost_falls_on_demos_and_rises_elsewhere():
 def test_reward_forms_follow_the_documented_signs_and_scales():
     spec = spec_of("Pendulum-v1")
     batch = rows(torch.randn(64, 3), torch.rand(64, 1) * 2 - 1)
-    gail = GAILDiscriminator(dcfg(), spec, torch.device("cpu"), 0.99)
+    gail = GAILDiscriminator(dcfg(reward_form="gail"), spec, torch.device("cpu"), 0.99)
     log_d = GAILDiscriminator(dcfg(reward_form="log_d"), spec, torch.device("cpu"), 0.99)
     log_d.net.load_state_dict(gail.net.state_dict())
     with torch.no_grad():
