@@ -14,8 +14,8 @@ REFERENCES: dict[str, tuple[float, float]] = {
     "Walker2d-v5": (1.629008, 4592.3),
     "Ant-v5": (-325.6, 3879.7),
     "CartPole-v1": (16.8, 500.0),
-    "Acrobot-v1": (-500.0, -82.0),
-    "MountainCar-v0": (-200.0, -120.3),
+    "Acrobot-v1": (-500.0, -130.3),
+    "MountainCar-v0": (-200.0, -119.5),
     "Pendulum-v1": (-1182.4, -139.4),
 }
 

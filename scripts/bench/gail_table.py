@@ -2,7 +2,8 @@
 
     python scripts/bench/gail_table.py [envs=cartpole,acrobot,mountain_car] [trajectories=1,4,7,10]
         [algo=gail] [steps=cartpole:30000,acrobot:50000,mountain_car:100000,pendulum:20000]
-        [eval_episodes=10] [seed=0] [extra lfd overrides with a dot, e.g. reward.discriminator.reward_form=gail]
+        [eval_episodes=10] [seed=0] [any other lfd train override, e.g. reward.discriminator.reward_form=gail,
+        or algo=dqn reward=imitation for GAIL's reward on DQN]
 
 Scaled return: 0 = a uniformly random policy, 1 = the scripted expert, both on the evaluation
 seeds. Each run is `lfd train algo=<algo> demos=<env>/scripted-v0 demos.episodes=<n>`; the paper
@@ -34,7 +35,8 @@ def main() -> None:
     steps = dict(DEFAULT_STEPS)
     if "steps" in args:
         steps.update({k: int(v) for k, v in (kv.split(":") for kv in args["steps"].split(","))})
-    extra = [f"{k}={v}" for k, v in args.items() if "." in k]
+    own = ("envs", "trajectories", "algo", "steps", "eval_episodes", "seed")
+    extra = [f"{k}={v}" for k, v in args.items() if k not in own]  # passed to lfd train (e.g. reward=imitation)
     table = {}
     with tempfile.TemporaryDirectory() as tmp:
         environ = {"MINARI_DATASETS_PATH": str(Path(tmp) / "minari")}
