@@ -1,0 +1,64 @@
+"""GAIL from a few expert trajectories on MuJoCo (the GAIL paper's Hopper / HalfCheetah rows).
+
+    python scripts/bench/gail_mujoco.py [env=halfcheetah] [trajectories=4] [steps=1000000]
+        [algos=gail_sac,gail] [expert=<run dir>] [expert_steps=100000] [eval_every=10000] [seed=0]
+
+Without expert=, trains a TD3 expert first (kept under bench/experts/<env>/). Collects the expert's
+trajectories as a Minari dataset, then runs each algo from `trajectories` of them and reports the
+scaled return (0 = random, 1 = the expert, on the evaluation seeds) against env steps. Runs are kept
+under bench/work/gail_mujoco-<env>/ so a long run's curve can be read while it trains.
+Target (issue 5): >= 0.95 scaled from 4 trajectories within 1M env steps, off-policy (gail_sac);
+the on-policy variant's curve beside it.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bc_table import baseline_return, lfd_eval  # noqa: E402
+from common import ROOT, eval_curve, run_lfd, write_result  # noqa: E402
+
+
+def main() -> None:
+    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    env, n = args.get("env", "halfcheetah"), int(args.get("trajectories", 4))
+    steps, seed = int(args.get("steps", 1_000_000)), int(args.get("seed", 0))
+    algos = args.get("algos", "gail_sac,gail").split(",")
+    work = ROOT / "bench" / "work" / f"gail_mujoco-{env}"
+    environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
+    expert = Path(args["expert"]) if "expert" in args else None
+    if expert is None:
+        expert_steps = int(args.get("expert_steps", 100_000))
+        expert = run_lfd(["algo=td3", f"env={env}", f"seed={seed}", f"trainer.total_steps={expert_steps}",
+                          "algo.learning_starts=10000", f"trainer.eval_every={expert_steps // 10}",
+                          "trainer.eval_episodes=5", f"trainer.checkpoint_every={expert_steps}"],
+                         ROOT / "bench" / "experts" / env)
+        print(f"trained expert {expert}", flush=True)
+    out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}", "expert=checkpoint",
+                          f"expert.path={expert}", "episodes=25", "success_only=false", f"dataset={env}/expert-v0"],
+                         cwd=ROOT, capture_output=True, text=True, env={**os.environ, **environ})
+    if out.returncode != 0 and "already exists" not in out.stderr:
+        raise SystemExit(out.stderr)
+    expert_return = lfd_eval(expert, "10", environ)["return_mean"]
+    rand = baseline_return(env, "random", 10, seed)
+    print(f"expert return {expert_return:.1f}, random {rand:.1f}", flush=True)
+    results = {}
+    for algo in algos:
+        run = run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/expert-v0", f"demos.episodes={n}",
+                       f"trainer.total_steps={steps}", f"trainer.eval_every={args.get('eval_every', 10000)}",
+                       "trainer.eval_episodes=10", "trainer.checkpoint_every=50000"], work / "runs", env=environ)
+        curve = [(s, w, (v - rand) / (expert_return - rand)) for s, w, v in eval_curve(run)]
+        first = next((s for s, _, v in curve if v >= 0.95), None)
+        results[algo] = {"run": str(run), "scaled_curve": curve, "first_at_0.95": first}
+        print(f"{algo}: scaled " + " ".join(f"{s // 1000}k:{v:.2f}" for s, _, v in curve) + f" | first >= 0.95: {first}",
+              flush=True)
+    write_result("gail_mujoco", {"env": env, "trajectories": n, "steps": steps, "expert": str(expert),
+                                 "expert_return": expert_return, "random_return": rand, "results": results})
+
+
+if __name__ == "__main__":
+    main()
