@@ -266,9 +266,9 @@ class DiscriminatorConfig:
     entropy_bonus: float = 0.0  # c_H on D's Bernoulli entropy (GAIL reference code: 1e-3)
     spectral_norm: bool = False  # spectral normalisation of every linear layer
     normalize: bool = True  # running mean/std of the discriminator's inputs
-    # log_d: log D (<= 0) | gail: -log(1 - D) (>= 0, the GAIL paper's -log D with its D = P(policy)).
-    # With absorbing states both are unbiased; log_d imitated CartPole where gail stalled (README). AIRL: f - log pi
-    reward_form: str = "log_d"
+    # gail: -log(1 - D) (>= 0; the GAIL paper's -log D, whose D is P(policy)) | log_d: log D (<= 0).
+    # With absorbing states both are unbiased; on CartPole log_d learned faster (README). AIRL: f - log pi
+    reward_form: str = "gail"
     # DAC's absorbing state: terminations lead to a learned absorbing state valued r_abs / (1 - gamma),
     # so neither reward form biases episodes towards ending or not ending (GAIL's discriminator only)
     absorbing: bool = True
