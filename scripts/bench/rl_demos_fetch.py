@@ -5,7 +5,8 @@
 
 Prints eval success against env steps and wall time, and the first step at >= 0.9 success.
 Extra `key=value` arguments that contain a dot are passed to `lfd train` (ablations:
-algo.q_filter=false, algo.bc_weight=0, algo.demo_reset_prob=0, algo=td3_her for no demos).
+algo.q_filter=false, algo.bc_weight=0, algo.demo_reset_prob=0, algo=td3_her for no demos), and
+reward=mix reward.lam=<lam> for the GAIL + task reward of Zhu et al. (2018).
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ def main() -> None:
     args = dict(a.split("=", 1) for a in sys.argv[1:])
     env, algo = args.get("env", "fetch_pick_and_place"), args.get("algo", "td3_her_demos")
     steps, n_demos, seed = int(args.get("steps", 300_000)), int(args.get("demos", 100)), int(args.get("seed", 0))
-    extra = [f"{k}={v}" for k, v in args.items() if "." in k]
+    # Passed to lfd train: dotted keys, and the reward group (reward=mix reward.lam=0.5 for Zhu et al.'s mix).
+    extra = [f"{k}={v}" for k, v in args.items() if "." in k or k == "reward"]
     # Kept (git-ignored) so a long run's curve can be read while it trains, or after a crash.
-    work = ROOT / "bench" / "work" / f"{algo}-{env}-s{seed}"
+    tag = "".join(f"-{k.split('.')[-1]}{v}" for k, v in args.items() if k in ("reward", "reward.lam"))
+    work = ROOT / "bench" / "work" / f"{algo}-{env}-s{seed}{tag}"
     work.mkdir(parents=True, exist_ok=True)
     environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
     out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}",
