@@ -132,6 +132,9 @@ class RewardFunction:
         self.last_update_step = step
         batch = sample(self.dcfg.batch_size * self.dcfg.updates)
         rows = {"obs": batch.obs, "action": batch.action, "next_obs": batch.next_obs, "terminated": batch.terminated}
+        if batch.demo is not None:  # demo rows mixed into replay batches are not the policy's
+            keep = batch.demo == 0
+            rows = {k: v[keep] for k, v in rows.items()}
         return self._train(self._with_log_pi(rows, agent), agent)
 
     # ----------------------------------------------------------------------------- training
