@@ -89,7 +89,10 @@ def main() -> None:
         entry = {"name": name, "command": "python scripts/bench/" + " ".join(cmd), "wall_s": round(wall, 1),
                  "ok": proc.returncode == 0 and bool(written), "result_file": written[-1] if written else None}
         if entry["ok"]:
-            entry["headline"] = headline(name, json.loads(Path(written[-1]).read_text()))
+            try:
+                entry["headline"] = headline(name, json.loads(Path(written[-1]).read_text()))
+            except (KeyError, TypeError, ValueError) as exc:  # a result shape this table does not know
+                entry["headline"] = f"(see {written[-1]}: {type(exc).__name__})"
         else:
             entry["error"] = (proc.stderr or proc.stdout)[-800:]
         entries.append(entry)
