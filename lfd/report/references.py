@@ -16,7 +16,7 @@ REFERENCES: dict[str, tuple[float, float]] = {
     "CartPole-v1": (16.8, 500.0),
     "Acrobot-v1": (-500.0, -130.3),
     "MountainCar-v0": (-200.0, -119.5),
-    "Pendulum-v1": (-1182.4, -139.4),
+    "Pendulum-v1": (-1134.3, -145.8),
 }
 
 
