@@ -198,7 +198,7 @@ def test_installed_entry_point_and_help():
 
 def test_a_sweep_reports_a_failed_job_and_runs_the_others(lfd):
     result = lfd("train", "-m", "algo=sac,sac_her", "env=pendulum", "preset=smoke")
-    assert result.code == 2 and "1 sweep job(s) failed" in result.err
+    assert result.code == 2 and "1 done, 1 failed" in result.err and "failed: 1-sac_her-pendulum-s0" in result.err
     statuses = {p.name.split("-")[1]: json.loads((p / "run.json").read_text())["status"] for p in result.run_dirs}
     assert statuses == {"sac": "done", "sac_her": "failed"}
 
