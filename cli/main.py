@@ -22,7 +22,7 @@ commands:
   demos validate <dataset_id> env=<env> [root=DIR]
   report <dir> [<dir> ...] [metric=eval/return x=step|wall_time out=DIR allow_running=false]
                                table, CSV, Markdown and learning curves over seeds (sweeps or any runs)
-  sweep status <dir>           done, failed, running and lost jobs of a sweep (exit 1 if any failed)
+  sweep status <dir>           done, failed, running, lost and missing jobs of a sweep (exit 1 if any failed)
 
 examples:
   lfd train                                    # SAC+HER on FetchReach, about a minute on a CPU
@@ -236,7 +236,7 @@ def _sweep_summary(sweep_dir: Path) -> int:
     print(f"sweep {sweep_dir}: {counts}", file=sys.stderr)
     bad = {k: v for k, v in jobs.items() if k != "done"}
     if bad:
-        return fail(f"sweep {sweep_dir}: " + "; ".join(f"{k}: {', '.join(p.name for p in v)}" for k, v in bad.items())
+        return fail(f"sweep {sweep_dir}: " + "; ".join(f"{k}: {', '.join(v)}" for k, v in bad.items())
                     + f" (lfd sweep status {sweep_dir})")
     return 0
 
@@ -394,8 +394,8 @@ def sweep_command(args: list[str]) -> int:
     jobs = sweep_status([Path(args[1])])
     console = Console()
     for status in sorted(jobs):
-        console.print(f"{status:12s} {len(jobs[status]):3d}  " + " ".join(p.name for p in jobs[status]))
-    return 1 if any(k in jobs for k in ("failed", "lost")) else 0
+        console.print(f"{status:12s} {len(jobs[status]):3d}  " + " ".join(jobs[status]))
+    return 1 if any(k in jobs for k in ("failed", "lost", "missing")) else 0
 
 
 def entry() -> None:

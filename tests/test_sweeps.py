@@ -150,3 +150,14 @@ def test_report_errors_and_notes(lfd, tmp_path):
     assert missing.code == 2 and "no finished run logs 'eval/success'" in missing.err
     bad = lfd("report", str(tmp_path / "s"), "colour=red")
     assert bad.code == 2 and "unknown option" in bad.err
+
+
+def test_a_job_that_never_wrote_its_run_json_is_missing_not_silent(lfd):
+    result = lfd("train", "-m", *SMOKE, "seed=0,1")
+    assert result.code == 0, result.err
+    sweep = sweep_dir(result.runs_root)
+    import shutil
+
+    shutil.rmtree(sweep / "1-ppo-cartpole-s1")  # as if a launcher lost the job before it started
+    status = lfd("sweep", "status", str(sweep))
+    assert status.code == 1 and "missing" in status.out and "1 of 2 jobs wrote no run.json" in status.out

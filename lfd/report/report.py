@@ -203,9 +203,36 @@ def plot_curves(report: dict, out: Path) -> list[Path]:
     return paths
 
 
-def sweep_status(paths: list[Path]) -> dict[str, list[Path]]:
-    """Every job under ``paths`` by status (done, failed, running, lost, interrupted)."""
-    out: dict[str, list[Path]] = {}
-    for run in find_runs(paths):
-        out.setdefault(run.status, []).append(run.path)
+def expected_jobs(sweep_dir: Path) -> int | None:
+    """How many jobs a basic-sweeper sweep launched (the product of its swept values), from the
+    multirun.yaml Hydra writes first; None where that cannot be known (Optuna trials, intervals)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    path = sweep_dir / "multirun.yaml"
+    if not path.is_file():
+        return None
+    cfg = OmegaConf.load(path)
+    if "BasicSweeper" not in str(OmegaConf.select(cfg, "hydra.sweeper._target_")):
+        return None
+    count = 1
+    for override in OverridesParser.create().parse_overrides(list(cfg.hydra.overrides.task)):
+        if override.is_sweep_override():
+            if not override.is_discrete_sweep():
+                return None
+            count *= len(list(override.sweep_string_iterator()))
+    return count
+
+
+def sweep_status(paths: list[Path]) -> dict[str, list[str]]:
+    """Every job under ``paths`` by status (done, failed, running, lost, interrupted), plus
+    ``missing``: jobs a sweep launched that never wrote a run.json (a launcher that lost them)."""
+    out: dict[str, list[str]] = {}
+    runs = find_runs(paths) if any(p.exists() for p in paths) else []
+    for run in runs:
+        out.setdefault(run.status, []).append(run.path.name)
+    for sweep in paths:
+        expected = expected_jobs(sweep)
+        found = sum(1 for run in runs if sweep in run.path.parents)
+        if expected is not None and expected > found:
+            out["missing"] = out.get("missing", []) + [f"({expected - found} of {expected} jobs wrote no run.json)"]
     return out
