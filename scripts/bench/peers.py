@@ -88,7 +88,9 @@ def sb3_child(task: str, seed: int, episodes: int) -> None:
             while not done:
                 x = normalize(obs) if normalize else obs
                 action, _ = model.predict(x, deterministic=True)
-                obs, reward, term, trunc, info = eval_env.step(action)
+                # A VecNormalize'd observation carries a batch axis, so the action does too.
+                action = np.asarray(action).reshape(eval_env.action_space.shape)
+                obs, reward, term, trunc, info = eval_env.step(action if action.shape else int(action))
                 total += float(reward)
                 done = term or trunc
             values.append(float(info["is_success"]) if t["key"] == "eval/success" else total)
