@@ -260,8 +260,10 @@ class DiscriminatorConfig:
     activation: str = "tanh"
     lr: float = 3e-4
     batch_size: int = 256  # policy rows and demo rows per discriminator step (each)
-    updates: int = 5  # discriminator steps per round: per rollout (on-policy) or per update_every steps
-    update_every: int = 50  # off-policy only: env steps between rounds
+    # Discriminator steps: `updates` every `update_every` env steps. Off-policy: a round every
+    # update_every steps; on-policy: one round per rollout, of updates * rollout size / update_every steps.
+    updates: int = 5
+    update_every: int = 50
     grad_penalty: float = 10.0  # lambda of (|grad logit| - 1)^2 on interpolates (DAC); 0: off
     entropy_bonus: float = 0.0  # c_H on D's Bernoulli entropy (GAIL reference code: 1e-3)
     spectral_norm: bool = False  # spectral normalisation of every linear layer

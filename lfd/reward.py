@@ -110,7 +110,9 @@ class RewardFunction:
         rows = {k: torch.as_tensor(rollout.flat(k), device=self.device)
                 for k in ("obs", "action", "next_obs", "terminated")}
         rows = self._with_log_pi(rows, agent)
-        metrics = self._train(rows, agent) if self.learn else {}
+        # The same discriminator steps per env step as off-policy: updates per update_every steps.
+        steps = max(self.dcfg.updates, round(self.dcfg.updates * rows["obs"].shape[0] / self.dcfg.update_every))
+        metrics = self._train(rows, agent, steps) if self.learn else {}
         imitation, score_metrics = self._score(rows)
         total, reward_metrics = self.combine(rollout.task_reward, imitation.reshape(rollout.task_reward.shape))
         return total, {**metrics, **score_metrics, **reward_metrics}
@@ -138,20 +140,22 @@ class RewardFunction:
         return self._train(self._with_log_pi(rows, agent), agent)
 
     # ----------------------------------------------------------------------------- training
-    def _train(self, policy_rows: dict, agent) -> dict:
-        """``updates`` discriminator steps, each on a minibatch of policy rows and one of demo rows."""
+    def _train(self, policy_rows: dict, agent, steps: int | None = None) -> dict:
+        """``steps`` (default ``updates``) discriminator steps, each on a minibatch of policy rows
+        and one of demo rows."""
+        steps = steps or self.dcfg.updates
         n_policy, n_expert = policy_rows["obs"].shape[0], self.expert["obs"].shape[0]
         size = self.dcfg.batch_size
         sums: dict[str, float] = {}
         size = min(size, n_policy)  # as many policy rows as demo rows (the gradient penalty pairs them)
-        for _ in range(self.dcfg.updates):
+        for _ in range(steps):
             ip = torch.randint(0, n_policy, (size,), generator=self.generator)
             ie = torch.randint(0, n_expert, (size,), generator=self.generator)
             expert = {k: v[ie] for k, v in self.expert.items()}
             expert = self._with_log_pi(expert, agent)
             for k, v in self.term.update({k: v[ip] for k, v in policy_rows.items()}, expert).items():
                 sums[k] = sums.get(k, 0.0) + v
-        return {k: v / self.dcfg.updates for k, v in sums.items()}
+        return {k: v / steps for k, v in sums.items()}
 
     def state_dict(self) -> dict:
         return {"term": self.term.state_dict(), "scales": {k: s.state_dict() for k, s in self.scales.items()},

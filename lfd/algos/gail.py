@@ -113,12 +113,14 @@ def classifier(in_dim: int, dcfg, out_dim: int = 1) -> torch.nn.Module:
     return net
 
 
-def gradient_penalty(logit_fn, x_expert: torch.Tensor, x_policy: torch.Tensor, generator) -> torch.Tensor:
-    """mean (|grad_x logit(x_hat)| - 1)^2 on random interpolates of expert and policy inputs."""
+def gradient_penalty(logit_fn, x_expert: torch.Tensor, x_policy: torch.Tensor, generator,
+                     dims: int | None = None) -> torch.Tensor:
+    """mean (|grad_x logit(x_hat)| - 1)^2 on random interpolates of expert and policy inputs,
+    the gradient taken over the first ``dims`` input columns (all of them by default)."""
     eps = torch.rand(x_expert.shape[0], 1, generator=generator).to(x_expert.device)
     x_hat = (eps * x_expert + (1 - eps) * x_policy).requires_grad_(True)
     grad = torch.autograd.grad(logit_fn(x_hat).sum(), x_hat, create_graph=True)[0]
-    return (grad.norm(dim=-1) - 1.0).pow(2).mean()
+    return (grad[:, :dims].norm(dim=-1) - 1.0).pow(2).mean()
 
 
 def bce_metrics(logit_e: torch.Tensor, logit_p: torch.Tensor) -> tuple[torch.Tensor, dict]:
@@ -184,9 +186,11 @@ class GAILDiscriminator:
         if self.absorbing:
             metrics["disc_absorbing_d"] = float(torch.sigmoid(logit_fn(self.absorbing_x)).detach().squeeze())
         if self.cfg.grad_penalty > 0:
-            gp = gradient_penalty(logit_fn, x_e, x_p, self.generator)
+            # Over the features only: a penalty on the absorbing indicator's direction would cap how far
+            # D(absorbing) can move from D(a mean state), and with it the value of ending an episode.
+            gp = gradient_penalty(logit_fn, x_e, x_p, self.generator, dims=self.inputs.dim)
             loss = loss + self.cfg.grad_penalty * gp
-            metrics["disc_grad_penalty"] = float(gp)
+            metrics["disc_grad_penalty"] = float(gp.detach())
         if self.cfg.entropy_bonus > 0:
             logits = torch.cat([logit_e, logit_p])
             entropy = (F.softplus(logits) - logits * torch.sigmoid(logits)).mean()  # Bernoulli entropy
