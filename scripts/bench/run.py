@@ -31,7 +31,7 @@ SUITES = {
         ("gail_cartpole", ["gail_table.py", "envs=cartpole", "trajectories=4", "steps=cartpole:25000"]),
         ("gail_sac_pendulum", ["gail_table.py", "envs=pendulum", "algo=gail_sac", "trajectories=4",
                                "steps=pendulum:8000"]),
-        ("dqfd_mountain_car", ["dqfd_classic.py", "envs=mountain_car", "demos=5", "steps=20000"]),
+        ("dqfd_mountain_car", ["dqfd_classic.py", "envs=mountain_car", "demos=5", "steps=10000"]),
         ("bc_cartpole", ["bc_table.py", "env=cartpole", "trajectories=1,4", "expert=scripted", "bc_updates=2000"]),
     ],
     "full": [
