@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from lfd.config import plain
 from lfd.envs.make import EnvSpec
 from lfd.errors import LfdError, one_of
 from lfd.models.normalizer import RunningNormalizer
@@ -78,5 +79,5 @@ def build_agent(cfg, spec: EnvSpec, device: torch.device):
                                    enabled=cfg.env.normalize_obs, device=device)
     entry = lookup(cfg.algo.name)
     extra = {"discrete": spec.discrete} if entry.actions == "any" else {}  # BC: Gaussian or categorical
-    agent = entry.agent(cfg.algo, cfg.model, spec.obs_dim, spec.act_dim, normalizer, device, **extra)
+    agent = entry.agent(plain(cfg.algo), plain(cfg.model), spec.obs_dim, spec.act_dim, normalizer, device, **extra)
     return agent, normalizer

@@ -341,6 +341,22 @@ ALGO_SCHEMAS = {"ppo": PPOConfig, "trpo": TRPOConfig, "sac": SACConfig, "td3": T
                 "dagger": DAggerConfig}
 
 
+def plain(node):
+    """A config node as plain attributes (types.SimpleNamespace, recursively; lists stay lists).
+
+    Reading an attribute of an OmegaConf node costs about 75 us; an update reads a dozen, which
+    made DQN's loop 35% config lookups. Agents, loops and the reward function keep this copy.
+    """
+    from types import SimpleNamespace
+
+    from omegaconf import OmegaConf
+
+    def convert(x):
+        return SimpleNamespace(**{k: convert(v) for k, v in x.items()}) if isinstance(x, dict) else x
+
+    return convert(OmegaConf.to_container(node, resolve=True)) if OmegaConf.is_config(node) else node
+
+
 def register_schemas() -> None:
     """Put the schemas in Hydra's ConfigStore, where conf/*.yaml find them by their defaults."""
     cs = ConfigStore.instance()

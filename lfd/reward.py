@@ -55,13 +55,19 @@ def make_adversary(kind: str, dcfg, spec, device, gamma: float):
     from lfd.algos.gail import GAILDiscriminator
     from lfd.algos.gcl import GCLCost
 
+    from lfd.config import plain
+
     if kind not in ADVERSARIES:
         raise one_of("algo.adversary", kind, ADVERSARIES)
+    dcfg = plain(dcfg)
     return {"gail": GAILDiscriminator, "airl": AIRLDiscriminator, "gcl": GCLCost}[kind](dcfg, spec, device, gamma)
 
 
 class RewardFunction:
     def __init__(self, cfg, term, lam: float, learn: bool, expert: dict | None, device, seed: int, gamma: float):
+        from lfd.config import plain
+
+        cfg = plain(cfg)
         self.cfg, self.term, self.lam, self.learn, self.expert = cfg, term, lam, learn, expert
         self.gamma = gamma
         self.device = device

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lfd.config import plain
 from lfd.errors import LfdError
 from lfd.runs.evaluate import evaluate
 from lfd.runs.metrics import MeanAccumulator
@@ -67,7 +68,7 @@ class EnvLoop:
         self.cfg, self.run, self.envs, self.eval_env, self.spec = cfg, run, envs, eval_env, spec
         self.agent, self.policy, self.normalizer, self.rng = agent, policy, normalizer, rng
         self.logger, self.display = logger, display
-        self.algo, self.trainer = cfg.algo, cfg.trainer
+        self.algo, self.trainer = plain(cfg.algo), plain(cfg.trainer)  # read every step: plain attributes
         self.n = envs.num_envs
         self.counters = Counters()
         self.episode_stats = EpisodeStats()

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from lfd.config import plain
 from lfd.envs.make import policy_input
 from lfd.loops.base import EVAL_SEED_OFFSET
 from lfd.runs.evaluate import evaluate
@@ -26,7 +27,7 @@ class ImitationLoop:
         self.cfg, self.run, self.agent, self.policy = cfg, run, agent, policy
         self.normalizer, self.data, self.eval_env, self.rng = normalizer, train_data, eval_env, rng
         self.logger, self.display = logger, display
-        self.algo = cfg.algo
+        self.algo = plain(cfg.algo)
         self.updates = 0
         self.t0 = time.perf_counter()
         self.metrics = MeanAccumulator()
