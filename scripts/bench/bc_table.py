@@ -23,7 +23,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, run_lfd, write_result  # noqa: E402
+from common import ROOT, collect_demos, run_lfd, write_result  # noqa: E402
 
 
 def lfd_eval(path: Path, episodes: str, environ: dict) -> dict:
@@ -68,11 +68,8 @@ def main() -> None:
         environ = {"MINARI_DATASETS_PATH": str(Path(tmp) / "minari")}
         rand = baseline_return(env, "random", int(evals), seed)
         source = ["expert=scripted"] if scripted else ["expert=checkpoint", f"expert.path={expert}"]
-        out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}", *source,
-                              f"episodes={max(sizes)}", "success_only=false", f"dataset={env}/expert-v0"], cwd=ROOT,
-                             capture_output=True, text=True, env={**os.environ, **environ})
-        if out.returncode != 0:
-            raise SystemExit(out.stderr)
+        collect_demos([f"env={env}", *source, f"episodes={max(sizes)}", "success_only=false",
+                       f"dataset={env}/expert-v0"], environ)
         expert_return = baseline_return(env, "scripted", int(evals), seed) if scripted \
             else lfd_eval(expert, evals, environ)["return_mean"]
         rows = {}

@@ -31,6 +31,15 @@ def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> P
     return Path(found[-1])
 
 
+def collect_demos(overrides: list[str], environ: dict, reuse_existing: bool = False) -> None:
+    """`lfd demos collect <overrides>` into the Minari root ``environ`` names; with ``reuse_existing``,
+    a dataset already there (from an earlier run of the same benchmark) is kept."""
+    out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", *overrides], cwd=ROOT,
+                         capture_output=True, text=True, env={**os.environ, **environ})
+    if out.returncode != 0 and not (reuse_existing and "already exists" in out.stderr):
+        raise SystemExit(out.stderr)
+
+
 def raw_env_rate(env_id: str, steps: int = 3000) -> float:
     """Random-action env steps/s, resets included: the ceiling any training loop on this env has."""
     import gymnasium as gym

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, eval_curve, run_lfd, write_result  # noqa: E402
+from common import ROOT, collect_demos, eval_curve, run_lfd, write_result  # noqa: E402
 
 
 def main() -> None:
@@ -27,11 +27,7 @@ def main() -> None:
     environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
     results = {}
     for env in envs:
-        out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}",
-                              f"episodes={max(sizes)}"], cwd=ROOT, capture_output=True, text=True,
-                             env={**os.environ, **environ})
-        if out.returncode != 0 and "already exists" not in out.stderr:
-            raise SystemExit(out.stderr)
+        collect_demos([f"env={env}", f"episodes={max(sizes)}"], environ, reuse_existing=True)
         info = subprocess.run([sys.executable, "-m", "cli.main", "demos", "info", f"{env}/scripted-v0"], cwd=ROOT,
                               capture_output=True, text=True, env={**os.environ, **environ}).stdout
         expert = float(next(line.split("│")[2] for line in info.splitlines() if "return_mean" in line))

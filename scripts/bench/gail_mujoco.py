@@ -13,14 +13,12 @@ the on-policy variant's curve beside it.
 
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bc_table import baseline_return, lfd_eval  # noqa: E402
-from common import ROOT, eval_curve, run_lfd, write_result  # noqa: E402
+from common import ROOT, collect_demos, eval_curve, run_lfd, write_result  # noqa: E402
 
 
 def main() -> None:
@@ -38,11 +36,8 @@ def main() -> None:
                           "trainer.eval_episodes=5", f"trainer.checkpoint_every={expert_steps}"],
                          ROOT / "bench" / "experts" / env)
         print(f"trained expert {expert}", flush=True)
-    out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}", "expert=checkpoint",
-                          f"expert.path={expert}", "episodes=25", "success_only=false", f"dataset={env}/expert-v0"],
-                         cwd=ROOT, capture_output=True, text=True, env={**os.environ, **environ})
-    if out.returncode != 0 and "already exists" not in out.stderr:
-        raise SystemExit(out.stderr)
+    collect_demos([f"env={env}", "expert=checkpoint", f"expert.path={expert}", "episodes=25", "success_only=false",
+                   f"dataset={env}/expert-v0"], environ, reuse_existing=True)
     expert_return = lfd_eval(expert, "10", environ)["return_mean"]
     rand = baseline_return(env, "random", 10, seed)
     print(f"expert return {expert_return:.1f}, random {rand:.1f}", flush=True)

@@ -14,15 +14,13 @@ and each run's curve; writes bench/results/gail_table-<stamp>.json.
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bc_table import baseline_return  # noqa: E402
-from common import ROOT, eval_curve, run_lfd, write_result  # noqa: E402
+from common import collect_demos, eval_curve, run_lfd, write_result  # noqa: E402
 
 DEFAULT_STEPS = {"cartpole": 30_000, "acrobot": 50_000, "mountain_car": 100_000, "pendulum": 20_000}
 
@@ -41,11 +39,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         environ = {"MINARI_DATASETS_PATH": str(Path(tmp) / "minari")}
         for env in envs:
-            out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}",
-                                  f"episodes={max(sizes)}", "success_only=false"], cwd=ROOT, capture_output=True,
-                                 text=True, env={**os.environ, **environ})
-            if out.returncode != 0:
-                raise SystemExit(out.stderr)
+            collect_demos([f"env={env}", f"episodes={max(sizes)}", "success_only=false"], environ)
             expert, rand = baseline_return(env, "scripted", evals, seed), baseline_return(env, "random", evals, seed)
             table[env] = {"expert_return": expert, "random_return": rand, "steps": steps[env], "rows": {}}
             for n in sizes:

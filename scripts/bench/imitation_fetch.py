@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, raw_env_rate, run_lfd, write_result  # noqa: E402
+from common import ROOT, collect_demos, raw_env_rate, run_lfd, write_result  # noqa: E402
 
 
 def main() -> None:
@@ -33,11 +33,8 @@ def main() -> None:
     results: dict = {"env": env, "sizes": sizes, "runs": {}}
     with tempfile.TemporaryDirectory() as tmp:
         environ = {"MINARI_DATASETS_PATH": str(Path(tmp) / "minari")}
-        cmd = [sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}", f"episodes={max(sizes)}"]
         t = time.perf_counter()
-        out = subprocess.run(cmd, cwd=ROOT, env={**os.environ, **environ}, capture_output=True, text=True)
-        if out.returncode != 0:
-            raise SystemExit(out.stderr)
+        collect_demos([f"env={env}", f"episodes={max(sizes)}"], environ)
         collect_s = time.perf_counter() - t
         import yaml
 

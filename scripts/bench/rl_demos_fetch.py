@@ -11,13 +11,11 @@ reward=mix reward.lam=<lam> for the GAIL + task reward of Zhu et al. (2018).
 
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, eval_curve, run_lfd, train_sps, write_result  # noqa: E402
+from common import ROOT, collect_demos, eval_curve, run_lfd, train_sps, write_result  # noqa: E402
 
 
 def main() -> None:
@@ -31,11 +29,8 @@ def main() -> None:
     work = ROOT / "bench" / "work" / f"{algo}-{env}-s{seed}{tag}"
     work.mkdir(parents=True, exist_ok=True)
     environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
-    out = subprocess.run([sys.executable, "-m", "cli.main", "demos", "collect", f"env={env}",
-                          f"episodes={n_demos}", f"dataset={env}/scripted{n_demos}-v0"], cwd=ROOT,
-                         capture_output=True, text=True, env={**os.environ, **environ})
-    if out.returncode != 0 and "already exists" not in out.stderr:
-        raise SystemExit(out.stderr)
+    collect_demos([f"env={env}", f"episodes={n_demos}", f"dataset={env}/scripted{n_demos}-v0"], environ,
+                  reuse_existing=True)
     demos = [f"demos={env}/scripted{n_demos}-v0"] if "demos" in algo else []
     run = run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", *demos, f"trainer.total_steps={steps}",
                    f"trainer.eval_every={args.get('eval_every', 5000)}", "trainer.eval_episodes=20",
