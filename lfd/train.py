@@ -135,8 +135,9 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
                     n_step=cfg.algo.replay.n_step, device=device, extra_n_step=getattr(cfg.algo, "n_step_loss", 0))
             elif cfg.algo.demo_share > 0:
                 if cfg.algo.replay.sampler == "per":
-                    raise LfdError("prioritised replay with a fixed demo share is not built yet (DDPGfD's shared "
-                                   "prioritised pool is next); use algo.replay.sampler=uniform or her")
+                    raise LfdError("prioritised replay with a fixed demo share is not built; for priorities over "
+                                   "demos and agent data use algo.replay.sampler=per_demos algo.demo_share=0, "
+                                   "for a fixed share algo.replay.sampler=uniform or her")
                 demo_sampler = make_sampler(cfg.algo, demo_storage(demos, spec), rng, eval_env, device)
                 sampler = DemoMixSampler(sampler, demo_sampler, cfg.algo.demo_share)
         demo_resets = make_demo_resets(cfg, demos, rng)

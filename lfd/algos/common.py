@@ -77,6 +77,11 @@ def td_target(batch, gamma: float, next_q: torch.Tensor) -> torch.Tensor:
     return batch.reward + discount * (1.0 - batch.terminated) * next_q
 
 
+def n_step_td_target(batch, next_q: torch.Tensor) -> torch.Tensor:
+    """The same target for the batch's attached n-step view: r_n + gamma^k (1 - terminated_n) next_q."""
+    return batch.n_reward + batch.n_discount * (1.0 - batch.n_terminated) * next_q
+
+
 def weighted_td_loss(q: torch.Tensor, target: torch.Tensor, batch) -> tuple[torch.Tensor, torch.Tensor]:
     """sum over critics of the (importance-weighted) mean squared TD error, and |TD error| per
     sample (mean over critics) for prioritised replay. ``q`` is (critics, batch)."""

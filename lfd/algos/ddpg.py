@@ -15,8 +15,8 @@ import copy
 
 import torch
 
-from lfd.algos.common import (DeterministicActor, adam, bc_term, polyak_update, step_on, td_target,
-                               weighted_td_loss)
+from lfd.algos.common import (DeterministicActor, adam, bc_term, n_step_td_target, polyak_update, step_on,
+                               td_target, weighted_td_loss)
 from lfd.data.replay import Batch
 from lfd.models.mlp import QEnsemble
 
@@ -54,7 +54,7 @@ class DDPG:
             with torch.no_grad():
                 n_next = self.normalizer(batch.n_next_obs)
                 n_q = self.critic_target(n_next, self.actor_target(n_next))[0]
-                n_target = batch.n_reward + batch.n_discount * (1.0 - batch.n_terminated) * n_q
+                n_target = n_step_td_target(batch, n_q)
             n_loss, _ = weighted_td_loss(q[None], n_target, batch)
             critic_loss = critic_loss + n_weight * n_loss
         step_on(critic_loss, self.critic_params, self.critic_opt)

@@ -3,9 +3,8 @@
 Schaul, Quan, Antonoglou, Silver (2016), "Prioritized Experience Replay":
     P(i) = p_i^alpha / sum_k p_k^alpha,   p_i = |delta_i| + eps,   w_i = (N P(i))^-beta / max_j w_j
 with beta annealed from beta0 to 1. New transitions enter with the largest priority seen so far,
-so each is replayed at least once soon. DDPGfD (Vecerik et al. 2017) adds a constant bonus to the
-priority of demonstration transitions; that needs demos in the same prioritised pool, which is
-not built yet (demos here have their own storage and a fixed batch share).
+so each is replayed at least once soon. DDPGfD (Vecerik et al. 2017) keeps demonstrations in the
+same prioritised pool with a constant priority bonus: :class:`PrioritizedDemoMixSampler`.
 """
 
 from __future__ import annotations
@@ -13,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from lfd.data.replay import ReplayStorage, _to_batch, concat_batches, n_step_targets
+from lfd.data.replay import ReplayStorage, _to_batch, add_n_step_views, concat_batches
 from lfd.errors import LfdError
 
 
@@ -105,11 +104,7 @@ class PrioritizedSampler:
         rows = pos + ((storage.rows_written - 1 - pos) // storage.rows) * storage.rows
         goal = storage.fields["desired_goal"][pos, envs] if storage.goal_dim else None
         batch = _to_batch(storage, rows, envs, goal, None, self.device)
-        if self.n_step > 1:
-            n_step_targets(batch, storage, rows, envs, self.n_step, self.gamma, self.device)
-        if self.extra_n_step > 1:
-            n_step_targets(batch, storage, rows, envs, self.extra_n_step, self.gamma, self.device, attach=True)
-        return batch
+        return add_n_step_views(batch, storage, rows, envs, self.n_step, self.extra_n_step, self.gamma, self.device)
 
     def _store(self, leaves: np.ndarray, priority: np.ndarray) -> None:
         self.max_priority = max(self.max_priority, float(priority.max()))

@@ -184,6 +184,17 @@ def n_step_targets(batch: Batch, storage: ReplayStorage, rows: np.ndarray, envs:
         batch.reward, batch.next_obs, batch.terminated, batch.discount = values
 
 
+def add_n_step_views(batch: Batch, storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, n_step: int,
+                     extra_n_step: int, gamma: float, device) -> Batch:
+    """The sampler's n-step settings applied to a fresh 1-step batch: ``n_step`` > 1 replaces its
+    targets, ``extra_n_step`` > 1 attaches a second view beside them (DQfD's and DDPGfD's J_n)."""
+    if n_step > 1:
+        n_step_targets(batch, storage, rows, envs, n_step, gamma, device)
+    if extra_n_step > 1:
+        n_step_targets(batch, storage, rows, envs, extra_n_step, gamma, device, attach=True)
+    return batch
+
+
 class UniformSampler:
     """Every stored transition equally likely, with the reward it was stored with (n-step optional)."""
 
@@ -198,11 +209,8 @@ class UniformSampler:
         if self.storage.goal_dim:
             goal = self.storage.fields["desired_goal"][rows % self.storage.rows, envs]
         batch = _to_batch(self.storage, rows, envs, goal, None, self.device)
-        if self.n_step > 1:
-            n_step_targets(batch, self.storage, rows, envs, self.n_step, self.gamma, self.device)
-        if self.extra_n_step > 1:
-            n_step_targets(batch, self.storage, rows, envs, self.extra_n_step, self.gamma, self.device, attach=True)
-        return batch
+        return add_n_step_views(batch, self.storage, rows, envs, self.n_step, self.extra_n_step, self.gamma,
+                                self.device)
 
 
 HER_STRATEGIES = ("future", "final", "episode")
