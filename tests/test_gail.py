@@ -74,7 +74,7 @@ def test_reward_forms_follow_the_documented_signs_and_scales():
     log_d = GAILDiscriminator(dcfg(reward_form="log_d"), spec, torch.device("cpu"), 0.99)
     log_d.net.load_state_dict(gail.net.state_dict())
     with torch.no_grad():
-        d = torch.sigmoid(gail.net(gail._x(batch)).squeeze(-1))
+        d = torch.sigmoid(gail.net(gail._x(gail.inputs.of(batch))).squeeze(-1))
     assert torch.all(gail.reward(batch) >= 0) and torch.allclose(gail.reward(batch), -torch.log(1 - d), atol=1e-5)
     assert torch.all(log_d.reward(batch) <= 0) and torch.allclose(log_d.reward(batch), torch.log(d), atol=1e-5)
 

@@ -32,14 +32,18 @@ class AIRLDiscriminator:
         self.h_norm = RunningNormalizer(self.h_inputs.dim, enabled=dcfg.normalize, device=device)
         self.opt = torch.optim.Adam(list(self.g.parameters()) + list(self.h.parameters()), lr=dcfg.lr)
 
-    def _g(self, rows: dict) -> torch.Tensor:
-        return self.g(self.g_norm(self.g_inputs(rows["obs"], rows["action"], rows["next_obs"]))).squeeze(-1)
+    def _g(self, rows: dict, raw: torch.Tensor | None = None) -> torch.Tensor:
+        raw = self.g_inputs.of(rows) if raw is None else raw
+        return self.g(self.g_norm(raw)).squeeze(-1)
 
-    def _h(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.h(self.h_norm(self.h_inputs(obs, None, None))).squeeze(-1)
+    def _h(self, obs: torch.Tensor, raw: torch.Tensor | None = None) -> torch.Tensor:
+        raw = self.h_inputs(obs, None, None) if raw is None else raw
+        return self.h(self.h_norm(raw)).squeeze(-1)
 
-    def f(self, rows: dict) -> torch.Tensor:
-        return self._g(rows) + self.gamma * (1.0 - rows["terminated"]) * self._h(rows["next_obs"]) - self._h(rows["obs"])
+    def f(self, rows: dict, g_raw: torch.Tensor | None = None, h_raw: torch.Tensor | None = None) -> torch.Tensor:
+        """f(s, a, s'); ``g_raw`` and ``h_raw`` (the inputs of g and of h(s)) when already computed."""
+        return (self._g(rows, g_raw) + self.gamma * (1.0 - rows["terminated"]) * self._h(rows["next_obs"])
+                - self._h(rows["obs"], h_raw))
 
     @torch.no_grad()
     def reward(self, rows: dict) -> torch.Tensor:
@@ -50,11 +54,13 @@ class AIRLDiscriminator:
         return self._g(rows)
 
     def update(self, policy: dict, expert: dict) -> dict:
-        for rows in (policy, expert):
-            self.g_norm.update(self.g_inputs(rows["obs"], rows["action"], rows["next_obs"]).cpu().numpy())
-            self.h_norm.update(self.h_inputs(rows["obs"], None, None).cpu().numpy())
-        logit_e = self.f(expert) - expert["log_pi"]
-        logit_p = self.f(policy) - policy["log_pi"]
+        raws = {}
+        for name, rows in (("policy", policy), ("expert", expert)):
+            raws[name] = self.g_inputs.of(rows), self.h_inputs(rows["obs"], None, None)
+            self.g_norm.update(raws[name][0].cpu().numpy())
+            self.h_norm.update(raws[name][1].cpu().numpy())
+        logit_e = self.f(expert, *raws["expert"]) - expert["log_pi"]
+        logit_p = self.f(policy, *raws["policy"]) - policy["log_pi"]
         loss, metrics = bce_metrics(logit_e, logit_p)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()

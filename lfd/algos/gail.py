@@ -91,6 +91,10 @@ class DiscriminatorInput:
         width = len(self.index)
         self.dim = {"s": width, "ss": 2 * width, "sa": width + spec.act_dim}[kind]
 
+    def of(self, rows: dict) -> torch.Tensor:
+        """The input vector of each row of a rows dict (obs, action, next_obs)."""
+        return self(rows["obs"], rows["action"], rows["next_obs"])
+
     def __call__(self, obs: torch.Tensor, action: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
         s = obs[:, self.index]
         if self.kind == "s":
@@ -148,8 +152,9 @@ class GAILDiscriminator:
         self.absorbing_x = torch.zeros(1, self.inputs.dim + 1, device=device)
         self.absorbing_x[0, -1] = 1.0
 
-    def _x(self, rows: dict) -> torch.Tensor:
-        x = self.normalizer(self.inputs(rows["obs"], rows["action"], rows["next_obs"]))
+    def _x(self, raw: torch.Tensor) -> torch.Tensor:
+        """Normalised inputs, with the absorbing indicator 0."""
+        x = self.normalizer(raw)
         return torch.cat([x, torch.zeros_like(x[:, :1])], -1)
 
     def _form(self, logit: torch.Tensor) -> torch.Tensor:
@@ -157,7 +162,7 @@ class GAILDiscriminator:
 
     @torch.no_grad()
     def reward(self, rows: dict) -> torch.Tensor:
-        return self._form(self.net(self._x(rows)).squeeze(-1))
+        return self._form(self.net(self._x(self.inputs.of(rows))).squeeze(-1))
 
     learned_reward = reward  # what reward=learned retrains on
 
@@ -172,10 +177,9 @@ class GAILDiscriminator:
         return torch.cat([x, self.absorbing_x.expand(n_abs, -1)]) if n_abs else x
 
     def update(self, policy: dict, expert: dict) -> dict:
-        raw_p = self.inputs(policy["obs"], policy["action"], policy["next_obs"])
-        raw_e = self.inputs(expert["obs"], expert["action"], expert["next_obs"])
+        raw_p, raw_e = self.inputs.of(policy), self.inputs.of(expert)
         self.normalizer.update(torch.cat([raw_p, raw_e]).cpu().numpy())
-        x_p, x_e = self._x(policy), self._x(expert)
+        x_p, x_e = self._x(raw_p), self._x(raw_e)
 
         def logit_fn(x):
             return self.net(x).squeeze(-1)

@@ -36,19 +36,20 @@ class GCLCost:
         self.normalizer = RunningNormalizer(self.inputs.dim, enabled=dcfg.normalize, device=device)
         self.opt = torch.optim.Adam(self.cost.parameters(), lr=dcfg.lr)
 
-    def _c(self, rows: dict) -> torch.Tensor:
-        return self.cost(self.normalizer(self.inputs(rows["obs"], rows["action"], rows["next_obs"]))).squeeze(-1)
+    def _c(self, raw: torch.Tensor) -> torch.Tensor:
+        return self.cost(self.normalizer(raw)).squeeze(-1)
 
     @torch.no_grad()
     def reward(self, rows: dict) -> torch.Tensor:
-        return -self._c(rows)
+        return -self._c(self.inputs.of(rows))
 
     learned_reward = reward
 
     def update(self, policy: dict, expert: dict) -> dict:
-        for rows in (policy, expert):
-            self.normalizer.update(self.inputs(rows["obs"], rows["action"], rows["next_obs"]).cpu().numpy())
-        c_expert, c_policy = self._c(expert), self._c(policy)
+        raw_p, raw_e = self.inputs.of(policy), self.inputs.of(expert)
+        for raw in (raw_p, raw_e):
+            self.normalizer.update(raw.cpu().numpy())
+        c_expert, c_policy = self._c(raw_e), self._c(raw_p)
         # Background samples: the policy's and the demos', each weighted by 1 / pi(a|s).
         c_all = torch.cat([c_policy, c_expert])
         log_w = -torch.cat([policy["log_pi"], expert["log_pi"]])
