@@ -115,7 +115,8 @@ class RewardFunction:
         """Update the discriminator on this rollout against the demos, then score the rollout."""
         rows = {k: torch.as_tensor(rollout.flat(k), device=self.device)
                 for k in ("obs", "action", "next_obs", "terminated")}
-        rows = self._with_log_pi(rows, agent)
+        if self.term.needs_log_prob:  # sampled by this policy and normaliser: no need to recompute it
+            rows["log_pi"] = torch.as_tensor(rollout.flat("log_prob"), device=self.device)
         # The same discriminator steps per env step as off-policy: updates per update_every steps.
         steps = max(self.dcfg.updates, round(self.dcfg.updates * rows["obs"].shape[0] / self.dcfg.update_every))
         metrics = self._train(rows, agent, steps) if self.learn else {}
@@ -124,10 +125,13 @@ class RewardFunction:
         return total, {**metrics, **score_metrics, **reward_metrics}
 
     # -------------------------------------------------------------------- off-policy seam
+    @staticmethod
+    def _batch_rows(batch) -> dict:
+        return {"obs": batch.obs, "action": batch.action, "next_obs": batch.next_obs, "terminated": batch.terminated}
+
     def relabel(self, batch, agent):
         """The batch with its reward replaced by the mixed reward of its transitions."""
-        rows = self._with_log_pi({"obs": batch.obs, "action": batch.action, "next_obs": batch.next_obs,
-                                  "terminated": batch.terminated}, agent)
+        rows = self._with_log_pi(self._batch_rows(batch), agent)
         imitation, score_metrics = self._score(rows)
         total, metrics = self.combine(batch.reward.cpu().numpy(), imitation)
         batch.reward = torch.as_tensor(total, device=batch.reward.device)
@@ -139,7 +143,7 @@ class RewardFunction:
             return {}
         self.last_update_step = step
         batch = sample(self.dcfg.batch_size * self.dcfg.updates)
-        rows = {"obs": batch.obs, "action": batch.action, "next_obs": batch.next_obs, "terminated": batch.terminated}
+        rows = self._batch_rows(batch)
         if batch.demo is not None:  # demo rows mixed into replay batches are not the policy's
             keep = batch.demo == 0
             rows = {k: v[keep] for k, v in rows.items()}
@@ -151,9 +155,8 @@ class RewardFunction:
         and one of demo rows."""
         steps = steps or self.dcfg.updates
         n_policy, n_expert = policy_rows["obs"].shape[0], self.expert["obs"].shape[0]
-        size = self.dcfg.batch_size
+        size = min(self.dcfg.batch_size, n_policy)  # as many policy rows as demo rows (the gradient penalty pairs them)
         sums: dict[str, float] = {}
-        size = min(size, n_policy)  # as many policy rows as demo rows (the gradient penalty pairs them)
         for _ in range(steps):
             ip = torch.randint(0, n_policy, (size,), generator=self.generator)
             ie = torch.randint(0, n_expert, (size,), generator=self.generator)
@@ -202,13 +205,7 @@ def build_reward(cfg, spec, demos, device) -> RewardFunction | None:
     kind = getattr(cfg.algo, "adversary", "gail")
     term = make_adversary(kind, rcfg.discriminator, spec, device, gamma)
     lam = 1.0 if rcfg.name == "imitation" else float(rcfg.lam)
-    expert = {"obs": torch.as_tensor(demos.obs, dtype=torch.float32, device=device),
-              "action": torch.as_tensor(spec.to_stored_action(demos.actions), dtype=torch.float32, device=device),
-              "next_obs": torch.as_tensor(demos.next_obs, dtype=torch.float32, device=device),
-              "terminated": torch.as_tensor(demos.terminations, dtype=torch.float32, device=device)}
-    if expert["action"].dim() == 1:
-        expert["action"] = expert["action"][:, None]
-    return RewardFunction(rcfg, term, lam, True, expert, device, cfg.seed, gamma)
+    return RewardFunction(rcfg, term, lam, True, demos.tensors(spec, device), device, cfg.seed, gamma)
 
 
 def load_learned_reward(path: Path, cfg, spec, device) -> RewardFunction:

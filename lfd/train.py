@@ -204,11 +204,10 @@ def make_demo_resets(cfg, demos, rng):
 
 def bc_warmstart(cfg, agent, spec, demos, device) -> None:
     """Maximum-likelihood steps on the demos before an on-policy run's first rollout."""
-    obs = torch.as_tensor(demos.obs, dtype=torch.float32, device=device)
-    actions = torch.as_tensor(spec.to_stored_action(demos.actions), dtype=torch.float32, device=device)
+    rows = demos.tensors(spec, device)
     generator = torch.Generator().manual_seed(cfg.seed)
-    metrics = agent.bc_warmstart(obs, actions.reshape(len(obs), -1), cfg.algo.bc_warmstart_updates,
-                                 cfg.algo.batch_size, generator)
+    metrics = agent.bc_warmstart(rows["obs"], rows["action"], cfg.algo.bc_warmstart_updates, cfg.algo.batch_size,
+                                 generator)
     log.info("BC warm start: %d updates, final NLL %.3f", cfg.algo.bc_warmstart_updates, metrics["bc_warmstart_nll"])
 
 

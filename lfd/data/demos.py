@@ -291,6 +291,16 @@ class Demos:
         ends = list(self.episode_starts[1:]) + [len(self)]
         return [slice(int(s), int(e)) for s, e in zip(self.episode_starts, ends)]
 
+    def tensors(self, spec, device) -> dict:
+        """The transitions as float tensors: obs, action (as replay stores it), next_obs, terminated."""
+        import torch
+
+        def t(x):
+            return torch.as_tensor(np.asarray(x, dtype=np.float32), device=device)
+
+        return {"obs": t(self.obs), "action": t(spec.to_stored_action(self.actions)), "next_obs": t(self.next_obs),
+                "terminated": t(self.terminations)}
+
 
 def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, seed: int = 0,
                root: Optional[str] = None) -> Demos:
