@@ -104,11 +104,7 @@ def _train_task(cfg):
     from lfd.runs.run_dir import record_failure
 
     hc = HydraConfig.get()
-    multirun = hc.mode == RunMode.MULTIRUN
-    if multirun:  # each job, in whatever process a launcher gives it: its own thread count
-        import torch
-
-        torch.set_num_threads(cfg.threads)
+    multirun = hc.mode == RunMode.MULTIRUN  # (train() sets each job's thread count, whatever its process)
     try:
         result = train(cfg, Path(hc.runtime.output_dir), list(hc.overrides.task))
         objective = result["success_rate"] if cfg.trainer.objective == "success" else result["return_mean"]

@@ -9,7 +9,7 @@ from lfd.config import plain
 from lfd.envs.make import EnvSpec
 from lfd.errors import LfdError, one_of
 from lfd.models.normalizer import RunningNormalizer
-from lfd.registry import lookup
+from lfd.registry import ENV_LOOPS, lookup
 from lfd.reward import check_reward_config
 
 RANDOMISATIONS = ("none",)
@@ -32,7 +32,7 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
     if adversary in ("airl", "gcl") and entry.loop != "on_policy":
         raise LfdError(f"algo.adversary={adversary} needs the policy's log-probabilities of demo actions: use an on-policy "
                        f"algo (airl, ppo, trpo), not {cfg.algo.name}")
-    if cfg.reward.name != "task" and entry.loop not in ("off_policy", "on_policy"):
+    if cfg.reward.name != "task" and entry.loop not in ENV_LOOPS:
         raise LfdError(f"reward={cfg.reward.name} needs an algorithm that learns from rewards; {cfg.algo.name} "
                        "imitates actions directly (use reward=task)")
     if getattr(cfg.algo, "bc_warmstart_updates", 0) > 0 and not cfg.demos.dataset:

@@ -27,6 +27,8 @@ class AlgoEntry:
     actions: str  # continuous | discrete | any
 
 
+ENV_LOOPS = ("off_policy", "on_policy")  # the loops that step envs and count env steps (resumable)
+
 ALGORITHMS: dict[str, AlgoEntry] = {
     "ppo": AlgoEntry(PPO, "on_policy", "any"),
     "trpo": AlgoEntry(TRPO, "on_policy", "any"),

@@ -30,7 +30,7 @@ from lfd.loops.off_policy import OffPolicyTrainer
 from lfd.loops.on_policy import OnPolicyTrainer
 from lfd.reward import build_reward
 from lfd.policy import Policy
-from lfd.registry import lookup
+from lfd.registry import ENV_LOOPS, lookup
 from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
 from lfd.runs.metrics import MetricsLogger
 from lfd.runs.progress import LiveDisplay
@@ -94,7 +94,7 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         run_dir = Path(cfg.resume)
         cfg = resume_config(cfg, run_dir, overrides)
     entry = lookup(cfg.algo.name)
-    if cfg.resume and entry.loop not in ("off_policy", "on_policy"):
+    if cfg.resume and entry.loop not in ENV_LOOPS:
         raise LfdError(f"resume is not supported for algo {cfg.algo.name} (imitation runs are short: rerun it)")
     torch.set_num_threads(cfg.threads)
     device = resolve_device(cfg.device)
@@ -117,15 +117,22 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     agent, normalizer = build_agent(cfg, spec, device)
     policy = Policy(agent, spec, device)
     closers = [eval_env.close]
-    reward_fn = None
-    if entry.loop == "off_policy":
+    if entry.loop in ENV_LOOPS:
         envs = make_vec_env(cfg.env)
         closers.append(envs.close)
+        demos = run_demos(cfg, eval_env, normalizer) if cfg.demos.dataset else None
+        demo_resets = make_demo_resets(cfg, demos, rng)
+        reward_fn = build_reward(cfg, spec, demos, device)
+        total = cfg.trainer.total_steps
+    else:
+        total = cfg.algo.max_updates
+        if entry.loop == "dagger":
+            total += cfg.algo.iterations * cfg.algo.updates_per_iteration
+    if entry.loop == "off_policy":
         storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.stored_act_dim,
                                 spec.goal_dim)
-        per_demos = cfg.algo.replay.sampler == "per_demos"  # built below, once the demos are loaded
+        per_demos = cfg.algo.replay.sampler == "per_demos"  # its pool holds the demos: built below
         sampler = None if per_demos else make_sampler(cfg.algo, storage, rng, eval_env, device, cfg.trainer.total_steps)
-        demos = run_demos(cfg, eval_env, normalizer) if cfg.demos.dataset else None
         if demos is not None:  # RL with demonstrations (Nair et al. 2018)
             if per_demos:  # DDPGfD: demos and agent data in one prioritised pool
                 sampler = PrioritizedDemoMixSampler(
@@ -140,22 +147,8 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
                                    "for a fixed share algo.replay.sampler=uniform or her")
                 demo_sampler = make_sampler(cfg.algo, demo_storage(demos, spec), rng, eval_env, device)
                 sampler = DemoMixSampler(sampler, demo_sampler, cfg.algo.demo_share)
-        demo_resets = make_demo_resets(cfg, demos, rng)
-        reward_fn = build_reward(cfg, spec, demos, device)
-        total = cfg.trainer.total_steps
-    elif entry.loop == "on_policy":
-        envs = make_vec_env(cfg.env)
-        closers.append(envs.close)
-        demos = run_demos(cfg, eval_env, normalizer) if cfg.demos.dataset else None
-        demo_resets = make_demo_resets(cfg, demos, rng)
-        reward_fn = build_reward(cfg, spec, demos, device)
-        if cfg.algo.bc_warmstart_updates > 0 and checkpoint is None:
-            bc_warmstart(cfg, agent, spec, demos, device)
-        total = cfg.trainer.total_steps
-    else:
-        total = cfg.algo.max_updates
-        if entry.loop == "dagger":
-            total += cfg.algo.iterations * cfg.algo.updates_per_iteration
+    elif entry.loop == "on_policy" and cfg.algo.bc_warmstart_updates > 0 and checkpoint is None:
+        bc_warmstart(cfg, agent, spec, demos, device)
     logger = MetricsLogger(run.path, cfg.logger, f"{cfg.algo.name}-{cfg.env.name}-s{cfg.seed}",
                            OmegaConf.to_container(cfg, resolve=True), resume=checkpoint is not None)
     closers.insert(0, logger.close)
@@ -176,7 +169,7 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
             log.info("resumed %s from %s (step %d)", run.path, checkpoint.name, trainer.counters.step)
             if cfg.trainer.save_replay and replay is None:
                 log.warning("the checkpoint has no replay buffer: training continues with an empty one")
-        start = trainer.counters.step if entry.loop in ("off_policy", "on_policy") else 0
+        start = trainer.counters.step if entry.loop in ENV_LOOPS else 0
         display = LiveDisplay(total, start, cfg.logger.live, title=f"{cfg.algo.name} {cfg.env.name}")
         trainer.display = display
         result = trainer.train()
