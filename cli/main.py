@@ -227,8 +227,8 @@ def _sweep_summary(sweep_dir: Path) -> int:
     """After a sweep: one line of job counts; a non-zero exit if any job failed or went missing."""
     from lfd.report.report import sweep_status
 
-    jobs = sweep_status([sweep_dir]) if sweep_dir.exists() else {}
-    counts = ", ".join(f"{len(v)} {k}" for k, v in sorted(jobs.items())) or "no jobs"
+    jobs = sweep_status([sweep_dir])
+    counts = ", ".join(f"{len(v)} {k}" for k, v in sorted(jobs.items()))
     print(f"sweep {sweep_dir}: {counts}", file=sys.stderr)
     bad = {k: v for k, v in jobs.items() if k != "done"}
     if bad:

@@ -161,3 +161,11 @@ def test_a_job_that_never_wrote_its_run_json_is_missing_not_silent(lfd):
     shutil.rmtree(sweep / "1-ppo-cartpole-s1")  # as if a launcher lost the job before it started
     status = lfd("sweep", "status", str(sweep))
     assert status.code == 1 and "missing" in status.out and "1 of 2 jobs wrote no run.json" in status.out
+
+
+def test_sweep_status_of_a_directory_that_does_not_exist_is_an_error(lfd, tmp_path):
+    result = lfd("sweep", "status", str(tmp_path / "no-such-sweep"))
+    assert result.code == 2 and "does not exist" in result.err
+    (tmp_path / "empty").mkdir()
+    empty = lfd("sweep", "status", str(tmp_path / "empty"))
+    assert empty.code == 2 and "no lfd runs" in empty.err

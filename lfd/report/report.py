@@ -61,7 +61,9 @@ def job_status(record: dict) -> str:
     return status
 
 
-def find_runs(paths: list[Path]) -> list[RunRecord]:
+def find_runs(paths: list[Path], allow_none: bool = False) -> list[RunRecord]:
+    """Every run (a directory with run.json) under ``paths``; a path that does not exist, or (unless
+    ``allow_none``) no run at all, is an error."""
     runs = []
     for root in paths:
         if not root.exists():
@@ -83,7 +85,7 @@ def find_runs(paths: list[Path]) -> list[RunRecord]:
                     except json.JSONDecodeError:
                         break  # a line cut short by a crash ends the readable record
             runs.append(RunRecord(run_dir, job_status(record), config, events))
-    if not runs:
+    if not runs and not allow_none:
         raise LfdError(f"no lfd runs (no run.json) under {', '.join(str(p) for p in paths)}")
     return runs
 
@@ -227,7 +229,7 @@ def sweep_status(paths: list[Path]) -> dict[str, list[str]]:
     """Every job under ``paths`` by status (done, failed, running, lost, interrupted), plus
     ``missing``: jobs a sweep launched that never wrote a run.json (a launcher that lost them)."""
     out: dict[str, list[str]] = {}
-    runs = find_runs(paths) if any(p.exists() for p in paths) else []
+    runs = find_runs(paths, allow_none=True)  # a sweep whose jobs never started still lists them as missing
     for run in runs:
         out.setdefault(run.status, []).append(run.path.name)
     for sweep in paths:
@@ -235,4 +237,6 @@ def sweep_status(paths: list[Path]) -> dict[str, list[str]]:
         found = sum(1 for run in runs if sweep in run.path.parents)
         if expected is not None and expected > found:
             out["missing"] = out.get("missing", []) + [f"({expected - found} of {expected} jobs wrote no run.json)"]
+    if not out:
+        raise LfdError(f"no lfd runs (no run.json) and no sweep record under {', '.join(str(p) for p in paths)}")
     return out
