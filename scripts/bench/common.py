@@ -40,6 +40,20 @@ def collect_demos(overrides: list[str], environ: dict, reuse_existing: bool = Fa
         raise SystemExit(out.stderr)
 
 
+SB3_TAG = "SB3_RESULT "  # the line a peer-baseline child process prints its result on
+
+
+def sb3_child_result(script: str, args: list[str]) -> dict:
+    """Run ``script``'s `_sb3` mode in a fresh interpreter (so neither side's imports or thread pools
+    touch the other) and return the JSON it printed after SB3_TAG."""
+    cmd = [sys.executable, str(Path(script).resolve()), "_sb3", *args]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith(SB3_TAG)]
+    if proc.returncode != 0 or not lines:
+        raise RuntimeError(f"{' '.join(cmd)} failed (rc {proc.returncode}):\n{proc.stderr[-2000:]}")
+    return json.loads(lines[-1][len(SB3_TAG):])
+
+
 def raw_env_rate(env_id: str, steps: int = 3000) -> float:
     """Random-action env steps/s, resets included: the ceiling any training loop on this env has."""
     import gymnasium as gym

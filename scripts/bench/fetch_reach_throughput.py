@@ -26,20 +26,18 @@ from __future__ import annotations
 
 import json
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, metrics, raw_env_rate, run_lfd, train_sps, write_result  # noqa: E402
+from common import SB3_TAG, metrics, raw_env_rate, run_lfd, sb3_child_result, train_sps, write_result  # noqa: E402
 
 ENV_ID = "FetchReach-v4"
 LEARNING_STARTS = 1000
 BATCH = 256
 LOG_EVERY = 500
-SB3_TAG = "SB3_RESULT "
 # FetchReach sizes as lfd sees them: policy input = observation (10) ++ desired goal (3); 4-dim action.
 OBS_DIM, ACT_DIM = 13, 4
 
@@ -81,12 +79,7 @@ def lfd_once(net: str, mode: str, steps: int, runs_root: Path) -> dict:
 # ------------------------------------------------------------------------------------------ SB3
 def sb3_once(net: str, steps: int) -> dict:
     """Train SB3 in a fresh interpreter (this script's `_sb3` mode) and read its result line."""
-    cmd = [sys.executable, str(Path(__file__).resolve()), "_sb3", f"net={net}", f"steps={steps}"]
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith(SB3_TAG)]
-    if proc.returncode != 0 or not lines:
-        raise RuntimeError(f"{' '.join(cmd)} failed (rc {proc.returncode}):\n{proc.stderr[-2000:]}")
-    return json.loads(lines[-1][len(SB3_TAG):])
+    return sb3_child_result(__file__, [f"net={net}", f"steps={steps}"])
 
 
 def sb3_child(net: str, steps: int) -> None:

@@ -20,16 +20,14 @@ from __future__ import annotations
 
 import json
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, eval_curve, run_lfd, write_result  # noqa: E402
+from common import SB3_TAG, eval_curve, run_lfd, sb3_child_result, write_result  # noqa: E402
 
-SB3_TAG = "SB3_RESULT "
 EVAL_SEED_OFFSET = 1_000_000  # lfd.loops.base.EVAL_SEED_OFFSET
 TASKS = {
     "sac_her_fetch_reach": {"env_id": "FetchReach-v4", "steps": 5000, "eval_every": 500, "key": "eval/success",
@@ -56,13 +54,7 @@ def lfd_once(task: str, seed: int, episodes: int, root: Path) -> dict:
 
 
 def sb3_once(task: str, seed: int, episodes: int) -> dict:
-    cmd = [sys.executable, str(Path(__file__).resolve()), "_sb3", f"task={task}", f"seed={seed}",
-           f"eval_episodes={episodes}"]
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith(SB3_TAG)]
-    if proc.returncode != 0 or not lines:
-        raise RuntimeError(f"{' '.join(cmd)} failed (rc {proc.returncode}):\n{proc.stderr[-2000:]}")
-    return json.loads(lines[-1][len(SB3_TAG):])
+    return sb3_child_result(__file__, [f"task={task}", f"seed={seed}", f"eval_episodes={episodes}"])
 
 
 def sb3_child(task: str, seed: int, episodes: int) -> None:
