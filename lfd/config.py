@@ -272,7 +272,7 @@ class DiscriminatorConfig:
     # With absorbing states both are unbiased; on CartPole log_d learned faster (README). AIRL: f - log pi
     reward_form: str = "gail"
     # DAC's absorbing state: terminations lead to a learned absorbing state valued r_abs / (1 - gamma),
-    # so neither reward form biases episodes towards ending or not ending (GAIL's discriminator only)
+    # so neither reward form biases episodes towards ending or not ending (GAIL's and AIRL's)
     absorbing: bool = True
 
 

@@ -100,7 +100,7 @@ class RewardFunction:
         reward = fn(rows).cpu().numpy()
         if not getattr(self.term, "absorbing", False):
             return reward, {}
-        r_abs = self.term.absorbing_reward()
+        r_abs = self.term.absorbing_reward(learned=not self.learn)
         reward = reward + self.gamma * rows["terminated"].cpu().numpy() * r_abs / (1.0 - self.gamma)
         return reward, {"reward/absorbing": r_abs}
 

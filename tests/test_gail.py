@@ -79,17 +79,45 @@ def test_reward_forms_follow_the_documented_signs_and_scales():
     assert torch.all(log_d.reward(batch) <= 0) and torch.allclose(log_d.reward(batch), torch.log(d), atol=1e-5)
 
 
-def test_airl_reward_is_f_minus_log_pi_and_exports_g():
+@pytest.mark.parametrize("absorbing", [True, False])
+def test_airl_reward_is_f_minus_log_pi_and_exports_g(absorbing):
     spec = spec_of("Pendulum-v1")
-    airl = AIRLDiscriminator(dcfg(input="s"), spec, torch.device("cpu"), 0.9)
+    airl = AIRLDiscriminator(dcfg(input="s", absorbing=absorbing), spec, torch.device("cpu"), 0.9)
     batch = rows(torch.randn(16, 3), torch.zeros(16, 1), terminated=torch.tensor([0.0, 1.0] * 8))
     batch["next_obs"] = torch.randn(16, 3)
     batch["log_pi"] = torch.randn(16)
     with torch.no_grad():
         g, h, h_next = airl._g(batch), airl._h(batch["obs"]), airl._h(batch["next_obs"])
-    f = g + 0.9 * (1 - batch["terminated"]) * h_next - h
+        # A terminated transition leads to the absorbing state (or, without it, to nothing: 0).
+        h_end = airl.h(airl.h_abs).squeeze() if absorbing else torch.tensor(0.0)
+    f = g + 0.9 * torch.where(batch["terminated"] > 0, h_end, h_next) - h
     assert torch.allclose(airl.reward(batch), f - batch["log_pi"], atol=1e-6)
     assert torch.allclose(airl.learned_reward(batch), g)
+    fn = RewardFunction(OmegaConf.structured(RewardConfig), airl, 1.0, True, None, "cpu", 0, 0.9)
+    scored, _ = fn._score(batch)
+    if absorbing:  # staying in s_abs forever: f_abs = g(s_abs) + (gamma - 1) h(s_abs) per step, log pi = 0
+        with torch.no_grad():
+            f_abs = float(airl.g(airl.g_abs).squeeze() - 0.1 * airl.h(airl.h_abs).squeeze())
+        expected = (f - batch["log_pi"]).numpy() + 0.9 * batch["terminated"].numpy() * f_abs / (1 - 0.9)
+    else:
+        expected = (f - batch["log_pi"]).numpy()
+    assert np.allclose(scored, expected, atol=1e-5)
+
+
+def test_airl_learns_that_only_the_policy_ends_episodes():
+    """Policy rows that terminate, expert rows that never do: D(s_abs) must fall towards 0, so
+    that ending an episode is worth less than the expert's way of going on."""
+    spec = spec_of("Pendulum-v1")
+    airl = AIRLDiscriminator(dcfg(input="s", lr=1e-3), spec, torch.device("cpu"), 0.9)
+    gen = torch.Generator().manual_seed(0)
+    policy = rows(torch.randn(64, 3, generator=gen), torch.zeros(64, 1), terminated=torch.ones(64))
+    expert = rows(torch.randn(64, 3, generator=gen), torch.zeros(64, 1), terminated=torch.zeros(64))
+    for batch in (policy, expert):
+        batch["log_pi"] = torch.zeros(64)
+    first = airl.update(policy, expert)["disc_absorbing_d"]
+    for _ in range(200):
+        last = airl.update(policy, expert)["disc_absorbing_d"]
+    assert first > 0.3 and last < 0.1
 
 
 class ConstantTerm:
@@ -176,6 +204,17 @@ def test_gail_imitates_cartpole_from_four_demos(lfd, tmp_path, monkeypatch):
                  "trainer.eval_episodes=5")
     assert result.code == 0, result.err
     assert final_eval(result.run_dir)["return_mean"] >= 450
+
+
+def test_airl_with_absorbing_states_keeps_the_cartpole_up(lfd, tmp_path, monkeypatch):
+    """About 20 s. AIRL's f - log pi is mostly negative early on; without the absorbing state a
+    termination is worth 0, and the policy learned to fall at once (return 22 after 30k steps)."""
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=cartpole", "episodes=4").code == 0
+    result = lfd("train", "algo=airl", "env=cartpole", "demos=cartpole/scripted-v0", "model=mlp_small",
+                 "trainer.total_steps=12000", "trainer.eval_every=0", "trainer.eval_episodes=5")
+    assert result.code == 0, result.err
+    assert final_eval(result.run_dir)["return_mean"] >= 300  # 442 here
 
 
 @pytest.mark.parametrize("args, message", [

@@ -167,8 +167,8 @@ class GAILDiscriminator:
     learned_reward = reward  # what reward=learned retrains on
 
     @torch.no_grad()
-    def absorbing_reward(self) -> float:
-        """r of the absorbing state (used only with ``absorbing``)."""
+    def absorbing_reward(self, learned: bool = False) -> float:
+        """r of the absorbing state (used only with ``absorbing``; the exported reward is the same)."""
         return float(self._form(self.net(self.absorbing_x).squeeze(-1)))
 
     def _with_absorbing(self, x: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:

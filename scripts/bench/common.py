@@ -87,6 +87,15 @@ def eval_curve(run_dir: Path, key: str = "eval/return") -> list[tuple[int, float
     return [(m["step"], m["wall_time"], m[key]) for m in metrics(run_dir) if key in m]
 
 
+def best_checkpoint(run_dir: Path, key: str = "eval/return") -> Path:
+    """The run's checkpoint whose step had the best evaluation (among the checkpoints kept)."""
+    kept = {int(p.name.split("_")[1]): p for p in (run_dir / "checkpoints").glob("step_*") if (p / "meta.json").exists()}
+    scored = [(v, s) for s, _, v in eval_curve(run_dir, key) if s in kept]
+    if not scored:
+        raise SystemExit(f"{run_dir}: no checkpoint at an evaluated step")
+    return kept[max(scored)[1]]
+
+
 def train_sps(run_dir: Path) -> float:
     """Median env steps/s over the log lines after learning started (each line's own window)."""
     values = [m["sps"] for m in metrics(run_dir) if "sps" in m and m.get("updates", 0) > 0]

@@ -1,12 +1,17 @@
 """GAIL from a few expert trajectories on MuJoCo (the GAIL paper's Hopper / HalfCheetah rows).
 
     python scripts/bench/gail_mujoco.py [env=halfcheetah] [trajectories=4] [steps=1000000]
-        [algos=gail_sac,gail] [expert=<run dir>] [expert_steps=100000] [eval_every=10000] [seed=0]
+        [algos=gail_sac,gail] [expert=<run or checkpoint dir>] [expert_algo=td3] [expert_steps=100000]
+        [eval_every=10000] [seed=0]
 
-Without expert=, trains a TD3 expert first (kept under bench/experts/<env>/). Collects the expert's
-trajectories as a Minari dataset, then runs each algo from `trajectories` of them and reports the
-scaled return (0 = random, 1 = the expert, on the evaluation seeds) against env steps. Runs are kept
-under bench/work/gail_mujoco-<env>/ so a long run's curve can be read while it trains.
+Without expert=, trains an `expert_algo` expert first (kept under bench/experts/<env>/). The
+expert is the run's checkpoint with the best evaluation return (every checkpoint is kept; on
+Hopper the return swings by 2,000 between evaluations, so the last one is a lottery); expert= a
+run directory picks the same way, expert= a checkpoint directory uses that one. Collects the
+expert's trajectories as a Minari dataset, then runs each algo from `trajectories` of them and
+reports the scaled return (0 = random, 1 = the expert, re-measured over 10 episodes on the
+evaluation seeds) against env steps. Runs are kept under bench/work/gail_mujoco-<env>/ so a long
+run's curve can be read while it trains.
 Target (issue 5): >= 0.95 scaled from 4 trajectories within 1M env steps, off-policy (gail_sac);
 the on-policy variant's curve beside it.
 """
@@ -18,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bc_table import baseline_return, lfd_eval  # noqa: E402
-from common import ROOT, collect_demos, eval_curve, run_lfd, write_result  # noqa: E402
+from common import ROOT, best_checkpoint, collect_demos, eval_curve, run_lfd, write_result  # noqa: E402
 
 
 def main() -> None:
@@ -31,11 +36,14 @@ def main() -> None:
     expert = Path(args["expert"]) if "expert" in args else None
     if expert is None:
         expert_steps = int(args.get("expert_steps", 100_000))
-        expert = run_lfd(["algo=td3", f"env={env}", f"seed={seed}", f"trainer.total_steps={expert_steps}",
-                          "algo.learning_starts=10000", f"trainer.eval_every={expert_steps // 10}",
-                          "trainer.eval_episodes=5", f"trainer.checkpoint_every={expert_steps}"],
-                         ROOT / "bench" / "experts" / env)
+        expert = run_lfd([f"algo={args.get('expert_algo', 'td3')}", f"env={env}", f"seed={seed}",
+                          f"trainer.total_steps={expert_steps}", "algo.learning_starts=10000",
+                          "trainer.eval_every=10000", "trainer.checkpoint_every=10000", "trainer.keep_checkpoints=0",
+                          "trainer.save_replay=false"], ROOT / "bench" / "experts" / env)
         print(f"trained expert {expert}", flush=True)
+    if not (expert / "meta.json").exists():
+        expert = best_checkpoint(expert)
+    print(f"expert checkpoint {expert}", flush=True)
     collect_demos([f"env={env}", "expert=checkpoint", f"expert.path={expert}", "episodes=25", "success_only=false",
                    f"dataset={env}/expert-v0"], environ, reuse_existing=True)
     expert_return = lfd_eval(expert, "10", environ)["return_mean"]
