@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import torch
 
-from lfd.algos.gail import DiscriminatorInput, bce_metrics, classifier
+from lfd.algos.gail import DiscriminatorInput, absorbing_input, bce_metrics, classifier, not_absorbing
 from lfd.models.normalizer import RunningNormalizer
 
 
@@ -39,18 +39,18 @@ class AIRLDiscriminator:
         # Each net takes its inputs plus an absorbing-state indicator (always 0 without ``absorbing``).
         self.g = classifier(self.g_inputs.dim + 1, dcfg).to(device)
         self.h = classifier(self.h_inputs.dim + 1, dcfg).to(device)
-        self.g_abs, self.h_abs = (_absorbing_input(inputs.dim, device) for inputs in (self.g_inputs, self.h_inputs))
+        self.g_abs, self.h_abs = (absorbing_input(inputs.dim, device) for inputs in (self.g_inputs, self.h_inputs))
         self.g_norm = RunningNormalizer(self.g_inputs.dim, enabled=dcfg.normalize, device=device)
         self.h_norm = RunningNormalizer(self.h_inputs.dim, enabled=dcfg.normalize, device=device)
         self.opt = torch.optim.Adam(list(self.g.parameters()) + list(self.h.parameters()), lr=dcfg.lr)
 
     def _g(self, rows: dict, raw: torch.Tensor | None = None) -> torch.Tensor:
         raw = self.g_inputs.of(rows) if raw is None else raw
-        return self.g(_not_absorbing(self.g_norm(raw))).squeeze(-1)
+        return self.g(not_absorbing(self.g_norm(raw))).squeeze(-1)
 
     def _h(self, obs: torch.Tensor, raw: torch.Tensor | None = None) -> torch.Tensor:
         raw = self.h_inputs(obs, None, None) if raw is None else raw
-        return self.h(_not_absorbing(self.h_norm(raw))).squeeze(-1)
+        return self.h(not_absorbing(self.h_norm(raw))).squeeze(-1)
 
     def f(self, rows: dict, g_raw: torch.Tensor | None = None, h_raw: torch.Tensor | None = None) -> torch.Tensor:
         """f(s, a, s'); ``g_raw`` and ``h_raw`` (the inputs of g and of h(s)) when already computed."""
@@ -111,14 +111,3 @@ class AIRLDiscriminator:
         self.h_norm.load_state_dict(state["h_norm"])
         self.opt.load_state_dict(state["opt"])
 
-
-def _absorbing_input(dim: int, device) -> torch.Tensor:
-    """The absorbing state's input: zero features, indicator 1."""
-    x = torch.zeros(1, dim + 1, device=device)
-    x[0, -1] = 1.0
-    return x
-
-
-def _not_absorbing(x: torch.Tensor) -> torch.Tensor:
-    """Normalised inputs with the absorbing indicator 0."""
-    return torch.cat([x, torch.zeros_like(x[:, :1])], -1)

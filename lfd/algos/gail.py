@@ -117,6 +117,18 @@ def classifier(in_dim: int, dcfg, out_dim: int = 1) -> torch.nn.Module:
     return net
 
 
+def absorbing_input(dim: int, device) -> torch.Tensor:
+    """The absorbing state's input: zero features, indicator 1."""
+    x = torch.zeros(1, dim + 1, device=device)
+    x[0, -1] = 1.0
+    return x
+
+
+def not_absorbing(x: torch.Tensor) -> torch.Tensor:
+    """Normalised inputs with the absorbing indicator 0."""
+    return torch.cat([x, torch.zeros_like(x[:, :1])], -1)
+
+
 def gradient_penalty(logit_fn, x_expert: torch.Tensor, x_policy: torch.Tensor, generator,
                      dims: int | None = None) -> torch.Tensor:
     """mean (|grad_x logit(x_hat)| - 1)^2 on random interpolates of expert and policy inputs,
@@ -149,13 +161,10 @@ class GAILDiscriminator:
         self.normalizer = RunningNormalizer(self.inputs.dim, enabled=dcfg.normalize, device=device)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=dcfg.lr)
         self.generator = torch.Generator().manual_seed(0)
-        self.absorbing_x = torch.zeros(1, self.inputs.dim + 1, device=device)
-        self.absorbing_x[0, -1] = 1.0
+        self.absorbing_x = absorbing_input(self.inputs.dim, device)
 
     def _x(self, raw: torch.Tensor) -> torch.Tensor:
-        """Normalised inputs, with the absorbing indicator 0."""
-        x = self.normalizer(raw)
-        return torch.cat([x, torch.zeros_like(x[:, :1])], -1)
+        return not_absorbing(self.normalizer(raw))
 
     def _form(self, logit: torch.Tensor) -> torch.Tensor:
         return F.softplus(logit) if self.cfg.reward_form == "gail" else -F.softplus(-logit)

@@ -27,6 +27,10 @@ from lfd.models.normalizer import RunningNormalizer
 
 class GCLCost:
     needs_log_prob = True
+    # No absorbing state: tried (an x_abs with its own cost, one row per termination on each side,
+    # q = 1), GCL on CartPole from 4 demos fell from 499 to 98 at 30k steps. The per-step likelihood
+    # pins c(x_abs) only through its small importance weight, so it stayed near the policy's cost
+    # and ending an episode paid about as well as a typical step.
     absorbing = False
 
     def __init__(self, dcfg, spec, device, gamma: float):
