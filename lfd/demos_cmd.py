@@ -7,8 +7,8 @@ import json
 import numpy as np
 from omegaconf import OmegaConf
 
-from lfd.data.demos import (check_dataset_id, check_spaces, collect, dataset_info, minari_root, open_dataset,
-                            restore_sim_state, write_dataset)
+from lfd.data.demos import (check_dataset_id, check_spaces, collect, dataset_info, has_states, minari_root,
+                            open_dataset, restore_sim_state, write_dataset)
 from lfd.envs.experts import make_expert
 from lfd.envs.make import make_env
 from lfd.errors import LfdError
@@ -51,10 +51,10 @@ def validate_command(dataset_id: str, env_cfg, root: str | None = None, episodes
     dataset = open_dataset(dataset_id, minari_root(root))
     check_spaces(dataset, env, dataset_id)
     worst, checked = 0.0, 0
-    has_states = True
+    states_ok = True
     for ep in dataset.iterate_episodes(episode_indices=list(range(min(episodes, dataset.total_episodes)))):
-        if not ep.infos or "qpos" not in ep.infos:
-            has_states = False
+        if not has_states(ep.infos):
+            states_ok = False
             break
         env.reset(seed=0)
         for t in range(0, len(ep.actions), max(1, len(ep.actions) // 10)):
@@ -67,6 +67,6 @@ def validate_command(dataset_id: str, env_cfg, root: str | None = None, episodes
                 diff = float(np.max(np.abs(obs - recorded[t + 1])))
             worst, checked = max(worst, diff), checked + 1
     env.close()
-    ok = has_states and worst < 1e-3
-    return {"dataset_id": dataset_id, "env_id": env_cfg.id, "spaces_match": True, "sim_states": has_states,
+    ok = states_ok and worst < 1e-3
+    return {"dataset_id": dataset_id, "env_id": env_cfg.id, "spaces_match": True, "sim_states": states_ok,
             "replayed_steps": checked, "max_replay_error": worst, "valid": ok}

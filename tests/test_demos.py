@@ -10,6 +10,7 @@ from lfd.data.demos import collect, load_demos, restore_sim_state, run_episode, 
 from lfd.envs.experts import ScriptedExpert
 from lfd.envs.make import register_robotics
 from lfd.errors import LfdError
+from conftest import read_jsonl
 
 
 @pytest.fixture
@@ -74,6 +75,29 @@ def test_restoring_a_recorded_state_reproduces_the_next_observation(env_id):
         for key in nxt:
             np.testing.assert_allclose(nxt[key], obs[key][t + 1], atol=1e-9)
         assert truncated == (t + 1 == len(actions))  # the TimeLimit counter was restored too
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "MountainCar-v0", "Acrobot-v1", "Pendulum-v1"])
+def test_classic_control_states_restore_exactly(env_id):
+    env = gym.make(env_id)
+    obs, actions, _, _, _, states, _ = run_episode(env, ScriptedExpert(env_id).act, seed=3)
+    assert set(states) == {"classic_state"}
+    env.reset(seed=99)
+    for t in np.random.default_rng(0).permutation(len(actions))[:15]:
+        restored = restore_sim_state(env, {k: v[t] for k, v in states.items()}, elapsed_steps=int(t))
+        np.testing.assert_allclose(restored, obs[t], atol=1e-6)  # the observation of the restored state
+        nxt, *_ = env.step(actions[t])
+        np.testing.assert_allclose(nxt, obs[t + 1], atol=1e-6)
+
+
+def test_on_policy_demo_resets_work_on_classic_control(lfd, minari_root):
+    assert lfd("demos", "collect", "env=mountain_car", "episodes=2").code == 0
+    result = lfd("train", "algo=gail", "env=mountain_car", "preset=smoke", "demos=mountain_car/scripted-v0",
+                 "algo.demo_reset_prob=1.0", "trainer.total_steps=1024")
+    assert result.code == 0, result.err
+    train = [e for e in read_jsonl(result.run_dir / "metrics.jsonl") if "sps" in e]
+    # Started mid-demonstration, with the TimeLimit counter at the demo's step: episodes end early.
+    assert train[-1]["train/demo_resets"] >= 5
 
 
 def test_validate_replays_states(lfd, minari_root):

@@ -12,7 +12,9 @@ observation it belongs to, so a trainer can reset the simulator to any demonstra
 (:func:`restore_sim_state`). The last two matter: Fetch's action moves the mocap target relative
 to the gripper body's ``xpos`` as the previous ``mj_step`` left it (one substep stale), so a restore
 that only recomputes kinematics from ``qpos`` drifts by about 5e-3 after one step; restoring them
-reproduces the recorded next observation to ~1e-14.
+reproduces the recorded next observation to ~1e-14. Classic-control envs (CartPole, Acrobot,
+MountainCar, Pendulum) keep their whole state in ``env.unwrapped.state``, recorded as
+``classic_state``.
 """
 
 from __future__ import annotations
@@ -59,11 +61,22 @@ def _minari_env(root: Path):
 
 
 # ------------------------------------------------------------------------------- simulator state
+STATE_KEYS = ("qpos", "classic_state")  # a dataset with either key can restore its states
+
+
+def has_states(infos) -> bool:
+    return bool(infos) and any(k in infos for k in STATE_KEYS)
+
+
 def sim_state(env: gym.Env) -> Optional[dict]:
-    """The MuJoCo state of the env's current observation, or None for non-MuJoCo envs."""
+    """The simulator state of the env's current observation: MuJoCo's, or a classic-control env's
+    ``state`` vector; None for other envs."""
     u = env.unwrapped
     data = getattr(u, "data", None)
     if data is None or not hasattr(data, "qpos"):
+        state = getattr(u, "state", None)
+        if isinstance(u, _classic_control_envs()) and state is not None:
+            return {"classic_state": np.array(state, dtype=np.float64)}
         return None
     state = {"qpos": data.qpos.copy(), "qvel": data.qvel.copy(), "time": np.array([data.time]),
              "qacc_warmstart": data.qacc_warmstart.copy(), "xpos": data.xpos.copy(), "xquat": data.xquat.copy()}
@@ -84,6 +97,8 @@ def restore_sim_state(env: gym.Env, state: dict, elapsed_steps: int = 0):
     import mujoco
 
     u = env.unwrapped
+    if "classic_state" in state:
+        return _restore_classic_state(env, state, elapsed_steps)
     if getattr(u, "data", None) is None:
         raise LfdError(f"{env.spec.id if env.spec else env}: recorded states cannot be restored (not a MuJoCo env)")
     u.data.qpos[:] = state["qpos"]
@@ -100,12 +115,35 @@ def restore_sim_state(env: gym.Env, state: dict, elapsed_steps: int = 0):
         u.data.xquat[:] = state["xquat"]
     if "goal" in state:
         u.goal = np.asarray(state["goal"]).copy()
+    _set_elapsed_steps(env, elapsed_steps)
+    return u._get_obs()
+
+
+def _set_elapsed_steps(env: gym.Env, elapsed_steps: int) -> None:
     wrapper = env
     while isinstance(wrapper, gym.Wrapper):
         if isinstance(wrapper, gym.wrappers.TimeLimit):
             wrapper._elapsed_steps = elapsed_steps
         wrapper = wrapper.env
-    return u._get_obs()
+
+
+def _classic_control_envs() -> tuple:
+    from gymnasium.envs.classic_control import AcrobotEnv, CartPoleEnv, MountainCarEnv, PendulumEnv
+    from gymnasium.envs.classic_control.continuous_mountain_car import Continuous_MountainCarEnv
+
+    return AcrobotEnv, CartPoleEnv, MountainCarEnv, PendulumEnv, Continuous_MountainCarEnv
+
+
+def _restore_classic_state(env: gym.Env, state: dict, elapsed_steps: int):
+    u = env.unwrapped
+    if not isinstance(u, _classic_control_envs()):
+        raise LfdError(f"{env.spec.id if env.spec else env}: a classic-control state cannot be restored here")
+    u.state = np.array(state["classic_state"], dtype=np.float64)
+    _set_elapsed_steps(env, elapsed_steps)
+    for observe in ("_get_obs", "_get_ob"):  # Pendulum, Acrobot: the observation is a function of the state
+        if hasattr(u, observe):
+            return getattr(u, observe)()
+    return np.array(u.state, dtype=np.float32)  # CartPole, MountainCar: the observation is the state
 
 
 # ------------------------------------------------------------------------------------ collection
@@ -335,7 +373,7 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
         if goal:
             raw.append(ep.observations)
             ach.append(np.asarray(ep.observations["achieved_goal"][1:], dtype=np.float32))
-        if ep.infos and "qpos" in ep.infos:
+        if has_states(ep.infos):
             states.append(ep.infos)
     cat = lambda items: {k: np.concatenate([i[k] for i in items]) for k in items[0]} if items else None  # noqa: E731
     return Demos(dataset_id, ids, np.concatenate(obs).astype(np.float32), np.concatenate(acts),

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfd.data.demos import restore_sim_state
+from lfd.data.demos import has_states, restore_sim_state
 from lfd.errors import LfdError
 
 
@@ -20,7 +20,7 @@ class DemoResets:
     """
 
     def __init__(self, demos, prob: float, rng: np.random.Generator):
-        if demos.states is None or "qpos" not in demos.states:
+        if not has_states(demos.states):
             raise LfdError(f"dataset {demos.dataset_id} has no recorded simulator states: demo resets are impossible")
         self.demos, self.prob, self.rng = demos, prob, rng
         self.count = 0
