@@ -2,7 +2,7 @@
 
     python scripts/bench/gail_mujoco.py [env=halfcheetah] [trajectories=4] [steps=1000000]
         [algos=gail_sac,gail] [expert=<run or checkpoint dir>] [expert_algo=td3] [expert_steps=100000]
-        [eval_every=10000] [seed=0]
+        [eval_every=10000] [seed=0] [runs=<algo>:<run dir>,...]
 
 Without expert=, trains an `expert_algo` expert first (kept under bench/experts/<env>/). The
 expert is the run's checkpoint with the best evaluation return (every checkpoint is kept; on
@@ -11,13 +11,15 @@ run directory picks the same way, expert= a checkpoint directory uses that one. 
 expert's trajectories as a Minari dataset, then runs each algo from `trajectories` of them and
 reports the scaled return (0 = random, 1 = the expert, re-measured over 10 episodes on the
 evaluation seeds) against env steps. Runs are kept under bench/work/gail_mujoco-<env>/ so a long
-run's curve can be read while it trains.
+run's curve can be read while it trains; `runs=gail_sac:<run dir>` reports that run (finished or
+not: the result says which) instead of training one, for a run stopped by hand.
 Target (issue 5): >= 0.95 scaled from 4 trajectories within 1M env steps, off-policy (gail_sac);
 the on-policy variant's curve beside it.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -50,13 +52,15 @@ def main() -> None:
     rand = baseline_return(env, "random", 10, seed)
     print(f"expert return {expert_return:.1f}, random {rand:.1f}", flush=True)
     results = {}
+    given = dict(item.split(":", 1) for item in args["runs"].split(",")) if "runs" in args else {}
     for algo in algos:
-        run = run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/expert-v0", f"demos.episodes={n}",
+        run = Path(given[algo]) if algo in given else run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/expert-v0", f"demos.episodes={n}",
                        f"trainer.total_steps={steps}", f"trainer.eval_every={args.get('eval_every', 10000)}",
                        "trainer.eval_episodes=10", "trainer.checkpoint_every=50000"], work / "runs", env=environ)
         curve = [(s, w, (v - rand) / (expert_return - rand)) for s, w, v in eval_curve(run)]
         first = next((s for s, _, v in curve if v >= 0.95), None)
-        results[algo] = {"run": str(run), "scaled_curve": curve, "first_at_0.95": first}
+        status = json.loads((run / "run.json").read_text()).get("status")
+        results[algo] = {"run": str(run), "status": status, "scaled_curve": curve, "first_at_0.95": first}
         print(f"{algo}: scaled " + " ".join(f"{s // 1000}k:{v:.2f}" for s, _, v in curve) + f" | first >= 0.95: {first}",
               flush=True)
     write_result("gail_mujoco", {"env": env, "trajectories": n, "steps": steps, "expert": str(expert),
