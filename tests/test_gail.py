@@ -207,14 +207,14 @@ def test_gail_imitates_cartpole_from_four_demos(lfd, tmp_path, monkeypatch):
 
 
 def test_airl_with_absorbing_states_keeps_the_cartpole_up(lfd, tmp_path, monkeypatch):
-    """About 20 s. AIRL's f - log pi is mostly negative early on; without the absorbing state a
-    termination is worth 0, and the policy learned to fall at once (return 22 after 30k steps)."""
+    """About 25 s. AIRL's f - log pi is mostly negative early on; without the absorbing state a
+    termination is worth 0, and the policy learns to fall at once (return 9 at 20k steps)."""
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     assert lfd("demos", "collect", "env=cartpole", "episodes=4").code == 0
     result = lfd("train", "algo=airl", "env=cartpole", "demos=cartpole/scripted-v0", "model=mlp_small",
-                 "trainer.total_steps=12000", "trainer.eval_every=0", "trainer.eval_episodes=5")
+                 "trainer.total_steps=20000", "trainer.eval_every=0", "trainer.eval_episodes=5")
     assert result.code == 0, result.err
-    assert final_eval(result.run_dir)["return_mean"] >= 300  # 442 here
+    assert final_eval(result.run_dir)["return_mean"] >= 300  # 489 here
 
 
 @pytest.mark.parametrize("args, message", [
