@@ -224,5 +224,9 @@ def load_learned_reward(path: Path, cfg, spec, device) -> RewardFunction:
                        f"{meta.get('act_dim')}); this env has obs {spec.obs_dim}, actions {spec.act_dim}")
     kind = getattr(source.algo, "adversary", "gail")
     term = make_adversary(kind, source.reward.discriminator, spec, device, source.algo.gamma)
-    term.load_state_dict(state["reward"]["term"])
+    try:
+        term.load_state_dict(state["reward"]["term"])
+    except (RuntimeError, KeyError) as exc:  # e.g. an AIRL reward saved before its nets took the absorbing indicator
+        raise LfdError(f"reward.path={path}: the learned reward in {ckpt} does not fit this lfd's {kind} networks "
+                       f"({str(exc).splitlines()[0][:120]}); retrain it") from None
     return RewardFunction(cfg.reward, term, 1.0, False, None, device, cfg.seed, cfg.algo.gamma)

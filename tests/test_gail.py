@@ -248,3 +248,22 @@ def test_bad_feature_mask_and_learned_path_are_one_line_errors(lfd, tmp_path, mo
     no_reward = lfd("train", "algo=ppo", "env=pendulum", "preset=smoke", "reward=learned",
                     f"reward.path={plain.run_dir}")
     assert no_reward.code == 2 and "holds no learned reward" in no_reward.err
+
+
+def test_a_learned_reward_that_does_not_fit_the_networks_is_one_line(lfd, tmp_path, monkeypatch):
+    """A reward saved by another version of a discriminator (as AIRL's before its nets took the
+    absorbing indicator) is an error naming the path, not a size-mismatch traceback."""
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=pendulum", "episodes=2").code == 0
+    airl = lfd("train", "algo=airl", "env=pendulum", "preset=smoke", "demos=pendulum/scripted-v0",
+               runs_root=tmp_path / "airl")
+    assert airl.code == 0, airl.err
+    for state_file in (airl.run_dir / "checkpoints").glob("step_*/state.pt"):
+        state = torch.load(state_file, weights_only=True)
+        g = state["reward"]["term"]["g"]
+        first = next(k for k in g if k.endswith("weight"))
+        g[first] = g[first][:, :-1]  # the input width of an older g
+        torch.save(state, state_file)
+    retrain = lfd("train", "algo=ppo", "env=pendulum", "preset=smoke", "reward=learned",
+                  f"reward.path={airl.run_dir}", runs_root=tmp_path / "ppo")
+    assert retrain.code == 2 and "does not fit this lfd's airl networks" in retrain.err
