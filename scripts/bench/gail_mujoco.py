@@ -1,7 +1,7 @@
 """GAIL from a few expert trajectories on MuJoCo (the GAIL paper's Hopper / HalfCheetah rows).
 
     python scripts/bench/gail_mujoco.py [env=halfcheetah] [trajectories=4] [steps=1000000]
-        [algos=gail_sac,gail] [expert=<run or checkpoint dir>] [expert_algo=td3] [expert_steps=100000]
+        [algos=gail_sac,gail] [expert=<run or checkpoint dir>] [expert_algo=td3] [expert_steps=100000] [expert_seed=<seed>]
         [eval_every=10000] [seed=0] [runs=<algo>:<run dir>,...]
 
 Without expert=, trains an `expert_algo` expert first (kept under bench/experts/<env>/). The
@@ -38,7 +38,8 @@ def main() -> None:
     expert = Path(args["expert"]) if "expert" in args else None
     if expert is None:
         expert_steps = int(args.get("expert_steps", 100_000))
-        expert = run_lfd([f"algo={args.get('expert_algo', 'td3')}", f"env={env}", f"seed={seed}",
+        expert_seed = args.get("expert_seed", seed)
+        expert = run_lfd([f"algo={args.get('expert_algo', 'td3')}", f"env={env}", f"seed={expert_seed}",
                           f"trainer.total_steps={expert_steps}", "algo.learning_starts=10000",
                           "trainer.eval_every=10000", "trainer.checkpoint_every=10000", "trainer.keep_checkpoints=0",
                           "trainer.save_replay=false"], ROOT / "bench" / "experts" / env)
