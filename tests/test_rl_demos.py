@@ -106,7 +106,11 @@ def test_bad_rl_with_demos_input(lfd, reach_demos):
 
 def test_demo_resets_need_recorded_states(lfd, tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
-    assert lfd("demos", "collect", "env=pendulum", "expert=random", "episodes=2").code == 0  # no MuJoCo state
+    # An env whose state lfd cannot record (every built-in env has one: MuJoCo's or classic control's).
+    monkeypatch.setattr("lfd.data.demos.sim_state", lambda env: None)
+    assert lfd("demos", "collect", "env=pendulum", "expert=random", "episodes=2").code == 0
+    monkeypatch.undo()
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     result = lfd("train", "algo=td3", "env=pendulum", "preset=smoke", "demos=pendulum/random-v0",
                  "algo.demo_reset_prob=0.5")
     assert result.code == 2 and "no recorded simulator states" in result.err
