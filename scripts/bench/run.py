@@ -46,6 +46,8 @@ SUITES = {
         ("dqfd_classic", ["dqfd_classic.py"]),
         ("gail_table", ["gail_table.py"]),
         ("gail_sac_pendulum", ["gail_table.py", "envs=pendulum", "algo=gail_sac", "trajectories=1,4,10"]),
+        ("gail_halfcheetah", ["gail_mujoco.py", "env=halfcheetah"]),
+        ("gail_hopper", ["gail_mujoco.py", "env=hopper", "expert_seed=1", "expert_steps=200000"]),
     ],
 }
 
@@ -64,6 +66,9 @@ def headline(name: str, result: dict) -> str:
                          for env, t in result["table"].items())
     if "rows" in result and "expert_return" in result:
         return f"{result['env']}: " + ", ".join(f"{n}: {row['scaled']:.2f}" for n, row in result["rows"].items())
+    if name.startswith("gail_") and "results" in result and "expert_return" in result:
+        return f"{result['env']} (expert {result['expert_return']:.0f}): " + ", ".join(
+            f"{algo} first >= 0.95 at {r['first_at_0.95']}" for algo, r in result["results"].items())
     if name.startswith("dqfd"):
         return "; ".join(f"{env}: " + ", ".join(f"{k} first within 10% at {v['first_step_within_10pct_of_expert']}"
                                                  for k, v in r.items() if isinstance(v, dict))
