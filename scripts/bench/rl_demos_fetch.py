@@ -41,8 +41,8 @@ def main() -> None:
     for s, w, v in curve:
         print(f"step {s:7d}  {w:7.0f} s  success {v:.2f}")
     print(f"first >= 0.9: {first}; train steps/s median {train_sps(run):.0f}")
-    write_result("rl_demos_fetch", {"env": env, "algo": algo, "seed": seed, "demos": n_demos, "steps": steps, "extra": extra,
-                                    "curve": curve, "first_at_0.9": first, "train_sps": train_sps(run)})
+    write_result("rl_demos_fetch", {"env": env, "algo": algo, "seed": seed, "demos": n_demos, "steps": steps,
+                                    "extra": extra, "curve": curve, "first_at_0.9": first, "train_sps": train_sps(run)})
 
 
 if __name__ == "__main__":
