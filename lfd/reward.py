@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from lfd.config import plain
 from lfd.errors import LfdError, one_of
 
 REWARDS = ("task", "imitation", "mix", "learned")
@@ -55,8 +56,6 @@ def make_adversary(kind: str, dcfg, spec, device, gamma: float):
     from lfd.algos.gail import GAILDiscriminator
     from lfd.algos.gcl import GCLCost
 
-    from lfd.config import plain
-
     if kind not in ADVERSARIES:
         raise one_of("algo.adversary", kind, ADVERSARIES)
     dcfg = plain(dcfg)
@@ -65,8 +64,6 @@ def make_adversary(kind: str, dcfg, spec, device, gamma: float):
 
 class RewardFunction:
     def __init__(self, cfg, term, lam: float, learn: bool, expert: dict | None, device, seed: int, gamma: float):
-        from lfd.config import plain
-
         cfg = plain(cfg)
         self.cfg, self.term, self.lam, self.learn, self.expert = cfg, term, lam, learn, expert
         self.gamma = gamma
@@ -98,7 +95,7 @@ class RewardFunction:
         gamma r_abs / (1 - gamma), in place of the 0 that follows an episode's end."""
         fn = self.term.reward if self.learn else self.term.learned_reward
         reward = fn(rows).cpu().numpy()
-        if not getattr(self.term, "absorbing", False):
+        if not self.term.absorbing:
             return reward, {}
         r_abs = self.term.absorbing_reward(learned=not self.learn)
         reward = reward + self.gamma * rows["terminated"].cpu().numpy() * r_abs / (1.0 - self.gamma)

@@ -106,11 +106,9 @@ def test_bad_rl_with_demos_input(lfd, reach_demos):
 
 def test_demo_resets_need_recorded_states(lfd, tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
-    # An env whose state lfd cannot record (every built-in env has one: MuJoCo's or classic control's).
-    monkeypatch.setattr("lfd.data.demos.sim_state", lambda env: None)
-    assert lfd("demos", "collect", "env=pendulum", "expert=random", "episodes=2").code == 0
-    monkeypatch.undo()
-    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    with monkeypatch.context() as patch:  # an env whose state lfd cannot record (every built-in env has one)
+        patch.setattr("lfd.data.demos.sim_state", lambda env: None)
+        assert lfd("demos", "collect", "env=pendulum", "expert=random", "episodes=2").code == 0
     result = lfd("train", "algo=td3", "env=pendulum", "preset=smoke", "demos=pendulum/random-v0",
                  "algo.demo_reset_prob=0.5")
     assert result.code == 2 and "no recorded simulator states" in result.err

@@ -85,20 +85,21 @@ class AIRLDiscriminator:
             raws[name] = self.g_inputs.of(rows), self.h_inputs(rows["obs"], None, None)
             self.g_norm.update(raws[name][0].cpu().numpy())
             self.h_norm.update(raws[name][1].cpu().numpy())
-        logit_e = self._with_absorbing(self.f(expert, *raws["expert"]) - expert["log_pi"], expert["terminated"])
-        logit_p = self._with_absorbing(self.f(policy, *raws["policy"]) - policy["log_pi"], policy["terminated"])
+        f_abs = self._f_absorbing()  # the absorbing rows' logit (log pi = 0 there), shared by both sides
+        logit_e = self._with_absorbing(self.f(expert, *raws["expert"]) - expert["log_pi"], expert["terminated"], f_abs)
+        logit_p = self._with_absorbing(self.f(policy, *raws["policy"]) - policy["log_pi"], policy["terminated"], f_abs)
         loss, metrics = bce_metrics(logit_e, logit_p)
         if self.absorbing:
-            metrics["disc_absorbing_d"] = float(torch.sigmoid(self._f_absorbing()).detach().squeeze())
+            metrics["disc_absorbing_d"] = float(torch.sigmoid(f_abs).detach().squeeze())
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()
         return metrics
 
-    def _with_absorbing(self, logits: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+    def _with_absorbing(self, logits: torch.Tensor, terminated: torch.Tensor, f_abs: torch.Tensor) -> torch.Tensor:
         """``logits`` plus one absorbing row's logit (f_abs - 0) per terminated transition."""
         n_abs = int((terminated > 0).sum()) if self.absorbing else 0
-        return torch.cat([logits, self._f_absorbing().expand(n_abs)]) if n_abs else logits
+        return torch.cat([logits, f_abs.expand(n_abs)]) if n_abs else logits
 
     def state_dict(self) -> dict:
         return {"g": self.g.state_dict(), "h": self.h.state_dict(), "g_norm": self.g_norm.state_dict(),
@@ -110,4 +111,3 @@ class AIRLDiscriminator:
         self.g_norm.load_state_dict(state["g_norm"])
         self.h_norm.load_state_dict(state["h_norm"])
         self.opt.load_state_dict(state["opt"])
-

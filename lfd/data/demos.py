@@ -74,9 +74,9 @@ def sim_state(env: gym.Env) -> Optional[dict]:
     u = env.unwrapped
     data = getattr(u, "data", None)
     if data is None or not hasattr(data, "qpos"):
-        state = getattr(u, "state", None)
-        if isinstance(u, _classic_control_envs()) and state is not None:
-            return {"classic_state": np.array(state, dtype=np.float64)}
+        vector = getattr(u, "state", None)
+        if isinstance(u, _classic_control_envs()) and vector is not None:
+            return {"classic_state": np.array(vector, dtype=np.float64)}
         return None
     state = {"qpos": data.qpos.copy(), "qvel": data.qvel.copy(), "time": np.array([data.time]),
              "qacc_warmstart": data.qacc_warmstart.copy(), "xpos": data.xpos.copy(), "xquat": data.xquat.copy()}

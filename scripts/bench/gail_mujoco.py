@@ -1,8 +1,8 @@
 """GAIL from a few expert trajectories on MuJoCo (the GAIL paper's Hopper / HalfCheetah rows).
 
     python scripts/bench/gail_mujoco.py [env=halfcheetah] [trajectories=4] [steps=1000000]
-        [algos=gail_sac,gail] [expert=<run or checkpoint dir>] [expert_algo=td3] [expert_steps=100000] [expert_seed=<seed>]
-        [eval_every=10000] [seed=0] [runs=<algo>:<run dir>,...]
+        [algos=gail_sac,gail] [expert=<run or checkpoint dir>] [expert_algo=td3] [expert_steps=100000]
+        [expert_seed=<seed>] [eval_every=10000] [seed=0] [runs=<algo>:<run dir>,...]
 
 Without expert=, trains an `expert_algo` expert first (kept under bench/experts/<env>/). The
 expert is the run's checkpoint with the best evaluation return (every checkpoint is kept; on
@@ -55,9 +55,13 @@ def main() -> None:
     results = {}
     given = dict(item.split(":", 1) for item in args["runs"].split(",")) if "runs" in args else {}
     for algo in algos:
-        run = Path(given[algo]) if algo in given else run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/expert-v0", f"demos.episodes={n}",
-                       f"trainer.total_steps={steps}", f"trainer.eval_every={args.get('eval_every', 10000)}",
-                       "trainer.eval_episodes=10", "trainer.checkpoint_every=50000"], work / "runs", env=environ)
+        if algo in given:
+            run = Path(given[algo])
+        else:
+            run = run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/expert-v0",
+                           f"demos.episodes={n}", f"trainer.total_steps={steps}",
+                           f"trainer.eval_every={args.get('eval_every', 10000)}", "trainer.eval_episodes=10",
+                           "trainer.checkpoint_every=50000"], work / "runs", env=environ)
         curve = [(s, w, (v - rand) / (expert_return - rand)) for s, w, v in eval_curve(run)]
         first = next((s for s, _, v in curve if v >= 0.95), None)
         status = json.loads((run / "run.json").read_text()).get("status")
