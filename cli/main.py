@@ -150,23 +150,38 @@ def check_overrides(args: list[str]) -> None:
     from lfd.errors import LfdError
 
     overrides = [a for a in args if not a.startswith("hydra.")]
-    from omegaconf import OmegaConf
-
     try:
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             cfg = compose(config_name="train", overrides=overrides)
     except Exception as exc:
-        raise LfdError(_one_line(exc)) from None
+        raise LfdError(_unknown_key_hint(exc) or _one_line(exc)) from None
     finally:
         GlobalHydra.instance().clear()
-    try:  # resolves every interpolation and fails on a required value left unset (???)
-        OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
-    except Exception as exc:
-        key = getattr(exc, "full_key", "") or "?"
-        raise LfdError(f"{key}: {str(exc).splitlines()[0]} (env=gym needs env.id=..., e.g. env.id=Pendulum-v1)"
-                       if "env" in key else f"{key}: {str(exc).splitlines()[0]}") from None
-    if not any(a.startswith("resume=") for a in args):
+    if not any(a.startswith("resume=") for a in args):  # a resumed run's own config.yaml decides
+        from lfd.config import typed
+
+        # Unknown keys (also +key=...), values left unset (???) and values out of range: one line.
+        typed(cfg)
         _check_writable(Path(cfg.runs_root))
+
+
+def _unknown_key_hint(exc: BaseException) -> str | None:
+    """For an override of a key the chosen option does not declare, say which options declare it
+    (e.g. reward.lam exists only under reward=mix), instead of Hydra's advice to add it with '+'."""
+    import re
+
+    match = re.search(r"Key '(\w+)' not in '(\w+)'.*?full_key: (\w+)\.", _one_line(exc))
+    if not match:
+        return None
+    key, schema, group = match.groups()
+    from lfd.config import REWARD_SCHEMAS
+    from lfd.registry import ALGORITHMS
+
+    options = {"reward": {n: s for n, s in REWARD_SCHEMAS.items()},
+               "algo": {n: e.schema for n, e in ALGORITHMS.items()}}.get(group, {})
+    having = sorted(n for n, s in options.items() if key in s.__dataclass_fields__)
+    where = f"; it belongs to {group}={'|'.join(having)}" if having else ""
+    return f"unknown config key {group}.{key}: {schema} does not declare it{where}"
 
 
 def _check_writable(root: Path) -> None:

@@ -131,6 +131,7 @@ class DQNConfig(OffPolicyConfig):
     huber: bool = True  # Huber TD loss (as in the Nature DQN); false: squared error
     grad_clip: float = 10.0  # max gradient norm (0: no clipping)
     margin_weight: float = 0.0  # DQfD's lambda2 on the large-margin loss (0: plain DQN)
+    l2: float = 0.0  # Adam weight decay (DQfD's lambda3)
 
 
 @dataclass
@@ -140,7 +141,7 @@ class DQfDConfig(DQNConfig):
     n_step_weight: float = 1.0  # lambda1
     margin_weight: float = 1.0  # lambda2 on J_E = max_a [Q(s,a) + l(a_E, a)] - Q(s, a_E), demo rows only
     margin: float = 0.8  # l(a_E, a) for a != a_E
-    l2: float = 1e-5  # lambda3, as Adam weight decay
+    l2: float = 1e-5  # lambda3
     demo_share: float = 0.25  # fixed demo share of each batch (the paper: priorities with a demo bonus)
     pretrain_updates: int = 2000  # demo-only updates before interaction
 
@@ -214,16 +215,17 @@ class CollectConfig:
 
 @dataclass
 class BCConfig:
+    """Behaviour cloning. Its budget is trainer.total_steps and its evaluations trainer.eval_every,
+    both counted in gradient updates (the metrics' ``step`` counts updates for bc, bc_rnn, dagger)."""
+
     name: str = "bc"
     policy: str = "gaussian"  # gaussian: maximum likelihood of a state-dependent Gaussian | deterministic: MSE
     batch_size: int = 256
     lr: float = 1e-3
     weight_decay: float = 0.0
-    max_updates: int = 5000  # gradient steps (the metrics' step counts these)
     holdout_fraction: float = 0.1  # episodes held out for early stopping (at least one when there are two)
     check_every: int = 250  # updates between held-out action-error checks
     patience: int = 8  # checks without improvement before stopping; the best weights are kept
-    eval_every: int = 1000  # updates between environment evaluations (0: only at the end)
 
 
 @dataclass
@@ -237,14 +239,16 @@ class BCRNNConfig(BCConfig):
 
 @dataclass
 class DAggerConfig(BCConfig):
+    """DAgger: ``initial_updates`` on the first data, then rounds of rolling out, labelling and
+    ``updates_per_iteration`` updates until trainer.total_steps updates are spent."""
+
     name: str = "dagger"
-    iterations: int = 8  # rounds of: roll out, label with the expert, aggregate, retrain
     episodes_per_iteration: int = 5  # learner rollouts labelled per round
     initial_expert_episodes: int = 5  # expert-only episodes before the first round (when no demos are given)
     beta0: float = 1.0  # probability the expert acts at round 0 ...
     beta_decay: float = 0.5  # ... times this each round: beta_i = beta0 * decay^i (Ross et al.'s schedule)
     updates_per_iteration: int = 1000  # BC updates on the aggregate after each round
-    max_updates: int = 1000  # updates before the first round
+    initial_updates: int = 1000  # updates before the first round
 
 
 # ------------------------------------------------------------------------ reward / randomisation
@@ -278,11 +282,38 @@ class DiscriminatorConfig:
 
 @dataclass
 class RewardConfig:
+    """reward=task: the environment's own reward, unchanged."""
+
     name: str = "task"  # task | imitation | mix | learned
-    lam: float = 0.0  # mix: weight of the imitation term, r = lam r_imitation + (1 - lam) r_task
-    normalize: bool = False  # divide each term by its running std before mixing
-    path: Optional[str] = None  # learned: a finished gail/airl run (or checkpoint) whose reward is reused
+
+
+@dataclass
+class ImitationRewardConfig(RewardConfig):
+    """reward=imitation: the discriminator's reward alone (algo.adversary picks GAIL, AIRL or GCL)."""
+
+    name: str = "imitation"
+    normalize: bool = False  # divide each reward term by its running std before they are summed
     discriminator: DiscriminatorConfig = field(default_factory=DiscriminatorConfig)
+
+
+@dataclass
+class MixRewardConfig(ImitationRewardConfig):
+    """reward=mix (Zhu et al. 2018): r = lam r_imitation + (1 - lam) r_task."""
+
+    name: str = "mix"
+    lam: float = 0.5  # weight of the imitation term; 0 and 1 give the pure rewards exactly
+
+
+@dataclass
+class LearnedRewardConfig(RewardConfig):
+    """reward=learned: the frozen reward of a finished gail/airl/gcl run."""
+
+    name: str = "learned"
+    path: Optional[str] = None  # a finished gail/airl/gcl run directory (or one of its checkpoints)
+
+
+REWARD_SCHEMAS = {"task": RewardConfig, "imitation": ImitationRewardConfig, "mix": MixRewardConfig,
+                  "learned": LearnedRewardConfig}
 
 
 @dataclass
@@ -322,7 +353,7 @@ class TrainConfig:
     algo: Any = MISSING
     env: EnvConfig = MISSING
     model: ModelConfig = MISSING
-    reward: RewardConfig = MISSING
+    reward: Any = MISSING  # one of REWARD_SCHEMAS
     randomisation: RandomisationConfig = MISSING
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     demos: DemosConfig = field(default_factory=DemosConfig)
@@ -341,20 +372,152 @@ ALGO_SCHEMAS = {"ppo": PPOConfig, "trpo": TRPOConfig, "sac": SACConfig, "td3": T
                 "dagger": DAggerConfig}
 
 
-def plain(node):
-    """A config node as plain attributes (types.SimpleNamespace, recursively; lists stay lists).
+def extra_n_step(algo) -> int:
+    """n of the n-step view a sampler attaches beside the 1-step one (DQfD's and DDPGfD's J_n; 0: none)."""
+    return algo.n_step_loss if isinstance(algo, (DQfDConfig, DDPGfDConfig)) else 0
 
-    Reading an attribute of an OmegaConf node costs about 75 us; an update reads a dozen, which
-    made DQN's loop 35% config lookups. Agents, loops and the reward function keep this copy.
+
+# ------------------------------------------------------------------- one typed config per run
+# Range rules by field name, applied wherever the name occurs in the tree: (low, high, low_open).
+# A value outside is a one-line error at compose time, before any env or network is built.
+RANGES: dict[str, tuple] = {
+    "total_steps": (1, None, False), "batch_size": (1, None, False), "eval_episodes": (1, None, False),
+    "num_envs": (1, None, False), "threads": (1, None, False), "seed": (0, None, False),
+    "capacity": (1, None, False), "n_steps": (1, None, False), "epochs": (1, None, False),
+    "log_every": (0, None, False), "eval_every": (0, None, False), "checkpoint_every": (0, None, False),
+    "keep_checkpoints": (0, None, False), "learning_starts": (0, None, False), "train_every": (1, None, False),
+    "updates_per_step": (0.0, None, True), "gamma": (0.0, 1.0, False), "gae_lambda": (0.0, 1.0, False),
+    "tau": (0.0, 1.0, True), "demo_share": (0.0, 1.0, False), "demo_reset_prob": (0.0, 1.0, False),
+    "lam": (0.0, 1.0, False), "n_step": (1, None, False), "her_k": (0, None, False),
+    "holdout_fraction": (0.0, 1.0, False), "updates": (1, None, False), "update_every": (1, None, False),
+    "max_kl": (0.0, None, True), "clip": (0.0, None, True), "patience": (1, None, False),
+    "check_every": (1, None, False), "iterations": (1, None, False), "exploration_steps": (0, None, False),
+    "target_update_every": (1, None, False), "policy_delay": (1, None, False), "init_alpha": (0.0, None, True),
+}
+
+
+def _range_error(key: str, value, low, high, low_open: bool) -> str | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    if value != value:  # NaN
+        return f"{key} must be a number, got nan"
+    too_low = low is not None and (value <= low if low_open else value < low)
+    if too_low or (high is not None and value > high):
+        if low is not None and high is not None and not low_open:
+            return f"{key} must be in [{low:g}, {high:g}], got {value}"
+        lo = "" if low is None else (f"> {low:g}" if low_open else f">= {low:g}")
+        hi = "" if high is None else f"<= {high:g}"
+        return f"{key} must be {' and '.join(p for p in (lo, hi) if p)}, got {value}"
+    return None
+
+
+def check_ranges(obj, prefix: str = "") -> None:
+    """Every numeric field in its range (RANGES), and every learning rate (``lr``, ``*_lr``) > 0."""
+    import dataclasses
+
+    from lfd.errors import LfdError
+
+    for f in dataclasses.fields(obj):
+        value, key = getattr(obj, f.name), f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            check_ranges(value, key + ".")
+            continue
+        rule = RANGES.get(f.name) or ((0.0, None, True) if f.name == "lr" or f.name.endswith("_lr") else None)
+        message = rule and _range_error(key, value, *rule)
+        if message:
+            raise LfdError(message)
+
+
+def undeclared_keys(node, prefix: str = "") -> list[str]:
+    """Keys in a composed config that no schema declares (Hydra's ``+key=value`` adds them freely)."""
+    import dataclasses
+
+    from omegaconf import DictConfig, OmegaConf
+
+    out = []
+    schema = OmegaConf.get_type(node)
+    declared = {f.name for f in dataclasses.fields(schema)} if dataclasses.is_dataclass(schema) else None
+    for key in node.keys():
+        if declared is not None and key not in declared:
+            out.append(f"{prefix}{key}")
+            continue
+        child = node._get_node(key)
+        if isinstance(child, DictConfig) and not child._is_missing() and not child._is_none():
+            out.extend(undeclared_keys(child, f"{prefix}{key}."))
+    return out
+
+
+def typed(cfg) -> TrainConfig:
+    """The composed config, validated once and converted once into the schema dataclasses.
+
+    Everything after this reads plain dataclass attributes (no OmegaConf lookups in hot loops):
+    an unknown key (also one added with ``+``), a missing value or a value out of range is a
+    one-line error naming the key.
     """
-    from types import SimpleNamespace
-
     from omegaconf import OmegaConf
 
-    def convert(x):
-        return SimpleNamespace(**{k: convert(v) for k, v in x.items()}) if isinstance(x, dict) else x
+    from lfd.errors import LfdError
 
-    return convert(OmegaConf.to_container(node, resolve=True)) if OmegaConf.is_config(node) else node
+    unknown = undeclared_keys(cfg)
+    if unknown:
+        raise LfdError(f"unknown config key {unknown[0]}" + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else "")
+                       + ": no schema declares it; `lfd train --cfg job` lists the valid keys")
+    try:
+        obj = OmegaConf.to_object(cfg)
+    except Exception as exc:  # a ??? left unset, a failed interpolation, a wrong type
+        key = getattr(exc, "full_key", "") or "?"
+        hint = " (env=gym needs env.id=..., e.g. env.id=Pendulum-v1)" if key.startswith("env") else ""
+        raise LfdError(f"{key}: {str(exc).splitlines()[0]}{hint}") from None
+    check_ranges(obj)
+    return obj
+
+
+def from_saved(saved: dict | Any, strict: bool = True) -> TrainConfig:
+    """A typed config from a run's saved config.yaml (or a checkpoint's meta), by its algo and reward
+    names. ``strict=False`` drops keys this lfd no longer declares (a checkpoint from an older lfd)."""
+    from omegaconf import OmegaConf
+
+    from lfd.errors import LfdError
+    from lfd.registry import lookup
+
+    data = OmegaConf.to_container(saved, resolve=True) if OmegaConf.is_config(saved) else dict(saved)
+    base = OmegaConf.structured(TrainConfig)
+    algo_name = data.get("algo", {}).get("name", "?")
+    reward_name = data.get("reward", {}).get("name", "task")
+    if reward_name not in REWARD_SCHEMAS:
+        raise LfdError(f"saved config: unknown reward '{reward_name}'")
+    base.algo = OmegaConf.structured(lookup(algo_name).schema)
+    base.reward = OmegaConf.structured(REWARD_SCHEMAS[reward_name])
+    for name, schema in (("env", EnvConfig), ("model", ModelConfig), ("randomisation", RandomisationConfig)):
+        base[name] = OmegaConf.structured(schema)  # the groups' schemas, so _prune can see their keys
+    if not strict:
+        data = _prune(data, base)
+    try:
+        return typed(OmegaConf.merge(base, data))
+    except LfdError:
+        raise
+    except Exception as exc:  # omegaconf: a key the schema lacks, a wrong type
+        raise LfdError(f"saved config: {str(exc).splitlines()[0]}") from None
+
+
+def _prune(data: dict, node) -> dict:
+    from omegaconf import DictConfig
+
+    out = {}
+    for key, value in data.items():
+        if key not in node.keys():
+            continue
+        child = node._get_node(key)
+        out[key] = _prune(value, child) if isinstance(value, dict) and isinstance(child, DictConfig) \
+            and not child._is_missing() and child._metadata.object_type not in (dict, None) else value
+    return out
+
+
+def as_dict(cfg) -> dict:
+    """A typed config as plain containers (for config.yaml, checkpoints' meta and loggers)."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)
 
 
 def register_schemas() -> None:
@@ -366,6 +529,7 @@ def register_schemas() -> None:
         cs.store(group="schema/algo", name=name, node=schema)
     cs.store(group="schema/env", name="env", node=EnvConfig)
     cs.store(group="schema/model", name="mlp", node=ModelConfig)
-    cs.store(group="schema/reward", name="task", node=RewardConfig)
+    for name, schema in REWARD_SCHEMAS.items():
+        cs.store(group="schema/reward", name=name, node=schema)
     cs.store(group="schema/randomisation", name="none", node=RandomisationConfig)
     cs.store(group="schema/logger", name="logger", node=LoggerConfig)

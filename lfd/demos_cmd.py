@@ -7,9 +7,11 @@ import json
 import numpy as np
 from omegaconf import OmegaConf
 
-from lfd.data.demos import (check_dataset_id, check_spaces, collect, dataset_info, has_states, minari_root,
-                            open_dataset, restore_sim_state, write_dataset)
-from lfd.envs.experts import make_expert
+from lfd.data.collect import collect
+from lfd.data.minari_io import (check_dataset_id, check_spaces, dataset_info, minari_root, open_dataset,
+                                write_dataset)
+from lfd.envs.sim_state import has_states, restore_sim_state
+from lfd.policy import make_expert
 from lfd.envs.make import make_env
 from lfd.errors import LfdError
 

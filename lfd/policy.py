@@ -1,8 +1,9 @@
-"""The ``act(obs) -> action`` seam: a trained agent seen from the environment's side.
+"""The ``act(obs) -> action`` seam: a trained agent seen from the environment's side, and the
+experts (scripted, a trained run, random) behind the same seam.
 
-It flattens goal observations, keeps the batch dimension the env gave, and maps the networks'
-[-1, 1] actions to the env's bounds. Evaluation, and later DAgger and demo collection, use this
-seam for learned policies and scripted experts alike.
+:class:`Policy` flattens goal observations, keeps the batch dimension the env gave, and maps the
+networks' [-1, 1] actions to the env's bounds. Evaluation, DAgger and demo collection use this
+seam for learned policies and experts alike (:func:`lfd.envs.episode.run_episode`).
 """
 
 from __future__ import annotations
@@ -10,7 +11,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from lfd.envs.experts import NoisyActions, RandomExpert, ScriptedExpert
 from lfd.envs.make import EnvSpec, policy_input
+from lfd.errors import LfdError, one_of
 
 
 class Policy:
@@ -37,18 +40,16 @@ def load_policy(path, env=None, device: str = "cpu"):
     Returns the policy; ``policy.cfg`` and ``policy.meta`` say what it was trained on. With ``env``
     given, its spaces must match the checkpoint's.
     """
-    from omegaconf import OmegaConf
-
     from lfd.build import build_agent, resolve_device
+    from lfd.config import from_saved
     from lfd.envs.make import make_env
-    from lfd.errors import LfdError
     from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
 
     ckpt = resolve_checkpoint(path)
     state, meta, _ = load_checkpoint(ckpt)
     if "config" not in meta:
         raise LfdError(f"{ckpt}/meta.json has no config: not an lfd checkpoint")
-    cfg = OmegaConf.create(meta["config"])
+    cfg = from_saved(meta["config"], strict=False)  # a checkpoint of an older lfd still evaluates
     probe = env if env is not None else make_env(cfg.env)
     spec = EnvSpec.of(probe)
     if (spec.obs_dim, spec.act_dim) != (meta.get("obs_dim", spec.obs_dim), meta.get("act_dim", spec.act_dim)):
@@ -66,3 +67,22 @@ def load_policy(path, env=None, device: str = "cpu"):
     policy = Policy(agent, spec, dev)
     policy.cfg, policy.meta, policy.checkpoint = cfg, meta, ckpt
     return policy
+
+
+EXPERT_KINDS = ("scripted", "checkpoint", "random")
+
+
+def make_expert(kind: str, env, env_id: str, path: str | None = None, noise: float = 0.0, seed: int = 0):
+    """The expert named by config: scripted, checkpoint (an lfd run dir or checkpoint), or random;
+    wrapped in action noise when ``noise > 0``."""
+    if kind == "scripted":
+        expert = ScriptedExpert(env_id)
+    elif kind == "random":
+        expert = RandomExpert(env.action_space, seed)
+    elif kind == "checkpoint":
+        if not path:
+            raise LfdError("expert=checkpoint needs expert.path=<run dir or checkpoint>")
+        expert = load_policy(path, env)
+    else:
+        raise one_of("expert", kind, EXPERT_KINDS)
+    return NoisyActions(expert, env.action_space, noise, np.random.default_rng(seed)) if noise > 0 else expert

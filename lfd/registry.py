@@ -1,7 +1,10 @@
 """The algorithm registry: every ``conf/algo/<name>.yaml`` has an entry here (a test checks both ways).
 
-An entry names the update (one class per file in ``lfd/algos``) and the loop family that drives
-it. Variants such as ``sac_her`` share an update and differ only in their YAML (here: the sampler).
+An entry names the update (one class per file in ``lfd/algos``), its config schema (in
+``lfd/config.py``) and the loop family that drives it (``lfd/loops``, built in ``lfd/train.py``'s
+LOOP_BUILDERS). Variants such as ``sac_her`` share an update and a schema and differ only in their
+YAML (here: the sampler); adversarial imitation (gail, airl, gcl) is a policy learner plus
+``algo.adversary`` and the reward group (``lfd/rewards``).
 """
 
 from __future__ import annotations
@@ -11,18 +14,22 @@ from dataclasses import dataclass
 from lfd.algos.bc import BC
 from lfd.algos.bc_rnn import BCRNN
 from lfd.algos.ddpg import DDPG
+from lfd.algos.ddpgfd import DDPGfD
 from lfd.algos.dqfd import DQfD
 from lfd.algos.dqn import DQN
 from lfd.algos.ppo import PPO
 from lfd.algos.sac import SAC
 from lfd.algos.td3 import TD3
 from lfd.algos.trpo import TRPO
+from lfd.config import (BCConfig, BCRNNConfig, DAggerConfig, DDPGConfig, DDPGfDConfig, DQfDConfig, DQNConfig,
+                        PPOConfig, SACConfig, TD3Config, TRPOConfig)
 from lfd.errors import one_of
 
 
 @dataclass(frozen=True)
 class AlgoEntry:
     agent: type
+    schema: type  # its config dataclass
     loop: str  # which loop in lfd/loops drives it
     actions: str  # continuous | discrete | any
 
@@ -30,28 +37,28 @@ class AlgoEntry:
 ENV_LOOPS = ("off_policy", "on_policy")  # the loops that step envs and count env steps (resumable)
 
 ALGORITHMS: dict[str, AlgoEntry] = {
-    "ppo": AlgoEntry(PPO, "on_policy", "any"),
-    "trpo": AlgoEntry(TRPO, "on_policy", "any"),
-    "gail": AlgoEntry(PPO, "on_policy", "any"),  # PPO on reward=imitation (GAIL's discriminator)
-    "gail_trpo": AlgoEntry(TRPO, "on_policy", "any"),  # the original GAIL: TRPO policy steps
-    "airl": AlgoEntry(PPO, "on_policy", "any"),  # PPO on AIRL's discriminator
-    "gcl": AlgoEntry(PPO, "on_policy", "any"),  # PPO on guided cost learning's -cost
-    "gail_sac": AlgoEntry(SAC, "off_policy", "continuous"),  # off-policy adversarial imitation (DAC-style)
-    "sac": AlgoEntry(SAC, "off_policy", "continuous"),
-    "sac_her": AlgoEntry(SAC, "off_policy", "continuous"),
-    "td3": AlgoEntry(TD3, "off_policy", "continuous"),
-    "td3_her": AlgoEntry(TD3, "off_policy", "continuous"),
-    "ddpg": AlgoEntry(DDPG, "off_policy", "continuous"),
-    "ddpg_her": AlgoEntry(DDPG, "off_policy", "continuous"),
-    "sac_her_demos": AlgoEntry(SAC, "off_policy", "continuous"),
-    "td3_her_demos": AlgoEntry(TD3, "off_policy", "continuous"),
-    "ddpg_her_demos": AlgoEntry(DDPG, "off_policy", "continuous"),
-    "ddpgfd": AlgoEntry(DDPG, "off_policy", "continuous"),
-    "dqn": AlgoEntry(DQN, "off_policy", "discrete"),
-    "dqfd": AlgoEntry(DQfD, "off_policy", "discrete"),
-    "bc": AlgoEntry(BC, "offline", "any"),
-    "bc_rnn": AlgoEntry(BCRNN, "offline", "continuous"),
-    "dagger": AlgoEntry(BC, "dagger", "any"),
+    "ppo": AlgoEntry(PPO, PPOConfig, "on_policy", "any"),
+    "trpo": AlgoEntry(TRPO, TRPOConfig, "on_policy", "any"),
+    "gail": AlgoEntry(PPO, PPOConfig, "on_policy", "any"),  # PPO on reward=imitation (GAIL's discriminator)
+    "gail_trpo": AlgoEntry(TRPO, TRPOConfig, "on_policy", "any"),  # the original GAIL: TRPO policy steps
+    "airl": AlgoEntry(PPO, PPOConfig, "on_policy", "any"),  # PPO on AIRL's discriminator
+    "gcl": AlgoEntry(PPO, PPOConfig, "on_policy", "any"),  # PPO on guided cost learning's -cost
+    "gail_sac": AlgoEntry(SAC, SACConfig, "off_policy", "continuous"),  # off-policy adversarial imitation (DAC-style)
+    "sac": AlgoEntry(SAC, SACConfig, "off_policy", "continuous"),
+    "sac_her": AlgoEntry(SAC, SACConfig, "off_policy", "continuous"),
+    "td3": AlgoEntry(TD3, TD3Config, "off_policy", "continuous"),
+    "td3_her": AlgoEntry(TD3, TD3Config, "off_policy", "continuous"),
+    "ddpg": AlgoEntry(DDPG, DDPGConfig, "off_policy", "continuous"),
+    "ddpg_her": AlgoEntry(DDPG, DDPGConfig, "off_policy", "continuous"),
+    "sac_her_demos": AlgoEntry(SAC, SACConfig, "off_policy", "continuous"),
+    "td3_her_demos": AlgoEntry(TD3, TD3Config, "off_policy", "continuous"),
+    "ddpg_her_demos": AlgoEntry(DDPG, DDPGConfig, "off_policy", "continuous"),
+    "ddpgfd": AlgoEntry(DDPGfD, DDPGfDConfig, "off_policy", "continuous"),
+    "dqn": AlgoEntry(DQN, DQNConfig, "off_policy", "discrete"),
+    "dqfd": AlgoEntry(DQfD, DQfDConfig, "off_policy", "discrete"),
+    "bc": AlgoEntry(BC, BCConfig, "offline", "any"),
+    "bc_rnn": AlgoEntry(BCRNN, BCRNNConfig, "offline", "continuous"),
+    "dagger": AlgoEntry(BC, DAggerConfig, "dagger", "any"),
 }
 
 

@@ -18,7 +18,9 @@ def test_algo_configs_match_the_registry():
     files = {p.stem for p in (CONF / "algo").glob("*.yaml")}
     assert files == set(ALGORITHMS)
     for path in (CONF / "algo").glob("*.yaml"):
-        assert yaml.safe_load(path.read_text())["name"] == path.stem
+        data = yaml.safe_load(path.read_text())
+        # bc, bc_rnn and dagger are global-package files: they also set their budget (trainer.*)
+        assert data.get("algo", data)["name"] == path.stem
 
 
 def test_every_env_config_names_a_registered_gymnasium_id():

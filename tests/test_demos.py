@@ -6,7 +6,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from lfd.data.demos import collect, load_demos, restore_sim_state, run_episode, write_dataset
+from lfd.data.collect import collect
+from lfd.data.demos import load_demos
+from lfd.data.minari_io import write_dataset
+from lfd.envs.episode import run_episode
+from lfd.envs.sim_state import restore_sim_state
 from lfd.envs.experts import ScriptedExpert
 from lfd.envs.make import register_robotics
 from lfd.errors import LfdError
@@ -20,10 +24,18 @@ def minari_root(tmp_path, monkeypatch):
     return root
 
 
+def rollout(env, act, seed):
+    """One recorded episode as arrays: observations, actions, rewards, terminations, truncations,
+    simulator states, success."""
+    ep = run_episode(env, act, seed, record_states=True)
+    return (ep.observation_arrays(), np.stack(ep.actions), ep.rewards, ep.terminations, ep.truncations,
+            ep.state_arrays(), ep.success)
+
+
 def success_rate(env_id: str, episodes: int) -> float:
     register_robotics()
     env, expert = gym.make(env_id), ScriptedExpert(env_id)
-    return float(np.mean([run_episode(env, expert.act, seed)[-1] for seed in range(episodes)]))
+    return float(np.mean([rollout(env, expert.act, seed)[-1] for seed in range(episodes)]))
 
 
 @pytest.mark.parametrize("env_id", ["FetchReach-v4", "FetchPush-v4", "FetchPickAndPlace-v4", "FetchPushDense-v4"])
@@ -43,7 +55,7 @@ def test_collect_then_load_gives_identical_arrays(lfd, minari_root):
     env = gym.make("FetchReach-v4")
     expert = ScriptedExpert("FetchReach-v4")
     for i, episode in enumerate(dataset.iterate_episodes()):
-        obs, actions, rewards, *_ = run_episode(env, expert.act, seed=5 + i)
+        obs, actions, rewards, *_ = rollout(env, expert.act, seed=5 + i)
         np.testing.assert_array_equal(episode.actions, actions)
         np.testing.assert_array_equal(episode.rewards, rewards)
         for key in obs:
@@ -67,7 +79,7 @@ def episode_goal(dataset, index):
 def test_restoring_a_recorded_state_reproduces_the_next_observation(env_id):
     register_robotics()
     env = gym.make(env_id)
-    obs, actions, _, _, _, states, _ = run_episode(env, ScriptedExpert(env_id).act, seed=3)
+    obs, actions, _, _, _, states, _ = rollout(env, ScriptedExpert(env_id).act, seed=3)
     env.reset(seed=99)  # somewhere else entirely
     for t in np.random.default_rng(0).permutation(len(actions))[:15]:  # in any order
         restore_sim_state(env, {k: v[t] for k, v in states.items()}, elapsed_steps=int(t))
@@ -80,7 +92,7 @@ def test_restoring_a_recorded_state_reproduces_the_next_observation(env_id):
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "MountainCar-v0", "Acrobot-v1", "Pendulum-v1"])
 def test_classic_control_states_restore_exactly(env_id):
     env = gym.make(env_id)
-    obs, actions, _, _, _, states, _ = run_episode(env, ScriptedExpert(env_id).act, seed=3)
+    obs, actions, _, _, _, states, _ = rollout(env, ScriptedExpert(env_id).act, seed=3)
     assert set(states) == {"classic_state"}
     env.reset(seed=99)
     for t in np.random.default_rng(0).permutation(len(actions))[:15]:
@@ -185,7 +197,7 @@ def test_a_trained_run_is_an_expert(lfd, minari_root):
 
 
 def test_expert_noise_diversifies_actions_within_bounds(minari_root):
-    from lfd.envs.experts import make_expert
+    from lfd.policy import make_expert
 
     register_robotics()
     for env_id in ("FetchReach-v4", "CartPole-v1"):

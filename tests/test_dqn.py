@@ -10,7 +10,7 @@ from conftest import read_jsonl
 from lfd.algos.dqfd import margin_loss
 from lfd.algos.dqn import DQN
 from lfd.config import DQNConfig, ModelConfig
-from lfd.data.replay import Batch
+from lfd.data.storage import Batch
 from lfd.models.normalizer import RunningNormalizer
 
 

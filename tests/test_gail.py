@@ -9,12 +9,14 @@ import torch
 from omegaconf import OmegaConf
 
 from conftest import final_eval, read_jsonl
-from lfd.algos.airl import AIRLDiscriminator
-from lfd.algos.gail import GAILDiscriminator, feature_indices
-from lfd.algos.gcl import GCLCost
-from lfd.config import DiscriminatorConfig, RewardConfig
+from lfd.rewards.adversarial.airl import AIRLDiscriminator
+from lfd.rewards.adversarial.gail import GAILDiscriminator
+from lfd.rewards.adversarial.inputs import feature_indices
+from lfd.rewards.adversarial.gcl import GCLCost
+from lfd.config import DiscriminatorConfig
 from lfd.envs.make import EnvSpec, make_env
-from lfd.reward import RewardFunction
+from lfd.rewards.adversarial.term import AdversarialTerm
+from lfd.rewards.mix import RewardMix
 
 
 def spec_of(env_id: str) -> EnvSpec:
@@ -93,8 +95,7 @@ def test_airl_reward_is_f_minus_log_pi_and_exports_g(absorbing):
     f = g + 0.9 * torch.where(batch["terminated"] > 0, h_end, h_next) - h
     assert torch.allclose(airl.reward(batch), f - batch["log_pi"], atol=1e-6)
     assert torch.allclose(airl.learned_reward(batch), g)
-    fn = RewardFunction(OmegaConf.structured(RewardConfig), airl, 1.0, True, None, "cpu", 0, 0.9)
-    scored, _ = fn._score(batch)
+    scored, _ = AdversarialTerm(airl, airl.cfg, 0.9, "cpu", 0, None).score(batch)
     if absorbing:  # staying in s_abs forever: f_abs = g(s_abs) + (gamma - 1) h(s_abs) per step, log pi = 0
         with torch.no_grad():
             f_abs = float(airl.g(airl.g_abs).squeeze() - 0.1 * airl.h(airl.h_abs).squeeze())
@@ -120,24 +121,14 @@ def test_airl_learns_that_only_the_policy_ends_episodes():
     assert first > 0.3 and last < 0.1
 
 
-class ConstantTerm:
-    needs_log_prob, absorbing = False, False
-
-    def reward(self, rows):
-        return rows["obs"][:, 0] * 3.0
-
-    learned_reward = reward
-
-
 @pytest.mark.parametrize("normalize", [False, True])
 def test_lam_zero_and_one_are_the_pure_rewards_exactly(normalize):
-    cfg = OmegaConf.merge(OmegaConf.structured(RewardConfig), {"normalize": normalize})
     task = np.random.default_rng(0).standard_normal(50).astype(np.float32)
     imitation = np.random.default_rng(1).standard_normal(50).astype(np.float32) * 4 + 1
     pure = {}
     for lam in (0.0, 1.0, 0.25):
-        fn = RewardFunction(cfg, ConstantTerm(), lam, False, None, "cpu", 0, 0.99)
-        pure[lam], _ = fn.combine(task, imitation)
+        mix = RewardMix({}, {"task": 1.0 - lam, "imitation": lam}, normalize, "cpu")
+        pure[lam], _ = mix.total(task, {"imitation": imitation})
     if not normalize:
         assert np.array_equal(pure[0.0], task) and np.array_equal(pure[1.0], imitation)
         assert np.allclose(pure[0.25], 0.25 * imitation + 0.75 * task)
@@ -149,10 +140,9 @@ def test_lam_zero_and_one_are_the_pure_rewards_exactly(normalize):
 def test_absorbing_state_values_termination_as_forever():
     spec = spec_of("CartPole-v1")
     term = GAILDiscriminator(dcfg(), spec, torch.device("cpu"), 0.9)
-    cfg = OmegaConf.structured(RewardConfig)
-    fn = RewardFunction(cfg, term, 1.0, True, None, "cpu", 0, 0.9)
+    fn = AdversarialTerm(term, term.cfg, 0.9, "cpu", 0, None)
     batch = rows(torch.randn(4, 4), torch.zeros(4, 1), terminated=torch.tensor([0.0, 1.0, 0.0, 1.0]))
-    scored, metrics = fn._score(batch)
+    scored, metrics = fn.score(batch)
     plain = term.reward(batch).numpy()
     r_abs = term.absorbing_reward()
     assert metrics["reward/absorbing"] == r_abs
@@ -260,7 +250,7 @@ def test_a_learned_reward_that_does_not_fit_the_networks_is_one_line(lfd, tmp_pa
     assert airl.code == 0, airl.err
     for state_file in (airl.run_dir / "checkpoints").glob("step_*/state.pt"):
         state = torch.load(state_file, weights_only=True)
-        g = state["reward"]["term"]["g"]
+        g = state["reward"]["terms"]["imitation"]["adversary"]["g"]
         first = next(k for k in g if k.endswith("weight"))
         g[first] = g[first][:, :-1]  # the input width of an older g
         torch.save(state, state_file)

@@ -40,7 +40,7 @@ def clone(lfd, tmp_path, monkeypatch, env: str, episodes: int, *overrides: str):
 
 
 def test_bc_learns_fetch_reach_from_20_scripted_demos(lfd, tmp_path, monkeypatch):
-    result = clone(lfd, tmp_path, monkeypatch, "fetch_reach", 20, "algo.max_updates=2000", "trainer.eval_episodes=20")
+    result = clone(lfd, tmp_path, monkeypatch, "fetch_reach", 20, "trainer.total_steps=2000", "trainer.eval_episodes=20")
     final = final_eval(result.run_dir)
     assert final["success_rate"] >= 0.9
     events = [json.loads(x) for x in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
@@ -51,7 +51,7 @@ def test_bc_learns_fetch_reach_from_20_scripted_demos(lfd, tmp_path, monkeypatch
 def test_bc_rnn_trains_and_acts_through_the_cli(lfd, tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     assert lfd("demos", "collect", "env=fetch_reach", "episodes=4").code == 0
-    result = lfd("train", "algo=bc_rnn", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "algo.max_updates=100",
+    result = lfd("train", "algo=bc_rnn", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "trainer.total_steps=100",
                  "algo.check_every=50", "algo.window=4", "trainer.eval_episodes=2")
     assert result.code == 0, result.err
     events = [json.loads(x) for x in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
@@ -62,12 +62,12 @@ def test_bc_rnn_trains_and_acts_through_the_cli(lfd, tmp_path, monkeypatch):
 def test_dagger_labels_the_states_the_learner_visits(lfd, tmp_path):
     """With beta = 0 the learner drives; every visited state is stored with the expert's action."""
     import gymnasium as gym
-    from omegaconf import OmegaConf
+    from types import SimpleNamespace
 
-    from lfd.config import DAggerConfig
+    from lfd.config import DAggerConfig, TrainerConfig
     from lfd.envs.experts import ScriptedExpert
     from lfd.envs.make import EnvSpec, policy_input, register_robotics
-    from lfd.loops.imitation import DAgger
+    from lfd.loops.imitation import DAggerLoop
 
     register_robotics()
     env = gym.make("FetchReach-v4")
@@ -86,8 +86,8 @@ def test_dagger_labels_the_states_the_learner_visits(lfd, tmp_path):
 
     expert = ScriptedExpert("FetchReach-v4")
     data = SupervisedData(np.zeros((0, 13)), np.zeros((0, 4)), np.zeros(0, np.int64))
-    cfg = OmegaConf.create({"algo": OmegaConf.structured(DAggerConfig), "seed": 0})
-    loop = DAgger(cfg, run=None, agent=None, policy=StandStill(), normalizer=NoNormalizer(), train_data=data,
+    cfg = SimpleNamespace(algo=DAggerConfig(), seed=0, trainer=TrainerConfig(total_steps=1000))
+    loop = DAggerLoop(cfg, run=None, agent=None, policy=StandStill(), normalizer=NoNormalizer(), train_data=data,
                   eval_env=None, rng=np.random.default_rng(0), logger=None, display=None, expert=expert, env=env,
                   spec=spec)
     loop.rollout_and_label(beta=0.0, seed=7)
@@ -102,8 +102,8 @@ def test_dagger_labels_the_states_the_learner_visits(lfd, tmp_path):
 
 
 def test_dagger_through_the_cli_aggregates_labels_each_round(lfd):
-    result = lfd("train", "algo=dagger", "env=fetch_reach", "algo.iterations=2", "algo.episodes_per_iteration=2",
-                 "algo.initial_expert_episodes=1", "algo.max_updates=100", "algo.updates_per_iteration=100",
+    result = lfd("train", "algo=dagger", "env=fetch_reach", "trainer.total_steps=300", "algo.episodes_per_iteration=2",
+                 "algo.initial_expert_episodes=1", "algo.initial_updates=100", "algo.updates_per_iteration=100",
                  "trainer.eval_episodes=2")
     assert result.code == 0, result.err
     events = [json.loads(x) for x in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
@@ -124,9 +124,9 @@ def test_dagger_beats_bc_at_equal_expert_labels_on_pick_and_place(lfd, tmp_path,
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     assert lfd("demos", "collect", "env=fetch_pick_and_place", "episodes=100").code == 0
     common = ["env=fetch_pick_and_place", "demos=fetch_pick_and_place/scripted-v0", "trainer.eval_episodes=50"]
-    bc = lfd("train", "algo=bc", *common, "demos.episodes=100", "algo.max_updates=5000")
-    dagger = lfd("train", "algo=dagger", *common, "demos.episodes=50", "algo.iterations=8",
-                 "algo.episodes_per_iteration=6", "algo.max_updates=2000", "algo.updates_per_iteration=1000")
+    bc = lfd("train", "algo=bc", *common, "demos.episodes=100", "trainer.total_steps=5000")
+    dagger = lfd("train", "algo=dagger", *common, "demos.episodes=50", "trainer.total_steps=10000",
+                 "algo.episodes_per_iteration=6", "algo.initial_updates=2000", "algo.updates_per_iteration=1000")
     assert bc.code == dagger.code == 0, bc.err + dagger.err
     bc_final = final_eval(bc.run_dirs[0])
     dagger_run = [d for d in dagger.run_dirs if "dagger" in d.parts][0]
@@ -135,6 +135,6 @@ def test_dagger_beats_bc_at_equal_expert_labels_on_pick_and_place(lfd, tmp_path,
 
 
 def test_categorical_bc_clones_the_cartpole_expert(lfd, tmp_path, monkeypatch):
-    result = clone(lfd, tmp_path, monkeypatch, "cartpole", 4, "algo.max_updates=1000", "trainer.eval_episodes=5")
+    result = clone(lfd, tmp_path, monkeypatch, "cartpole", 4, "trainer.total_steps=1000", "trainer.eval_episodes=5")
     assert final_eval(result.run_dir)["return_mean"] >= 475
     assert lfd("train", "algo=bc_rnn", "env=cartpole", "demos=cartpole/scripted-v0").code == 2

@@ -9,7 +9,7 @@ from omegaconf import OmegaConf
 
 from lfd.algos.common import TanhGaussianActor
 from lfd.config import DDPGConfig, ModelConfig, SACConfig, TD3Config
-from lfd.data.replay import Batch
+from lfd.data.storage import Batch
 from lfd.models.mlp import QEnsemble
 from lfd.models.normalizer import RunningNormalizer
 from lfd.registry import ALGORITHMS

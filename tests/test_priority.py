@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from lfd.data.priority import PrioritizedSampler, SumTree
-from lfd.data.replay import ReplayStorage, UniformSampler
+from lfd.data.samplers import UniformSampler
+from lfd.data.storage import ReplayStorage
 
 
 def test_sum_tree_sums_and_finds():
@@ -66,10 +67,11 @@ def test_n_step_targets_stop_at_terminations_and_episode_ends():
     done = [False, False, False, True, False, False, True]
     s = storage_with(7, rewards, terminated, done)
     sampler = UniformSampler(s, np.random.default_rng(0), n_step=3, gamma=gamma)
-    from lfd.data.replay import _to_batch, n_step_targets
+    from lfd.data.nstep import n_step_targets
+    from lfd.data.storage import to_batch
 
     rows = np.arange(7)
-    batch = _to_batch(s, rows, np.zeros(7, np.int64), None, None, "cpu")
+    batch = to_batch(s, rows, np.zeros(7, np.int64), None, None, "cpu")
     n_step_targets(batch, s, rows, np.zeros(7, np.int64), 3, gamma, "cpu")
     expected_reward = [1 + 0.5 * 2 + 0.25 * 3, 2 + 0.5 * 3 + 0.25 * 4, 3 + 0.5 * 4, 4, 10 + 0.5 * 20 + 0.25 * 30,
                        20 + 0.5 * 30, 30]
@@ -100,14 +102,12 @@ def test_ddpgfd_pool_holds_demos_for_good_and_lets_priorities_set_their_share():
 
 
 def test_ddpg_reports_the_action_gradient_priority_term():
-    from omegaconf import OmegaConf
-
-    from lfd.algos.ddpg import DDPG
+    from lfd.algos.ddpgfd import DDPGfD
     from lfd.config import DDPGfDConfig, ModelConfig
-    from lfd.data.replay import Batch
+    from lfd.data.storage import Batch
     from lfd.models.normalizer import RunningNormalizer
 
-    agent = DDPG(OmegaConf.structured(DDPGfDConfig), OmegaConf.structured(ModelConfig(hidden=[8])), 3, 2,
+    agent = DDPGfD(DDPGfDConfig(), ModelConfig(hidden=[8]), 3, 2,
                  RunningNormalizer(3, enabled=False), torch.device("cpu"))
     batch = Batch(torch.randn(16, 3), torch.rand(16, 2) * 2 - 1, torch.randn(16), torch.randn(16, 3), torch.zeros(16))
     agent.update(batch)

@@ -6,7 +6,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from lfd.data.replay import HerSampler, ReplayStorage, UniformSampler
+from lfd.data.samplers import HerSampler, UniformSampler
+from lfd.data.storage import ReplayStorage
 from lfd.envs.make import register_robotics
 from lfd.errors import LfdError
 

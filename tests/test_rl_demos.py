@@ -10,7 +10,8 @@ import torch
 from conftest import read_jsonl
 from lfd.algos.common import bc_term
 from lfd.data.demos import load_demos
-from lfd.data.replay import Batch, DemoMixSampler, HerSampler, ReplayStorage, UniformSampler, demo_storage
+from lfd.data.samplers import DemoMixSampler, HerSampler, UniformSampler, demo_storage
+from lfd.data.storage import Batch, ReplayStorage
 from lfd.envs.make import EnvSpec, register_robotics
 from lfd.errors import LfdError
 
@@ -107,7 +108,7 @@ def test_bad_rl_with_demos_input(lfd, reach_demos):
 def test_demo_resets_need_recorded_states(lfd, tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     with monkeypatch.context() as patch:  # an env whose state lfd cannot record (every built-in env has one)
-        patch.setattr("lfd.data.demos.sim_state", lambda env: None)
+        patch.setattr("lfd.envs.episode.sim_state", lambda env: None)
         assert lfd("demos", "collect", "env=pendulum", "expert=random", "episodes=2").code == 0
     result = lfd("train", "algo=td3", "env=pendulum", "preset=smoke", "demos=pendulum/random-v0",
                  "algo.demo_reset_prob=0.5")

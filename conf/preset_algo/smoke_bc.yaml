@@ -1,5 +1,3 @@
-# preset=smoke for behaviour cloning: a few hundred updates.
-max_updates: 300
+# preset=smoke for behaviour cloning: a few hundred updates (trainer.total_steps from the preset).
 check_every: 100
-eval_every: 200
 batch_size: 32

@@ -1,2 +1,6 @@
 # The environment's own reward, unchanged.
+defaults:
+  - /schema/reward/task@_here_
+  - _self_
+
 name: task

@@ -15,23 +15,16 @@ Acting uses the mean (or the most likely action); ``act(deterministic=False)`` s
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from lfd.algos.common import adam_w
+from lfd.data.supervised import BCBatch
 from lfd.errors import one_of
 from lfd.models.mlp import mlp
 
 POLICIES = ("gaussian", "deterministic")  # for continuous actions; discrete ones are always categorical
-
-
-@dataclass
-class BCBatch:
-    obs: torch.Tensor  # (B, obs_dim), or (B, window, obs_dim) for recurrent policies
-    action: torch.Tensor  # (B, act_dim) in [-1, 1]
 
 
 class GaussianHead(nn.Module):

@@ -90,6 +90,24 @@ def weighted_td_loss(q: torch.Tensor, target: torch.Tensor, batch) -> tuple[torc
     return weighted.mean(-1).sum(), error.detach().abs().mean(0)
 
 
+def actor_step(agent, actor_loss: torch.Tensor, batch, obs: torch.Tensor, bc_action: torch.Tensor | None,
+               q_bc_action: torch.Tensor | None, metrics: dict) -> None:
+    """The actor's gradient step, with Nair et al.'s Q-filtered BC term added where the batch has
+    demo rows and ``algo.bc_weight > 0``: ``bc_action`` is the action the actor clones (TD3/DDPG:
+    mu(s); SAC: its mean, tanh(mu(s))), ``q_bc_action`` the critic's value of it for the filter."""
+    if uses_bc(agent, batch):
+        bc, bc_metrics = bc_term(batch, bc_action, agent.q_now(obs, batch.action), q_bc_action.detach(),
+                                 agent.cfg.q_filter)
+        actor_loss = actor_loss + agent.cfg.bc_weight * bc
+        metrics.update(bc_metrics)
+    step_on(actor_loss, agent.actor_params, agent.actor_opt)
+    metrics["actor_loss"] = actor_loss.detach()
+
+
+def uses_bc(agent, batch) -> bool:
+    return batch.demo is not None and agent.cfg.bc_weight > 0
+
+
 def bc_term(batch, policy_action: torch.Tensor, q_demo: torch.Tensor, q_policy: torch.Tensor,
             q_filter: bool) -> tuple[torch.Tensor, dict]:
     """Nair et al. (2018)'s behaviour-cloning loss on the batch's demo rows, with the Q-filter.

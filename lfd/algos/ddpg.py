@@ -1,9 +1,7 @@
 """Deep Deterministic Policy Gradient.
 
-Lillicrap et al. (2016), "Continuous control with deep reinforcement learning". With DDPGfD's
-settings (Vecerik et al. 2017, "Leveraging Demonstrations for Deep RL on Robotics Problems with
-Sparse Rewards") it adds an n-step critic loss (batch.n_*) and reports lambda3 |grad_a Q|^2 per
-sample for the priorities; the replay (demos in a prioritised pool, with a bonus) is the sampler's.
+Lillicrap et al. (2016), "Continuous control with deep reinforcement learning". DDPGfD
+(lfd/algos/ddpgfd.py) extends it through two hooks: ``extra_critic_loss`` and ``after_actor_forward``.
 
     y   = r + gamma (1 - terminated) Q'(s', mu'(s'))
     L_Q = mean (Q(s, a) - y)^2;   L_mu = -mean Q(s, mu(s));   polyak-averaged targets every step
@@ -15,9 +13,8 @@ import copy
 
 import torch
 
-from lfd.algos.common import (DeterministicActor, adam, bc_term, n_step_td_target, polyak_update, step_on,
-                               td_target, weighted_td_loss)
-from lfd.data.replay import Batch
+from lfd.algos.common import DeterministicActor, actor_step, adam, polyak_update, step_on, td_target, weighted_td_loss
+from lfd.data.storage import Batch
 from lfd.models.mlp import QEnsemble
 
 
@@ -49,34 +46,24 @@ class DDPG:
             target = td_target(batch, self.cfg.gamma, next_q)
         q = self.critic(obs, batch.action)[0]
         critic_loss, self.td_error = weighted_td_loss(q[None], target, batch)
-        n_weight = getattr(self.cfg, "n_step_weight", 0.0)
-        if batch.n_reward is not None and n_weight > 0:  # DDPGfD: L_1 + lambda1 L_n
-            with torch.no_grad():
-                n_next = self.normalizer(batch.n_next_obs)
-                n_q = self.critic_target(n_next, self.actor_target(n_next))[0]
-                n_target = n_step_td_target(batch, n_q)
-            n_loss, _ = weighted_td_loss(q[None], n_target, batch)
-            critic_loss = critic_loss + n_weight * n_loss
+        critic_loss = critic_loss + self.extra_critic_loss(batch, q)
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
         policy_action = self.actor(obs)
         q_policy = self.critic(obs, policy_action)[0]
-        actor_loss = -q_policy.mean()
         metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean()}
-        grad_weight = getattr(self.cfg, "priority_grad_weight", 0.0)
-        if grad_weight > 0:  # DDPGfD's priority term, |grad_a Q(s, mu(s))|^2 per sample
-            (grad_a,) = torch.autograd.grad(q_policy.sum(), policy_action, retain_graph=True)
-            self.priority_extra = (grad_weight * grad_a.pow(2).sum(-1)).detach().cpu().numpy()
-        if batch.demo is not None and self.cfg.bc_weight > 0:
-            bc, bc_metrics = bc_term(batch, policy_action, self.q_now(obs, batch.action), q_policy.detach(),
-                                     self.cfg.q_filter)
-            actor_loss = actor_loss + self.cfg.bc_weight * bc
-            metrics.update(bc_metrics)
-        step_on(actor_loss, self.actor_params, self.actor_opt)
+        self.after_actor_forward(q_policy, policy_action)
+        actor_step(self, -q_policy.mean(), batch, obs, policy_action, q_policy, metrics)
         polyak_update(self.critic_target, self.critic, self.cfg.tau)
         polyak_update(self.actor_target, self.actor, self.cfg.tau)
-        metrics["actor_loss"] = actor_loss.detach()
         return metrics
+
+    def extra_critic_loss(self, batch: Batch, q: torch.Tensor) -> torch.Tensor | float:
+        """Added to the 1-step critic loss before its step (DDPGfD: lambda1 L_n)."""
+        return 0.0
+
+    def after_actor_forward(self, q_policy: torch.Tensor, policy_action: torch.Tensor) -> None:
+        """Called with Q(s, mu(s)) before the actor's step (DDPGfD: the priorities' gradient term)."""
 
     @torch.no_grad()
     def q_now(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:

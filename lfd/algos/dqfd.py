@@ -19,7 +19,7 @@ import torch
 
 from lfd.algos.common import n_step_td_target
 from lfd.algos.dqn import DQN
-from lfd.data.replay import Batch
+from lfd.data.storage import Batch
 
 
 def margin_loss(q_all: torch.Tensor, expert_action: torch.Tensor, margin: float, demo: torch.Tensor) -> torch.Tensor:

@@ -21,7 +21,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from lfd.algos.common import td_target
-from lfd.data.replay import Batch
+from lfd.data.storage import Batch
 from lfd.models.mlp import mlp
 
 
@@ -51,7 +51,7 @@ class DQN:
         self.cfg, self.normalizer, self.device, self.n_actions = cfg, normalizer, device, n_actions
         self.q = QNetwork(obs_dim, n_actions, list(model_cfg.hidden), model_cfg.activation, cfg.dueling).to(device)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.q.parameters(), lr=cfg.lr, weight_decay=getattr(cfg, "l2", 0.0),
+        self.optimizer = torch.optim.Adam(self.q.parameters(), lr=cfg.lr, weight_decay=cfg.l2,
                                           fused=True)
         self.acting_steps = 0
         self.updates = 0

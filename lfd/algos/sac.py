@@ -17,9 +17,9 @@ import math
 
 import torch
 
-from lfd.algos.common import (TanhGaussianActor, adam, bc_term, polyak_update, step_on, td_target,
+from lfd.algos.common import (TanhGaussianActor, actor_step, adam, polyak_update, step_on, td_target, uses_bc,
                                weighted_td_loss)
-from lfd.data.replay import Batch
+from lfd.data.storage import Batch
 from lfd.models.mlp import QEnsemble
 
 
@@ -64,12 +64,11 @@ class SAC:
         actor_loss = (alpha * log_prob - q_policy).mean()
         metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean(),
                    "entropy": -log_prob.detach().mean(), "alpha": alpha}
-        if batch.demo is not None and self.cfg.bc_weight > 0:  # BC on the sampled action a~
-            bc, bc_metrics = bc_term(batch, action, self.q_now(obs, batch.action), q_policy.detach(), self.cfg.q_filter)
-            actor_loss = actor_loss + self.cfg.bc_weight * bc
-            metrics.update(bc_metrics)
-        step_on(actor_loss, self.actor_params, self.actor_opt)
-        metrics["actor_loss"] = actor_loss.detach()
+        mean_action = q_mean = None
+        if uses_bc(self, batch):  # BC clones (and the Q-filter judges) the policy's mean, not a sample of it
+            mean_action = self.actor(obs, deterministic=True)[0]
+            q_mean = self.q_now(obs, mean_action)
+        actor_step(self, actor_loss, batch, obs, mean_action, q_mean, metrics)
         if self.cfg.autotune_alpha:
             alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             step_on(alpha_loss, [self.log_alpha], self.alpha_opt)

@@ -15,9 +15,8 @@ import copy
 
 import torch
 
-from lfd.algos.common import (DeterministicActor, adam, bc_term, polyak_update, step_on, td_target,
-                               weighted_td_loss)
-from lfd.data.replay import Batch
+from lfd.algos.common import DeterministicActor, actor_step, adam, polyak_update, step_on, td_target, weighted_td_loss
+from lfd.data.storage import Batch
 from lfd.models.mlp import QEnsemble
 
 
@@ -64,16 +63,9 @@ class TD3:
         if self.updates % self.cfg.policy_delay == 0:
             policy_action = self.actor(obs)
             q_policy = self.critic(obs, policy_action)[0]
-            actor_loss = -q_policy.mean()
-            if batch.demo is not None and self.cfg.bc_weight > 0:
-                bc, bc_metrics = bc_term(batch, policy_action, self.q_now(obs, batch.action), q_policy.detach(),
-                                         self.cfg.q_filter)
-                actor_loss = actor_loss + self.cfg.bc_weight * bc
-                metrics.update(bc_metrics)
-            step_on(actor_loss, self.actor_params, self.actor_opt)
+            actor_step(self, -q_policy.mean(), batch, obs, policy_action, q_policy, metrics)
             polyak_update(self.critic_target, self.critic, self.cfg.tau)
             polyak_update(self.actor_target, self.actor, self.cfg.tau)
-            metrics["actor_loss"] = actor_loss.detach()
         return metrics
 
     @torch.no_grad()

@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from lfd.data.replay import ReplayStorage, _to_batch, add_n_step_views, concat_batches
+from lfd.data.nstep import add_n_step_views
+from lfd.data.storage import ReplayStorage, concat_batches, to_batch
 from lfd.errors import LfdError
 
 
@@ -103,7 +104,7 @@ class PrioritizedSampler:
         # Back to unwrapped rows (the n-step targets and episode bounds work on those).
         rows = pos + ((storage.rows_written - 1 - pos) // storage.rows) * storage.rows
         goal = storage.fields["desired_goal"][pos, envs] if storage.goal_dim else None
-        batch = _to_batch(storage, rows, envs, goal, None, self.device)
+        batch = to_batch(storage, rows, envs, goal, None, self.device)
         return add_n_step_views(batch, storage, rows, envs, self.n_step, self.extra_n_step, self.gamma, self.device)
 
     def _store(self, leaves: np.ndarray, priority: np.ndarray) -> None:

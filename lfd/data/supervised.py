@@ -7,10 +7,16 @@ episode, padded at the start by repeating the first observation.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 
-from lfd.algos.bc import BCBatch
+
+@dataclass
+class BCBatch:
+    obs: torch.Tensor  # (B, obs_dim), or (B, window, obs_dim) for recurrent policies
+    action: torch.Tensor  # (B, act_dim) in [-1, 1], or (B, 1) float indices for discrete actions
 
 
 class SupervisedData:

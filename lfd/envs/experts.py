@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from lfd.errors import LfdError, one_of
+from lfd.errors import LfdError
 
 
 def _clip(v: np.ndarray) -> np.ndarray:
@@ -174,24 +174,3 @@ class RandomExpert:
 
     def act(self, obs, deterministic: bool = True):
         return self.space.sample()
-
-
-EXPERT_KINDS = ("scripted", "checkpoint", "random")
-
-
-def make_expert(kind: str, env, env_id: str, path: str | None = None, noise: float = 0.0, seed: int = 0):
-    """The expert named by config: scripted, checkpoint (an lfd run dir or checkpoint), or random;
-    wrapped in action noise when ``noise > 0``."""
-    if kind == "scripted":
-        expert = ScriptedExpert(env_id)
-    elif kind == "random":
-        expert = RandomExpert(env.action_space, seed)
-    elif kind == "checkpoint":
-        if not path:
-            raise LfdError("expert=checkpoint needs expert.path=<run dir or checkpoint>")
-        from lfd.policy import load_policy
-
-        expert = load_policy(path, env)
-    else:
-        raise one_of("expert", kind, EXPERT_KINDS)
-    return NoisyActions(expert, env.action_space, noise, np.random.default_rng(seed)) if noise > 0 else expert

@@ -1,7 +1,8 @@
 """What every loop that steps environments shares: counters, the step-threshold schedule of logs,
 evaluations and checkpoints, Ctrl-C handling, and the bookkeeping of finished episodes.
 
-A loop family (off-policy, on-policy) subclasses :class:`EnvLoop` and writes ``_begin`` (reset
+A loop family (:class:`~lfd.loops.off_policy.OffPolicyLoop`, :class:`~lfd.loops.on_policy.OnPolicyLoop`)
+subclasses :class:`EnvLoop` and writes ``_begin`` (reset
 the envs) and ``_iteration`` (step them, learn, advance ``counters.step``); the schedule here
 runs logs, evaluations and checkpoints whenever the step count crosses their thresholds.
 """
@@ -14,7 +15,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfd.config import plain
 from lfd.errors import LfdError
 from lfd.runs.evaluate import evaluate
 from lfd.runs.metrics import MeanAccumulator
@@ -64,11 +64,11 @@ class EnvLoop:
     """The schedule and bookkeeping of a loop that trains by stepping ``envs``."""
 
     def __init__(self, cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng: np.random.Generator,
-                 logger, display, demo_resets=None, reward_fn=None):
+                 logger, display, demo_resets=None, reward=None):
         self.cfg, self.run, self.envs, self.eval_env, self.spec = cfg, run, envs, eval_env, spec
         self.agent, self.policy, self.normalizer, self.rng = agent, policy, normalizer, rng
         self.logger, self.display = logger, display
-        self.algo, self.trainer = plain(cfg.algo), plain(cfg.trainer)  # read every step: plain attributes
+        self.algo, self.trainer = cfg.algo, cfg.trainer  # typed dataclasses: plain attribute reads every step
         self.n = envs.num_envs
         self.counters = Counters()
         self.episode_stats = EpisodeStats()
@@ -76,15 +76,15 @@ class EnvLoop:
         self.stop_requested = False
         self.last_eval: dict = {}
         self.demo_resets = demo_resets
-        self.reward_fn = reward_fn  # None: the env's reward as it is
+        self.reward = reward  # a RewardMix (lfd.rewards), or None: the env's reward as it is
         self.ep_return, self.ep_length = np.zeros(self.n), np.zeros(self.n, dtype=np.int64)
 
     # ------------------------------------------------------------------------ checkpoint state
     def state_dict(self) -> dict:
         state = {"agent": self.agent.state_dict(), "normalizer": self.normalizer.state_dict(),
                  "rng": rng_state(self.rng), "counters": self.counters.state_dict()}
-        if self.reward_fn is not None:
-            state["reward"] = self.reward_fn.state_dict()
+        if self.reward is not None:
+            state["reward"] = self.reward.state_dict()
         return state
 
     def load_state_dict(self, state: dict, replay: dict | None) -> None:
@@ -92,8 +92,8 @@ class EnvLoop:
         self.normalizer.load_state_dict(state["normalizer"])
         set_rng_state(self.rng, state["rng"])
         self.counters = Counters(**{k: type(getattr(Counters(), k))(v) for k, v in state["counters"].items()})
-        if self.reward_fn is not None and "reward" in state:
-            self.reward_fn.load_state_dict(state["reward"])
+        if self.reward is not None and "reward" in state:
+            self.reward.load_state_dict(state["reward"])
 
     def save(self) -> None:
         self.run.save_checkpoint(self.counters.step, self.state_dict(), None)
@@ -171,17 +171,22 @@ class EnvLoop:
         self.display.update(self.counters.step, sps=sps)
 
     def _evaluate(self) -> dict:
-        result = evaluate(self.policy, self.eval_env, self.trainer.eval_episodes,
-                          seed=self.cfg.seed + EVAL_SEED_OFFSET)
-        metrics = {"eval/return": result["return_mean"], "eval/return_std": result["return_std"],
-                   "eval/length": result["length_mean"]}
-        if result["success_rate"] is not None:
-            metrics["eval/success"] = result["success_rate"]
-        self.logger.log(self.counters.step, self.counters.wall_time, metrics)
-        self.display.update(self.counters.step, eval_return=result["return_mean"],
-                            eval_success=result["success_rate"])
-        self.last_eval = {**result, "step": self.counters.step}
+        self.last_eval = evaluate_and_log(self.policy, self.eval_env, self.cfg, self.counters.step,
+                                          self.counters.wall_time, self.logger, self.display)
         return self.last_eval
+
+
+def evaluate_and_log(policy, env, cfg, step: int, wall_time: float, logger, display, extra: dict | None = None) -> dict:
+    """The evaluation every loop runs: ``trainer.eval_episodes`` episodes on the run's evaluation
+    seeds, logged as ``eval/*`` (plus ``extra``) and shown on the display. Returns the result and step."""
+    result = evaluate(policy, env, cfg.trainer.eval_episodes, seed=cfg.seed + EVAL_SEED_OFFSET)
+    metrics = {"eval/return": result["return_mean"], "eval/return_std": result["return_std"],
+               "eval/length": result["length_mean"], **(extra or {})}
+    if result["success_rate"] is not None:
+        metrics["eval/success"] = result["success_rate"]
+    logger.log(step, wall_time, metrics)
+    display.update(step, eval_return=result["return_mean"], eval_success=result["success_rate"])
+    return {**result, "step": step}
 
 
 def _next_multiple(step: int, every: int) -> float:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfd.data.demos import has_states, restore_sim_state
+from lfd.envs.sim_state import has_states, restore_sim_state
 from lfd.errors import LfdError
 
 

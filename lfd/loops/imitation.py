@@ -2,7 +2,9 @@
 
 Both train an agent with ``update(BCBatch)`` (lfd/algos/bc.py, bc_rnn.py) on supervised data; the
 offline loop stops early on held-out action error, DAgger grows its data by asking the expert
-to label the states its own rollouts visit. Metrics' ``step`` counts gradient updates.
+to label the states its own rollouts visit. Their budget is ``trainer.total_steps`` and their
+evaluation schedule ``trainer.eval_every``, both counted in gradient updates: the metrics'
+``step`` counts updates here.
 """
 
 from __future__ import annotations
@@ -12,23 +14,23 @@ import time
 
 import numpy as np
 
-from lfd.config import plain
+from lfd.envs.episode import run_episode
 from lfd.envs.make import policy_input
-from lfd.loops.base import EVAL_SEED_OFFSET
-from lfd.runs.evaluate import evaluate
+from lfd.loops.base import evaluate_and_log
 from lfd.runs.metrics import MeanAccumulator
 from lfd.seeding import rng_state
 
 
 class ImitationLoop:
-    """What both imitation loops share: updates, evaluation, logging, checkpoints."""
+    """What both imitation loops share: updates, the evaluation schedule, logging, checkpoints."""
 
     def __init__(self, cfg, *, run, agent, policy, normalizer, train_data, eval_env, rng, logger, display):
         self.cfg, self.run, self.agent, self.policy = cfg, run, agent, policy
         self.normalizer, self.data, self.eval_env, self.rng = normalizer, train_data, eval_env, rng
         self.logger, self.display = logger, display
-        self.algo = plain(cfg.algo)
+        self.algo, self.total = cfg.algo, cfg.trainer.total_steps
         self.updates = 0
+        self.next_eval = _next_eval(0, cfg.trainer.eval_every)
         self.t0 = time.perf_counter()
         self.metrics = MeanAccumulator()
         self.last_eval: dict = {}
@@ -38,25 +40,24 @@ class ImitationLoop:
         return time.perf_counter() - self.t0
 
     def run_updates(self, n: int) -> None:
-        for _ in range(n):
+        """Up to ``n`` updates (never past the budget), evaluating whenever the schedule says so."""
+        for _ in range(min(n, self.total - self.updates)):
             self.metrics.add(self.agent.update(self.data.sample(self.rng, self.algo.batch_size, self.agent.device)))
             self.updates += 1
+            if self.updates >= self.next_eval and self.updates < self.total:
+                self.evaluate()
+                self.next_eval = _next_eval(self.updates, self.cfg.trainer.eval_every)
 
     def log_train(self, extra: dict | None = None) -> None:
         metrics = {f"train/{k}": v for k, v in self.metrics.pop().items()}
         self.logger.log(self.updates, self.wall(), {**metrics, **self.extra, **(extra or {})})
         self.display.update(self.updates)
 
-    def evaluate(self) -> dict:
-        result = evaluate(self.policy, self.eval_env, self.cfg.trainer.eval_episodes,
-                          seed=self.cfg.seed + EVAL_SEED_OFFSET)
-        metrics = {"eval/return": result["return_mean"], "eval/return_std": result["return_std"],
-                   "eval/length": result["length_mean"], **self.extra}
-        if result["success_rate"] is not None:
-            metrics["eval/success"] = result["success_rate"]
-        self.logger.log(self.updates, self.wall(), metrics)
-        self.display.update(self.updates, eval_return=result["return_mean"], eval_success=result["success_rate"])
-        self.last_eval = {**result, "step": self.updates}
+    def evaluate(self, force: bool = False) -> dict:
+        if not force and self.last_eval.get("step") == self.updates:  # the schedule already evaluated these weights
+            return self.last_eval
+        self.last_eval = evaluate_and_log(self.policy, self.eval_env, self.cfg, self.updates, self.wall(),
+                                          self.logger, self.display, self.extra)
         return self.last_eval
 
     def save(self) -> None:
@@ -66,7 +67,11 @@ class ImitationLoop:
         self.run.save_checkpoint(self.updates, state, None)
 
 
-class OfflineBC(ImitationLoop):
+def _next_eval(updates: int, every: int) -> float:
+    return float("inf") if every <= 0 else (updates // every + 1) * every
+
+
+class OfflineBCLoop(ImitationLoop):
     """Behaviour cloning on a fixed dataset, early-stopped on held-out action error."""
 
     def __init__(self, cfg, *, holdout=None, **kwargs):
@@ -76,8 +81,8 @@ class OfflineBC(ImitationLoop):
     def train(self) -> dict:
         a = self.algo
         best, best_state, bad_checks = float("inf"), None, 0
-        while self.updates < a.max_updates:
-            self.run_updates(min(a.check_every, a.max_updates - self.updates))
+        while self.updates < self.total:
+            self.run_updates(a.check_every)
             extra = {}
             if self.holdout is not None:
                 error = self.agent.action_error(self.holdout.all(self.agent.device))
@@ -87,24 +92,23 @@ class OfflineBC(ImitationLoop):
                 else:
                     bad_checks += 1
             self.log_train(extra)
-            if a.eval_every and self.updates % a.eval_every < a.check_every and self.updates < a.max_updates:
-                self.evaluate()
             if bad_checks >= a.patience:
                 break
         if best_state is not None:
             self.agent.load_state_dict(best_state)  # the weights with the lowest held-out error
         self.extra["holdout/best_action_error"] = best if best_state is not None else None
-        result = self.evaluate()
+        result = self.evaluate(force=True)  # the kept weights may not be the ones last evaluated
         self.save()
         return result
 
 
-class DAgger(ImitationLoop):
+class DAggerLoop(ImitationLoop):
     """Dataset Aggregation (Ross, Gordon, Bagnell 2011).
 
     Round i rolls out the mixture pi_i = beta_i * expert + (1 - beta_i) * learner (per step, the
     expert's action with probability beta_i), labels every visited state with the expert's action,
-    adds those pairs to the data, and trains the learner further on the aggregate.
+    adds those pairs to the data, and trains the learner further on the aggregate. Rounds go on
+    until ``trainer.total_steps`` updates are spent.
     """
 
     def __init__(self, cfg, *, expert, env, spec, **kwargs):
@@ -113,32 +117,33 @@ class DAgger(ImitationLoop):
         self.extra = {"expert_labels": len(self.data), "dagger/iteration": 0}
 
     def rollout_and_label(self, beta: float, seed: int) -> None:
-        obs, _ = self.env.reset(seed=seed)
-        self.policy.reset()
-        inputs, labels, done = [], [], False
-        while not done:
+        labels = []
+
+        def mixture(obs):
             expert_action = self.expert.act(obs)
             learner_action = self.policy.act(obs)
-            inputs.append(policy_input(obs))
             labels.append(self.spec.to_stored_action(expert_action))
-            action = expert_action if self.rng.random() < beta else learner_action
-            obs, _, terminated, truncated, _ = self.env.step(action)
-            done = terminated or truncated
-        self.data.extend(np.stack(inputs), np.stack(labels))
-        self.normalizer.update(np.stack(inputs))
+            return expert_action if self.rng.random() < beta else learner_action
+
+        episode = run_episode(self.env, mixture, seed, reset=self.policy.reset)
+        inputs = np.stack([policy_input(obs) for obs in episode.observations[:-1]])
+        self.data.extend(inputs, np.stack(labels))
+        self.normalizer.update(inputs)
 
     def train(self) -> dict:
         a = self.algo
-        self.run_updates(a.max_updates)
+        self.run_updates(a.initial_updates)
         self.log_train()
         self.evaluate()
         seed = self.cfg.seed + 10_000  # rollout episodes: distinct from demo and evaluation seeds
-        for i in range(a.iterations):
+        i = 0
+        while self.updates < self.total:
             beta = a.beta0 * a.beta_decay ** i
             for _ in range(a.episodes_per_iteration):
                 self.rollout_and_label(beta, seed)
                 seed += 1
-            self.extra = {"expert_labels": len(self.data), "dagger/iteration": i + 1, "dagger/beta": beta}
+            i += 1
+            self.extra = {"expert_labels": len(self.data), "dagger/iteration": i, "dagger/beta": beta}
             self.run_updates(a.updates_per_iteration)
             self.log_train()
             self.evaluate()

@@ -18,11 +18,11 @@ from lfd.errors import LfdError
 from lfd.loops.base import EnvLoop, final_observations
 
 
-class OffPolicyTrainer(EnvLoop):
+class OffPolicyLoop(EnvLoop):
     def __init__(self, cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage,
-                 sampler, rng: np.random.Generator, logger, display, demo_resets=None, reward_fn=None):
+                 sampler, rng: np.random.Generator, logger, display, demo_resets=None, reward=None):
         super().__init__(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, display,
-                         demo_resets, reward_fn)
+                         demo_resets, reward)
         self.storage, self.sampler = storage, sampler
         self.overlap = hasattr(envs, "step_async")  # AsyncVectorEnv: simulate while updating
 
@@ -59,8 +59,8 @@ class OffPolicyTrainer(EnvLoop):
         """One update, its metrics (plus the batch's demo share and importance weights), and new
         priorities from its TD errors where the sampler keeps them (DDPGfD adds a gradient term)."""
         metrics = {}
-        if self.reward_fn is not None:
-            batch, metrics = self.reward_fn.relabel(batch, self.agent)
+        if self.reward is not None:  # rescored by the current reward terms (the discriminator moves)
+            batch, metrics = self.reward.rescore(batch, self.agent)
         metrics.update(self.agent.update(batch))
         if batch.demo is not None:
             metrics["demo_share"] = batch.demo.mean()
@@ -118,8 +118,8 @@ class OffPolicyTrainer(EnvLoop):
         self.counters.update_debt += self.algo.updates_per_step * self.n
         if (self.counters.step // self.n) % self.algo.train_every:
             return
-        if self.reward_fn is not None:  # the discriminator learns on replay vs demos, at its own rate
-            metrics = self.reward_fn.maybe_update(self.counters.step, self.sampler.sample, self.agent)
+        if self.reward is not None:  # the discriminator learns on replay vs demos, at its own rate
+            metrics = self.reward.maybe_update(self.counters.step, self.sampler.sample, self.agent)
             if metrics:
                 self.update_metrics.add(metrics)
         for _ in range(int(self.counters.update_debt)):

@@ -16,11 +16,11 @@ from lfd.envs.make import policy_input
 from lfd.loops.base import EnvLoop, final_observations
 
 
-class OnPolicyTrainer(EnvLoop):
+class OnPolicyLoop(EnvLoop):
     def __init__(self, cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, display,
-                 demo_resets=None, reward_fn=None):
+                 demo_resets=None, reward=None):
         super().__init__(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, display,
-                         demo_resets, reward_fn)
+                         demo_resets, reward)
         agent.generator.manual_seed(cfg.seed)
 
     def _iteration(self) -> None:
@@ -42,10 +42,10 @@ class OnPolicyTrainer(EnvLoop):
         self.obs = obs
 
         metrics = {}
-        if self.reward_fn is None:
+        if self.reward is None:
             rollout.reward = rollout.task_reward
         else:
-            rollout.reward, metrics = self.reward_fn.on_rollout(rollout, agent)
+            rollout.reward, metrics = self.reward.on_rollout(rollout, agent)
         metrics.update(agent.update(self._batch(rollout)))
         self.update_metrics.add(metrics)
         self.counters.updates += 1

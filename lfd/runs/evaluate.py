@@ -11,6 +11,7 @@ from typing import Optional
 
 import numpy as np
 
+from lfd.envs.episode import run_episode
 from lfd.errors import LfdError
 
 
@@ -18,21 +19,13 @@ def evaluate(policy, env, episodes: int, seed: int, deterministic: bool = True,
              video_path: Optional[Path] = None, fps: int = 25) -> dict:
     returns, lengths, successes, frames = [], [], [], []
     for i in range(episodes):
-        obs, _ = env.reset(seed=seed + i)
-        if hasattr(policy, "reset"):
-            policy.reset()
-        done, total, length, info = False, 0.0, 0, {}
-        while not done:
-            obs, reward, terminated, truncated, info = env.step(policy.act(obs, deterministic))
-            total += float(reward)
-            length += 1
-            done = terminated or truncated
-            if video_path is not None:
-                frames.append(_render(env))
-        returns.append(total)
-        lengths.append(length)
-        if "is_success" in info:
-            successes.append(float(info["is_success"]))
+        episode = run_episode(env, lambda obs: policy.act(obs, deterministic), seed + i,
+                              reset=getattr(policy, "reset", None), render=_render if video_path is not None else None)
+        returns.append(episode.total_reward)
+        lengths.append(episode.length)
+        frames.extend(episode.frames)
+        if episode.success is not None:
+            successes.append(episode.success)
     result = {"episodes": episodes, "return_mean": float(np.mean(returns)),
               "return_std": float(np.std(returns)), "length_mean": float(np.mean(lengths)),
               "success_rate": float(np.mean(successes)) if successes else None,

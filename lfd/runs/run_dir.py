@@ -22,14 +22,14 @@ import torch
 from omegaconf import OmegaConf
 
 import lfd
+from lfd.config import as_dict
 from lfd.errors import LfdError
 from lfd.runs.checkpoint import _write_atomic, save_checkpoint
 
 
-def config_hash(cfg) -> str:
-    plain = OmegaConf.to_container(cfg, resolve=True)
-    plain.pop("resume", None)
-    return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()[:16]
+def config_hash(config: dict) -> str:
+    config = {k: v for k, v in config.items() if k != "resume"}
+    return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def is_run_dir(path: Path) -> bool:
@@ -47,13 +47,14 @@ class Run:
     def __init__(self, path: Path, cfg, env_meta: dict):
         self.path = Path(path)
         self.cfg = cfg
+        self.config = as_dict(cfg)
         self.checkpoints = self.path / "checkpoints"
         self.meta = {"lfd_version": lfd.__version__, "algo": cfg.algo.name, "env": cfg.env.name,
-                     "env_id": cfg.env.id, "seed": cfg.seed, "config_hash": config_hash(cfg),
+                     "env_id": cfg.env.id, "seed": cfg.seed, "config_hash": config_hash(self.config),
                      "torch": torch.__version__, **env_meta,
                      # The config travels with every checkpoint: one step_<n>/ handed to a colleague
                      # is enough to rebuild the env and the policy.
-                     "config": OmegaConf.to_container(cfg, resolve=True)}
+                     "config": self.config}
         try:
             self.path.mkdir(parents=True, exist_ok=True)
             probe = self.path / ".write_test"
@@ -64,7 +65,7 @@ class Run:
                            "set runs_root= to a writable place") from None
 
     def write_config(self) -> None:
-        _write_atomic(self.path / "config.yaml", OmegaConf.to_yaml(self.cfg, resolve=True))
+        _write_atomic(self.path / "config.yaml", OmegaConf.to_yaml(self.config))
 
     def write_status(self, status: str, **extra) -> None:
         record_path = self.path / "run.json"

@@ -206,7 +206,7 @@ def compute_check(hidden: list[int]) -> dict:
 
     from lfd.algos.sac import SAC
     from lfd.config import ModelConfig, SACConfig
-    from lfd.data.replay import Batch
+    from lfd.data.storage import Batch
     from lfd.models.normalizer import RunningNormalizer
 
     cfg = OmegaConf.structured(SACConfig)

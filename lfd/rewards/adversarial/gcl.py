@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import torch
 
-from lfd.algos.gail import DiscriminatorInput, classifier
+from lfd.rewards.adversarial.inputs import DiscriminatorInput, classifier
 from lfd.models.normalizer import RunningNormalizer
 
 

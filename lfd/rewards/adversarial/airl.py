@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import torch
 
-from lfd.algos.gail import DiscriminatorInput, absorbing_input, bce_metrics, classifier, not_absorbing
+from lfd.rewards.adversarial.inputs import DiscriminatorInput, absorbing_input, bce_metrics, classifier, not_absorbing
 from lfd.models.normalizer import RunningNormalizer
 
 

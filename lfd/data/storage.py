@@ -1,0 +1,158 @@
+"""Replay storage: a ring buffer of transitions from ``num_envs`` envs, and the typed Batch samplers make.
+
+:class:`ReplayStorage` is laid out ``(rows, num_envs, ...)`` so that each env's episode occupies
+consecutive rows: HER can then find "a later state of the same episode" by row arithmetic.
+Samplers (``samplers.py``, ``priority.py``) turn storage into :class:`Batch` objects.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import torch
+
+from lfd.errors import LfdError
+
+
+@dataclass
+class Batch:
+    """A typed batch of transitions. Observations are raw policy inputs (obs ++ desired goal)."""
+
+    obs: torch.Tensor
+    action: torch.Tensor  # in the networks' [-1, 1] units
+    reward: torch.Tensor
+    next_obs: torch.Tensor
+    terminated: torch.Tensor  # 1.0 where the episode really ended: no bootstrapping
+    weight: Optional[torch.Tensor] = None  # importance weights (prioritised samplers)
+    index: Optional[np.ndarray] = None  # where the samples came from, for priority updates
+    demo: Optional[torch.Tensor] = None  # 1.0 for rows drawn from demonstrations (demo-mix samplers)
+    discount: Optional[torch.Tensor] = None  # gamma^k for k-step targets (None: the algo's gamma)
+    # An n-step view of the same rows beside the 1-step one (DQfD's J_n uses both).
+    n_reward: Optional[torch.Tensor] = None
+    n_next_obs: Optional[torch.Tensor] = None
+    n_terminated: Optional[torch.Tensor] = None
+    n_discount: Optional[torch.Tensor] = None
+
+
+class ReplayStorage:
+    """Transitions from ``num_envs`` envs stepped together, with episode boundaries.
+
+    Fields: ``obs`` and ``next_obs`` (the observation, without goal), ``action``, ``reward``,
+    ``terminated``; goal envs add ``desired_goal`` and ``next_achieved_goal``. ``ep_start`` and
+    ``ep_end`` hold each transition's episode bounds as unwrapped row counters (``ep_end`` is -1
+    while the episode is still running).
+    """
+
+    def __init__(self, capacity: int, num_envs: int, obs_shape: tuple, act_dim: int, goal_dim: int = 0):
+        if capacity < num_envs:
+            raise LfdError(f"algo.replay.capacity ({capacity}) must be at least env.num_envs ({num_envs})")
+        self.rows = capacity // num_envs
+        self.num_envs = num_envs
+        self.goal_dim = goal_dim
+        shape = (self.rows, num_envs)
+        # np.zeros maps pages lazily: a large capacity costs memory only as it fills.
+        self.fields: dict[str, np.ndarray] = {
+            "obs": np.zeros(shape + tuple(obs_shape), np.float32),
+            "next_obs": np.zeros(shape + tuple(obs_shape), np.float32),
+            "action": np.zeros(shape + (act_dim,), np.float32),
+            "reward": np.zeros(shape, np.float32),
+            "terminated": np.zeros(shape, np.float32),
+        }
+        if goal_dim:
+            self.fields["desired_goal"] = np.zeros(shape + (goal_dim,), np.float32)
+            self.fields["next_achieved_goal"] = np.zeros(shape + (goal_dim,), np.float32)
+        self.ep_start = np.zeros(shape, np.int64)
+        self.ep_end = np.full(shape, -1, np.int64)
+        self.current_start = np.zeros(num_envs, np.int64)
+        self.rows_written = 0  # unwrapped: the next row to write is rows_written % rows
+
+    def __len__(self) -> int:
+        return min(self.rows_written, self.rows) * self.num_envs
+
+    @property
+    def oldest_row(self) -> int:
+        return max(0, self.rows_written - self.rows)
+
+    def add(self, obs: dict, done: np.ndarray) -> None:
+        """Write one row (a transition per env). ``done`` marks episodes that ended (either way)."""
+        row = self.rows_written % self.rows
+        for key, value in obs.items():
+            self.fields[key][row] = value
+        self.ep_start[row] = self.current_start
+        self.ep_end[row] = -1
+        self.rows_written += 1
+        for env in np.flatnonzero(done):
+            self._end_episode(env)
+
+    def _end_episode(self, env: int) -> None:
+        start = max(int(self.current_start[env]), self.oldest_row)
+        self.ep_end[np.arange(start, self.rows_written) % self.rows, env] = self.rows_written
+        self.current_start[env] = self.rows_written
+
+    def close_episodes(self) -> None:
+        """End every running episode at the newest row (used on resume: env state is not saved)."""
+        for env in range(self.num_envs):
+            if self.current_start[env] < self.rows_written:
+                self._end_episode(env)
+
+    def sample_rows(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Uniform (unwrapped row, env) pairs over what is stored."""
+        if self.rows_written == 0:
+            raise LfdError("cannot sample from an empty replay buffer")
+        rows = rng.integers(self.oldest_row, self.rows_written, size=n)
+        envs = rng.integers(0, self.num_envs, size=n)
+        return rows, envs
+
+    def episode_end(self, rows: np.ndarray, envs: np.ndarray) -> np.ndarray:
+        """Exclusive episode end per sample; a running episode ends, for now, at the newest row."""
+        end = self.ep_end[rows % self.rows, envs]
+        return np.where(end < 0, self.rows_written, end)
+
+    # -- checkpoints: only the filled part, as tensors (loadable with weights_only=True)
+    def state_dict(self) -> dict:
+        filled = min(self.rows_written, self.rows)
+        state = {k: torch.from_numpy(v[:filled].copy()) for k, v in self.fields.items()}
+        state.update(ep_start=torch.from_numpy(self.ep_start[:filled].copy()),
+                     ep_end=torch.from_numpy(self.ep_end[:filled].copy()),
+                     current_start=torch.from_numpy(self.current_start.copy()),
+                     rows_written=torch.tensor(self.rows_written), rows=torch.tensor(self.rows))
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        if int(state["rows"]) != self.rows or state["obs"].shape[1:] != self.fields["obs"].shape[1:]:
+            raise LfdError("the checkpoint's replay buffer has another shape than this run's "
+                           "(capacity, num_envs or observation size changed)")
+        filled = state["obs"].shape[0]
+        for key, value in self.fields.items():
+            value[:filled] = state[key].numpy()
+        self.ep_start[:filled] = state["ep_start"].numpy()
+        self.ep_end[:filled] = state["ep_end"].numpy()
+        self.current_start[:] = state["current_start"].numpy()
+        self.rows_written = int(state["rows_written"])
+
+
+def to_batch(storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, goal: Optional[np.ndarray],
+              reward: Optional[np.ndarray], device: torch.device) -> Batch:
+    f, pos = storage.fields, rows % storage.rows
+    obs, next_obs = f["obs"][pos, envs], f["next_obs"][pos, envs]
+    if goal is not None:
+        obs = np.concatenate([obs.reshape(len(pos), -1), goal], axis=1)
+        next_obs = np.concatenate([next_obs.reshape(len(pos), -1), goal], axis=1)
+    if reward is None:
+        reward = f["reward"][pos, envs]
+
+    def t(x):
+        return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(device)
+
+    return Batch(obs=t(obs), action=t(f["action"][pos, envs]), reward=t(reward), next_obs=t(next_obs),
+                 terminated=t(f["terminated"][pos, envs]), index=np.stack([rows, envs]))
+
+
+def concat_batches(parts: list[Batch]) -> Batch:
+    """One batch from several, row-wise; tensor fields that every part has are kept."""
+    joined = {f.name: torch.cat([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(Batch)
+              if all(isinstance(getattr(p, f.name), torch.Tensor) for p in parts)}
+    return Batch(**joined)

@@ -1,0 +1,112 @@
+"""The reward a policy learns from, summed in one place: r = sum_i w_i * term_i.
+
+Today's terms are ``task`` (the env's reward) and ``imitation`` (an adversary's reward,
+:class:`lfd.rewards.adversarial.term.AdversarialTerm`), weighted ``1 - lam`` and ``lam``
+(Zhu et al. 2018: r = lam r_imitation + (1 - lam) r_task). A further term (an exploration bonus)
+is one more entry in ``terms`` and ``weights``: it provides ``score(rows)``, optionally
+``train_on_rollout(rows, agent)`` and ``maybe_update(step, sample, agent)``, and ``state_dict``.
+A term with weight 0 is not added at all, so lam = 0 and lam = 1 give the pure rewards exactly.
+With ``normalize``, each term is divided by its running standard deviation before the sum.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from lfd.rewards.adversarial.term import batch_rows
+
+
+class RunningScale:
+    """Running variance of a scalar stream (Chan's update); ``scale(x) = x / std``."""
+
+    def __init__(self):
+        self.count, self.mean, self.var = 0.0, 0.0, 1.0
+
+    def update(self, x: np.ndarray) -> None:
+        n = x.size
+        if n == 0:
+            return
+        total = self.count + n
+        delta = float(x.mean()) - self.mean
+        self.mean += delta * n / total
+        self.var = (self.var * self.count + float(x.var()) * n + delta**2 * self.count * n / total) / total
+        self.count = total
+
+    def scale(self, x):
+        return x / max(np.sqrt(self.var), 1e-8)
+
+    def state_dict(self) -> dict:
+        return {"stats": torch.tensor([self.count, self.mean, self.var], dtype=torch.float64)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.count, self.mean, self.var = (float(v) for v in state["stats"])
+
+
+class RewardMix:
+    def __init__(self, terms: dict, weights: dict[str, float], normalize: bool, device):
+        self.terms, self.weights, self.normalize, self.device = terms, weights, normalize, device
+        self.scales = {name: RunningScale() for name in weights}
+
+    def total(self, task: np.ndarray, scored: dict[str, np.ndarray]) -> tuple[np.ndarray, dict]:
+        """sum_i w_i term_i, and each term's mean (``reward/<term>``) and the total's."""
+        values = {"task": np.asarray(task, dtype=np.float64), **scored}
+        metrics = {f"reward/{name}": float(x.mean()) for name, x in values.items()}
+        total = np.zeros_like(values["task"])
+        for name, weight in self.weights.items():
+            if weight == 0.0:
+                continue
+            x = values[name]
+            if self.normalize:
+                self.scales[name].update(x)
+                x = self.scales[name].scale(x)
+            total = total + (x if weight == 1.0 else weight * x)
+        metrics["reward/total"] = float(total.mean())
+        return total.astype(np.float32), metrics
+
+    def _score(self, rows: dict, agent) -> tuple[dict, dict]:
+        scored, metrics = {}, {}
+        for name, term in self.terms.items():
+            scored[name], term_metrics = term.score(term.with_log_pi(rows, agent))
+            metrics.update(term_metrics)
+        return scored, metrics
+
+    # --------------------------------------------------------------------- on-policy seam
+    def on_rollout(self, rollout, agent) -> tuple[np.ndarray, dict]:
+        """Train each learning term on this rollout, then score it."""
+        rows = {k: torch.as_tensor(rollout.flat(k), device=self.device)
+                for k in ("obs", "action", "next_obs", "terminated")}
+        if any(t.needs_log_prob for t in self.terms.values()):  # sampled by this policy: no need to recompute it
+            rows["log_pi"] = torch.as_tensor(rollout.flat("log_prob"), device=self.device)
+        metrics = {}
+        for term in self.terms.values():
+            metrics.update(term.train_on_rollout(rows, agent))
+        scored, score_metrics = self._score(rows, agent)
+        shape = rollout.task_reward.shape
+        total, reward_metrics = self.total(rollout.task_reward, {k: v.reshape(shape) for k, v in scored.items()})
+        return total, {**metrics, **score_metrics, **reward_metrics}
+
+    # -------------------------------------------------------------------- off-policy seam
+    def rescore(self, batch, agent):
+        """The batch with its reward replaced by the mixed reward of its transitions."""
+        scored, score_metrics = self._score(batch_rows(batch), agent)
+        total, metrics = self.total(batch.reward.cpu().numpy(), scored)
+        batch.reward = torch.as_tensor(total, device=batch.reward.device)
+        return batch, {**score_metrics, **metrics}
+
+    def maybe_update(self, step: int, sample, agent) -> dict:
+        metrics = {}
+        for term in self.terms.values():
+            metrics.update(term.maybe_update(step, sample, agent))
+        return metrics
+
+    def state_dict(self) -> dict:
+        return {"terms": {k: t.state_dict() for k, t in self.terms.items()},
+                "scales": {k: s.state_dict() for k, s in self.scales.items()}}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name, term in self.terms.items():
+            term.load_state_dict(state["terms"][name])
+        for name, scale in self.scales.items():
+            if name in state["scales"]:
+                scale.load_state_dict(state["scales"][name])
