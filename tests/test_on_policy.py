@@ -10,7 +10,7 @@ import torch
 
 from conftest import final_eval, read_jsonl
 from lfd.algos.actor_value import GaussianPolicy
-from lfd.algos.trpo import conjugate_gradient
+from lfd.algos.trpo import conjugate_gradient, full_step
 from lfd.data.rollout import gae
 from lfd.registry import ALGORITHMS
 from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
@@ -80,12 +80,39 @@ def test_gaussian_kl_and_log_prob_match_torch_distributions():
     assert torch.allclose(GaussianPolicy.entropy_of((mean0, log_std0)), p.entropy().sum(-1), atol=1e-5)
 
 
-def test_trpo_steps_stay_inside_the_trust_region(lfd):
-    result = lfd("train", "algo=trpo", "env=cartpole", "preset=smoke", "algo.max_kl=0.005")
-    assert result.code == 0, result.err
-    train = [e for e in read_jsonl(result.run_dir / "metrics.jsonl") if "sps" in e]
-    assert all(e["train/kl"] <= 0.005 + 1e-6 for e in train)
-    assert any(e["train/line_search_accepted"] > 0 for e in train)
+def test_trpo_full_step_puts_the_quadratic_kl_at_max_kl():
+    """Schulman et al. (2015), App. C: beta = sqrt(2 delta / x'Fx), so 0.5 (beta x)' F (beta x) = delta."""
+    rng = np.random.default_rng(0)
+    m = rng.standard_normal((5, 5))
+    fisher = torch.as_tensor(m @ m.T + 0.1 * np.eye(5), dtype=torch.float64)
+    x = torch.as_tensor(rng.standard_normal(5), dtype=torch.float64)
+    step = full_step(x, fisher @ x, 0.01)
+    assert float(0.5 * step @ fisher @ step) == pytest.approx(0.01, rel=1e-9)
+    assert torch.allclose(step / step.norm(), x / x.norm())  # only the length changes
+
+
+def test_trpo_update_reports_a_full_step_of_max_kl():
+    """The line search only ever accepts steps inside the bound, so a logged KL <= max_kl cannot show a
+    wrong full step; its predicted (quadratic) KL and its true KL can. With a small delta the two agree."""
+    from omegaconf import OmegaConf
+
+    from lfd.algos.trpo import TRPO
+    from lfd.config import ModelConfig, TRPOConfig
+    from lfd.data.rollout import RolloutBatch
+    from lfd.models.normalizer import RunningNormalizer
+
+    torch.manual_seed(0)
+    cfg = OmegaConf.merge(OmegaConf.structured(TRPOConfig),
+                          {"max_kl": 1e-4, "cg_iters": 20, "cg_damping": 1e-3, "vf_epochs": 0})
+    agent = TRPO(cfg, OmegaConf.structured(ModelConfig(hidden=[16])), 3, 2, RunningNormalizer(3, enabled=False),
+                 torch.device("cpu"))
+    obs = torch.randn(256, 3)
+    action, log_prob, value = agent.explore(obs)
+    advantage = torch.randn(256)
+    metrics = agent.update(RolloutBatch(obs, action, log_prob, value, advantage, advantage + value))
+    assert metrics["full_step_kl_pred"] == pytest.approx(1e-4, rel=1e-3)
+    assert metrics["full_step_kl"] == pytest.approx(1e-4, rel=0.25)  # the true mean KL at fraction 1
+    assert metrics["line_search_accepted"] == 1.0 and metrics["kl"] <= 1e-4
 
 
 def test_ppo_resume_continues_from_the_checkpoint(lfd):

@@ -7,8 +7,9 @@ policy step of Ho & Ermon (2016), "Generative Adversarial Imitation Learning".
 
 The step direction x solves F x = g by conjugate gradient, F the Fisher matrix (Hessian of the
 mean KL, applied as Hessian-vector products, plus damping); the full step sqrt(2 delta / x'Fx) x
-is shrunk geometrically until the KL bound holds and the surrogate improves. The value network
-is fitted separately by Adam regression on the returns.
+is the largest step along x whose quadratic model of the KL, 0.5 s'Fs, equals delta (Schulman et
+al. 2015, Appendix C). It is shrunk geometrically until the KL bound holds and the surrogate
+improves. The value network is fitted separately by Adam regression on the returns.
 """
 
 from __future__ import annotations
@@ -37,6 +38,17 @@ def conjugate_gradient(matvec, b: torch.Tensor, iters: int, tol: float = 1e-10) 
         p = r + (rr_new / rr) * p
         rr = rr_new
     return x
+
+
+def full_step(direction: torch.Tensor, f_direction: torch.Tensor, max_kl: float) -> torch.Tensor:
+    """The step beta x along the CG direction x whose quadratic KL, 0.5 (beta x)' F (beta x), is max_kl.
+
+    Schulman et al. (2015), Appendix C: beta = sqrt(2 delta / x'Fx). ``f_direction`` is F x. (Writing
+    shs = 0.5 x'Fx, as OpenAI's implementation does, the same step is x sqrt(delta / shs); using
+    sqrt(2 delta / shs) instead would predict a KL of 2 delta and leave the line search to absorb it.)
+    """
+    xfx = direction @ f_direction
+    return direction * torch.sqrt(2.0 * max_kl / xfx.clamp(min=1e-12))
 
 
 class TRPO(ActorValue):
@@ -71,15 +83,20 @@ class TRPO(ActorValue):
             return parameters_to_vector(hv) + cfg.cg_damping * v
 
         direction = conjugate_gradient(fisher_vector, g, cfg.cg_iters)
-        shs = 0.5 * direction @ fisher_vector(direction)
-        full_step = direction * torch.sqrt(2.0 * cfg.max_kl / shs.clamp(min=1e-12))
-        expected = g @ full_step
+        step = full_step(direction, fisher_vector(direction), cfg.max_kl)
+        # The quadratic model's KL of the full step (delta, unless x'Fx was clamped): a check on the
+        # step's scale, which the line search below would otherwise hide.
+        kl_pred = 0.5 * step @ fisher_vector(step)
+        expected = g @ step
         theta = parameters_to_vector(self.pi_params).detach()
         accepted, kl, improvement, fraction = False, torch.zeros(()), torch.zeros(()), 1.0
+        full_step_kl = None
         with torch.no_grad():
             for _ in range(cfg.line_search_steps):
-                vector_to_parameters(theta + fraction * full_step, self.pi_params)
+                vector_to_parameters(theta + fraction * step, self.pi_params)
                 improvement, kl = surrogate() - loss.detach(), mean_kl()
+                if full_step_kl is None:
+                    full_step_kl = float(kl)  # the true mean KL of the full step
                 if kl <= cfg.max_kl and improvement > 0:
                     accepted = True
                     break
@@ -95,7 +112,9 @@ class TRPO(ActorValue):
                 value_loss.backward()
                 self.vf_opt.step()
         metrics = {"surrogate_gain": float(improvement) if accepted else 0.0, "kl": float(kl) if accepted else 0.0,
-                   "expected_gain": float(expected), "step_fraction": fraction if accepted else 0.0,
+                   "expected_gain": float(expected), "full_step_kl_pred": float(kl_pred),
+                   "full_step_kl": full_step_kl if full_step_kl is not None else 0.0,
+                   "step_fraction": fraction if accepted else 0.0,
                    "line_search_accepted": float(accepted), "value_loss": float(value_loss),
                    "entropy": float(self.pi.entropy_of(self.pi.params(obs)).mean().detach())}
         if not self.discrete:
