@@ -53,6 +53,7 @@ class ReplayConfig:
     per_beta0: float = 0.4  # importance-weight exponent at the start, annealed to 1 over the run
     per_eps: float = 1e-6  # added to |TD error| so no transition's priority is zero
     per_demo_bonus: float = 1.0  # per_demos: eps_D added to demonstrations' priorities
+    per_demo_priority: str = "ddpgfd"  # per_demos: ddpgfd (delta^2 + lambda3 |grad_a Q|^2 + eps) | dqfd (|delta| + eps)
 
 
 # ----------------------------------------------------------------------------------------- algo

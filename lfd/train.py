@@ -137,6 +137,7 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
             if per_demos:  # DDPGfD: demos and agent data in one prioritised pool
                 sampler = PrioritizedDemoMixSampler(
                     storage, demo_storage(demos, spec), rng, cfg.algo.replay.per_demo_bonus,
+                    priority=cfg.algo.replay.per_demo_priority,
                     alpha=cfg.algo.replay.per_alpha, beta0=cfg.algo.replay.per_beta0,
                     beta_steps=cfg.trainer.total_steps, eps=cfg.algo.replay.per_eps, gamma=cfg.algo.gamma,
                     n_step=cfg.algo.replay.n_step, device=device, extra_n_step=getattr(cfg.algo, "n_step_loss", 0))

@@ -87,11 +87,29 @@ def test_discrete_and_continuous_mismatches(lfd, tmp_path, monkeypatch):
 
 
 def test_dqfd_in_its_paper_form_shares_the_prioritised_pool(lfd, tmp_path, monkeypatch):
+    import numpy as np
+
+    from lfd import train as train_module
+    from lfd.data.priority import PrioritizedDemoMixSampler
+
+    built = []
+
+    class Recorded(PrioritizedDemoMixSampler):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            built.append(self)
+
+    monkeypatch.setattr(train_module, "PrioritizedDemoMixSampler", Recorded)
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     assert lfd("demos", "collect", "env=cartpole", "episodes=2").code == 0
     result = lfd("train", "algo=dqfd", "env=cartpole", "preset=smoke", "demos=cartpole/scripted-v0",
                  "algo.replay.sampler=per_demos", "algo.demo_share=0")
     assert result.code == 0, result.err
+    # Hester et al.'s priorities, not DDPGfD's: |delta| + eps_a (0.001) for agent rows, |delta| + eps_d for demos
+    (sampler,) = built
+    leaves = np.array([0, sampler.offset])
+    sampler.update_priorities(leaves, torch.tensor([0.5, 0.5]))
+    np.testing.assert_allclose(sampler.tree.leaves(leaves), np.array([0.5 + 1e-3, 0.5 + 1.0]) ** sampler.alpha)
     last = [e for e in read_jsonl(result.run_dir / "metrics.jsonl") if "sps" in e][-1]
     assert 0.0 < last["train/demo_share"] < 1.0 and 0.0 < last["train/is_weight_mean"] <= 1.0
     assert last["train/margin_loss"] >= 0

@@ -8,6 +8,7 @@ import torch
 
 from lfd.data.priority import PrioritizedSampler, SumTree
 from lfd.data.replay import ReplayStorage, UniformSampler
+from lfd.errors import LfdError
 
 
 def test_sum_tree_sums_and_finds():
@@ -97,6 +98,31 @@ def test_ddpgfd_pool_holds_demos_for_good_and_lets_priorities_set_their_share():
         own.add({k: np.zeros_like(v[:1]) for k, v in own.fields.items()}, np.array([False]))
     assert float(sampler.sample(512).reward.sum()) > 0
     assert float(sampler.sample_demos(64).demo.mean()) == 1.0
+
+
+def test_per_demos_priorities_follow_dqfd_or_ddpgfd():
+    """Hester et al. (2018): p = |delta| + eps_a (agent), |delta| + eps_d (demos); Vecerik et al. (2017):
+    p = delta^2 + lambda3 |grad_a Q|^2 + eps, + eps_D for demos. Stored as p ** alpha."""
+    from lfd.data.priority import PrioritizedDemoMixSampler
+
+    alpha, eps, bonus = 0.6, 1e-3, 1.0
+    td = np.array([0.5, 2.0, 0.0, 0.5, 3.0])
+    extra = np.array([0.1, 0.2, 0.3, 0.4, 0.5])
+    for form in ("dqfd", "ddpgfd"):
+        sampler = PrioritizedDemoMixSampler(storage_with(4), storage_with(3), np.random.default_rng(0),
+                                            demo_bonus=bonus, priority=form, alpha=alpha, eps=eps)
+        sampler.sample(8)
+        leaves = np.array([0, 1, 3, sampler.offset, sampler.offset + 2])  # three agent rows, two demo rows
+        is_demo = leaves >= sampler.offset
+        if form == "dqfd":
+            sampler.update_priorities(leaves, torch.tensor(td))
+            expected = (td + np.where(is_demo, bonus, eps)) ** alpha
+        else:
+            sampler.update_priorities(leaves, torch.tensor(td), extra)
+            expected = (td ** 2 + extra + eps + np.where(is_demo, bonus, 0.0)) ** alpha
+        np.testing.assert_allclose(sampler.tree.leaves(leaves), expected, rtol=1e-12, err_msg=form)
+    with pytest.raises(LfdError, match="priority form"):
+        PrioritizedDemoMixSampler(storage_with(4), storage_with(3), np.random.default_rng(0), priority="per")
 
 
 def test_ddpg_reports_the_action_gradient_priority_term():

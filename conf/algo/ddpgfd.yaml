@@ -12,3 +12,4 @@ critic_lr: 1.0e-3
 replay:
   sampler: per_demos
   per_demo_bonus: 1.0
+  per_demo_priority: ddpgfd  # delta^2 + lambda3 |grad_a Q|^2 + eps, plus eps_D for demos

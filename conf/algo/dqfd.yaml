@@ -5,3 +5,8 @@ defaults:
   - _self_
 
 name: dqfd
+replay:
+  # With sampler=per_demos (the paper's form, demo_share=0): Hester et al.'s priorities,
+  # |delta| + eps_a for agent data and |delta| + eps_d (per_demo_bonus) for demos, eps_a = 0.001.
+  per_demo_priority: dqfd
+  per_eps: 1.0e-3

@@ -3,8 +3,9 @@
 Schaul, Quan, Antonoglou, Silver (2016), "Prioritized Experience Replay":
     P(i) = p_i^alpha / sum_k p_k^alpha,   p_i = |delta_i| + eps,   w_i = (N P(i))^-beta / max_j w_j
 with beta annealed from beta0 to 1. New transitions enter with the largest priority seen so far,
-so each is replayed at least once soon. DDPGfD (Vecerik et al. 2017) keeps demonstrations in the
-same prioritised pool with a constant priority bonus: :class:`PrioritizedDemoMixSampler`.
+so each is replayed at least once soon. DQfD (Hester et al. 2018) and DDPGfD (Vecerik et al. 2017)
+keep demonstrations in the same prioritised pool with a constant priority bonus, each with its own
+priority: :class:`PrioritizedDemoMixSampler`.
 """
 
 from __future__ import annotations
@@ -126,18 +127,29 @@ class PrioritizedSampler:
         self._store(leaves, p if extra is None else p + extra)
 
 
+PRIORITY_FORMS = ("ddpgfd", "dqfd")
+
+
 class PrioritizedDemoMixSampler(PrioritizedSampler):
-    """DDPGfD's replay (Vecerik et al. 2017): demonstrations and the agent's transitions in one
-    prioritised pool, demos never evicted and their priorities raised by ``demo_bonus`` (eps_D),
-    so the share of demos in each batch is decided by priorities rather than fixed.
+    """Demonstrations and the agent's transitions in one prioritised pool, demos never evicted and
+    their priorities raised by ``demo_bonus``, so the share of demos in each batch is decided by
+    priorities rather than fixed. The two papers that do this define the priority differently
+    (``priority``):
+
+    - ``"dqfd"``, Hester et al. (2018): p = |delta| + eps_a for the agent's transitions and
+      p = |delta| + eps_d for demonstrations (eps_a = ``eps``, eps_d = ``demo_bonus``);
+    - ``"ddpgfd"``, Vecerik et al. (2017): p = delta^2 + lambda3 |grad_a Q|^2 + eps, plus eps_D
+      (``demo_bonus``) for demonstrations; the gradient term is the ``extra`` the agent reports.
 
     Leaves [0, N) index the agent's storage, leaves [N, N + D) the demo storage.
     """
 
     def __init__(self, storage: ReplayStorage, demo_storage: ReplayStorage, rng, demo_bonus: float = 1.0,
-                 **kwargs):
+                 priority: str = "ddpgfd", **kwargs):
+        if priority not in PRIORITY_FORMS:
+            raise LfdError(f"unknown per_demos priority form '{priority}'; valid: {', '.join(PRIORITY_FORMS)}")
         super().__init__(storage, rng, **kwargs)
-        self.demos, self.demo_bonus = demo_storage, demo_bonus
+        self.demos, self.demo_bonus, self.priority = demo_storage, demo_bonus, priority
         self.offset = storage.rows * storage.num_envs
         self.tree = SumTree(self.offset + len(demo_storage))
         demo_leaves = self.offset + np.arange(len(demo_storage))
@@ -163,8 +175,15 @@ class PrioritizedDemoMixSampler(PrioritizedSampler):
         return batch
 
     def update_priorities(self, leaves: np.ndarray, td_abs: torch.Tensor, extra: np.ndarray | None = None) -> None:
-        """p = delta^2 + extra (DDPGfD's lambda3 |grad_a Q|^2) + eps, plus eps_D for demo rows."""
-        p = td_abs.detach().cpu().numpy().astype(np.float64) ** 2 + self.eps
+        """DQfD: p = |delta| + (eps_d for demo rows, eps_a otherwise) (+ extra, which DQN-type agents do
+        not report). DDPGfD: p = delta^2 + extra (lambda3 |grad_a Q|^2) + eps, plus eps_D for demo rows."""
+        td = td_abs.detach().cpu().numpy().astype(np.float64)
+        is_demo = leaves >= self.offset
+        if self.priority == "dqfd":
+            p = td + np.where(is_demo, self.demo_bonus, self.eps)
+            self._store(leaves, p if extra is None else p + extra)
+            return
+        p = td ** 2 + self.eps
         if extra is not None:
             p = p + extra
-        self._store(leaves, p + np.where(leaves >= self.offset, self.demo_bonus, 0.0))
+        self._store(leaves, p + np.where(is_demo, self.demo_bonus, 0.0))
