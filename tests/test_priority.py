@@ -47,6 +47,51 @@ def test_sampling_follows_priorities_and_weights_correct_for_it():
     np.testing.assert_allclose(batch.weight.numpy(), (4 * probs) ** -1 / (4 * 0.1) ** -1, rtol=1e-5)
 
 
+def test_beta_anneals_on_env_steps_not_on_sample_calls():
+    """beta_steps is the run's env steps: beta = beta0 + (1 - beta0) * step / beta_steps, however many
+    batches were drawn by then (updates_per_step * num_envs per step)."""
+    s = storage_with(4)
+    sampler = PrioritizedSampler(s, np.random.default_rng(0), alpha=1.0, beta0=0.4, beta_steps=1000)
+    sampler.set_env_step(500)
+    for _ in range(300):
+        batch = sampler.sample(4)
+    assert sampler.beta == pytest.approx(0.7)
+    sampler.update_priorities(np.arange(4), torch.tensor([1.0, 2.0, 3.0, 4.0]) - 1e-6)
+    batch = sampler.sample(100)
+    probs = np.array([0.1, 0.2, 0.3, 0.4])[batch.index]
+    np.testing.assert_allclose(batch.weight.numpy(), (4 * probs) ** -0.7 / (4 * 0.1) ** -0.7, rtol=1e-5)
+    sampler.set_env_step(2000)
+    assert sampler.beta == 1.0  # capped
+
+
+def test_off_policy_loop_anneals_beta_on_env_steps_through_a_resume(lfd, monkeypatch):
+    """4 envs, a quarter update per env step: one batch per loop iteration, so a count of sample()
+    calls would say beta had moved a quarter as far as the env steps say."""
+    from lfd import train as train_module
+
+    seen = []  # beta of each batch the loop draws
+
+    class Recorded(PrioritizedSampler):
+        def sample(self, batch_size):
+            batch = super().sample(batch_size)
+            seen.append(self.beta)
+            return batch
+
+    monkeypatch.setattr(train_module, "PrioritizedSampler", Recorded)
+    args = ("algo=dqn", "env=cartpole", "env.num_envs=4", "algo.updates_per_step=0.25", "algo.replay.sampler=per")
+    first = lfd("train", *args, "preset=smoke")  # 300 steps, updates from step 100
+    assert first.code == 0, first.err
+    # one batch per iteration at steps 100, 104, ..., 296 (the step count before each iteration)
+    assert len(seen) == 50
+    np.testing.assert_allclose(seen, 0.4 + 0.6 * np.arange(100, 300, 4) / 300)
+    seen.clear()
+    resumed = lfd("train", f"resume={first.run_dir}", "trainer.total_steps=600")
+    assert resumed.code == 0, resumed.err
+    # the sampler is rebuilt on resume (its state is not checkpointed); beta follows the restored step count
+    assert len(seen) == 75
+    np.testing.assert_allclose(seen, 0.4 + 0.6 * np.arange(300, 600, 4) / 600)
+
+
 def test_new_transitions_enter_with_the_largest_priority():
     s = storage_with(2)
     sampler = PrioritizedSampler(s, np.random.default_rng(0), alpha=1.0)

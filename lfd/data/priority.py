@@ -2,7 +2,7 @@
 
 Schaul, Quan, Antonoglou, Silver (2016), "Prioritized Experience Replay":
     P(i) = p_i^alpha / sum_k p_k^alpha,   p_i = |delta_i| + eps,   w_i = (N P(i))^-beta / max_j w_j
-with beta annealed from beta0 to 1. New transitions enter with the largest priority seen so far,
+with beta annealed linearly from beta0 to 1 over the run's env steps (``set_env_step``). New transitions enter with the largest priority seen so far,
 so each is replayed at least once soon. DQfD (Hester et al. 2018) and DDPGfD (Vecerik et al. 2017)
 keep demonstrations in the same prioritised pool with a constant priority bonus, each with its own
 priority: :class:`PrioritizedDemoMixSampler`.
@@ -69,7 +69,7 @@ class PrioritizedSampler:
         self.tree = SumTree(storage.rows * storage.num_envs)
         self.max_priority = 1.0
         self.seen_rows = 0  # rows already given a priority
-        self.samples = 0
+        self.env_step = 0  # env steps so far, all envs counted: the clock beta anneals on
 
     def _admit_new_rows(self) -> None:
         s = self.storage
@@ -81,9 +81,20 @@ class PrioritizedSampler:
         self.tree.update(leaves, np.full(len(leaves), self.max_priority ** self.alpha))
         self.seen_rows = s.rows_written
 
+    def set_env_step(self, step: int) -> None:
+        """The loop's env step count (all envs), before it samples.
+
+        beta_steps is a number of env steps (the run's total), so beta anneals on env steps, not on
+        sample() calls: those are updates, updates_per_step * num_envs per step (and the
+        discriminator's batches too), and agree with env steps only for one env and one update per
+        step. Schaul et al. (2016) anneal beta to 1 by the end of learning. The step is also what a
+        resumed run restores (the sampler's own state is not checkpointed), so beta carries on.
+        """
+        self.env_step = int(step)
+
     @property
     def beta(self) -> float:
-        return min(1.0, self.beta0 + (1.0 - self.beta0) * self.samples / max(1, self.beta_steps))
+        return min(1.0, self.beta0 + (1.0 - self.beta0) * self.env_step / max(1, self.beta_steps))
 
     def _draw(self, batch_size: int, n_leaves: int) -> np.ndarray:
         """Stratified: one leaf from each of batch_size equal slices of the total priority mass."""
@@ -118,7 +129,6 @@ class PrioritizedSampler:
         batch = self._batch_from(s, leaves)
         batch.weight = self._weights(leaves, len(s))
         batch.index = leaves
-        self.samples += 1
         return batch
 
     def update_priorities(self, leaves: np.ndarray, td_abs: torch.Tensor, extra: np.ndarray | None = None) -> None:
@@ -164,7 +174,6 @@ class PrioritizedDemoMixSampler(PrioritizedSampler):
         batch.weight = self._weights(leaves, len(self.storage) + len(self.demos))
         batch.demo = torch.as_tensor(is_demo, dtype=torch.float32, device=self.device)
         batch.index = leaves  # in the batch's order
-        self.samples += 1
         return batch
 
     def sample_demos(self, batch_size: int):

@@ -118,6 +118,8 @@ class OffPolicyTrainer(EnvLoop):
         self.counters.update_debt += self.algo.updates_per_step * self.n
         if (self.counters.step // self.n) % self.algo.train_every:
             return
+        if hasattr(self.sampler, "set_env_step"):  # PER's beta anneals on env steps (lfd.data.priority)
+            self.sampler.set_env_step(self.counters.step)
         if self.reward_fn is not None:  # the discriminator learns on replay vs demos, at its own rate
             metrics = self.reward_fn.maybe_update(self.counters.step, self.sampler.sample, self.agent)
             if metrics:
