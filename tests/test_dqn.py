@@ -26,6 +26,21 @@ def test_margin_loss_is_zero_exactly_when_the_expert_action_leads_by_the_margin(
     assert float(margin_loss(q, torch.tensor([[1.0], [1.0]]), 0.8, torch.tensor([1.0, 0.0]))) == pytest.approx(1.3)
 
 
+def test_margin_loss_on_a_hand_made_example():
+    """J_E = max_a [Q(s,a) + l(a_E,a)] - Q(s,a_E) (Hester et al. 2018), averaged over demo rows only."""
+    q = torch.tensor([[1.0, 2.0, 0.0]])
+    expert = torch.tensor([[0.0]])
+    # max(1 + 0, 2 + 0.8, 0 + 0.8) - 1
+    assert float(margin_loss(q, expert, 0.8, torch.ones(1))) == pytest.approx(1.8)
+    # a_E = 0 leads by 1 > 0.8: max(3 + 0, 2 + 0.8, 0 + 0.8) - 3 = 0
+    assert float(margin_loss(torch.tensor([[3.0, 2.0, 0.0]]), expert, 0.8, torch.ones(1))) == 0.0
+    # rows 0 and 2 are demos (1.8 and 0.3), row 1 is not (it would add 9.8): the mean is over the demos
+    q = torch.tensor([[1.0, 2.0, 0.0], [-9.0, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    expert = torch.tensor([[0.0], [0.0], [1.0]])
+    assert float(margin_loss(q, expert, 0.8, torch.tensor([1.0, 0.0, 1.0]))) == pytest.approx((1.8 + 0.3) / 2)
+    assert float(margin_loss(q, expert, 0.8, torch.zeros(3))) == 0.0  # no demo rows: no loss
+
+
 def make_dqn(**overrides):
     cfg = OmegaConf.merge(OmegaConf.structured(DQNConfig), overrides)
     return DQN(cfg, OmegaConf.structured(ModelConfig(hidden=[16, 16])), 3, 2, RunningNormalizer(3, enabled=False),
@@ -71,7 +86,8 @@ def test_dqn_and_dqfd_through_the_cli(lfd, tmp_path, monkeypatch):
     events = read_jsonl(dqfd.run_dir / "metrics.jsonl")
     assert events[0]["step"] == 0 and events[0]["pretrain/updates"] == 50 and events[0]["pretrain/demo_share"] == 1.0
     last = [e for e in events if "sps" in e][-1]
-    assert last["train/margin_loss"] >= 0 and "train/n_step_loss" in last
+    # J_E is >= 0 by construction (the max includes a = a_E); what can go wrong is its absence
+    assert "pretrain/margin_loss" in events[0] and "train/margin_loss" in last and "train/n_step_loss" in last
     assert lfd("eval", str(dqfd.run_dir), "episodes=2").code == 0
 
 
@@ -112,4 +128,4 @@ def test_dqfd_in_its_paper_form_shares_the_prioritised_pool(lfd, tmp_path, monke
     np.testing.assert_allclose(sampler.tree.leaves(leaves), np.array([0.5 + 1e-3, 0.5 + 1.0]) ** sampler.alpha)
     last = [e for e in read_jsonl(result.run_dir / "metrics.jsonl") if "sps" in e][-1]
     assert 0.0 < last["train/demo_share"] < 1.0 and 0.0 < last["train/is_weight_mean"] <= 1.0
-    assert last["train/margin_loss"] >= 0
+    assert "train/margin_loss" in last  # demo rows drawn from the shared pool get J_E
