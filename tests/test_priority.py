@@ -9,6 +9,7 @@ import torch
 from lfd.data.priority import PrioritizedSampler, SumTree
 from lfd.data.samplers import UniformSampler
 from lfd.data.storage import ReplayStorage
+from lfd.errors import LfdError
 
 
 def test_sum_tree_sums_and_finds():
@@ -45,6 +46,51 @@ def test_sampling_follows_priorities_and_weights_correct_for_it():
     batch = sampler.sample(100)
     probs = np.array([0.1, 0.2, 0.3, 0.4])[batch.index]
     np.testing.assert_allclose(batch.weight.numpy(), (4 * probs) ** -1 / (4 * 0.1) ** -1, rtol=1e-5)
+
+
+def test_beta_anneals_on_env_steps_not_on_sample_calls():
+    """beta_steps is the run's env steps: beta = beta0 + (1 - beta0) * step / beta_steps, however many
+    batches were drawn by then (updates_per_step * num_envs per step)."""
+    s = storage_with(4)
+    sampler = PrioritizedSampler(s, np.random.default_rng(0), alpha=1.0, beta0=0.4, beta_steps=1000)
+    sampler.set_env_step(500)
+    for _ in range(300):
+        batch = sampler.sample(4)
+    assert sampler.beta == pytest.approx(0.7)
+    sampler.update_priorities(np.arange(4), torch.tensor([1.0, 2.0, 3.0, 4.0]) - 1e-6)
+    batch = sampler.sample(100)
+    probs = np.array([0.1, 0.2, 0.3, 0.4])[batch.index]
+    np.testing.assert_allclose(batch.weight.numpy(), (4 * probs) ** -0.7 / (4 * 0.1) ** -0.7, rtol=1e-5)
+    sampler.set_env_step(2000)
+    assert sampler.beta == 1.0  # capped
+
+
+def test_off_policy_loop_anneals_beta_on_env_steps_through_a_resume(lfd, monkeypatch):
+    """4 envs, a quarter update per env step: one batch per loop iteration, so a count of sample()
+    calls would say beta had moved a quarter as far as the env steps say."""
+    from lfd.data import priority as priority_module
+
+    seen = []  # beta of each batch the loop draws
+
+    class Recorded(PrioritizedSampler):
+        def sample(self, batch_size):
+            batch = super().sample(batch_size)
+            seen.append(self.beta)
+            return batch
+
+    monkeypatch.setattr(priority_module, "PrioritizedSampler", Recorded)  # build_sampler imports it when called
+    args = ("algo=dqn", "env=cartpole", "env.num_envs=4", "algo.updates_per_step=0.25", "algo.replay.sampler=per")
+    first = lfd("train", *args, "preset=smoke")  # 300 steps, updates from step 100
+    assert first.code == 0, first.err
+    # one batch per iteration at steps 100, 104, ..., 296 (the step count before each iteration)
+    assert len(seen) == 50
+    np.testing.assert_allclose(seen, 0.4 + 0.6 * np.arange(100, 300, 4) / 300)
+    seen.clear()
+    resumed = lfd("train", f"resume={first.run_dir}", "trainer.total_steps=600")
+    assert resumed.code == 0, resumed.err
+    # the sampler is rebuilt on resume (its state is not checkpointed); beta follows the restored step count
+    assert len(seen) == 75
+    np.testing.assert_allclose(seen, 0.4 + 0.6 * np.arange(300, 600, 4) / 600)
 
 
 def test_new_transitions_enter_with_the_largest_priority():
@@ -99,6 +145,31 @@ def test_ddpgfd_pool_holds_demos_for_good_and_lets_priorities_set_their_share():
         own.add({k: np.zeros_like(v[:1]) for k, v in own.fields.items()}, np.array([False]))
     assert float(sampler.sample(512).reward.sum()) > 0
     assert float(sampler.sample_demos(64).demo.mean()) == 1.0
+
+
+def test_per_demos_priorities_follow_dqfd_or_ddpgfd():
+    """Hester et al. (2018): p = |delta| + eps_a (agent), |delta| + eps_d (demos); Vecerik et al. (2017):
+    p = delta^2 + lambda3 |grad_a Q|^2 + eps, + eps_D for demos. Stored as p ** alpha."""
+    from lfd.data.priority import PrioritizedDemoMixSampler
+
+    alpha, eps, bonus = 0.6, 1e-3, 1.0
+    td = np.array([0.5, 2.0, 0.0, 0.5, 3.0])
+    extra = np.array([0.1, 0.2, 0.3, 0.4, 0.5])
+    for form in ("dqfd", "ddpgfd"):
+        sampler = PrioritizedDemoMixSampler(storage_with(4), storage_with(3), np.random.default_rng(0),
+                                            demo_bonus=bonus, priority=form, alpha=alpha, eps=eps)
+        sampler.sample(8)
+        leaves = np.array([0, 1, 3, sampler.offset, sampler.offset + 2])  # three agent rows, two demo rows
+        is_demo = leaves >= sampler.offset
+        if form == "dqfd":
+            sampler.update_priorities(leaves, torch.tensor(td))
+            expected = (td + np.where(is_demo, bonus, eps)) ** alpha
+        else:
+            sampler.update_priorities(leaves, torch.tensor(td), extra)
+            expected = (td ** 2 + extra + eps + np.where(is_demo, bonus, 0.0)) ** alpha
+        np.testing.assert_allclose(sampler.tree.leaves(leaves), expected, rtol=1e-12, err_msg=form)
+    with pytest.raises(LfdError, match="priority form"):
+        PrioritizedDemoMixSampler(storage_with(4), storage_with(3), np.random.default_rng(0), priority="per")
 
 
 def test_ddpg_reports_the_action_gradient_priority_term():

@@ -2,9 +2,10 @@
 
 Schaul, Quan, Antonoglou, Silver (2016), "Prioritized Experience Replay":
     P(i) = p_i^alpha / sum_k p_k^alpha,   p_i = |delta_i| + eps,   w_i = (N P(i))^-beta / max_j w_j
-with beta annealed from beta0 to 1. New transitions enter with the largest priority seen so far,
-so each is replayed at least once soon. DDPGfD (Vecerik et al. 2017) keeps demonstrations in the
-same prioritised pool with a constant priority bonus: :class:`PrioritizedDemoMixSampler`.
+with beta annealed linearly from beta0 to 1 over the run's env steps (``set_env_step``). New transitions enter with the largest priority seen so far,
+so each is replayed at least once soon. DQfD (Hester et al. 2018) and DDPGfD (Vecerik et al. 2017)
+keep demonstrations in the same prioritised pool with a constant priority bonus, each with its own
+priority: :class:`PrioritizedDemoMixSampler`.
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ class PrioritizedSampler:
         self.tree = SumTree(storage.rows * storage.num_envs)
         self.max_priority = 1.0
         self.seen_rows = 0  # rows already given a priority
-        self.samples = 0
+        self.env_step = 0  # env steps so far, all envs counted: the clock beta anneals on
 
     def _admit_new_rows(self) -> None:
         s = self.storage
@@ -81,9 +82,20 @@ class PrioritizedSampler:
         self.tree.update(leaves, np.full(len(leaves), self.max_priority ** self.alpha))
         self.seen_rows = s.rows_written
 
+    def set_env_step(self, step: int) -> None:
+        """The loop's env step count (all envs), before it samples.
+
+        beta_steps is a number of env steps (the run's total), so beta anneals on env steps, not on
+        sample() calls: those are updates, updates_per_step * num_envs per step (and the
+        discriminator's batches too), and agree with env steps only for one env and one update per
+        step. Schaul et al. (2016) anneal beta to 1 by the end of learning. The step is also what a
+        resumed run restores (the sampler's own state is not checkpointed), so beta carries on.
+        """
+        self.env_step = int(step)
+
     @property
     def beta(self) -> float:
-        return min(1.0, self.beta0 + (1.0 - self.beta0) * self.samples / max(1, self.beta_steps))
+        return min(1.0, self.beta0 + (1.0 - self.beta0) * self.env_step / max(1, self.beta_steps))
 
     def _draw(self, batch_size: int, n_leaves: int) -> np.ndarray:
         """Stratified: one leaf from each of batch_size equal slices of the total priority mass."""
@@ -118,7 +130,6 @@ class PrioritizedSampler:
         batch = self._batch_from(s, leaves)
         batch.weight = self._weights(leaves, len(s))
         batch.index = leaves
-        self.samples += 1
         return batch
 
     def update_priorities(self, leaves: np.ndarray, td_abs: torch.Tensor, extra: np.ndarray | None = None) -> None:
@@ -127,18 +138,29 @@ class PrioritizedSampler:
         self._store(leaves, p if extra is None else p + extra)
 
 
+PRIORITY_FORMS = ("ddpgfd", "dqfd")
+
+
 class PrioritizedDemoMixSampler(PrioritizedSampler):
-    """DDPGfD's replay (Vecerik et al. 2017): demonstrations and the agent's transitions in one
-    prioritised pool, demos never evicted and their priorities raised by ``demo_bonus`` (eps_D),
-    so the share of demos in each batch is decided by priorities rather than fixed.
+    """Demonstrations and the agent's transitions in one prioritised pool, demos never evicted and
+    their priorities raised by ``demo_bonus``, so the share of demos in each batch is decided by
+    priorities rather than fixed. The two papers that do this define the priority differently
+    (``priority``):
+
+    - ``"dqfd"``, Hester et al. (2018): p = |delta| + eps_a for the agent's transitions and
+      p = |delta| + eps_d for demonstrations (eps_a = ``eps``, eps_d = ``demo_bonus``);
+    - ``"ddpgfd"``, Vecerik et al. (2017): p = delta^2 + lambda3 |grad_a Q|^2 + eps, plus eps_D
+      (``demo_bonus``) for demonstrations; the gradient term is the ``extra`` the agent reports.
 
     Leaves [0, N) index the agent's storage, leaves [N, N + D) the demo storage.
     """
 
     def __init__(self, storage: ReplayStorage, demo_storage: ReplayStorage, rng, demo_bonus: float = 1.0,
-                 **kwargs):
+                 priority: str = "ddpgfd", **kwargs):
+        if priority not in PRIORITY_FORMS:
+            raise LfdError(f"unknown per_demos priority form '{priority}'; valid: {', '.join(PRIORITY_FORMS)}")
         super().__init__(storage, rng, **kwargs)
-        self.demos, self.demo_bonus = demo_storage, demo_bonus
+        self.demos, self.demo_bonus, self.priority = demo_storage, demo_bonus, priority
         self.offset = storage.rows * storage.num_envs
         self.tree = SumTree(self.offset + len(demo_storage))
         demo_leaves = self.offset + np.arange(len(demo_storage))
@@ -153,7 +175,6 @@ class PrioritizedDemoMixSampler(PrioritizedSampler):
         batch.weight = self._weights(leaves, len(self.storage) + len(self.demos))
         batch.demo = torch.as_tensor(is_demo, dtype=torch.float32, device=self.device)
         batch.index = leaves  # in the batch's order
-        self.samples += 1
         return batch
 
     def sample_demos(self, batch_size: int):
@@ -164,8 +185,15 @@ class PrioritizedDemoMixSampler(PrioritizedSampler):
         return batch
 
     def update_priorities(self, leaves: np.ndarray, td_abs: torch.Tensor, extra: np.ndarray | None = None) -> None:
-        """p = delta^2 + extra (DDPGfD's lambda3 |grad_a Q|^2) + eps, plus eps_D for demo rows."""
-        p = td_abs.detach().cpu().numpy().astype(np.float64) ** 2 + self.eps
+        """DQfD: p = |delta| + (eps_d for demo rows, eps_a otherwise) (+ extra, which DQN-type agents do
+        not report). DDPGfD: p = delta^2 + extra (lambda3 |grad_a Q|^2) + eps, plus eps_D for demo rows."""
+        td = td_abs.detach().cpu().numpy().astype(np.float64)
+        is_demo = leaves >= self.offset
+        if self.priority == "dqfd":
+            p = td + np.where(is_demo, self.demo_bonus, self.eps)
+            self._store(leaves, p if extra is None else p + extra)
+            return
+        p = td ** 2 + self.eps
         if extra is not None:
             p = p + extra
-        self._store(leaves, p + np.where(leaves >= self.offset, self.demo_bonus, 0.0))
+        self._store(leaves, p + np.where(is_demo, self.demo_bonus, 0.0))

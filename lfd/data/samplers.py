@@ -140,7 +140,7 @@ def build_sampler(algo, storage: ReplayStorage, demos, spec, env, rng: np.random
         if demos is None:
             raise LfdError("algo.replay.sampler=per_demos puts demonstrations in the prioritised pool: give demos=<id>")
         return PrioritizedDemoMixSampler(storage, demo_storage(demos, spec), rng, replay.per_demo_bonus,
-                                         alpha=replay.per_alpha, beta0=replay.per_beta0, beta_steps=total_steps,
+                                         priority=replay.per_demo_priority, alpha=replay.per_alpha, beta0=replay.per_beta0, beta_steps=total_steps,
                                          eps=replay.per_eps, gamma=algo.gamma, n_step=replay.n_step, device=device,
                                          extra_n_step=extra_n)
 
