@@ -65,7 +65,9 @@ class PPO(ActorValue):
         metrics = {k: v / max(count, 1) for k, v in sums.items()}
         metrics["minibatches"] = count
         if not self.discrete:
-            metrics["std"] = float(self.pi.log_std.exp().mean())
+            # log_std is a trainable parameter: detach before reading it as a number, or torch warns
+            # that a tensor which requires grad is turned into a Python scalar.
+            metrics["std"] = float(self.pi.log_std.detach().exp().mean())
         return metrics
 
     def state_dict(self) -> dict:
