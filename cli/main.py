@@ -20,8 +20,10 @@ commands:
   demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
   demos info <dataset_id> [root=DIR]
   demos validate <dataset_id> env=<env> [root=DIR]
-  report <dir> [<dir> ...] [metric=eval/return x=step|wall_time out=DIR allow_running=false]
-                               table, CSV, Markdown and learning curves over seeds (sweeps or any runs)
+  report <dir> [<dir> ...] [metric=eval/return x=step|wall_time out=DIR allow_running=false
+                           group_by=KEY[,KEY...]]
+                               table, CSV, Markdown and learning curves over seeds (sweeps or any runs);
+                               groups are labelled by the overrides that differ (algo=sac vs algo=td3)
   sweep status <dir>           done, failed, running, lost and missing jobs of a sweep (exit 1 if any failed)
 
 examples:
@@ -355,18 +357,24 @@ def report_command(args: list[str]) -> int:
 
     paths = [Path(a) for a in args if "=" not in a]
     options = dict(a.split("=", 1) for a in args if "=" in a)
-    unknown = set(options) - {"metric", "x", "out", "allow_running"}
+    valid = ("metric", "x", "out", "allow_running", "group_by")
+    unknown = set(options) - set(valid)
     if unknown:
-        raise LfdError(f"lfd report: unknown option(s) {', '.join(sorted(unknown))}; valid: metric, x, out, allow_running")
+        raise LfdError(f"lfd report: unknown option(s) {', '.join(sorted(unknown))}; valid: {', '.join(valid)}")
     if not paths:
         raise LfdError("lfd report needs at least one directory of runs")
+    group_by = [k.strip() for k in options.get("group_by", "").split(",") if k.strip()]
+    if "group_by" in options and not group_by:
+        raise LfdError("group_by= needs at least one key, e.g. group_by=algo or group_by=algo.name,reward.lam")
     report = build_report(paths, options.get("metric", "eval/return"), options.get("x", "step"),
-                          options.get("allow_running", "false").lower() in ("1", "true", "yes"))
+                          options.get("allow_running", "false").lower() in ("1", "true", "yes"), group_by or None)
     out = Path(options["out"]) if "out" in options else (paths[0] / "report" if len(paths) == 1 else Path("lfd-report"))
     written = write_report(report, out)
     table = Table(title=f"final {report['metric']} over seeds (IQM with 95% bootstrap interval)")
-    for column in ("group", "runs", "mean", "std", "IQM", "95% CI", "normalised", "step"):
-        table.add_column(column, justify="left" if column == "group" else "right")
+    # a long label wraps (at spaces where it can) rather than being cut off: it tells the rows apart
+    table.add_column("group", justify="left", overflow="fold")
+    for column in ("runs", "mean", "std", "IQM", "95% CI", "normalised", "step"):
+        table.add_column(column, justify="right")
     for r in report["rows"]:
         norm = "-" if r["iqm_normalised"] is None else f"{r['iqm_normalised']:.3f}"
         table.add_row(r["group"], str(r["runs"]), f"{r['mean']:.4g}", f"{r['std']:.3g}", f"{r['iqm']:.4g}",

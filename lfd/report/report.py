@@ -1,8 +1,11 @@
 """`lfd report`: learning curves and final-performance tables for a sweep or any set of runs.
 
 Runs are found by their ``run.json`` under each path given. Runs that differ only in ``seed`` form
-one group; groups are labelled by the config keys whose values differ between them (e.g.
-``algo.name=sac_her``). For each group: the number of finished runs, the mean, std and
+one group. Groups are labelled by what the user varied: the command-line overrides (Hydra's
+``.hydra/overrides.yaml`` in each run) whose values differ between groups, e.g. ``algo=sac_her``
+versus ``algo=td3_her`` -- not the dozen ``algo.*`` keys that follow from that choice. Runs without
+that record fall back to the config keys that differ, with a group's ``name`` (``algo.name``)
+standing in for its sub-keys. ``group_by=algo,reward.lam`` picks the keys explicitly. For each group: the number of finished runs, the mean, std and
 interquartile mean (IQM, 95% bootstrap interval) of the last value of ``metric``, the normalised
 score where the env's random and expert returns are known, and a mean learning curve with a 95%
 bootstrap band. Outputs: a rich table on the terminal, ``report.csv``, ``report.md``,
@@ -35,6 +38,8 @@ class RunRecord:
     status: str
     config: dict
     events: list = field(default_factory=list)
+    overrides: list[str] | None = None  # the command line's task overrides; None where unknown
+    choices: dict = field(default_factory=dict)  # Hydra's config-group choices (algo: sac_her, ...)
 
     @property
     def metrics(self) -> set[str]:
@@ -84,10 +89,50 @@ def find_runs(paths: list[Path], allow_none: bool = False) -> list[RunRecord]:
                         events.append(json.loads(line))
                     except json.JSONDecodeError:
                         break  # a line cut short by a crash ends the readable record
-            runs.append(RunRecord(run_dir, job_status(record), config, events))
+            overrides, choices = read_overrides(run_dir, record)
+            runs.append(RunRecord(run_dir, job_status(record), config, events, overrides, choices))
     if not runs and not allow_none:
         raise LfdError(f"no lfd runs (no run.json) under {', '.join(str(p) for p in paths)}")
     return runs
+
+
+def read_overrides(run_dir: Path, record: dict) -> tuple[list[str] | None, dict]:
+    """The overrides a run was launched with, and Hydra's group choices (defaults included).
+
+    Hydra writes both under ``.hydra/``. Without them, a single run's ``command`` in run.json still
+    lists its overrides; a sweep job's command holds the whole sweep (``algo=sac,td3``), which says
+    nothing about the job, so it counts as unknown.
+    """
+    hydra_dir = run_dir / ".hydra"
+    choices: dict = {}
+    try:
+        hydra_cfg = OmegaConf.load(hydra_dir / "hydra.yaml")
+        found = OmegaConf.select(hydra_cfg, "hydra.runtime.choices")
+        choices = {} if found is None else dict(OmegaConf.to_container(found))
+    except Exception:  # missing or unreadable: the config's <group>.name stands in
+        pass
+    try:
+        overrides = OmegaConf.to_container(OmegaConf.load(hydra_dir / "overrides.yaml"))
+        if isinstance(overrides, list):
+            return [str(o) for o in overrides], choices
+    except Exception:
+        pass
+    tokens = str(record.get("command") or "").split()
+    if len(tokens) < 2 or tokens[1] != "train" or any(t in ("-m", "--multirun") for t in tokens):
+        return None, choices
+    # the CLI rewrites demos=<id> to demos.dataset=<id> before Hydra sees it; do the same here
+    return [f"demos.dataset={t.split('=', 1)[1]}" if t.startswith("demos=") else t
+            for t in tokens[2:] if "=" in t and not t.startswith("-")], choices
+
+
+def _ignored(key: str) -> bool:
+    return key.startswith("hydra") or any(key == k or key.startswith(k + ".") for k in IGNORED)
+
+
+def _override_key(override: str) -> str | None:
+    """``algo=sac`` -> ``algo``; ``+algo.x=1`` -> ``algo.x``; ``~algo.x`` -> ``algo.x``."""
+    key = override.split("=", 1)[0].lstrip("+~").strip()
+    return key or None
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
@@ -101,18 +146,107 @@ def _flatten(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def group_runs(runs: list[RunRecord]) -> dict[str, list[RunRecord]]:
-    flat = [_flatten(r.config) for r in runs]
-    keys = sorted({k for f in flat for k in f})
-    varying = [k for k in keys if not k.startswith(IGNORED) and len({str(f.get(k)) for f in flat}) > 1]
-    groups: dict[str, list[RunRecord]] = {}
+MISSING = object()  # a key a run does not have (shown in no label of that run)
+
+
+def _is_group(run: RunRecord, key: str) -> bool:
+    """A config group (algo, env, preset, ...) rather than a value: its value is a choice."""
+    return key in run.choices or ("." not in key and isinstance(run.config.get(key), dict))
+
+
+def _value(run: RunRecord, flat: dict, key: str):
+    """What ``key`` was in this run: a group's choice, a value, or a sub-tree (as JSON)."""
+    if _is_group(run, key):
+        name = run.config.get(key, {}).get("name") if isinstance(run.config.get(key), dict) else None
+        return run.choices.get(key) or name or MISSING
+    if key in flat:
+        return flat[key]
+    sub = {k[len(key) + 1:]: v for k, v in flat.items() if k.startswith(key + ".")}
+    return json.dumps(sub, sort_keys=True, default=str) if sub else MISSING
+
+
+def _varying(values: list[dict], keys: list[str]) -> list[str]:
+    return [k for k in keys if len({repr(v.get(k, MISSING)) for v in values}) > 1]
+
+
+def _labels_by_overrides(runs: list[RunRecord], flat: list[dict]) -> list[str]:
+    """Label by the overrides that differ. Where a group choice differs (algo=sac vs algo=td3), a
+    sub-key of that group (algo.lr) is shown only for the runs that set it: the other runs' values
+    come with their choice, and listing them would bring back the expanded keys."""
+    keys: list[str] = []
+    explicit = []
+    for run in runs:
+        mine = {k: o.split("=", 1)[1] if "=" in o else None for o in run.overrides
+                if (k := _override_key(o)) and not _ignored(k)}
+        explicit.append(mine)
+        keys += [k for k in mine if k not in keys]
+    values = []
+    for run, f, mine in zip(runs, flat, explicit):
+        v = {k: _value(run, f, k) for k in keys}
+        # a group Hydra recorded no choice for (no .hydra/hydra.yaml): the value as written
+        v.update({k: mine[k] for k in keys if v[k] is MISSING and mine.get(k) is not None})
+        values.append(v)
+    varied_groups = {k for k in _varying(values, keys) if any(_is_group(r, k) for r in runs)}
+    for v, mine in zip(values, explicit):
+        for k in keys:
+            if k.split(".")[0] in varied_groups and k not in varied_groups and k not in mine:
+                v[k] = MISSING
+    shown = _varying(values, keys)
+    return [" ".join(f"{k}={v[k]}" for k in shown if v[k] is not MISSING) for v in values]
+
+
+def _labels_by_config(flat: list[dict]) -> list[str]:
+    """Label by the config keys that differ; a group's ``name`` that differs stands in for the
+    keys under it (algo.name=sac_her, not algo.alpha_lr=... algo.autotune_alpha=...)."""
+    keys = sorted({k for f in flat for k in f if not _ignored(k)})
+    varying = _varying(flat, keys)
+    named = {k[: -len(".name")] for k in varying if k.endswith(".name")}
+    varying = [k for k in varying if not any(k.startswith(g + ".") and k != g + ".name" for g in named)]
+    return [" ".join(f"{k}={f.get(k)}" for k in varying) for f in flat]
+
+
+def _labels_by_keys(runs: list[RunRecord], flat: list[dict], group_by: list[str]) -> list[str]:
+    """Label (and so group) by the keys the user named; a group's name (``algo``) means its
+    ``algo.name`` (or Hydra's choice, for a group without one, such as ``preset``)."""
+    resolved = []
+    for key in group_by:
+        if "." not in key and any(f"{key}.name" in f for f in flat):
+            resolved.append((key, f"{key}.name"))
+        elif any(_value(r, f, key) is not MISSING for r, f in zip(runs, flat)):
+            resolved.append((key, key))
+        else:
+            groups = sorted({k[: -len(".name")] for f in flat for k in f if k.endswith(".name") and k.count(".") == 1})
+            varied = [k for k in _varying(flat, sorted({k for f in flat for k in f}))
+                      if not _ignored(k) and not k.endswith(".name")]
+            valid = groups + [k for k in varied if k not in groups][:8]
+            raise LfdError(f"group_by: no run has the key '{key}'; valid keys include: {', '.join(valid)}")
+    labels = []
     for run, f in zip(runs, flat):
-        label = " ".join(f"{k}={f.get(k)}" for k in varying) or f"{f.get('algo.name')} {f.get('env.name')}"
+        parts = []
+        for shown, key in resolved:
+            value = _value(run, f, key)
+            parts.append(f"{shown}={'-' if value is MISSING else value}")
+        labels.append(" ".join(parts))
+    return labels
+
+
+def group_runs(runs: list[RunRecord], group_by: list[str] | None = None) -> dict[str, list[RunRecord]]:
+    flat = [_flatten(r.config) for r in runs]
+    if group_by:
+        labels = _labels_by_keys(runs, flat, group_by)
+    elif all(r.overrides is not None for r in runs):
+        labels = _labels_by_overrides(runs, flat)
+    else:  # one run without its overrides: labels from overrides would not compare like with like
+        labels = _labels_by_config(flat)
+    groups: dict[str, list[RunRecord]] = {}
+    for run, f, label in zip(runs, flat, labels):
+        label = label or f"algo={f.get('algo.name')} env={f.get('env.name')}"  # nothing differs
         groups.setdefault(label, []).append(run)
     return groups
 
 
-def build_report(paths: list[Path], metric: str = "eval/return", x: str = "step", allow_running: bool = False):
+def build_report(paths: list[Path], metric: str = "eval/return", x: str = "step", allow_running: bool = False,
+                 group_by: list[str] | None = None):
     if x not in ("step", "wall_time"):
         raise LfdError(f"x must be step or wall_time, got '{x}'")
     runs = find_runs(paths)
@@ -143,7 +277,7 @@ def build_report(paths: list[Path], metric: str = "eval/return", x: str = "step"
             notes.append(f"{len(by_status[status])} {status} run(s), not in the statistics: " +
                          ", ".join(str(r.path) for r in by_status[status]))
     rows, curves = [], {}
-    for label, members in group_runs(finished).items():
+    for label, members in group_runs(finished, group_by).items():
         finals = np.array([r.series(metric, x)[1][-1] for r in members])
         lo, hi = bootstrap_ci(finals)
         env_id = members[0].config.get("env", {}).get("id", "")
@@ -182,25 +316,37 @@ def write_report(report: dict, out: Path) -> list[Path]:
     return [out / "report.csv", out / "report.md", out / "report.json", *plot_curves(report, out)]
 
 
+def _legend_label(label: str, runs: int, width: int = 60) -> str:
+    """``algo=sac (n=3)``; a long label wrapped at spaces so the legend stays narrower than the plot."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(f"{label} (n={runs})", width, break_on_hyphens=False)) or label
+
+
 def plot_curves(report: dict, out: Path) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")  # files only: no display needed
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    runs = {r["group"]: r["runs"] for r in report["rows"]}
+    # Fixed margins and no tight_layout: tight_layout would shrink the axes to make room for a long
+    # legend. The legend goes below the axes instead and bbox_inches="tight" grows the image to fit it.
+    fig = plt.figure(figsize=(7, 4.5))
+    ax = fig.add_axes((0.12, 0.14, 0.84, 0.76))
     for label, (grid, mean, lo, hi) in report["curves"].items():
-        (line,) = ax.plot(grid, mean, label=label)
+        (line,) = ax.plot(grid, mean, label=_legend_label(label, runs.get(label, 0)))
         ax.fill_between(grid, lo, hi, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("env steps" if report["x"] == "step" else "wall time (s)")
     ax.set_ylabel(report["metric"])
     ax.set_title("mean over seeds, 95% bootstrap band")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    labels = [_legend_label(k, runs.get(k, 0)) for k in report["curves"]]
+    ncol = 1 if any(len(line) > 28 for text in labels for line in text.splitlines()) else min(len(labels), 3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=max(ncol, 1), fontsize=8, frameon=False)
     paths = [out / "curves.png", out / "curves.svg"]
     for p in paths:
-        fig.savefig(p, dpi=120)
+        fig.savefig(p, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return paths
 
