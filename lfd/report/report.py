@@ -330,6 +330,11 @@ def plot_curves(report: dict, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     runs = {r["group"]: r["runs"] for r in report["rows"]}
+    with plt.rc_context({"svg.fonttype": "none"}):  # SVG text stays text: searchable, editable
+        return _plot(plt, report, runs, out)
+
+
+def _plot(plt, report: dict, runs: dict, out: Path) -> list[Path]:
     # Fixed margins and no tight_layout: tight_layout would shrink the axes to make room for a long
     # legend. The legend goes below the axes instead and bbox_inches="tight" grows the image to fit it.
     fig = plt.figure(figsize=(7, 4.5))
