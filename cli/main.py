@@ -340,7 +340,9 @@ def eval_command(args: list[str]) -> int:
                   success, f"{result['length_mean']:.1f}")
     console = Console()
     console.print(table)
-    console.print(f"wrote {result['eval_json']}" + (f" and {result['video']}" if "video" in result else ""))
+    # a new file per evaluation (earlier ones are kept); soft_wrap keeps each path on one line
+    console.print(f"wrote {result['eval_json']}" + (f" and {result['video']}" if "video" in result else ""),
+                  soft_wrap=True)
     return 0
 
 

@@ -23,7 +23,7 @@ class EvalConfig:
     video: bool = False  # an mp4 of the episodes through MuJoCo's offscreen renderer
     device: str = "cpu"
     threads: int = 1
-    out: Optional[str] = None  # where eval.json goes; null: the run dir (or the checkpoint dir)
+    out: Optional[str] = None  # the directory for eval_*.json (and the mp4); null: the run dir (or checkpoint dir)
 
 
 def parse_eval_args(args: list[str]) -> EvalConfig:
@@ -46,6 +46,34 @@ def parse_eval_args(args: list[str]) -> EvalConfig:
     return OmegaConf.to_object(cfg)
 
 
+def result_name(checkpoint: str, episodes: int, video: bool, deterministic: bool) -> str:
+    """``eval_step_300_20episodes[_video][_sampled]``: what the evaluation was, readable in a listing."""
+    return (f"eval_{checkpoint}_{episodes}episodes" + ("_video" if video else "")
+            + ("" if deterministic else "_sampled"))
+
+
+def reserve_result_file(out_dir: Path, stem: str) -> Path:
+    """Create ``<stem>.json`` (or ``<stem>-2.json``, ``-3``, ...) empty, never replacing a file.
+
+    Every evaluation keeps its own record: a 10-episode video evaluation once replaced a
+    20-episode one written to the same eval.json. Creating the file up front also proves the
+    directory writable before minutes of evaluation, rather than failing after them.
+    """
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for k in range(1, 10_000):
+            path = out_dir / (f"{stem}.json" if k == 1 else f"{stem}-{k}.json")
+            try:
+                with open(path, "x"):  # exclusive: two evaluations at once get two files
+                    return path
+            except FileExistsError:
+                continue
+    except OSError as exc:
+        raise LfdError(f"cannot write the evaluation to {out_dir} ({exc.strerror or exc}); "
+                       "pass out=<a writable directory>") from None
+    raise LfdError(f"{out_dir} already holds 9999 results named {stem}-<k>.json; pass out=<another directory>")
+
+
 def evaluate_checkpoint(ecfg: EvalConfig) -> dict:
     if ecfg.video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported by an env
@@ -61,18 +89,22 @@ def evaluate_checkpoint(ecfg: EvalConfig) -> dict:
     if "config" not in meta:
         raise LfdError(f"{ckpt}/meta.json has no config: not an lfd checkpoint")
     cfg = OmegaConf.create(meta["config"])
-    env = make_env(cfg.env, render_mode="rgb_array" if ecfg.video else None)
-    policy = load_policy(ckpt, env, ecfg.device)
-    seed = cfg.seed + EVAL_SEED_OFFSET if ecfg.seed is None else ecfg.seed
     run_dir = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt
     out_dir = Path(ecfg.out) if ecfg.out else (run_dir if Path(ecfg.path).resolve() == run_dir.resolve() else ckpt)
-    video_path = out_dir / f"eval_{ckpt.name}.mp4" if ecfg.video else None
-    result = evaluate(policy, env, ecfg.episodes, seed, ecfg.deterministic, video_path,
-                      fps=int(round(1.0 / env.unwrapped.dt)) if hasattr(env.unwrapped, "dt") else 30)
-    env.close()
-    result.update(checkpoint=str(ckpt), step=meta["step"], algo=meta["algo"], env_id=meta["env_id"],
-                  deterministic=ecfg.deterministic, seed=seed)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "eval.json").write_text(json.dumps(result, indent=2))
-    result["eval_json"] = str(out_dir / "eval.json")
+    json_path = reserve_result_file(out_dir, result_name(ckpt.name, ecfg.episodes, ecfg.video, ecfg.deterministic))
+    try:
+        env = make_env(cfg.env, render_mode="rgb_array" if ecfg.video else None)
+        policy = load_policy(ckpt, env, ecfg.device)
+        seed = cfg.seed + EVAL_SEED_OFFSET if ecfg.seed is None else ecfg.seed
+        video_path = json_path.with_suffix(".mp4") if ecfg.video else None  # the pair share a name
+        result = evaluate(policy, env, ecfg.episodes, seed, ecfg.deterministic, video_path,
+                          fps=int(round(1.0 / env.unwrapped.dt)) if hasattr(env.unwrapped, "dt") else 30)
+        env.close()
+        result.update(checkpoint=str(ckpt), step=meta["step"], algo=meta["algo"], env_id=meta["env_id"],
+                      deterministic=ecfg.deterministic, seed=seed)
+        json_path.write_text(json.dumps(result, indent=2))
+    except BaseException:  # no empty record left behind by a failed or interrupted evaluation
+        json_path.unlink(missing_ok=True)
+        raise
+    result["eval_json"] = str(json_path)
     return result

@@ -170,7 +170,7 @@ def test_eval_rebuilds_from_a_run_dir_or_a_lone_checkpoint(lfd, tmp_path):
     run = lfd("train", "algo=sac_her", "preset=smoke").run_dir
     result = lfd("eval", str(run), "episodes=3")
     assert result.code == 0, result.err
-    report = json.loads((run / "eval.json").read_text())
+    report = json.loads((run / "eval_step_300_3episodes.json").read_text())
     assert report["episodes"] == 3 and len(report["returns"]) == 3 and report["step"] == 300
     assert report["success_rate"] is not None and "return mean" in result.out
     # A checkpoint handed to someone else, without its run directory, is enough.
@@ -178,14 +178,14 @@ def test_eval_rebuilds_from_a_run_dir_or_a_lone_checkpoint(lfd, tmp_path):
     shutil.copytree(run / "checkpoints" / "step_300", lone)
     result = lfd("eval", str(lone), "episodes=3")
     assert result.code == 0, result.err
-    assert json.loads((lone / "eval.json").read_text())["returns"] == report["returns"]
+    assert json.loads((lone / "eval_step_300_3episodes.json").read_text())["returns"] == report["returns"]
 
 
 def test_eval_video(lfd):
     run = lfd("train", "algo=sac_her", "preset=smoke").run_dir
     result = lfd("eval", str(run), "episodes=1", "video=true")
     assert result.code == 0, result.err
-    video = run / "eval_step_300.mp4"
+    video = run / "eval_step_300_1episodes_video.mp4"  # beside its eval_step_300_1episodes_video.json
     assert video.is_file() and video.stat().st_size > 1000
 
 
