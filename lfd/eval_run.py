@@ -91,7 +91,9 @@ def evaluate_checkpoint(ecfg: EvalConfig) -> dict:
     cfg = OmegaConf.create(meta["config"])
     run_dir = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt
     out_dir = Path(ecfg.out) if ecfg.out else (run_dir if Path(ecfg.path).resolve() == run_dir.resolve() else ckpt)
-    json_path = reserve_result_file(out_dir, result_name(ckpt.name, ecfg.episodes, ecfg.video, ecfg.deterministic))
+    # named by the step it holds, not its directory: a checkpoint handed over may have been renamed
+    json_path = reserve_result_file(out_dir, result_name(f"step_{meta['step']}", ecfg.episodes, ecfg.video,
+                                                         ecfg.deterministic))
     try:
         env = make_env(cfg.env, render_mode="rgb_array" if ecfg.video else None)
         policy = load_policy(ckpt, env, ecfg.device)
