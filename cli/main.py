@@ -19,7 +19,7 @@ commands:
   eval <run_dir|checkpoint> [episodes=N deterministic=true video=false seed=S device=cpu out=DIR]
   demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
   demos info <dataset_id> [root=DIR]
-  demos validate <dataset_id> env=<env> [root=DIR]
+  demos validate <dataset_id> env=<env> [episodes=5|N|all root=DIR]
   report <dir> [<dir> ...] [metric=eval/return x=step|wall_time out=DIR allow_running=false
                            group_by=KEY[,KEY...]]
                                table, CSV, Markdown and learning curves over seeds (sweeps or any runs);
@@ -301,9 +301,16 @@ def demos_command(args: list[str]) -> int:
 
         if "env" not in options:
             raise LfdError("lfd demos validate needs env=<env>, e.g. env=fetch_reach")
+        episodes = options.get("episodes", "5")
+        if episodes != "all" and not (episodes.isdigit() and int(episodes) >= 1):
+            raise LfdError(f"episodes must be a number >= 1 or all, got '{episodes}'")
         env_cfg = _compose("demos_collect", [f"env={options['env']}"]).env
-        result = validate_command(positional[0], env_cfg, options.get("root"), int(options.get("episodes", 5)))
+        result = validate_command(positional[0], env_cfg, options.get("root"),
+                                  None if episodes == "all" else int(episodes))
         _print_summary(console, f"validate {positional[0]}", result)
+        replayed, total = result["replayed_episodes"], result["dataset_episodes"]
+        console.print(f"replayed {replayed} of the dataset's {total} episodes"
+                      + (" (episodes=all replays every one)" if replayed < total and result["sim_states"] else ""))
         if not result["valid"]:
             reason = ("it records no simulator states" if not result["sim_states"] else
                       f"replaying recorded states misses by {result['max_replay_error']:.2g}")

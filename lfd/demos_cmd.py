@@ -44,18 +44,25 @@ def info_command(dataset_id: str, root: str | None = None) -> dict:
     return dataset_info(dataset_id, root)
 
 
-def validate_command(dataset_id: str, env_cfg, root: str | None = None, episodes: int = 5) -> dict:
+def validate_command(dataset_id: str, env_cfg, root: str | None = None, episodes: int | None = 5) -> dict:
     """Spaces match the env, and replaying recorded states with recorded actions reproduces the
-    recorded next observations (the check that demo-state resets will work)."""
+    recorded next observations (the check that demo-state resets will work).
+
+    Replays the first ``episodes`` episodes (None: all of them); the summary says how many of the
+    dataset's episodes that was, so a pass on 5 is not read as a pass on every one.
+    """
     env = make_env(env_cfg)
     dataset = open_dataset(dataset_id, minari_root(root))
     check_spaces(dataset, env, dataset_id)
-    worst, checked = 0.0, 0
+    total = dataset.total_episodes
+    wanted = total if episodes is None else min(episodes, total)
+    worst, checked, replayed = 0.0, 0, 0
     states_ok = True
-    for ep in dataset.iterate_episodes(episode_indices=list(range(min(episodes, dataset.total_episodes)))):
+    for ep in dataset.iterate_episodes(episode_indices=list(range(wanted))):
         if not has_states(ep.infos):
             states_ok = False
             break
+        replayed += 1
         env.reset(seed=0)
         for t in range(0, len(ep.actions), max(1, len(ep.actions) // 10)):
             restore_sim_state(env, {k: v[t] for k, v in ep.infos.items()}, elapsed_steps=t)
@@ -69,4 +76,5 @@ def validate_command(dataset_id: str, env_cfg, root: str | None = None, episodes
     env.close()
     ok = states_ok and worst < 1e-3
     return {"dataset_id": dataset_id, "env_id": env_cfg.id, "spaces_match": True, "sim_states": states_ok,
+            "replayed_episodes": replayed, "dataset_episodes": total,
             "replayed_steps": checked, "max_replay_error": worst, "valid": ok}
