@@ -122,3 +122,13 @@ def test_without_overrides_the_group_name_stands_in_for_its_keys(tmp_path):
     assert labels([tmp_path]) == {"algo.name=sac env.max_episode_steps=None": 1,
                                   "algo.name=td3 env.max_episode_steps=None": 1,
                                   "algo.name=td3 env.max_episode_steps=50": 1}
+
+
+def test_runs_with_the_same_overrides_but_different_configs_are_noted(tmp_path):
+    """Same command line, different defaults (say, two lfd versions): one group, and a note."""
+    fake_run(tmp_path, "a", cfg(SAC), 1.0, ["algo=sac", "seed=0"], {"algo": "sac"})
+    fake_run(tmp_path, "b", cfg(SAC, seed=1, alpha_lr=0.01), 2.0, ["algo=sac", "seed=1"], {"algo": "sac"})
+    report = build_report([tmp_path])
+    assert [r["group"] for r in report["rows"]] == ["algo=sac env=pendulum"]
+    assert any("mixes runs" in n and "algo.alpha_lr" in n for n in report["notes"])
+    assert not any("mixes" in n for n in build_report([tmp_path], group_by=["algo"])["notes"])

@@ -278,6 +278,12 @@ def build_report(paths: list[Path], metric: str = "eval/return", x: str = "step"
                          ", ".join(str(r.path) for r in by_status[status]))
     rows, curves = [], {}
     for label, members in group_runs(finished, group_by).items():
+        if not group_by:  # same overrides, different configs (e.g. defaults changed between versions)
+            flat = [_flatten(r.config) for r in members]
+            mixed = [k for k in _varying(flat, sorted({k for f in flat for k in f})) if not _ignored(k)]
+            if mixed:
+                notes.append(f"group '{label}' mixes runs whose configs differ in {', '.join(mixed[:5])}"
+                             f"{', ...' if len(mixed) > 5 else ''} (group_by= to split them)")
         finals = np.array([r.series(metric, x)[1][-1] for r in members])
         lo, hi = bootstrap_ci(finals)
         env_id = members[0].config.get("env", {}).get("id", "")
