@@ -5,11 +5,13 @@ one group. Groups are labelled by what the user varied: the command-line overrid
 ``.hydra/overrides.yaml`` in each run) whose values differ between groups, e.g. ``algo=sac_her``
 versus ``algo=td3_her`` -- not the dozen ``algo.*`` keys that follow from that choice. Runs without
 that record fall back to the config keys that differ, with a group's ``name`` (``algo.name``)
-standing in for its sub-keys. ``group_by=algo,reward.lam`` picks the keys explicitly. For each group: the number of finished runs, the mean, std and
-interquartile mean (IQM, 95% bootstrap interval) of the last value of ``metric``, the normalised
-score where the env's random and expert returns are known, and a mean learning curve with a 95%
-bootstrap band. Outputs: a rich table on the terminal, ``report.csv``, ``report.md``,
-``report.json`` and ``curves.png`` / ``curves.svg`` in ``out``.
+standing in for its sub-keys. ``group_by=algo,reward.lam`` picks the keys explicitly.
+
+For each group: the number of finished runs, the mean, std and interquartile mean (IQM, 95%
+bootstrap interval) of the last value of ``metric``, the normalised score where the env's random
+and expert returns are known, and a mean learning curve with a 95% bootstrap band. Outputs: a
+rich table on the terminal, ``report.csv``, ``report.md``, ``report.json`` and ``curves.png`` /
+``curves.svg`` in ``out``.
 """
 
 from __future__ import annotations
