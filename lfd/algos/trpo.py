@@ -112,13 +112,13 @@ class TRPO(ActorValue):
                 value_loss.backward()
                 self.vf_opt.step()
         metrics = {"surrogate_gain": float(improvement) if accepted else 0.0, "kl": float(kl) if accepted else 0.0,
-                   "expected_gain": float(expected), "full_step_kl_pred": float(kl_pred),
+                   "expected_gain": float(expected.detach()), "full_step_kl_pred": float(kl_pred.detach()),
                    "full_step_kl": full_step_kl if full_step_kl is not None else 0.0,
                    "step_fraction": fraction if accepted else 0.0,
-                   "line_search_accepted": float(accepted), "value_loss": float(value_loss),
+                   "line_search_accepted": float(accepted), "value_loss": float(value_loss.detach()),
                    "entropy": float(self.pi.entropy_of(self.pi.params(obs)).mean().detach())}
         if not self.discrete:
-            metrics["std"] = float(self.pi.log_std.exp().mean())
+            metrics["std"] = float(self.pi.log_std.detach().exp().mean())
         return metrics
 
     def state_dict(self) -> dict:

@@ -16,22 +16,12 @@ Ho & Ermon (2016) report BC at 4 / 25 trajectories: Hopper 0.01 / 0.95, HalfChee
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, collect_demos, run_lfd, write_result  # noqa: E402
-
-
-def lfd_eval(path: Path, episodes: str, environ: dict) -> dict:
-    out = subprocess.run([sys.executable, "-m", "cli.main", "eval", str(path), f"episodes={episodes}"], cwd=ROOT,
-                         capture_output=True, text=True, env={**os.environ, **environ})
-    if out.returncode != 0:
-        raise SystemExit(out.stderr)
-    return json.loads((path / "eval.json").read_text())
+from common import ROOT, collect_demos, lfd_eval, run_lfd, write_result  # noqa: E402
 
 
 def baseline_return(env_name: str, kind: str, episodes: int, seed: int) -> float:
@@ -75,8 +65,8 @@ def main() -> None:
         rows = {}
         for n in sizes:
             run = run_lfd(["algo=bc", f"env={env}", f"seed={seed}", f"demos={env}/expert-v0", f"demos.episodes={n}",
-                           f"algo.max_updates={args.get('bc_updates', 10000)}", f"trainer.eval_episodes={evals}",
-                           "algo.eval_every=0"], Path(tmp) / "runs", env=environ)
+                           f"trainer.total_steps={args.get('bc_updates', 10000)}", f"trainer.eval_episodes={evals}",
+                           "trainer.eval_every=0"], Path(tmp) / "runs", env=environ)
             ret = json.loads((run / "run.json").read_text())["final_eval"]["return_mean"]
             scaled = (ret - rand) / (expert_return - rand)
             rows[n] = {"return": ret, "scaled": scaled}

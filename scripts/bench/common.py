@@ -31,6 +31,20 @@ def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> P
     return Path(found[-1])
 
 
+def lfd_eval(path: Path, episodes, environ: dict | None = None) -> dict:
+    """``lfd eval <path> episodes=N`` into a fresh directory, and the evaluation file it wrote."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as out:
+        done = subprocess.run([sys.executable, "-m", "cli.main", "eval", str(path), f"episodes={episodes}",
+                               f"out={out}"], cwd=ROOT, capture_output=True, text=True,
+                              env={**os.environ, **(environ or {})})
+        if done.returncode != 0:
+            raise SystemExit(done.stderr)
+        (written,) = Path(out).glob("eval*.json")
+        return json.loads(written.read_text())
+
+
 def collect_demos(overrides: list[str], environ: dict, reuse_existing: bool = False) -> None:
     """`lfd demos collect <overrides>` into the Minari root ``environ`` names; with ``reuse_existing``,
     a dataset already there (from an earlier run of the same benchmark) is kept."""

@@ -12,15 +12,13 @@ eval_episodes deterministic episodes with fixed seeds.
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, collect_demos, raw_env_rate, run_lfd, write_result  # noqa: E402
+from common import ROOT, collect_demos, lfd_eval, raw_env_rate, run_lfd, write_result  # noqa: E402
 
 
 def main() -> None:
@@ -49,23 +47,22 @@ def main() -> None:
             for algo in algos:
                 overrides = [f"algo={algo}", f"env={env}", f"seed={seed}", f"trainer.eval_episodes={evals}"]
                 if algo == "bc":
-                    overrides += [f"demos={dataset}", f"demos.episodes={n}", f"algo.max_updates={args.get('bc_updates', 5000)}"]
+                    overrides += [f"demos={dataset}", f"demos.episodes={n}", f"trainer.total_steps={args.get('bc_updates', 5000)}"]
                 elif algo == "bc_rnn":
-                    overrides += [f"demos={dataset}", f"demos.episodes={n}", f"algo.max_updates={args.get('rnn_updates', 2000)}"]
+                    overrides += [f"demos={dataset}", f"demos.episodes={n}", f"trainer.total_steps={args.get('rnn_updates', 2000)}"]
                 else:  # same label budget: n/2 demo episodes + n/2 labelled learner episodes
                     first = max(1, n // 2)
                     rounds = max(1, min(8, n - first))
                     per_round = max(1, (n - first) // rounds)
-                    overrides += [f"demos={dataset}", f"demos.episodes={first}", f"algo.iterations={rounds}",
-                                  f"algo.episodes_per_iteration={per_round}", "algo.max_updates=2000",
+                    overrides += [f"demos={dataset}", f"demos.episodes={first}",
+                                  f"trainer.total_steps={2000 + rounds * 1000}",  # initial updates, then the rounds
+                                  f"algo.episodes_per_iteration={per_round}", "algo.initial_updates=2000",
                                   "algo.updates_per_iteration=1000", "trainer.eval_episodes=10"]
                 t = time.perf_counter()
                 run = run_lfd(overrides, Path(tmp) / "runs", env=environ)
                 final = json.loads((run / "run.json").read_text())["final_eval"]
                 if algo == "dagger":  # the last evaluation used 10 episodes: re-evaluate on the same 50
-                    subprocess.run([sys.executable, "-m", "cli.main", "eval", str(run), f"episodes={evals}"],
-                                   cwd=ROOT, capture_output=True, env={**os.environ, **environ})
-                    final = json.loads((run / "eval.json").read_text())
+                    final = lfd_eval(run, evals, environ)
                 labels = [json.loads(line).get("expert_labels") for line in (run / "metrics.jsonl").read_text().splitlines()]
                 labels = max([x for x in labels if x] or [n * 50])
                 results["runs"][f"{algo}-{n}"] = {"algo": algo, "demos": n, "expert_labels": labels,
