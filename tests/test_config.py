@@ -62,6 +62,21 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["algo.replay.her_strategy=past"], "her_strategy"),
     (["algo.replay.n_step=3"], "not combined with HER"),
     (["algo.replay.sampler=rank", "algo=sac", "env=pendulum"], "algo.replay.sampler"),
+    # Hydra's own advice for a misspelt key is to add it with '+': that key is refused too.
+    (["+algo.batchsize=512"], "unknown config key algo.batchsize"),
+    (["+trainer.totalsteps=10"], "unknown config key trainer.totalsteps"),
+    # lam means something only in the mix: elsewhere it is refused, naming where it belongs.
+    (["reward=imitation", "reward.lam=0.3"], "it belongs to reward=mix"),
+    (["reward=learned", "reward.lam=0.3"], "it belongs to reward=mix"),
+    (["reward=task", "reward.lam=0.3"], "it belongs to reward=mix"),
+    (["algo=ppo", "env=pendulum", "algo.tau=0.1"], "PPOConfig does not declare it"),
+    # Numbers out of range, at compose time.
+    (["trainer.total_steps=0"], "trainer.total_steps must be >= 1, got 0"),
+    (["trainer.total_steps=-5"], "trainer.total_steps must be >= 1, got -5"),
+    (["algo.batch_size=0"], "algo.batch_size must be >= 1, got 0"),
+    (["seed=-1"], "seed must be >= 0, got -1"),
+    (["algo.actor_lr=-0.001"], "algo.actor_lr must be > 0"),
+    (["algo.gamma=1.5"], "algo.gamma must be in [0, 1], got 1.5"),
 ])
 def test_bad_train_input_is_one_line_and_exit_2(lfd, args, message):
     result = lfd("train", "preset=smoke", *args)
@@ -69,6 +84,31 @@ def test_bad_train_input_is_one_line_and_exit_2(lfd, args, message):
     assert message in result.err
     assert "Traceback" not in result.err + result.out
     assert result.err.strip().count("\n") == 0 and result.err.startswith("error: ")
+
+
+def test_refused_input_leaves_no_run_directory(lfd, tmp_path):
+    """Errors found while composing stop before Hydra makes a run directory (nothing for a report to count)."""
+    for args in (["+algo.batchsize=512"], ["reward=imitation", "reward.lam=0.3"], ["trainer.total_steps=0"]):
+        result = lfd("train", *args)
+        assert result.code == 2
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").rglob("run.json"))
+
+
+def test_bc_budget_is_trainer_total_steps_counted_in_updates(lfd, tmp_path, monkeypatch):
+    """One budget key for every algorithm: algo=bc trainer.total_steps=300 stops at 300 updates,
+    and trainer.eval_every schedules its evaluations (in updates)."""
+    import json
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    assert lfd("demos", "collect", "env=pendulum", "episodes=2").code == 0
+    result = lfd("train", "algo=bc", "env=pendulum", "demos=pendulum/scripted-v0", "trainer.total_steps=300",
+                 "trainer.eval_every=100", "trainer.eval_episodes=1", "algo.check_every=50", "algo.patience=100")
+    assert result.code == 0, result.err
+    events = [json.loads(line) for line in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert max(e["step"] for e in events) == 300
+    assert [e["step"] for e in events if "eval/return" in e] == [100, 200, 300]
+    assert json.loads((result.run_dir / "run.json").read_text())["final_eval"]["step"] == 300
+    assert yaml.safe_load((result.run_dir / "config.yaml").read_text())["trainer"]["total_steps"] == 300
 
 
 def test_algo_error_lists_the_valid_options(lfd):
