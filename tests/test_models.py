@@ -98,3 +98,24 @@ def test_actor_loss_gradient_reaches_only_the_actor():
     step_on(loss, agent.actor_params, agent.actor_opt)
     assert all(torch.equal(p, q) for p, q in zip(critic_before, agent.critic.parameters()))
     assert all(p.grad is None for p in agent.critic.parameters())
+
+
+def test_sac_with_demos_clones_the_policy_mean_not_a_sample():
+    """Nair et al.'s BC term for SAC: ||tanh(mu(s)) - a_demo||^2 on demo rows (without the Q-filter
+    here, so every demo row counts). Cloning a sampled action instead adds the policy's own noise."""
+    from lfd.algos.sac import SAC
+
+    torch.manual_seed(0)
+    agent = SAC(SACConfig(bc_weight=1.0, q_filter=False), ModelConfig(hidden=[16]), 3, 2,
+                RunningNormalizer(3, enabled=False), torch.device("cpu"))
+    n = 32
+    batch = Batch(obs=torch.randn(n, 3), action=torch.rand(n, 2) * 2 - 1, reward=torch.randn(n),
+                  next_obs=torch.randn(n, 3), terminated=torch.zeros(n),
+                  demo=torch.cat([torch.zeros(n // 2), torch.ones(n // 2)]))
+    with torch.no_grad():
+        mean_action = agent.actor(batch.obs, deterministic=True)[0]
+    expected = ((mean_action - batch.action).pow(2).sum(-1) * batch.demo).sum() / batch.demo.sum()
+    metrics = agent.update(batch)
+    # The critic steps before the actor loss, but the actor's weights are those the mean was read from.
+    assert float(metrics["bc_loss"]) == pytest.approx(float(expected), rel=1e-5)
+    assert float(metrics["q_filter_pass"]) == 1.0

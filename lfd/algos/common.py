@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Iterable
 
@@ -9,7 +10,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lfd.models.mlp import mlp
+from lfd.models.mlp import QEnsemble, mlp
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SAC's usual clamp on the Gaussian's log std
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
@@ -44,6 +45,31 @@ class TanhGaussianActor(nn.Module):
         # written in the form that stays finite for large |u|.
         log_prob = (-0.5 * eps.pow(2) - log_std - 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
         return torch.tanh(u), log_prob - _HALF_LOG_2PI * mean.shape[-1]
+
+
+def build_actor_critic(agent, actor: nn.Module, n_critics: int, obs_dim: int, act_dim: int, model_cfg, cfg,
+                       device: torch.device, actor_target: bool) -> None:
+    """Give ``agent`` (TD3, DDPG, SAC) its actor (and target), ``n_critics`` critics in one ensemble
+    with a target, their Adam optimisers and parameter lists. The actor is built before the critic,
+    so a seed gives the same initial weights as it always did."""
+    agent.actor = actor.to(device)
+    if actor_target:
+        agent.actor_target = copy.deepcopy(agent.actor).requires_grad_(False)
+    agent.critic = QEnsemble(n_critics, obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation).to(device)
+    agent.critic_target = copy.deepcopy(agent.critic).requires_grad_(False)
+    agent.actor_opt = adam(agent.actor.parameters(), cfg.actor_lr)
+    agent.critic_opt = adam(agent.critic.parameters(), cfg.critic_lr)
+    agent.actor_params = list(agent.actor.parameters())
+    agent.critic_params = list(agent.critic.parameters())
+
+
+@torch.no_grad()
+def noisy_action(actor: nn.Module, obs: torch.Tensor, noise: float, deterministic: bool) -> torch.Tensor:
+    """mu(s), plus Gaussian exploration noise of std ``noise`` while collecting, kept in [-1, 1]."""
+    action = actor(obs)
+    if not deterministic:
+        action = (action + noise * torch.randn_like(action)).clamp(-1.0, 1.0)
+    return action
 
 
 @torch.no_grad()

@@ -9,35 +9,23 @@ Lillicrap et al. (2016), "Continuous control with deep reinforcement learning". 
 
 from __future__ import annotations
 
-import copy
 
 import torch
 
-from lfd.algos.common import DeterministicActor, actor_step, adam, polyak_update, step_on, td_target, weighted_td_loss
+from lfd.algos.common import (DeterministicActor, actor_step, build_actor_critic, noisy_action, polyak_update, step_on,
+                               td_target, weighted_td_loss)
 from lfd.data.storage import Batch
-from lfd.models.mlp import QEnsemble
 
 
 class DDPG:
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
         self.cfg, self.normalizer, self.device = cfg, normalizer, device
-        hidden, act = list(model_cfg.hidden), model_cfg.activation
-        self.actor = DeterministicActor(obs_dim, act_dim, hidden, act).to(device)
-        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
-        self.critic = QEnsemble(1, obs_dim, act_dim, hidden, act).to(device)
-        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_opt = adam(self.actor.parameters(), cfg.actor_lr)
-        self.critic_opt = adam(self.critic.parameters(), cfg.critic_lr)
-        self.actor_params = list(self.actor.parameters())
-        self.critic_params = list(self.critic.parameters())
+        actor = DeterministicActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation)
+        build_actor_critic(self, actor, 1, obs_dim, act_dim, model_cfg, cfg, device, actor_target=True)
         self.td_error, self.priority_extra = None, None
 
-    @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
-        action = self.actor(self.normalizer(obs))
-        if not deterministic:
-            action = (action + self.cfg.exploration_noise * torch.randn_like(action)).clamp(-1.0, 1.0)
-        return action
+        return noisy_action(self.actor, self.normalizer(obs), self.cfg.exploration_noise, deterministic)
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
         obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)

@@ -12,31 +12,23 @@ learned temperature alpha with target entropy -dim(A).
 
 from __future__ import annotations
 
-import copy
 import math
 
 import torch
 
-from lfd.algos.common import (TanhGaussianActor, actor_step, adam, polyak_update, step_on, td_target, uses_bc,
-                               weighted_td_loss)
+from lfd.algos.common import (TanhGaussianActor, actor_step, adam, build_actor_critic, polyak_update, step_on,
+                               td_target, uses_bc, weighted_td_loss)
 from lfd.data.storage import Batch
-from lfd.models.mlp import QEnsemble
 
 
 class SAC:
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
         self.cfg, self.normalizer, self.device = cfg, normalizer, device
-        hidden, act = list(model_cfg.hidden), model_cfg.activation
-        self.actor = TanhGaussianActor(obs_dim, act_dim, hidden, act).to(device)
-        self.critic = QEnsemble(2, obs_dim, act_dim, hidden, act).to(device)
-        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        actor = TanhGaussianActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation)
+        build_actor_critic(self, actor, 2, obs_dim, act_dim, model_cfg, cfg, device, actor_target=False)
         self.log_alpha = torch.tensor(math.log(cfg.init_alpha), device=device, requires_grad=True)
         self.target_entropy = float(-act_dim if cfg.target_entropy is None else cfg.target_entropy)
-        self.actor_opt = adam(self.actor.parameters(), cfg.actor_lr)
-        self.critic_opt = adam(self.critic.parameters(), cfg.critic_lr)
         self.alpha_opt = adam([self.log_alpha], cfg.alpha_lr)
-        self.actor_params = list(self.actor.parameters())
-        self.critic_params = list(self.critic.parameters())
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
