@@ -103,7 +103,7 @@ def _train_task(cfg):
     from lfd.errors import LfdError
     from lfd.train import train
 
-    from lfd.runs.run_dir import record_failure
+    from lfd.runs.run_dir import discard_unstarted, record_failure
 
     hc = HydraConfig.get()
     multirun = hc.mode == RunMode.MULTIRUN  # (train() sets each job's thread count, whatever its process)
@@ -112,8 +112,10 @@ def _train_task(cfg):
         objective = result["success_rate"] if cfg.trainer.objective == "success" else result["return_mean"]
         return float("nan") if objective is None else float(objective)
     except LfdError as exc:
-        if not cfg.resume:
+        if multirun and not cfg.resume:  # a sweep records every job, failed ones included
             record_failure(Path(hc.runtime.output_dir), str(exc))
+        elif not cfg.resume:  # a run refused before it started leaves no directory behind; one that
+            discard_unstarted(Path(hc.runtime.output_dir), Path(cfg.runs_root))  # started has recorded its failure
         if multirun:  # a failed job is recorded in its run.json, and the sweep goes on
             print(f"error: job {hc.job.num} ({hc.job.override_dirname}): {exc}", file=sys.stderr)
             return

@@ -24,6 +24,24 @@ def resolve_device(name: str) -> torch.device:
         raise LfdError(f"unknown device '{name}'; examples: cpu, cuda, cuda:0") from None
 
 
+def uses_demos(cfg) -> str | None:
+    """Why this run needs demos=<id> (a short reason), or None when it does not."""
+    algo = cfg.algo
+    if lookup(algo.name).loop == "offline":
+        return f"algo={algo.name} clones demonstrations"
+    if cfg.reward.name in ("imitation", "mix"):
+        return f"reward={cfg.reward.name} trains a discriminator against demonstrations"
+    if isinstance(algo, OffPolicyConfig):
+        bc_weight = algo.bc_weight if isinstance(algo, ActorCriticConfig) else 0.0
+        if algo.demo_share > 0 or bc_weight > 0 or algo.replay.sampler == "per_demos":
+            return f"algo={algo.name} replays demonstrations"
+    if isinstance(algo, (OffPolicyConfig, OnPolicyConfig)) and algo.demo_reset_prob > 0:
+        return "algo.demo_reset_prob > 0 starts episodes from demonstration states"
+    if isinstance(algo, OnPolicyConfig) and algo.bc_warmstart_updates > 0:
+        return "algo.bc_warmstart_updates > 0 clones demonstrations"
+    return None
+
+
 def check_compatible(cfg, spec: EnvSpec) -> None:
     """Errors for combinations that cannot work, before any env step or network is built (once per run)."""
     entry = lookup(cfg.algo.name)

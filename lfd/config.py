@@ -193,6 +193,9 @@ class DemosConfig:
     dataset: Optional[str] = None  # a Minari dataset id, e.g. fetch_reach/scripted-v0 (`demos=<id>` sets it)
     episodes: Optional[int] = None  # a subset of this many episodes, chosen by seed (null: all)
     root: Optional[str] = None  # Minari's data root (null: $MINARI_DATASETS_PATH or ~/.minari/datasets)
+    # An algorithm that needs demos, given none, on an env with a scripted expert: collect (once) and
+    # use <env.name>/scripted-v0 (50 episodes); false: stop with an error instead
+    collect: bool = True
 
 
 @dataclass

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -29,7 +30,8 @@ def collect_command(cfg, progress=None) -> dict:
     buffers, stats = collect(env, expert.act, cfg.episodes, cfg.seed,
                              cfg.success_only, cfg.max_attempts, progress)
     expert_success = float(np.mean(stats.successes)) if stats.successes else None
-    description = json.dumps({"made_by": "lfd demos collect", "expert": OmegaConf.to_container(cfg.expert),
+    expert_cfg = dataclasses.asdict(cfg.expert) if dataclasses.is_dataclass(cfg.expert) else OmegaConf.to_container(cfg.expert)
+    description = json.dumps({"made_by": "lfd demos collect", "expert": expert_cfg,
                               "env": cfg.env.id, "success_only": cfg.success_only, "attempts": stats.attempts,
                               "success_rate": expert_success, "sim_states": bool(buffers[0].infos),
                               "kept_success_rate": 1.0 if cfg.success_only and stats.successes else expert_success})
@@ -40,6 +42,33 @@ def collect_command(cfg, progress=None) -> dict:
             "return_mean": float(np.mean(stats.returns)), "seconds": stats.seconds,
             "steps_per_s": stats.steps / max(stats.seconds, 1e-9),
             "attempted_steps_per_s": stats.steps * stats.attempts / max(stats.episodes, 1) / max(stats.seconds, 1e-9)}
+
+
+DEFAULT_EPISODES = 50  # the dataset `lfd train` collects itself when an algorithm needs demos and none are given
+
+
+def default_demos(cfg, log) -> str | None:
+    """For a run that needs demos but was given none: the scripted expert's dataset for this env,
+    ``<env.name>/scripted-v0`` under Minari's root, collected once (DEFAULT_EPISODES episodes) and
+    reused after. None where lfd has no scripted expert for the env (the caller's error stands)."""
+    from lfd.config import CollectConfig, ExpertConfig
+    from lfd.envs.experts import has_scripted_expert
+
+    if not has_scripted_expert(cfg.env.id):
+        return None
+    dataset_id = f"{cfg.env.name}/scripted-v0"
+    root = minari_root(cfg.demos.root)
+    if (root / dataset_id / "data").is_dir():
+        log.info("demos: none given; using %s under %s (pass demos=<id> to choose another)", dataset_id, root)
+        return dataset_id
+    summary = collect_command(CollectConfig(env=cfg.env, expert=ExpertConfig(), episodes=DEFAULT_EPISODES,
+                                            dataset=dataset_id, root=cfg.demos.root))
+    score = (f"success {summary['expert_success_rate']:.2f}" if summary["expert_success_rate"] is not None
+             else f"return {summary['return_mean']:.1f}")
+    log.info("demos: none given; collected %s: %d episodes of the scripted expert (%d steps, %s) in %.1f s "
+             "under %s; later runs reuse it (pass demos=<id> to choose another)", dataset_id, summary["episodes"],
+             summary["steps"], score, summary["seconds"], root)
+    return dataset_id
 
 
 def info_command(dataset_id: str, root: str | None = None) -> dict:

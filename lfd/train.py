@@ -15,12 +15,13 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from lfd.build import build_agent, check_compatible, resolve_device
+from lfd.build import build_agent, check_compatible, resolve_device, uses_demos
 from lfd.config import BCRNNConfig, as_dict, from_saved, typed
 from lfd.data.demos import load_demos
 from lfd.data.samplers import build_sampler
 from lfd.data.storage import ReplayStorage
 from lfd.data.supervised import SupervisedData, split_episodes
+from lfd.demos_cmd import default_demos
 from lfd.envs.episode import run_episode
 from lfd.envs.make import EnvSpec, describe_space, make_env, make_vec_env, policy_input
 from lfd.errors import LfdError
@@ -57,17 +58,16 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     if cfg.resume and entry.loop not in ENV_LOOPS:
         raise LfdError(f"resume is not supported for algo {cfg.algo.name} (imitation runs are short: rerun it)")
     device = setup_torch(cfg)
+    if not cfg.demos.dataset and cfg.demos.collect and not cfg.resume and uses_demos(cfg):
+        cfg.demos.dataset = default_demos(cfg, log)  # None (no scripted expert): check_compatible says why
     rng = seed_everything(cfg.seed)
     eval_env = make_env(cfg.env)
     spec = EnvSpec.of(eval_env)
     check_compatible(cfg, spec)
     run = Run(run_dir, cfg, env_meta(spec, eval_env))
     checkpoint = resolve_checkpoint(run_dir) if cfg.resume else None  # before anything is written into the run dir
-    if checkpoint is None:
-        run.write_config()
-    run.write_status("running")
     closers = [eval_env.close]
-    display = None
+    display, started = None, False
     try:
         agent, normalizer = build_agent(cfg, spec, device)
         logger = MetricsLogger(run.path, cfg.logger, f"{cfg.algo.name}-{cfg.env.name}-s{cfg.seed}", as_dict(cfg),
@@ -79,13 +79,20 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         loop = LOOP_BUILDERS[entry.loop](**parts)
         if checkpoint is not None:
             restore(loop, checkpoint, cfg)
+        else:
+            run.write_config()
+        # From here the run has started: it records how it ends (a failure while building it, e.g. a
+        # dataset without simulator states, leaves no run.json, and the CLI removes the directory).
+        run.write_status("running")
+        started = True
         start = loop.counters.step if entry.loop in ENV_LOOPS else 0
         display = LiveDisplay(cfg.trainer.total_steps, start, cfg.logger.live, title=f"{cfg.algo.name} {cfg.env.name}")
         loop.display = display
         result = loop.train()
     except BaseException as exc:
-        status = "interrupted" if isinstance(exc, (KeyboardInterrupt, Interrupted)) else "failed"
-        run.write_status(status, error=str(exc) or type(exc).__name__)
+        if started or checkpoint is not None:
+            status = "interrupted" if isinstance(exc, (KeyboardInterrupt, Interrupted)) else "failed"
+            run.write_status(status, error=str(exc) or type(exc).__name__)
         raise
     finally:
         if display is not None:

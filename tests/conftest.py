@@ -32,6 +32,13 @@ class CliResult:
         return only
 
 
+@pytest.fixture(autouse=True)
+def minari_root(tmp_path, monkeypatch):
+    """Datasets go to the test's own directory (never ~/.minari): a run that needs demos and is
+    given none collects a default dataset; a test may point MINARI_DATASETS_PATH elsewhere."""
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+
+
 @pytest.fixture
 def lfd(tmp_path, capsys):
     """Run the real CLI in this process: lfd("train", "algo=td3", ...) -> CliResult."""

@@ -98,7 +98,7 @@ def test_discrete_and_continuous_mismatches(lfd, tmp_path, monkeypatch):
     assert result.code == 2 and "needs discrete actions" in result.err
     result = lfd("train", "algo=dqfd", "env=acrobot", "preset=smoke", "demos=mountain_car/scripted-v0")
     assert result.code == 2 and "observation space" in result.err
-    result = lfd("train", "algo=dqfd", "env=mountain_car", "preset=smoke")
+    result = lfd("train", "algo=dqfd", "env=mountain_car", "preset=smoke", "demos.collect=false")
     assert result.code == 2 and "demos=<dataset id>" in result.err
 
 

@@ -209,13 +209,14 @@ def test_airl_with_absorbing_states_keeps_the_cartpole_up(lfd, tmp_path, monkeyp
 
 @pytest.mark.parametrize("args, message", [
     (["algo=gail", "reward=mix", "reward.lam=1.5"], "reward.lam must be in [0, 1]"),
-    (["algo=gail"], "reward=imitation trains a discriminator against demonstrations"),
-    (["algo=ppo", "reward=mix"], "give demos="),
+    # Demos needed and none given: with demos.collect=false (no default dataset) the error stands.
+    (["algo=gail", "demos.collect=false"], "reward=imitation trains a discriminator against demonstrations"),
+    (["algo=ppo", "reward=mix", "demos.collect=false"], "give demos="),
     (["algo=ppo", "reward=learned"], "reward=learned needs reward.path"),
     (["algo=ppo", "reward=frobnicate"], "Could not find 'reward/frobnicate'"),
     (["algo=gail_sac", "algo.adversary=airl", "demos=x/y-v0"], "algo.adversary=airl needs"),
     (["algo=bc", "reward=imitation", "demos=x/y-v0"], "needs an algorithm that learns from rewards"),
-    (["algo=ppo", "algo.bc_warmstart_updates=10"], "clones demonstrations"),
+    (["algo=ppo", "algo.bc_warmstart_updates=10", "demos.collect=false"], "clones demonstrations"),
 ])
 def test_bad_reward_input_is_one_line_and_exit_2(lfd, args, message):
     result = lfd("train", "env=pendulum", "preset=smoke", *args)

@@ -90,12 +90,12 @@ def test_td3_her_demos_through_the_cli_logs_each_component(lfd, reach_demos):
 
 def test_bad_rl_with_demos_input(lfd, reach_demos):
     cases = [
-        (["algo=td3_her_demos", "env=fetch_reach"], "give demos=<dataset id>"),
+        (["algo=td3_her_demos", "env=fetch_reach", "demos.collect=false"], "give demos=<dataset id>"),
         (["algo=td3_her", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "algo.bc_weight=1"], "demo_share"),
         (["algo=td3_her_demos", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "env.vector_mode=async"],
          "env.vector_mode=sync"),
         (["algo=td3_her_demos", "env=fetch_push", "demos=fetch_reach/scripted-v0"], "observation space"),
-        (["algo=ddpgfd", "env=fetch_reach"], "give demos=<id>"),
+        (["algo=ddpgfd", "env=fetch_reach", "demos.collect=false"], "give demos=<id>"),
         (["algo=ddpgfd", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "algo.demo_share=0.2"],
          "set algo.demo_share=0"),
         (["algo=td3", "env=pendulum", "algo.pretrain_updates=5"], "needs demos in the batches"),

@@ -118,6 +118,10 @@ DISCRETE = ("MountainCar", "CartPole", "Acrobot")
 ACTION_BOUND = {"Pendulum": 2.0}  # scripted actions are in env units; the rest have bounds of 1
 
 
+def has_scripted_expert(env_id: str) -> bool:
+    return env_id.split("-")[0].removesuffix("Dense") in SCRIPTED
+
+
 def scripted_expert_for(env_id: str) -> Callable[[dict], np.ndarray]:
     base = env_id.split("-")[0].removesuffix("Dense")
     if base not in SCRIPTED:

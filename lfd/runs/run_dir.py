@@ -95,3 +95,35 @@ def record_failure(path: Path, error: str) -> None:
         _write_atomic(record_path, json.dumps(record, indent=2))
     except OSError:
         pass  # the directory itself is unwritable: the error message on stderr is all there is
+
+
+# What a run directory holds before its run.json exists: Hydra's record and log, and the sinks a
+# run opens while it is being built.
+UNSTARTED_ENTRIES = (".hydra", "train.log", "metrics.jsonl", "tb", "wandb", ".write_test")
+
+
+def discard_unstarted(path: Path, runs_root: Path | None = None) -> None:
+    """Remove the directory of a run refused before it started (no run.json): a refused command
+    leaves nothing behind for `lfd report` or `lfd sweep status` to count. Only the entries a run
+    makes are removed, and the directory only if that leaves it empty; then its empty parents below
+    ``runs_root`` (the <algo>/<env> levels)."""
+    path = Path(path)
+    if not path.is_dir() or (path / "run.json").exists():
+        return
+    import shutil
+
+    for name in UNSTARTED_ENTRIES:
+        entry = path / name
+        if entry.is_dir():
+            shutil.rmtree(entry, ignore_errors=True)
+        elif entry.exists():
+            entry.unlink(missing_ok=True)
+    root = Path(runs_root).resolve() if runs_root is not None else None
+    while True:
+        try:
+            path.rmdir()
+        except OSError:
+            return  # something else is in there: not ours to remove
+        path = path.parent
+        if root is None or path.resolve() == root or root not in path.resolve().parents:
+            return
