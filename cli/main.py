@@ -186,7 +186,7 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
     return f"unknown config key {group}.{key}: {schema} does not declare it{where}"
 
 
-def _check_writable(root: Path) -> None:
+def _check_writable(root: Path, key: str = "runs_root") -> None:
     from lfd.errors import LfdError
 
     try:
@@ -195,8 +195,16 @@ def _check_writable(root: Path) -> None:
         probe.write_text("")
         probe.unlink()
     except OSError as exc:
-        raise LfdError(f"runs_root={root} is not writable ({exc.strerror}); set runs_root= to a writable "
+        raise LfdError(f"{key}={root} is not writable ({exc.strerror}); set {key}= to a writable "
                        "directory") from None
+
+
+def _check_run_dirs(args: list[str]) -> None:
+    """A resumed run's directory (or hydra.run.dir=) must be writable before Hydra opens its log
+    there: Hydra's own failure is a traceback, and a resume would otherwise fail after its setup."""
+    for arg in args:
+        if arg.startswith("hydra.run.dir=") and "${" not in arg:
+            _check_writable(Path(arg.split("=", 1)[1]), "resume" if "hydra.output_subdir=null" in args else "hydra.run.dir")
 
 
 def train_command(args: list[str]) -> int:
@@ -222,6 +230,7 @@ def train_command(args: list[str]) -> int:
     # `demos=<dataset id>` is shorthand for demos.dataset=<id> (ids contain '/', so demos is no group).
     args = [f"demos.dataset={a.split('=', 1)[1]}" if a.startswith("demos=") else a for a in args]
     check_overrides(args)
+    _check_run_dirs(args)
     multirun = any(a in ("-m", "--multirun") for a in args)
     sweep_dir = None
     if multirun:  # a known sweep directory, so its jobs can be counted afterwards, whatever the launcher

@@ -9,7 +9,7 @@ from omegaconf import OmegaConf
 
 from lfd.data.collect import collect
 from lfd.data.minari_io import (check_dataset_id, check_spaces, dataset_info, minari_root, open_dataset,
-                                write_dataset)
+                                read_episodes, write_dataset)
 from lfd.envs.sim_state import has_states, restore_sim_state
 from lfd.policy import make_expert
 from lfd.envs.make import make_env
@@ -60,7 +60,7 @@ def validate_command(dataset_id: str, env_cfg, root: str | None = None, episodes
     wanted = total if episodes is None else min(episodes, total)
     worst, checked, replayed = 0.0, 0, 0
     states_ok = True
-    for ep in dataset.iterate_episodes(episode_indices=list(range(wanted))):
+    for ep in read_episodes(dataset, dataset_id, list(range(wanted))):
         if not has_states(ep.infos):
             states_ok = False
             break

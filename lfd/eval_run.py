@@ -77,7 +77,7 @@ def reserve_result_file(out_dir: Path, stem: str) -> Path:
 def evaluate_checkpoint(ecfg: EvalConfig) -> dict:
     if ecfg.video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported by an env
-    from lfd.envs.make import make_env
+    from lfd.envs.make import check_saved_env_id, make_env
     from lfd.loops.base import EVAL_SEED_OFFSET
     from lfd.policy import load_policy
     from lfd.runs.checkpoint import read_meta, resolve_checkpoint
@@ -94,6 +94,7 @@ def evaluate_checkpoint(ecfg: EvalConfig) -> dict:
     # named by the step it holds, not its directory: a checkpoint handed over may have been renamed
     json_path = reserve_result_file(out_dir, result_name(f"step_{meta['step']}", ecfg.episodes, ecfg.video,
                                                          ecfg.deterministic))
+    check_saved_env_id(cfg.env.id, ckpt / "meta.json")  # before gym.make could import anything
     try:
         env = make_env(cfg.env, render_mode="rgb_array" if ecfg.video else None)
         policy = load_policy(ckpt, env, ecfg.device)

@@ -42,7 +42,7 @@ def load_policy(path, env=None, device: str = "cpu"):
     """
     from lfd.build import build_agent, resolve_device
     from lfd.config import from_saved
-    from lfd.envs.make import make_env
+    from lfd.envs.make import check_saved_env_id, make_env
     from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
 
     ckpt = resolve_checkpoint(path)
@@ -50,6 +50,8 @@ def load_policy(path, env=None, device: str = "cpu"):
     if "config" not in meta:
         raise LfdError(f"{ckpt}/meta.json has no config: not an lfd checkpoint")
     cfg = from_saved(meta["config"], strict=False)  # a checkpoint of an older lfd still evaluates
+    if env is None:  # the env comes from disk: it must not make gym.make import a module
+        check_saved_env_id(cfg.env.id, ckpt / "meta.json")
     probe = env if env is not None else make_env(cfg.env)
     spec = EnvSpec.of(probe)
     if (spec.obs_dim, spec.act_dim) != (meta.get("obs_dim", spec.obs_dim), meta.get("act_dim", spec.act_dim)):

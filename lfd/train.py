@@ -22,7 +22,7 @@ from lfd.data.samplers import build_sampler
 from lfd.data.storage import ReplayStorage
 from lfd.data.supervised import SupervisedData, split_episodes
 from lfd.envs.episode import run_episode
-from lfd.envs.make import EnvSpec, describe_space, make_env, make_vec_env, policy_input
+from lfd.envs.make import EnvSpec, check_saved_env_id, describe_space, make_env, make_vec_env, policy_input
 from lfd.errors import LfdError
 from lfd.loops.base import Interrupted
 from lfd.loops.demo_resets import DemoResets
@@ -32,7 +32,7 @@ from lfd.loops.on_policy import OnPolicyLoop
 from lfd.policy import Policy, make_expert
 from lfd.registry import ENV_LOOPS, lookup
 from lfd.rewards import build_reward
-from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
+from lfd.runs.checkpoint import load_checkpoint, read_meta, resolve_checkpoint
 from lfd.runs.metrics import MetricsLogger
 from lfd.runs.progress import LiveDisplay
 from lfd.runs.run_dir import Run, is_run_dir, load_run_config
@@ -67,11 +67,11 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         run.write_config()
     run.write_status("running")
     closers = [eval_env.close]
-    display = None
+    display = loop = None
     try:
         agent, normalizer = build_agent(cfg, spec, device)
         logger = MetricsLogger(run.path, cfg.logger, f"{cfg.algo.name}-{cfg.env.name}-s{cfg.seed}", as_dict(cfg),
-                               resume=checkpoint is not None)
+                               resume=False if checkpoint is None else read_meta(checkpoint)["step"])
         closers.insert(0, logger.close)
         parts = dict(cfg=cfg, run=run, eval_env=eval_env, spec=spec, agent=agent, policy=Policy(agent, spec, device),
                      normalizer=normalizer, rng=rng, logger=logger, device=device, closers=closers,
@@ -85,7 +85,8 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         result = loop.train()
     except BaseException as exc:
         status = "interrupted" if isinstance(exc, (KeyboardInterrupt, Interrupted)) else "failed"
-        run.write_status(status, error=str(exc) or type(exc).__name__)
+        progress = {"step": loop.step} if loop is not None and loop.step else {}  # (the README promises it)
+        run.write_status(status, error=str(exc) or type(exc).__name__, **progress)
         raise
     finally:
         if display is not None:
@@ -104,6 +105,8 @@ def resume_config(cfg, run_dir: Path, overrides: list[str]):
     if not is_run_dir(run_dir):
         raise LfdError(f"resume={run_dir} is not an lfd run directory (no config.yaml and run.json)")
     saved = load_run_config(run_dir)
+    if not any(o.lstrip("+~").startswith("env.id=") for o in overrides):  # an env.id=... given now is trusted
+        check_saved_env_id(OmegaConf.select(saved, "env.id"), run_dir / "config.yaml")
     for override in overrides:
         key, _, value = override.lstrip("+~").partition("=")
         if key == "resume" or key.startswith("hydra"):
@@ -225,7 +228,11 @@ LOOP_BUILDERS = {"off_policy": build_off_policy, "on_policy": build_on_policy, "
 
 def restore(loop, checkpoint: Path, cfg) -> None:
     state, _, replay = load_checkpoint(checkpoint, with_replay=True)
-    loop.load_state_dict(state, replay)
+    try:
+        loop.load_state_dict(state, replay)
+    except (KeyError, RuntimeError, ValueError, TypeError, IndexError) as exc:  # shapes or keys that do not fit
+        why = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())[:300]
+        raise LfdError(f"checkpoint {checkpoint} does not fit the run's config ({type(exc).__name__}: {why})") from None
     log.info("resumed %s from %s (step %d)", loop.run.path, checkpoint.name, loop.counters.step)
     if isinstance(loop, OffPolicyLoop) and cfg.trainer.save_replay and replay is None:
         log.warning("the checkpoint has no replay buffer: training continues with an empty one")

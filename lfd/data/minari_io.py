@@ -130,6 +130,28 @@ def check_spaces(dataset, env: gym.Env, dataset_id: str) -> None:
             raise LfdError(f"dataset {dataset_id} has {what} space {theirs}, but {env_id} has {ours}")
 
 
+def read_episodes(dataset, dataset_id: str, indices=None):
+    """The dataset's episodes, with a damaged file (a truncated HDF5, a missing group) as one line:
+    Minari opens the data file only when episodes are read, after open_dataset has succeeded."""
+    try:
+        yield from dataset.iterate_episodes(episode_indices=indices)
+    except Exception as exc:  # h5py / minari raise several types for damaged files (as in load_demos)
+        raise LfdError(f"dataset {dataset_id} is corrupt or unreadable ({exc.__class__.__name__}: "
+                       f"{str(exc).splitlines()[0][:200] if str(exc) else ''})") from None
+
+
+def _lfd_description(meta: dict) -> dict:
+    """What `lfd demos collect` wrote into the description (JSON); {} for another's, or a damaged one."""
+    text = meta.get("description")
+    if not isinstance(text, str) or not text.startswith("{"):
+        return {}
+    try:
+        parsed = json.loads(text)
+    except ValueError:  # edited by hand, or cut short: the dataset itself is still readable
+        return {}
+    return parsed if isinstance(parsed, dict) else {}
+
+
 def dataset_info(dataset_id: str, root: Optional[str] = None) -> dict:
     root_path = minari_root(root)
     dataset = open_dataset(dataset_id, root_path)
@@ -141,8 +163,11 @@ def dataset_info(dataset_id: str, root: Optional[str] = None) -> dict:
     except Exception as exc:
         raise LfdError(f"dataset {dataset_id} is corrupt or unreadable ({exc.__class__.__name__})") from None
     meta_path = root_path / dataset_id / "data" / "metadata.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
-    lfd_meta = json.loads(meta.get("description") or "{}") if str(meta.get("description", "")).startswith("{") else {}
+    try:
+        meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    except (OSError, ValueError):
+        meta = {}
+    lfd_meta = _lfd_description(meta if isinstance(meta, dict) else {})
 
     return {"dataset_id": dataset_id, "path": str(root_path / dataset_id), "episodes": dataset.total_episodes,
             "steps": dataset.total_steps, "return_mean": float(np.mean(returns)), "return_std": float(np.std(returns)),

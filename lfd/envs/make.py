@@ -13,6 +13,7 @@ import functools
 import io
 import os
 import re
+import sys
 from dataclasses import dataclass
 from typing import Any, Optional
 
@@ -62,11 +63,29 @@ def _make_one(env_id: str, kwargs: dict, max_episode_steps: Optional[int], rende
         raise LfdError(f"cannot make env '{env_id}': {exc}") from None
     except TypeError as exc:
         raise LfdError(f"cannot make env '{env_id}' with env.kwargs={kwargs}: {exc}") from None
+    except ImportError as exc:  # 'module:Env-v0' names a module to import first; it may not exist
+        raise LfdError(f"cannot make env '{env_id}': importing its module failed "
+                       f"({exc.__class__.__name__}: {str(exc).splitlines()[0] if str(exc) else exc})") from None
     if isinstance(env.observation_space, gym.spaces.Dict) and is_goal_space(env.observation_space):
         return env
     if not isinstance(env.observation_space, (gym.spaces.Box, gym.spaces.Discrete)):
         env = gym.wrappers.FlattenObservation(env)
     return env
+
+
+def check_saved_env_id(env_id, source) -> None:
+    """Refuse an env id read from disk (a checkpoint's meta.json, a run's config.yaml) that would
+    make gym.make import a module: 'evilmod:Pendulum-v1' imports evilmod, from the working
+    directory too. Loading a run must never run code the user did not name on the command line;
+    an id already registered, or whose module is already imported, imports nothing new."""
+    env_id = str(env_id)
+    if ":" not in env_id or env_id in gym.registry:
+        return
+    module = env_id.split(":", 1)[0]
+    if module in sys.modules:
+        return
+    raise LfdError(f"{source} names env id '{env_id}', which would import the module '{module}'; lfd imports "
+                   f"no module named only on disk (to trust it, resume with env.id={env_id} on the command line)")
 
 
 def is_goal_space(space: gym.Space) -> bool:

@@ -9,6 +9,7 @@ runs logs, evaluations and checkpoints whenever the step count crosses their thr
 
 from __future__ import annotations
 
+import logging
 import signal
 import time
 from dataclasses import dataclass, field
@@ -16,15 +17,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lfd.errors import LfdError
+from lfd.loops.guard import check_metrics, check_state
 from lfd.runs.evaluate import evaluate
 from lfd.runs.metrics import MeanAccumulator
 from lfd.seeding import rng_state, set_rng_state
 
 EVAL_SEED_OFFSET = 1_000_000  # evaluation episodes never share seeds with training episodes
+# Ctrl-C, and SIGTERM: what Slurm (and most schedulers) send on preemption or at the time limit.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+log = logging.getLogger("lfd")
 
 
 class Interrupted(LfdError):
-    """Ctrl-C: the loop stopped at a consistent point and saved a checkpoint."""
+    """Ctrl-C or SIGTERM: the loop stopped at a consistent point and saved a checkpoint."""
 
 
 @dataclass
@@ -74,6 +80,7 @@ class EnvLoop:
         self.episode_stats = EpisodeStats()
         self.update_metrics = MeanAccumulator()
         self.stop_requested = False
+        self.stop_signal = signal.SIGINT
         self.last_eval: dict = {}
         self.demo_resets = demo_resets
         self.reward = reward  # a RewardMix (lfd.rewards), or None: the env's reward as it is
@@ -95,8 +102,14 @@ class EnvLoop:
         if self.reward is not None and "reward" in state:
             self.reward.load_state_dict(state["reward"])
 
+    @property
+    def step(self) -> int:
+        return self.counters.step
+
     def save(self) -> None:
-        self.run.save_checkpoint(self.counters.step, self.state_dict(), None)
+        state = self.state_dict()
+        check_state(state, self.counters.step)  # never a non-finite checkpoint: the last finite one stays latest
+        self.run.save_checkpoint(self.counters.step, state, None)
 
     # ----------------------------------------------------------------------------------- loop
     def _begin(self) -> None:
@@ -108,12 +121,18 @@ class EnvLoop:
 
     def train(self) -> dict:
         total = self.trainer.total_steps
+        if self.counters.step >= total:  # a resumed run that is already finished
+            recorded = self.run.final_eval()
+            if recorded is not None:  # evaluating again would only append a duplicate final evaluation
+                log.info("the run is already at step %d (trainer.total_steps=%d): nothing to train; raise "
+                         "trainer.total_steps to go further", self.counters.step, total)
+                return recorded
         next_log = _next_multiple(self.counters.step, self.trainer.log_every)
         next_eval = _next_multiple(self.counters.step, self.trainer.eval_every)
         next_ckpt = _next_multiple(self.counters.step, self.trainer.checkpoint_every)
         t_start, t_log, step_log = time.perf_counter(), time.perf_counter(), self.counters.step
         wall_offset = self.counters.wall_time
-        previous_handler = signal.signal(signal.SIGINT, self._request_stop)
+        previous = {sig: signal.signal(sig, self._request_stop) for sig in STOP_SIGNALS}
         try:
             self._begin()
             while self.counters.step < total and not self.stop_requested:
@@ -132,10 +151,12 @@ class EnvLoop:
                     self.save()
                     next_ckpt = _next_multiple(step, self.trainer.checkpoint_every)
         finally:
-            signal.signal(signal.SIGINT, previous_handler)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
         if self.stop_requested:
             self.save()
-            raise Interrupted(f"interrupted at step {self.counters.step}; checkpoint saved; continue with "
+            by = "" if self.stop_signal == signal.SIGINT else f" by {signal.Signals(self.stop_signal).name}"
+            raise Interrupted(f"interrupted{by} at step {self.counters.step}; checkpoint saved; continue with "
                               f"`lfd train resume={self.run.path}`")
         result = self._evaluate()
         self.save()
@@ -144,7 +165,7 @@ class EnvLoop:
     def _request_stop(self, signum, frame) -> None:
         if self.stop_requested:  # a second Ctrl-C: stop now, keeping the last complete checkpoint
             raise KeyboardInterrupt
-        self.stop_requested = True
+        self.stop_requested, self.stop_signal = True, signum
 
     def _track_episodes(self, reward: np.ndarray, done: np.ndarray, info: dict) -> None:
         """Add one step of env rewards (the task's, before any reward mix) to the running episodes."""
@@ -162,6 +183,8 @@ class EnvLoop:
     # ---------------------------------------------------------------------------- reporting
     def _log_train(self, sps: float) -> None:
         metrics = {f"train/{k}": v for k, v in self.update_metrics.pop().items()}
+        check_metrics(metrics, self.counters.step)  # the means are synced here anyway: no cost per update
+        check_state(self.agent.state_dict(), self.counters.step)
         metrics.update(self.episode_stats.pop())
         metrics.update({"sps": round(sps, 1), "updates": self.counters.updates,
                         "episodes": self.counters.episodes})
@@ -171,6 +194,7 @@ class EnvLoop:
         self.display.update(self.counters.step, sps=sps)
 
     def _evaluate(self) -> dict:
+        check_state(self.agent.state_dict(), self.counters.step)  # no NaN actions into the eval env
         self.last_eval = evaluate_and_log(self.policy, self.eval_env, self.cfg, self.counters.step,
                                           self.counters.wall_time, self.logger, self.display)
         return self.last_eval

@@ -10,6 +10,7 @@ evaluation schedule ``trainer.eval_every``, both counted in gradient updates: th
 from __future__ import annotations
 
 import copy
+import signal
 import time
 
 import numpy as np
@@ -17,6 +18,7 @@ import numpy as np
 from lfd.envs.episode import run_episode
 from lfd.envs.make import policy_input
 from lfd.loops.base import evaluate_and_log
+from lfd.loops.guard import check_metrics, check_state
 from lfd.runs.metrics import MeanAccumulator
 from lfd.seeding import rng_state
 
@@ -39,6 +41,22 @@ class ImitationLoop:
     def wall(self) -> float:
         return time.perf_counter() - self.t0
 
+    @property
+    def step(self) -> int:
+        return self.updates
+
+    def train(self) -> dict:
+        """``_train``, with SIGTERM (a scheduler's preemption) ending it like Ctrl-C does: these runs
+        are short and not resumable, so both stop at once and the run is recorded as interrupted."""
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        try:
+            return self._train()
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+
+    def _train(self) -> dict:
+        raise NotImplementedError
+
     def run_updates(self, n: int) -> None:
         """Up to ``n`` updates (never past the budget), evaluating whenever the schedule says so."""
         for _ in range(min(n, self.total - self.updates)):
@@ -50,12 +68,15 @@ class ImitationLoop:
 
     def log_train(self, extra: dict | None = None) -> None:
         metrics = {f"train/{k}": v for k, v in self.metrics.pop().items()}
+        check_metrics(metrics, self.updates)
+        check_state(self.agent.state_dict(), self.updates)
         self.logger.log(self.updates, self.wall(), {**metrics, **self.extra, **(extra or {})})
         self.display.update(self.updates)
 
     def evaluate(self, force: bool = False) -> dict:
         if not force and self.last_eval.get("step") == self.updates:  # the schedule already evaluated these weights
             return self.last_eval
+        check_state(self.agent.state_dict(), self.updates)  # no NaN actions into the eval env
         self.last_eval = evaluate_and_log(self.policy, self.eval_env, self.cfg, self.updates, self.wall(),
                                           self.logger, self.display, self.extra)
         return self.last_eval
@@ -64,7 +85,12 @@ class ImitationLoop:
         state = {"agent": self.agent.state_dict(), "normalizer": self.normalizer.state_dict(),
                  "rng": rng_state(self.rng), "counters": {"step": self.updates, "updates": self.updates,
                                                           "wall_time": self.wall(), **self.extra}}
+        check_state(state, self.updates)  # never a non-finite checkpoint
         self.run.save_checkpoint(self.updates, state, None)
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
 
 
 def _next_eval(updates: int, every: int) -> float:
@@ -78,7 +104,7 @@ class OfflineBCLoop(ImitationLoop):
         super().__init__(cfg, **kwargs)
         self.holdout = holdout
 
-    def train(self) -> dict:
+    def _train(self) -> dict:
         a = self.algo
         best, best_state, bad_checks = float("inf"), None, 0
         while self.updates < self.total:
@@ -130,7 +156,7 @@ class DAggerLoop(ImitationLoop):
         self.data.extend(inputs, np.stack(labels))
         self.normalizer.update(inputs)
 
-    def train(self) -> dict:
+    def _train(self) -> dict:
         a = self.algo
         self.run_updates(a.initial_updates)
         self.log_train()

@@ -16,6 +16,7 @@ import torch
 from lfd.envs.make import policy_input
 from lfd.errors import LfdError
 from lfd.loops.base import EnvLoop, final_observations
+from lfd.loops.guard import check_actions, check_state
 
 
 class OffPolicyLoop(EnvLoop):
@@ -36,8 +37,10 @@ class OffPolicyLoop(EnvLoop):
             self.storage.close_episodes()
 
     def save(self) -> None:
+        state = self.state_dict()
+        check_state(state, self.counters.step)  # never a non-finite checkpoint: the last finite one stays latest
         replay = self.storage.state_dict() if self.trainer.save_replay else None
-        self.run.save_checkpoint(self.counters.step, self.state_dict(), replay)
+        self.run.save_checkpoint(self.counters.step, state, replay)
 
     # ----------------------------------------------------------------------------------- loop
     def _begin(self) -> None:
@@ -85,6 +88,7 @@ class OffPolicyLoop(EnvLoop):
                 unit_action = self.rng.uniform(-1.0, 1.0, size=(self.n, self.spec.act_dim))
         else:
             unit_action = self.agent.act(torch.as_tensor(policy_input(obs), device=self.agent.device)).cpu().numpy()
+            check_actions(unit_action, self.counters.step, self.state_dict)  # no NaN action reaches the env
         env_action = self.spec.to_env_action(unit_action)
         if self.overlap:
             self.envs.step_async(env_action)

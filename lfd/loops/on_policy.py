@@ -14,6 +14,7 @@ import torch
 from lfd.data.rollout import Rollout, RolloutBatch, gae
 from lfd.envs.make import policy_input
 from lfd.loops.base import EnvLoop, final_observations
+from lfd.loops.guard import check_actions, check_metrics, check_state
 
 
 class OnPolicyLoop(EnvLoop):
@@ -30,6 +31,7 @@ class OnPolicyLoop(EnvLoop):
         for _ in range(self.algo.n_steps):
             x = policy_input(obs)
             action, log_prob, value = (t.cpu().numpy() for t in agent.explore(torch.as_tensor(x, device=agent.device)))
+            check_actions(action, self.counters.step, self.state_dict)  # no NaN action reaches the env
             next_obs, reward, terminated, truncated, info = self.envs.step(spec.to_env_action(action))
             done = np.logical_or(terminated, truncated)
             final = policy_input(final_observations(next_obs, info, done))
@@ -49,6 +51,10 @@ class OnPolicyLoop(EnvLoop):
         metrics.update(agent.update(self._batch(rollout)))
         self.update_metrics.add(metrics)
         self.counters.updates += 1
+        # Once per rollout (a sync of a few scalars): NaN weights would fail inside the next rollout's
+        # sampling (torch rejects NaN probabilities) with a traceback instead of this one line.
+        check_metrics(metrics, self.counters.step)
+        check_state(self.agent.state_dict(), self.counters.step)
         # After the update, so the rollout's log-probs and values were taken under one set of statistics.
         self.normalizer.update(rollout.flat("obs"))
 

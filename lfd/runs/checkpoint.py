@@ -26,30 +26,48 @@ STEP_DIR = re.compile(r"^step_(\d+)$")
 
 def _write_atomic(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def save_checkpoint(ckpt_root: Path, step: int, state: dict, meta: dict,
                     replay: Optional[dict] = None, keep: int = 3) -> Path:
-    ckpt_root.mkdir(parents=True, exist_ok=True)
     final = ckpt_root / f"step_{step}"
     tmp = ckpt_root / f".step_{step}.tmp"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    torch.save(state, tmp / "state.pt")
-    if replay is not None:
-        torch.save(replay, tmp / "replay.pt")
-    (tmp / "meta.json").write_text(json.dumps({**meta, "step": step}, indent=2))
-    if final.exists():  # the same step saved twice (e.g. an interrupt right after a periodic save)
-        shutil.rmtree(final)
-    os.replace(tmp, final)
-    _write_atomic(ckpt_root / "latest", final.name + "\n")
+    try:
+        ckpt_root.mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        torch.save(state, tmp / "state.pt")
+        if replay is not None:
+            torch.save(replay, tmp / "replay.pt")
+        (tmp / "meta.json").write_text(json.dumps({**meta, "step": step}, indent=2))
+        if final.exists():  # the same step saved twice (e.g. an interrupt right after a periodic save)
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+        _write_atomic(ckpt_root / "latest", final.name + "\n")
+    # A full disk, a quota, a directory gone read-only: one line, and no half-written directory.
+    # (torch.save reports a failed write on a full disk as a RuntimeError from its zip writer.)
+    except (OSError, RuntimeError) as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        text = str(exc).strip().splitlines() or [type(exc).__name__]
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else text[0][:200]
+        raise LfdError(f"cannot write checkpoint {final}: {reason}; the previous checkpoint is kept") from None
     _prune(ckpt_root, keep, newest=final)
     return final
+
+
+def remove_partial_checkpoints(ckpt_root: Path) -> None:
+    """Delete the ``.step_<n>.tmp`` directories that a crash (or a kill) during a write left behind."""
+    for partial in ckpt_root.glob(".step_*.tmp"):
+        shutil.rmtree(partial, ignore_errors=True)
 
 
 def _step_dirs(ckpt_root: Path) -> list[Path]:

@@ -10,6 +10,8 @@ from typing import Any
 
 import torch
 
+from lfd.errors import LfdError
+
 
 class MeanAccumulator:
     """Sums metric tensors without converting them each update; ``pop()`` gives the means."""
@@ -40,14 +42,22 @@ def _clean(value: Any):
 class MetricsLogger:
     """One JSON object per event, flushed as written, so a crash loses nothing logged so far."""
 
-    def __init__(self, run_dir: Path, logger_cfg, run_name: str, config: dict, resume: bool):
+    def __init__(self, run_dir: Path, logger_cfg, run_name: str, config: dict, resume: bool | int):
+        """``resume``: False for a new run; True, or the step of the checkpoint resumed from, to append.
+        With a step, the rows logged after that checkpoint (the run went on past it before it was
+        killed) are dropped first, so that no step is logged twice."""
         self.path = run_dir / "metrics.jsonl"
-        self.file = open(self.path, "a" if resume else "w", buffering=1)
+        resume_step = None if isinstance(resume, bool) else int(resume)
+        if resume_step is not None and self.path.exists():
+            truncate_metrics(self.path, resume_step)
+        self.file = open(self.path, "a" if resume is not False else "w", buffering=1)
         self.tb = None
         if logger_cfg.tensorboard:
             from torch.utils.tensorboard import SummaryWriter  # imported only when used: slow import
 
-            self.tb = SummaryWriter(str(run_dir / "tb"))
+            # purge_step: TensorBoard hides the events after the checkpoint, as metrics.jsonl drops them.
+            purge = None if resume_step is None else resume_step + 1
+            self.tb = SummaryWriter(str(run_dir / "tb"), purge_step=purge)
         self.wandb = None
         if logger_cfg.wandb.mode != "disabled":
             import wandb
@@ -59,7 +69,10 @@ class MetricsLogger:
 
     def log(self, step: int, wall_time: float, metrics: dict) -> None:
         metrics = {k: _clean(v) for k, v in metrics.items()}
-        self.file.write(json.dumps({"step": step, "wall_time": round(wall_time, 3), **metrics}) + "\n")
+        try:
+            self.file.write(json.dumps({"step": step, "wall_time": round(wall_time, 3), **metrics}) + "\n")
+        except OSError as exc:  # a full disk: one line, not a traceback from deep in the loop
+            raise LfdError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         if self.tb is not None:
             for key, value in metrics.items():
                 if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -73,6 +86,33 @@ class MetricsLogger:
             self.tb.close()
         if self.wandb is not None:
             self.wandb.finish()
+
+
+def truncate_metrics(path: Path, step: int) -> None:
+    """Keep the rows with ``step <= step`` (and no torn line), replacing the file atomically.
+
+    A run killed after its last checkpoint logged rows that its resume logs again; kept, they
+    made steps repeat or go backwards and ``lfd report`` count them twice. A torn last line
+    (killed mid-write) would otherwise swallow the first row appended after it.
+    """
+    kept = []
+    for line in Path(path).read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(row, dict) and row.get("step", 0) <= step:
+            kept.append(line + "\n")
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "w") as f:
+            f.writelines(kept)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise LfdError(f"cannot rewrite {path} for the resume: {exc.strerror or exc}") from None
 
 
 def read_metrics(path: Path) -> list[dict]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import platform
 import sys
@@ -24,7 +25,9 @@ from omegaconf import OmegaConf
 import lfd
 from lfd.config import as_dict
 from lfd.errors import LfdError
-from lfd.runs.checkpoint import _write_atomic, save_checkpoint
+from lfd.runs.checkpoint import _write_atomic, remove_partial_checkpoints, save_checkpoint
+
+log = logging.getLogger("lfd")
 
 
 def config_hash(config: dict) -> str:
@@ -63,6 +66,8 @@ class Run:
         except OSError as exc:
             raise LfdError(f"cannot write the run directory {self.path}: {exc.strerror}; "
                            "set runs_root= to a writable place") from None
+        if self.checkpoints.is_dir():  # a resume: what a crash mid-write left behind
+            remove_partial_checkpoints(self.checkpoints)
 
     def write_config(self) -> None:
         _write_atomic(self.path / "config.yaml", OmegaConf.to_yaml(self.config))
@@ -73,8 +78,23 @@ class Run:
             "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "command": " ".join(sys.argv),
             "host": platform.node(), "python": platform.python_version(),
             **{k: v for k, v in self.meta.items() if k != "config"}}  # config.yaml holds the config
+        if status in ("running", "done"):
+            record.pop("error", None)  # a resumed run that goes on (or finishes) has no error any more
         record.update(status=status, updated=time.strftime("%Y-%m-%dT%H:%M:%S"), pid=os.getpid(), **extra)
-        _write_atomic(record_path, json.dumps(record, indent=2))
+        try:
+            _write_atomic(record_path, json.dumps(record, indent=2))
+        except OSError as exc:
+            if status == "running":
+                raise LfdError(f"cannot write {record_path}: {exc.strerror or exc}") from None
+            # Recording how a run ended must not hide why it ended (a full disk, typically).
+            log.warning("could not record status %s in %s: %s", status, record_path, exc.strerror or exc)
+
+    def final_eval(self) -> dict | None:
+        """The final evaluation run.json recorded when the run finished, or None."""
+        try:
+            return json.loads((self.path / "run.json").read_text()).get("final_eval")
+        except (OSError, ValueError):
+            return None
 
     def save_checkpoint(self, step: int, state: dict, replay: dict | None) -> Path:
         return save_checkpoint(self.checkpoints, step, state, self.meta, replay,
