@@ -202,9 +202,20 @@ def _check_writable(root: Path, key: str = "runs_root") -> None:
 def _check_run_dirs(args: list[str]) -> None:
     """A resumed run's directory (or hydra.run.dir=) must be writable before Hydra opens its log
     there: Hydra's own failure is a traceback, and a resume would otherwise fail after its setup."""
+    from lfd.errors import LfdError
+
     for arg in args:
-        if arg.startswith("hydra.run.dir=") and "${" not in arg:
-            _check_writable(Path(arg.split("=", 1)[1]), "resume" if "hydra.output_subdir=null" in args else "hydra.run.dir")
+        if not arg.startswith("hydra.run.dir=") or "${" in arg:
+            continue
+        try:
+            _check_writable(Path(arg.split("=", 1)[1]), "hydra.run.dir")
+        except LfdError as exc:
+            resumed = [a.split("=", 1)[1] for a in args if a.startswith("resume=")]
+            if not resumed:
+                raise
+            reason = str(exc).split(" is not writable ", 1)[-1].split(";")[0]
+            raise LfdError(f"resume={resumed[-1]} is not writable {reason}; a resumed run writes into its own "
+                           "directory (copy it somewhere writable)") from None
 
 
 def train_command(args: list[str]) -> int:
