@@ -270,7 +270,7 @@ def test_a_run_dir_under_a_regular_file_is_one_line(lfd, tmp_path):
 
 def test_partial_checkpoint_dirs_are_removed_on_resume(lfd):
     run = lfd("train", "algo=sac", "env=pendulum", "preset=smoke").run_dir
-    partial = run / "checkpoints" / ".step_400.tmp"
+    partial = run / "checkpoints" / ".step_250.tmp"  # (a step this resume will not save again)
     partial.mkdir()
     (partial / "state.pt").write_bytes(b"partial")
     result = lfd("train", f"resume={run}", "trainer.total_steps=400")
