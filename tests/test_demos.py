@@ -138,7 +138,7 @@ def test_bad_demos_input(lfd, minari_root):
         (["train", "algo=bc", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "demos.episodes=9"],
          "has 2 episodes"),
         (["train", "algo=bc", "env=fetch_push", "demos=fetch_reach/scripted-v0"], "observation space"),
-        (["train", "algo=bc", "env=fetch_reach"], "give demos=<dataset id>"),
+        (["train", "algo=bc", "env=fetch_reach", "demos.collect=false"], "give demos=<dataset id>"),
     ]
     for args, message in cases:
         result = lfd(*args)
