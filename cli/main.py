@@ -220,6 +220,23 @@ def _check_run_dirs(args: list[str]) -> None:
                            "directory (copy it somewhere writable)") from None
 
 
+def _saved_choices(run_dir: Path, args: list[str]) -> list[str]:
+    """``algo=<the run's>`` etc. for the groups the command line does not choose itself."""
+    import yaml
+
+    try:
+        saved = yaml.safe_load((run_dir / "config.yaml").read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        return []  # resume reports the unreadable config itself
+    chosen = {a.split("=", 1)[0] for a in args if "=" in a}
+    out = []
+    for group in ("algo", "env", "model", "reward"):
+        name = (saved.get(group) or {}).get("name")
+        if group not in chosen and name and (conf_dir() / group / f"{name}.yaml").is_file():
+            out.append(f"{group}={name}")
+    return out
+
+
 def train_command(args: list[str]) -> int:
     import hydra
     from omegaconf import OmegaConf
@@ -239,7 +256,9 @@ def train_command(args: list[str]) -> int:
         if not is_run_dir(run_dir):
             raise LfdError(f"resume={run_dir} is not an lfd run directory (no config.yaml and run.json)")
         # Continue in the same directory; Hydra's record of the first composition stays as it was.
-        args = args + [f"hydra.run.dir={run_dir}", "hydra.output_subdir=null"]
+        # Compose with the run's own group choices, so that an override of one of its keys is judged
+        # against its schema (a PPO run's algo.n_steps), not the default algo's.
+        args = _saved_choices(run_dir, args) + args + [f"hydra.run.dir={run_dir}", "hydra.output_subdir=null"]
     # `demos=<dataset id>` is shorthand for demos.dataset=<id> (ids contain '/', so demos is no group).
     args = [f"demos.dataset={a.split('=', 1)[1]}" if a.startswith("demos=") else a for a in args]
     check_overrides(args)

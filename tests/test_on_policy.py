@@ -124,6 +124,18 @@ def test_ppo_resume_continues_from_the_checkpoint(lfd):
     assert status["status"] == "done" and status["step"] == 640
     updates = [e["updates"] for e in read_jsonl(first.run_dir / "metrics.jsonl") if "sps" in e]
     assert updates[-1] == 10  # 5 rollouts of 64 before the resume, 5 after
+    # No replay buffer to miss: an on-policy resume does not warn about one.
+    assert "no replay buffer" not in resumed.out + resumed.err
+
+
+def test_resume_judges_overrides_against_the_runs_own_algo(lfd):
+    """An override of a key of the run's (non-default) algo is judged against its schema: a PPO key
+    is a resume conflict, not "Key ... not in 'SACConfig'" (the default algo's)."""
+    first = lfd("train", "algo=ppo", "env=cartpole", "preset=smoke")
+    assert first.code == 0, first.err
+    changed = lfd("train", f"resume={first.run_dir}", "algo.n_steps=32")
+    assert changed.code == 2 and "SACConfig" not in changed.err
+    assert "resume: algo.n_steps=32 conflicts with the run's algo.n_steps=64" in changed.err
 
 
 def test_on_policy_runs_reproduce_from_the_seed(lfd, tmp_path):
