@@ -80,7 +80,11 @@ class ActorCriticConfig(OffPolicyConfig):
     tau: float = 0.005  # polyak factor for target networks
     actor_lr: float = 3e-4
     critic_lr: float = 3e-4
-    bc_weight: float = 0.0  # Nair et al.'s behaviour-cloning loss on demo rows, relative to -mean Q
+    # The actor loss with demos (Nair et al. 2018): q_weight * (-mean Q) + bc_weight * (mean over demo
+    # rows of the Q-filtered ||pi(s) - a_demo||^2). The paper's lambda1 = 1e-3 and lambda2 = 1/N_D on
+    # the summed BC loss are q_weight=0.001, bc_weight=1 (BC 1000x the Q term); lfd's default keeps 1, 1.
+    bc_weight: float = 0.0  # lambda2 (x N_D): weight of the behaviour-cloning loss on demo rows
+    q_weight: float = 1.0  # lambda1: weight of -mean Q(s, pi(s)) in the actor loss
     q_filter: bool = True  # apply the BC loss only where Q(s, a_demo) > Q(s, pi(s))
 
 
@@ -397,6 +401,7 @@ RANGES: dict[str, tuple] = {
     "max_kl": (0.0, None, True), "clip": (0.0, None, True), "patience": (1, None, False),
     "check_every": (1, None, False), "iterations": (1, None, False), "exploration_steps": (0, None, False),
     "target_update_every": (1, None, False), "policy_delay": (1, None, False), "init_alpha": (0.0, None, True),
+    "q_weight": (0.0, None, False), "bc_weight": (0.0, None, False),
 }
 
 

@@ -119,3 +119,24 @@ def test_sac_with_demos_clones_the_policy_mean_not_a_sample():
     # The critic steps before the actor loss, but the actor's weights are those the mean was read from.
     assert float(metrics["bc_loss"]) == pytest.approx(float(expected), rel=1e-5)
     assert float(metrics["q_filter_pass"]) == 1.0
+
+
+def test_nair_weighting_scales_the_q_term_of_the_actor_loss():
+    """algo.q_weight is Nair et al.'s lambda1: with it at 1e-3 the actor loss is 1e-3 (-mean Q) + BC."""
+    from lfd.algos.td3 import TD3
+
+    losses = {}
+    for q_weight in (1.0, 1e-3):
+        torch.manual_seed(0)
+        agent = TD3(TD3Config(bc_weight=1.0, q_weight=q_weight, q_filter=False, policy_delay=1),
+                    ModelConfig(hidden=[16]), 3, 2, RunningNormalizer(3, enabled=False), torch.device("cpu"))
+        torch.manual_seed(1)
+        n = 16
+        batch = Batch(obs=torch.randn(n, 3), action=torch.rand(n, 2) * 2 - 1, reward=torch.randn(n),
+                      next_obs=torch.randn(n, 3), terminated=torch.zeros(n), demo=torch.ones(n))
+        metrics = agent.update(batch)
+        losses[q_weight] = (float(metrics["actor_loss"]), float(metrics["bc_loss"]))
+    (full, bc_full), (paper, bc_paper) = losses[1.0], losses[1e-3]
+    assert bc_full == pytest.approx(bc_paper)  # same seed, same critic step: the same BC term
+    q_term = full - bc_full  # -mean Q
+    assert paper == pytest.approx(1e-3 * q_term + bc_paper, rel=1e-5)

@@ -120,8 +120,12 @@ def actor_step(agent, actor_loss: torch.Tensor, batch, obs: torch.Tensor, bc_act
                q_bc_action: torch.Tensor | None, metrics: dict) -> None:
     """The actor's gradient step, with Nair et al.'s Q-filtered BC term added where the batch has
     demo rows and ``algo.bc_weight > 0``: ``bc_action`` is the action the actor clones (TD3/DDPG:
-    mu(s); SAC: its mean, tanh(mu(s))), ``q_bc_action`` the critic's value of it for the filter."""
+    mu(s); SAC: its mean, tanh(mu(s))), ``q_bc_action`` the critic's value of it for the filter.
+    ``actor_loss`` (the algorithm's own: -mean Q, or SAC's) is weighted by ``algo.q_weight``
+    (Nair et al.'s lambda1) whenever demo rows are in the batch."""
     if uses_bc(agent, batch):
+        if agent.cfg.q_weight != 1.0:
+            actor_loss = agent.cfg.q_weight * actor_loss
         bc, bc_metrics = bc_term(batch, bc_action, agent.q_now(obs, batch.action), q_bc_action.detach(),
                                  agent.cfg.q_filter)
         actor_loss = actor_loss + agent.cfg.bc_weight * bc
