@@ -105,8 +105,13 @@ def _train_task(cfg):
 
     from lfd.runs.run_dir import record_failure
 
+    from lfd.runs import progress
+
     hc = HydraConfig.get()
     multirun = hc.mode == RunMode.MULTIRUN  # (train() sets each job's thread count, whatever its process)
+    # A job's progress lines carry its run directory's name (<n>-<algo>-<env>-s<seed>): parallel jobs
+    # interleave their lines on one terminal. Set per job (launchers may run several in one process).
+    progress.JOB_TAG = Path(hc.runtime.output_dir).name if multirun else None
     try:
         result = train(cfg, Path(hc.runtime.output_dir), list(hc.overrides.task))
         objective = result["success_rate"] if cfg.trainer.objective == "success" else result["return_mean"]
@@ -232,6 +237,9 @@ def train_command(args: list[str]) -> int:
         sweep_dir = Path(given[-1]) if given else Path(root) / "multirun" / time.strftime("%Y%m%d-%H%M%S")
         if not given:
             args = args + [f"hydra.sweep.dir={sweep_dir}"]
+        # Said first, so the jobs' directories can be watched (or `lfd sweep status`-ed) while they run.
+        print(f"sweep {sweep_dir}: one run directory per job (lfd sweep status {sweep_dir})",
+              file=sys.stderr, flush=True)
     sys.argv = ["lfd train", *args]
     os.environ.setdefault("HYDRA_FULL_ERROR", "0")
     hydra.main(config_path=str(conf_dir()), config_name="train", version_base="1.3")(_train_task)()
@@ -334,13 +342,24 @@ def demos_command(args: list[str]) -> int:
     raise LfdError(f"unknown demos command '{verb}'; valid: collect, info, validate")
 
 
+def _is_path(key: str, value) -> bool:
+    return isinstance(value, Path) or (isinstance(value, str) and (
+        key == "path" or key.endswith(("_path", "_dir")) or value.startswith(os.sep)))
+
+
 def _print_summary(console, title: str, summary: dict) -> None:
+    """A key/value table; paths go below it, whole, on their own lines: a table cell at 80 columns
+    cuts or folds a long path, which then cannot be copied."""
     from rich.table import Table
 
     table = Table(title=title, show_header=False)
+    paths = {k: v for k, v in summary.items() if _is_path(k, v)}
     for key, value in summary.items():
-        table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+        if key not in paths:
+            table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
     console.print(table)
+    for key, value in paths.items():
+        console.print(f"{key}: {value}", soft_wrap=True, markup=False, highlight=False)
 
 
 # ------------------------------------------------------------------------------------------ eval
@@ -364,7 +383,7 @@ def eval_command(args: list[str]) -> int:
     console.print(table)
     # a new file per evaluation (earlier ones are kept); soft_wrap keeps each path on one line
     console.print(f"wrote {result['eval_json']}" + (f" and {result['video']}" if "video" in result else ""),
-                  soft_wrap=True)
+                  soft_wrap=True, markup=False, highlight=False)
     return 0
 
 
@@ -405,9 +424,11 @@ def report_command(args: list[str]) -> int:
                       f"[{r['iqm_ci_low']:.4g}, {r['iqm_ci_high']:.4g}]", norm, str(r["final_step"]))
     console = Console()
     console.print(table)
+    # soft_wrap: notes and paths are printed whole (the terminal wraps them), never cut or folded
+    # at the console's width, so a path can be copied from the output
     for note in report["notes"]:
-        console.print(f"note: {note}")
-    console.print("wrote " + ", ".join(str(p) for p in written))
+        console.print(f"note: {note}", soft_wrap=True, markup=False, highlight=False)
+    console.print("wrote " + ", ".join(str(p) for p in written), soft_wrap=True, markup=False, highlight=False)
     return 0
 
 

@@ -26,3 +26,18 @@ hydra:
   job:
     name: train  # Hydra's log file: <run>/train.log
     chdir: false
+  # Hydra's own log lines (the launcher's). hydra-joblib-launcher logs its whole Joblib.Parallel(...)
+  # argument list at INFO before every sweep: dropped by a filter, its other lines kept.
+  hydra_logging:
+    filters:
+      no_joblib_banner:
+        (): lfd.runs.progress.DropJoblibBanner
+    loggers:
+      hydra_plugins.hydra_joblib_launcher._core:
+        filters: [no_joblib_banner]
+  # Each job's log (console and <run>/train.log): lfd's lines at INFO; PyOpenGL's "No
+  # OpenGL_accelerate module loaded" (MUJOCO_GL=egl imports it) is noise to a user.
+  job_logging:
+    loggers:
+      OpenGL:
+        level: WARNING

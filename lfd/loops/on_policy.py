@@ -8,6 +8,8 @@ evaluations and checkpoints follow the step schedule of :class:`EnvLoop`.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import torch
 
@@ -27,7 +29,18 @@ class OnPolicyLoop(EnvLoop):
         agent, spec = self.agent, self.spec
         rollout = Rollout(self.algo.n_steps, self.n, spec.obs_dim, spec.stored_act_dim)
         obs = self.obs
+        # Ctrl-C mid-rollout stops within a step instead of finishing n_steps (seconds to minutes).
+        # The partial rollout is discarded and the counters go back to where it started, so the
+        # checkpoint saved at the stop is the state after the last completed update: its step count
+        # covers exactly the data the networks learnt from. Counting the discarded steps would make
+        # a resumed run learn from fewer steps than an uninterrupted one for the same
+        # trainer.total_steps and shift its rollouts off the uninterrupted run's step grid. (Resume
+        # starts fresh episodes anyway, so nothing of the partial rollout is needed later.)
+        before = replace(self.counters)
         for _ in range(self.algo.n_steps):
+            if self.stop_requested:
+                self.counters = before
+                return
             x = policy_input(obs)
             action, log_prob, value = (t.cpu().numpy() for t in agent.explore(torch.as_tensor(x, device=agent.device)))
             next_obs, reward, terminated, truncated, info = self.envs.step(spec.to_env_action(action))
