@@ -15,7 +15,8 @@ USAGE = """usage: lfd <command> [args]
 
 commands:
   train [overrides]            train (Hydra overrides: algo=td3 env=hopper seed=3 algo.batch_size=512)
-                               -m for sweeps, --cfg job to print the config, --help for groups
+                               -m for sweeps, --cfg job to print the config; --help [algo=X env=Y]:
+                               the groups' options and what every key means (--hydra-help: Hydra's)
   eval <run_dir|checkpoint> [episodes=N deterministic=true video=false seed=S device=cpu out=DIR]
   demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
   demos info <dataset_id> [root=DIR]
@@ -215,6 +216,11 @@ def train_command(args: list[str]) -> int:
     register_schemas()
     if not OmegaConf.has_resolver("slug"):
         OmegaConf.register_new_resolver("slug", slug)
+    if any(a in ("-h", "--help") for a in args):  # lfd's help; --hydra-help still reaches Hydra's
+        from cli.train_help import train_help
+
+        print(train_help(conf_dir(), [a for a in args if not a.startswith(("-", "hydra.", "hydra/"))]))
+        return 0
     resume = [a.split("=", 1)[1] for a in args if a.startswith("resume=")]
     if resume:
         from lfd.runs.run_dir import is_run_dir
