@@ -193,7 +193,8 @@ def test_installed_entry_point_and_help():
     out = subprocess.run([shutil.which("lfd") or "lfd", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "lfd train" in out.stdout
     out = subprocess.run([sys.executable, "-m", "cli.main", "train", "--help"], capture_output=True, text=True)
-    assert out.returncode == 0 and "algo: " in out.stdout  # Hydra's own help lists the groups
+    # lfd's help (tests/test_help.py): the groups a user picks and what each key means
+    assert out.returncode == 0 and "config groups" in out.stdout and "trainer.total_steps" in out.stdout
 
 
 def test_a_sweep_reports_a_failed_job_and_runs_the_others(lfd):
