@@ -15,7 +15,8 @@ USAGE = """usage: lfd <command> [args]
 
 commands:
   train [overrides]            train (Hydra overrides: algo=td3 env=hopper seed=3 algo.batch_size=512)
-                               -m for sweeps, --cfg job to print the config, --help for groups
+                               -m for sweeps, --cfg job to print the config; --help [algo=X env=Y]:
+                               the groups' options and what every key means (--hydra-help: Hydra's)
   eval <run_dir|checkpoint> [episodes=N deterministic=true video=false seed=S device=cpu out=DIR]
   demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
   demos info <dataset_id> [root=DIR]
@@ -105,8 +106,13 @@ def _train_task(cfg):
 
     from lfd.runs.run_dir import discard_unstarted, record_failure
 
+    from lfd.runs import progress
+
     hc = HydraConfig.get()
     multirun = hc.mode == RunMode.MULTIRUN  # (train() sets each job's thread count, whatever its process)
+    # A job's progress lines carry its run directory's name (<n>-<algo>-<env>-s<seed>): parallel jobs
+    # interleave their lines on one terminal. Set per job (launchers may run several in one process).
+    progress.JOB_TAG = Path(hc.runtime.output_dir).name if multirun else None
     try:
         result = train(cfg, Path(hc.runtime.output_dir), list(hc.overrides.task))
         objective = result["success_rate"] if cfg.trainer.objective == "success" else result["return_mean"]
@@ -248,6 +254,11 @@ def train_command(args: list[str]) -> int:
     register_schemas()
     if not OmegaConf.has_resolver("slug"):
         OmegaConf.register_new_resolver("slug", slug)
+    if any(a in ("-h", "--help") for a in args):  # lfd's help; --hydra-help still reaches Hydra's
+        from cli.train_help import train_help
+
+        print(train_help(conf_dir(), [a for a in args if not a.startswith(("-", "hydra.", "hydra/"))]))
+        return 0
     resume = [a.split("=", 1)[1] for a in args if a.startswith("resume=")]
     if resume:
         from lfd.runs.run_dir import is_run_dir
@@ -273,6 +284,9 @@ def train_command(args: list[str]) -> int:
         sweep_dir = Path(given[-1]) if given else Path(root) / "multirun" / time.strftime("%Y%m%d-%H%M%S")
         if not given:
             args = args + [f"hydra.sweep.dir={sweep_dir}"]
+        # Said first, so the jobs' directories can be watched (or `lfd sweep status`-ed) while they run.
+        print(f"sweep {sweep_dir}: one run directory per job (lfd sweep status {sweep_dir})",
+              file=sys.stderr, flush=True)
     sys.argv = ["lfd train", *args]
     os.environ.setdefault("HYDRA_FULL_ERROR", "0")
     hydra.main(config_path=str(conf_dir()), config_name="train", version_base="1.3")(_train_task)()
@@ -375,13 +389,24 @@ def demos_command(args: list[str]) -> int:
     raise LfdError(f"unknown demos command '{verb}'; valid: collect, info, validate")
 
 
+def _is_path(key: str, value) -> bool:
+    return isinstance(value, Path) or (isinstance(value, str) and (
+        key == "path" or key.endswith(("_path", "_dir")) or value.startswith(os.sep)))
+
+
 def _print_summary(console, title: str, summary: dict) -> None:
+    """A key/value table; paths go below it, whole, on their own lines: a table cell at 80 columns
+    cuts or folds a long path, which then cannot be copied."""
     from rich.table import Table
 
     table = Table(title=title, show_header=False)
+    paths = {k: v for k, v in summary.items() if _is_path(k, v)}
     for key, value in summary.items():
-        table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+        if key not in paths:
+            table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
     console.print(table)
+    for key, value in paths.items():
+        console.print(f"{key}: {value}", soft_wrap=True, markup=False, highlight=False)
 
 
 # ------------------------------------------------------------------------------------------ eval
@@ -405,7 +430,7 @@ def eval_command(args: list[str]) -> int:
     console.print(table)
     # a new file per evaluation (earlier ones are kept); soft_wrap keeps each path on one line
     console.print(f"wrote {result['eval_json']}" + (f" and {result['video']}" if "video" in result else ""),
-                  soft_wrap=True)
+                  soft_wrap=True, markup=False, highlight=False)
     return 0
 
 
@@ -446,9 +471,11 @@ def report_command(args: list[str]) -> int:
                       f"[{r['iqm_ci_low']:.4g}, {r['iqm_ci_high']:.4g}]", norm, str(r["final_step"]))
     console = Console()
     console.print(table)
+    # soft_wrap: notes and paths are printed whole (the terminal wraps them), never cut or folded
+    # at the console's width, so a path can be copied from the output
     for note in report["notes"]:
-        console.print(f"note: {note}")
-    console.print("wrote " + ", ".join(str(p) for p in written))
+        console.print(f"note: {note}", soft_wrap=True, markup=False, highlight=False)
+    console.print("wrote " + ", ".join(str(p) for p in written), soft_wrap=True, markup=False, highlight=False)
     return 0
 
 
