@@ -29,7 +29,8 @@ def test_train_help_lists_user_groups_and_key_meanings(lfd, monkeypatch):
     assert "algo.clip" not in out  # PPO's key: not in SAC's config
 
 
-def test_train_help_follows_the_chosen_algo(lfd):
+def test_train_help_follows_the_chosen_algo(lfd, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "120")  # the meanings wrap to the terminal: fix its width
     ppo = lfd("train", "--help", "algo=ppo", "env=cartpole")
     assert ppo.code == 0, ppo.err
     assert re.search(r"^  algo\.batch_size +64 +minibatch size of the gradient steps", ppo.out, re.M)
