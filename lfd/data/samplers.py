@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import copy
 from typing import Callable
 
 import numpy as np
@@ -82,6 +83,42 @@ class HerSampler:
         reward = np.asarray(self.compute_reward(achieved, goal, {}), dtype=np.float32)
         return to_batch(s, rows, envs, goal, reward, self.device)
 
+    def relabelled_inputs(self, rows: np.ndarray, envs: np.ndarray) -> np.ndarray:
+        """Policy inputs (observation ++ goal) of stored rows, goals relabelled as :meth:`sample` would.
+
+        For the input normaliser: the HER baselines (Andrychowicz et al. 2017; Plappert et al. 2018)
+        update the goal statistics with each finished episode's transitions after relabelling, so
+        the critic's inputs (mostly achieved goals, a share k/(k+1)) are what gets normalised.
+        """
+        goal, _ = self.relabelled_goals(rows, envs)
+        obs = self.storage.fields["obs"][rows % self.storage.rows, envs].reshape(len(rows), -1)
+        return np.concatenate([obs, goal], axis=1).astype(np.float32)
+
+
+def check_reward_ignores_info(env) -> None:
+    """Refuse a goal env whose ``compute_reward`` reads ``info``: HER relabels with an empty info.
+
+    Stored transitions keep no ``info``, so :class:`HerSampler` calls
+    ``compute_reward(achieved, goal, {})``. Fetch ignores ``info``; an env that reads it would get
+    wrong rewards (or raise) on every sampled batch. One reset (seed 0) and one random step tell:
+    the reward with the step's real info must equal the reward with an empty one.
+    """
+    env_id = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
+    refuse = LfdError(f"{env_id}: HER relabels with an empty info, and this env's compute_reward uses info, so it "
+                      "cannot be used with HER; use a sampler without HER (algo.replay.sampler=uniform|per)")
+    space = copy.deepcopy(env.action_space)  # a copy: the probe leaves the env's action-space RNG alone
+    space.seed(0)
+    env.reset(seed=0)
+    obs, _, _, _, info = env.step(space.sample())
+    compute = env.unwrapped.compute_reward
+    with_info = compute(obs["achieved_goal"], obs["desired_goal"], info)
+    try:
+        without = compute(obs["achieved_goal"], obs["desired_goal"], {})
+    except Exception:  # e.g. KeyError on the missing info entry
+        raise refuse from None
+    if not np.allclose(np.asarray(with_info, dtype=np.float64), np.asarray(without, dtype=np.float64), equal_nan=True):
+        raise refuse
+
 
 class DemoMixSampler:
     """A fixed share of every batch from demonstrations, the rest from the agent's own replay.
@@ -143,6 +180,9 @@ def build_sampler(algo, storage: ReplayStorage, demos, spec, env, rng: np.random
                                          priority=replay.per_demo_priority, alpha=replay.per_alpha, beta0=replay.per_beta0, beta_steps=total_steps,
                                          eps=replay.per_eps, gamma=algo.gamma, n_step=replay.n_step, device=device,
                                          extra_n_step=extra_n)
+
+    if replay.sampler == "her" and storage.goal_dim:
+        check_reward_ignores_info(env)  # once per run, before the replay and demo samplers are built
 
     def over(store: ReplayStorage):
         if replay.sampler == "uniform":

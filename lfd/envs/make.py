@@ -89,7 +89,11 @@ def check_saved_env_id(env_id, source) -> None:
 
 
 def is_goal_space(space: gym.Space) -> bool:
-    return isinstance(space, gym.spaces.Dict) and all(k in space.spaces for k in GOAL_KEYS)
+    """A goal dict HER and :func:`policy_input` can use: ``observation``, ``achieved_goal`` and
+    ``desired_goal``, each a Box. Nested goals (FrankaKitchen-v1's are dicts of tasks) are not:
+    such envs are flattened into one vector like any other dict observation."""
+    return (isinstance(space, gym.spaces.Dict)
+            and all(isinstance(space.spaces.get(k), gym.spaces.Box) for k in GOAL_KEYS))
 
 
 def make_env(env_cfg, render_mode=None) -> gym.Env:

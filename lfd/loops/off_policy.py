@@ -25,6 +25,12 @@ class OffPolicyLoop(EnvLoop):
         super().__init__(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, display,
                          demo_resets, reward)
         self.storage, self.sampler = storage, sampler
+        # HER runs normalise what the critic sees: each finished episode's rows with goals relabelled
+        # by the sampler's own strategy, as the HER baselines do (Andrychowicz et al. 2017), instead
+        # of the per-step update with the episode's desired goal. DemoMixSampler wraps the HER sampler.
+        her = getattr(sampler, "replay", sampler)
+        self.relabel_for_normalizer = her if (cfg.env.normalize_relabelled_goals and normalizer.enabled
+                                              and hasattr(her, "relabelled_inputs")) else None
         self.overlap = hasattr(envs, "step_async")  # AsyncVectorEnv: simulate while updating
 
     # ------------------------------------------------------------------------ checkpoint state
@@ -102,10 +108,25 @@ class OffPolicyLoop(EnvLoop):
         self.storage.add(self._transition(obs, unit_action, reward, final_obs, terminated), done)
         if self.demo_resets is not None:
             next_obs = self.demo_resets.apply(self.envs, next_obs, done)
-        self.normalizer.update(policy_input(obs))
+        if self.relabel_for_normalizer is None:
+            self.normalizer.update(policy_input(obs))
+        elif done.any():
+            self._normalize_finished_episodes(done)
         self._track_episodes(reward, done, info)
         self.counters.step += self.n
         self.obs = next_obs
+
+    def _normalize_finished_episodes(self, done: np.ndarray) -> None:
+        """Update the normaliser with the stored rows of the episodes that just ended (rows already
+        overwritten in the ring are gone), goals relabelled as HER relabels them for the critic.
+        Until the first episode ends there are no statistics; acting is random then (learning_starts)."""
+        s, last = self.storage, (self.storage.rows_written - 1) % self.storage.rows
+        rows, envs = [], []
+        for env in np.flatnonzero(done):
+            start = max(int(s.ep_start[last, env]), s.oldest_row)
+            rows.append(np.arange(start, s.rows_written))
+            envs.append(np.full(s.rows_written - start, env))
+        self.normalizer.update(self.relabel_for_normalizer.relabelled_inputs(np.concatenate(rows), np.concatenate(envs)))
 
     def _transition(self, obs, action, reward, next_obs, terminated) -> dict:
         row = {"action": action, "reward": reward, "terminated": terminated}
