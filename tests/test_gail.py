@@ -157,16 +157,58 @@ def test_fetch_feature_names_select_the_object_and_hide_the_arm():
     assert len(feature_indices(None, spec)) == spec.obs_dim
 
 
+def pendulum_reward(obs: np.ndarray, unit_action: np.ndarray) -> np.ndarray:
+    """Pendulum-v1's reward recomputed from the observation (cos, sin, angular velocity) and the
+    action in [-1, 1] (torque x2, clipped): -(theta^2 + 0.1 thetadot^2 + 0.001 u^2)."""
+    theta = np.arctan2(obs[:, 1], obs[:, 0])
+    u = np.clip(unit_action[:, 0], -1.0, 1.0) * 2.0
+    return -(theta**2 + 0.1 * obs[:, 2] ** 2 + 0.001 * u**2)
+
+
 def test_mix_and_learned_reward_end_to_end(lfd, tmp_path, monkeypatch):
-    """A GAIL run mixing in the task reward, then a fresh PPO on the reward that run learned."""
+    """A GAIL run mixing in the task reward, then a fresh PPO on the reward that run learned.
+
+    The mixed run checks the reward the policy is actually trained on (what enters GAE, Schulman
+    et al. 2016), row by row, against Zhu et al. (2018)'s r = lam r_imitation + (1 - lam) r_task with
+    both terms computed here: r_task from Pendulum's reward formula on the rollout's observations and
+    actions, r_imitation from the discriminator as it stands after training on that rollout."""
+    import lfd.loops.on_policy as on_policy
+
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     assert lfd("demos", "collect", "env=pendulum", "episodes=2").code == 0
+    expected, received = [], []
+    real_on_rollout, real_gae = RewardMix.on_rollout, on_policy.gae
+
+    def on_rollout(self, rollout, agent):
+        out = real_on_rollout(self, rollout, agent)  # trains the discriminator on this rollout, then scores
+        obs, action = rollout.flat("obs"), rollout.flat("action")
+        term = self.terms["imitation"]
+        rows = term.with_log_pi({"obs": torch.as_tensor(obs), "action": torch.as_tensor(action),
+                                 "next_obs": torch.as_tensor(rollout.flat("next_obs")),
+                                 "terminated": torch.as_tensor(rollout.flat("terminated"))}, agent)
+        assert not rows["terminated"].any()  # Pendulum only truncates: no absorbing-state value to add
+        with torch.no_grad():
+            imitation = term.adversary.reward(rows).numpy()
+        task = pendulum_reward(obs, action)
+        np.testing.assert_allclose(rollout.flat("task_reward"), task, rtol=1e-4, atol=1e-4)
+        expected.append((0.3 * imitation + 0.7 * task).reshape(rollout.task_reward.shape))
+        return out
+
+    def gae(reward, *args, **kwargs):
+        received.append(np.array(reward))
+        return real_gae(reward, *args, **kwargs)
+
+    monkeypatch.setattr(RewardMix, "on_rollout", on_rollout)
+    monkeypatch.setattr(on_policy, "gae", gae)
     gail = lfd("train", "algo=gail", "env=pendulum", "preset=smoke", "demos=pendulum/scripted-v0",
-               "reward=mix", "reward.lam=0.5", runs_root=tmp_path / "gail")
+               "reward=mix", "reward.lam=0.3", runs_root=tmp_path / "gail")
     assert gail.code == 0, gail.err
-    train = [e for e in read_jsonl(gail.run_dir / "metrics.jsonl") if "sps" in e][-1]
-    assert train["train/reward/total"] == pytest.approx(
-        0.5 * train["train/reward/imitation"] + 0.5 * train["train/reward/task"], rel=1e-4, abs=1e-4)
+    assert len(received) == len(expected) >= 2
+    for got, want in zip(received, expected):
+        assert np.std(want) > 0.1  # the rows differ: a constant offset would not pass by chance
+        np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
+    monkeypatch.setattr(RewardMix, "on_rollout", real_on_rollout)  # the learned-reward run below as it is
+    monkeypatch.setattr(on_policy, "gae", real_gae)
     ppo = lfd("train", "algo=ppo", "env=pendulum", "preset=smoke", "reward=learned",
               f"reward.path={gail.run_dir}", runs_root=tmp_path / "ppo")
     assert ppo.code == 0, ppo.err
