@@ -29,7 +29,8 @@ class EnvConfig:
     normalize_clip: float = 5.0  # normalised inputs are clipped to [-clip, clip]
     # HER runs (sampler=her) with normalize_obs: update the statistics with each finished episode's
     # transitions, goals relabelled as HER samples them (as the HER baselines do), not per step with
-    # the episode's desired goal; false keeps the per-step update. No effect without HER.
+    # the episode's desired goal; false keeps the per-step update. No effect without HER. Default on:
+    # SAC+HER FetchReach, seeds 0-2, reached eval success 1.0 at the same steps either way (2.5k-3k).
     normalize_relabelled_goals: bool = True
     max_episode_steps: Optional[int] = None  # null keeps the env's own TimeLimit
     budget: int = 10_000  # default trainer.total_steps for this env: a first look, not a result
