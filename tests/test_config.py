@@ -55,6 +55,10 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["typo_key=1"], "typo_key"),
     (["env=gym"], "env.id"),
     (["env=gym", "env.id=NoSuchEnv-v0"], "gymnasium does not know env id 'NoSuchEnv-v0'"),
+    # Box2D is an extra: the error names it (where Box2D is installed this runs, and the test says so).
+    pytest.param(["env=gym", "env.id=LunarLanderContinuous-v3", "algo=sac"], 'pip install -e ".[box2d]"',
+                 marks=pytest.mark.skipif(__import__("importlib").util.find_spec("Box2D") is not None,
+                                          reason="Box2D is installed here")),
     (["algo=sac_her", "env=hopper"], "needs a goal-conditioned env"),
     (["algo=sac", "env=cartpole"], "needs continuous actions"),
     (["env.vector_mode=threads", "algo=sac", "env=pendulum"], "env.vector_mode"),

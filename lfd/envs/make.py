@@ -59,6 +59,10 @@ def _make_one(env_id: str, kwargs: dict, max_episode_steps: Optional[int], rende
         env = gym.make(env_id, render_mode=render_mode, **extra, **kwargs)
     except gym.error.NameNotFound as exc:
         raise LfdError(f"gymnasium does not know env id '{env_id}' ({exc})") from None
+    except gym.error.DependencyNotInstalled as exc:
+        if "box2d" in str(exc).lower():  # gymnasium's own advice (swig) is not needed with lfd's extra
+            raise LfdError(f"env '{env_id}' needs Box2D: pip install -e \".[box2d]\"") from None
+        raise LfdError(f"cannot make env '{env_id}': {exc}") from None
     except gym.error.Error as exc:
         raise LfdError(f"cannot make env '{env_id}': {exc}") from None
     except TypeError as exc:
