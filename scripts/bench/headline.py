@@ -56,7 +56,8 @@ def main(argv: list[str]) -> None:
             demos = [line for line in (proc.stdout + proc.stderr).splitlines() if "demos: none given" in line]
             rows[name] = {"command": "lfd train " + " ".join(COMMANDS[name]), "wall_s": round(wall, 1),
                           "final_eval": final, "evaluations": curve, "load_before": load, "load_after": os.getloadavg(),
-                          "demos": demos[0].split("] - ", 1)[-1] if demos else None}
+                          # the log line, less the temporary Minari root it names (no machine paths in results)
+                          "demos": demos[0].split("] - ", 1)[-1].replace(f"{tmp}/", "<tmp>/") if demos else None}
             success = "-" if final["success_rate"] is None else f"{final['success_rate']:.2f}"
             print(f"{rows[name]['command']:40s} {wall / 60:6.1f} min  step {final['step']:8d}  "
                   f"return {final['return_mean']:9.2f}  success {success}", flush=True)
