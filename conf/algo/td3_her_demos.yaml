@@ -16,6 +16,7 @@ replay:
   her_strategy: future
   her_k: 4
 demo_share: 0.125    # Nair et al.: 128 of each 1024
-bc_weight: 1.0
+bc_weight: 1.0      # Nair et al.'s actor loss: 1e-3 (-mean Q) + mean Q-filtered BC over demo rows
+q_weight: 0.001     # (lambda1 = 1e-3, lambda2 = 1/N_D); q_weight=1 was lfd's old, weaker BC (README)
 q_filter: true
 demo_reset_prob: 0.1
