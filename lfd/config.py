@@ -67,12 +67,12 @@ class OffPolicyConfig:
     """What the off-policy loop itself reads (every replay-based algorithm has these)."""
 
     name: str = MISSING  # the algorithm's registry key (same as its conf/algo file name)
-    batch_size: int = 256
+    batch_size: int = 256  # transitions per gradient update
     gamma: float = 0.99  # discount
     learning_starts: int = 1000  # env steps of uniform random actions before the first update
     train_every: int = 1  # env steps (per env) between update phases
     updates_per_step: float = 1.0  # gradient updates per env step (num_envs counted)
-    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)  # storage and sampler: algo.replay.*
     # Demonstrations; all off unless demos=<dataset id> is given.
     demo_share: float = 0.0  # fraction of each batch drawn from the demos (Nair et al.: 128 of 1024)
     demo_reset_prob: float = 0.0  # fraction of training episodes started from a recorded demo state
@@ -83,8 +83,8 @@ class OffPolicyConfig:
 @dataclass
 class ActorCriticConfig(OffPolicyConfig):
     tau: float = 0.005  # polyak factor for target networks
-    actor_lr: float = 3e-4
-    critic_lr: float = 3e-4
+    actor_lr: float = 3e-4  # Adam step size of the actor
+    critic_lr: float = 3e-4  # Adam step size of the critics
     # The actor loss with demos (Nair et al. 2018): q_weight * (-mean Q) + bc_weight * (mean over demo
     # rows of the Q-filtered ||pi(s) - a_demo||^2). The paper's lambda1 = 1e-3 and lambda2 = 1/N_D on
     # the summed BC loss are q_weight=0.001, bc_weight=1 (BC 1000x the Q term); lfd's default keeps 1, 1.
@@ -108,7 +108,7 @@ class TD3Config(ActorCriticConfig):
     policy_delay: int = 2  # critic updates per actor/target update
     exploration_noise: float = 0.1  # std of Gaussian action noise while collecting (actions in [-1, 1])
     target_noise: float = 0.2  # std of target policy smoothing noise
-    target_noise_clip: float = 0.5
+    target_noise_clip: float = 0.5  # the smoothing noise is clipped to [-c, c]
 
 
 @dataclass
@@ -131,7 +131,7 @@ class DDPGfDConfig(DDPGConfig):
 @dataclass
 class DQNConfig(OffPolicyConfig):
     name: str = "dqn"
-    lr: float = 5e-4
+    lr: float = 5e-4  # Adam step size of the Q-network
     target_update_every: int = 500  # updates between hard copies into the target network
     double: bool = True  # double DQN target (van Hasselt et al. 2016)
     dueling: bool = True  # value + advantage streams (Wang et al. 2016)
@@ -162,9 +162,9 @@ class OnPolicyConfig:
 
     name: str = MISSING
     n_steps: int = 2048  # env steps per env in each rollout (rollout size: n_steps * env.num_envs)
-    gamma: float = 0.99
+    gamma: float = 0.99  # discount
     gae_lambda: float = 0.95  # GAE's lambda (Schulman et al. 2016)
-    normalize_advantage: bool = True
+    normalize_advantage: bool = True  # advantages scaled to mean 0, std 1 per minibatch
     lr: float = 3e-4  # Adam step size (PPO: policy and value; TRPO: the BC warm start only)
     log_std_init: float = 0.0  # initial log std of the Gaussian policy (continuous actions)
     batch_size: int = 64  # minibatch size of the gradient steps
@@ -178,8 +178,8 @@ class PPOConfig(OnPolicyConfig):
     name: str = "ppo"
     epochs: int = 10  # passes over each rollout
     clip: float = 0.2  # epsilon of the clipped ratio
-    vf_coef: float = 0.5
-    ent_coef: float = 0.0
+    vf_coef: float = 0.5  # weight of the value loss
+    ent_coef: float = 0.0  # weight of the entropy bonus
     max_grad_norm: float = 0.5  # 0: no clipping
     target_kl: Optional[float] = None  # stop a rollout's epochs once approx KL > 1.5 target_kl (null: never)
 
@@ -190,10 +190,10 @@ class TRPOConfig(OnPolicyConfig):
     max_kl: float = 0.01  # delta: the trust region's mean KL(pi_old || pi)
     cg_iters: int = 10  # conjugate-gradient iterations for F x = g
     cg_damping: float = 0.1  # F + damping * I
-    line_search_steps: int = 10
+    line_search_steps: int = 10  # backtracking steps before the update is skipped
     line_search_decay: float = 0.8  # step fraction shrinks by this each line-search step
     vf_lr: float = 1e-3  # value network: Adam regression on the returns
-    vf_epochs: int = 5
+    vf_epochs: int = 5  # passes of value regression per rollout
 
 
 # ------------------------------------------------------------------------------- demos / expert
@@ -233,9 +233,9 @@ class BCConfig:
 
     name: str = "bc"
     policy: str = "gaussian"  # gaussian: maximum likelihood of a state-dependent Gaussian | deterministic: MSE
-    batch_size: int = 256
-    lr: float = 1e-3
-    weight_decay: float = 0.0
+    batch_size: int = 256  # (observation, action) pairs per update
+    lr: float = 1e-3  # AdamW step size
+    weight_decay: float = 0.0  # AdamW weight decay
     holdout_fraction: float = 0.1  # episodes held out for early stopping (at least one when there are two)
     check_every: int = 250  # updates between held-out action-error checks
     patience: int = 8  # checks without improvement before stopping; the best weights are kept
@@ -274,8 +274,8 @@ class DiscriminatorConfig:
     # desired_goal] on Fetch (Zhu et al.: hide the arm's proprioception); names: see the README
     features: Optional[list[Any]] = None
     hidden: list[int] = field(default_factory=lambda: [100, 100])  # the GAIL paper's 100 x 100 tanh
-    activation: str = "tanh"
-    lr: float = 3e-4
+    activation: str = "tanh"  # relu | tanh | elu | gelu
+    lr: float = 3e-4  # Adam step size of the discriminator
     batch_size: int = 256  # policy rows and demo rows per discriminator step (each)
     # Discriminator steps: `updates` every `update_every` env steps. Off-policy: a round every
     # update_every steps; on-policy: one round per rollout, of updates * rollout size / update_every steps.
@@ -338,8 +338,8 @@ class RandomisationConfig:
 @dataclass
 class WandbConfig:
     mode: str = "disabled"  # disabled | offline | online (online needs an account)
-    project: str = "lfd"
-    entity: Optional[str] = None
+    project: str = "lfd"  # the wandb project runs are logged to
+    entity: Optional[str] = None  # the wandb team or user (null: your default)
 
 
 @dataclass
