@@ -118,12 +118,24 @@ def train_sps(run_dir: Path) -> float:
 
 def machine() -> dict:
     return {"host": platform.node(), "cpus": os.cpu_count(), "python": platform.python_version(),
-            "date": time.strftime("%Y-%m-%d %H:%M")}
+            "date": time.strftime("%Y-%m-%d %H:%M"), "load_average": [round(x, 2) for x in os.getloadavg()]}
+
+
+def provenance() -> dict:
+    """What every result records about where it came from (issue 12's protocol): the lfd commit
+    (and whether the tree had uncommitted changes) and the command, relative to the checkout."""
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+
+    script = Path(sys.argv[0]).resolve()
+    shown = script.relative_to(ROOT) if ROOT in script.parents else script.name
+    return {"lfd_commit": git("rev-parse", "--short", "HEAD"), "tree_dirty": bool(git("status", "--porcelain", "lfd")),
+            "command": " ".join(["python", str(shown), *sys.argv[1:]])}
 
 
 def write_result(name: str, result: dict) -> Path:
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}.json"
-    path.write_text(json.dumps({"machine": machine(), **result}, indent=2))
+    path.write_text(json.dumps({"machine": machine(), **provenance(), **result}, indent=2))
     print(f"wrote {path}")
     return path
