@@ -73,3 +73,27 @@ def read_jsonl(path: Path) -> list[dict]:
 def final_eval(run_dir: Path) -> dict:
     """The final evaluation a finished run recorded in its run.json."""
     return json.loads((Path(run_dir) / "run.json").read_text())["final_eval"]
+
+
+def signal_a_training_run(root: Path, signum) -> tuple[int, str, Path]:
+    """Start a long SAC run in a subprocess, send it ``signum`` once it has logged a few lines, and
+    return (exit code, stderr, its metrics.jsonl)."""
+    import subprocess
+    import sys
+    import time
+
+    cmd = [sys.executable, "-m", "cli.main", "train", "algo=sac", "env=pendulum", "trainer.total_steps=100000",
+           "trainer.log_every=100", "trainer.eval_every=0", "algo.learning_starts=100", f"runs_root={root}", *QUIET]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline, metrics = time.time() + 60, None
+    while time.time() < deadline:  # wait until training is under way
+        found = list(Path(root).rglob("metrics.jsonl"))
+        if found and len(read_jsonl(found[0])) >= 3:
+            metrics = found[0]
+            break
+        time.sleep(0.2)
+    assert metrics is not None, proc.stderr.read() if proc.poll() is not None else "no metrics in 60 s"
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=60)
+    return proc.returncode, err, metrics

@@ -3,33 +3,16 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
-import time
 
-from conftest import QUIET, read_jsonl
+from conftest import read_jsonl, signal_a_training_run
 
 
 def test_ctrl_c_saves_a_checkpoint_and_resume_finishes(tmp_path):
-    root = tmp_path / "runs"
-    cmd = [sys.executable, "-m", "cli.main", "train", "algo=sac", "env=pendulum", "trainer.total_steps=100000",
-           "trainer.log_every=100", "trainer.eval_every=0", "algo.learning_starts=100", f"runs_root={root}", *QUIET]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    deadline = time.time() + 60
-    metrics = None
-    while time.time() < deadline:  # wait until training is under way
-        found = list(root.rglob("metrics.jsonl"))
-        if found and len(read_jsonl(found[0])) >= 3:
-            metrics = found[0]
-            break
-        time.sleep(0.2)
-    assert metrics is not None, proc.stderr.read() if proc.poll() is not None else "no metrics in 60 s"
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    code, err, metrics = signal_a_training_run(tmp_path / "runs", signal.SIGINT)
+    assert code == 130, err
     assert "checkpoint saved" in err and "Traceback" not in err
     run = metrics.parent
     status = json.loads((run / "run.json").read_text())

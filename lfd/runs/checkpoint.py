@@ -24,7 +24,7 @@ from lfd.errors import LfdError
 STEP_DIR = re.compile(r"^step_(\d+)$")
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     try:
         with open(tmp, "w") as f:
@@ -52,7 +52,7 @@ def save_checkpoint(ckpt_root: Path, step: int, state: dict, meta: dict,
         if final.exists():  # the same step saved twice (e.g. an interrupt right after a periodic save)
             shutil.rmtree(final)
         os.replace(tmp, final)
-        _write_atomic(ckpt_root / "latest", final.name + "\n")
+        write_atomic(ckpt_root / "latest", final.name + "\n")
     # A full disk, a quota, a directory gone read-only: one line, and no half-written directory.
     # (torch.save reports a failed write on a full disk as a RuntimeError from its zip writer.)
     except (OSError, RuntimeError) as exc:

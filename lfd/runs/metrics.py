@@ -11,6 +11,7 @@ from typing import Any
 import torch
 
 from lfd.errors import LfdError
+from lfd.runs.checkpoint import write_atomic
 
 
 class MeanAccumulator:
@@ -103,15 +104,9 @@ def truncate_metrics(path: Path, step: int) -> None:
             continue
         if isinstance(row, dict) and row.get("step", 0) <= step:
             kept.append(line + "\n")
-    tmp = path.with_name(f".{path.name}.tmp")
     try:
-        with open(tmp, "w") as f:
-            f.writelines(kept)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        write_atomic(Path(path), "".join(kept))
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise LfdError(f"cannot rewrite {path} for the resume: {exc.strerror or exc}") from None
 
 

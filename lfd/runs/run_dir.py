@@ -25,7 +25,7 @@ from omegaconf import OmegaConf
 import lfd
 from lfd.config import as_dict
 from lfd.errors import LfdError
-from lfd.runs.checkpoint import _write_atomic, remove_partial_checkpoints, save_checkpoint
+from lfd.runs.checkpoint import write_atomic, remove_partial_checkpoints, save_checkpoint
 
 log = logging.getLogger("lfd")
 
@@ -70,7 +70,7 @@ class Run:
             remove_partial_checkpoints(self.checkpoints)
 
     def write_config(self) -> None:
-        _write_atomic(self.path / "config.yaml", OmegaConf.to_yaml(self.config))
+        write_atomic(self.path / "config.yaml", OmegaConf.to_yaml(self.config))
 
     def write_status(self, status: str, **extra) -> None:
         record_path = self.path / "run.json"
@@ -82,7 +82,7 @@ class Run:
             record.pop("error", None)  # a resumed run that goes on (or finishes) has no error any more
         record.update(status=status, updated=time.strftime("%Y-%m-%dT%H:%M:%S"), pid=os.getpid(), **extra)
         try:
-            _write_atomic(record_path, json.dumps(record, indent=2))
+            write_atomic(record_path, json.dumps(record, indent=2))
         except OSError as exc:
             if status == "running":
                 raise LfdError(f"cannot write {record_path}: {exc.strerror or exc}") from None
@@ -112,7 +112,7 @@ def record_failure(path: Path, error: str) -> None:
             return  # the run recorded how it ended itself
         record.update(status="failed", error=error, updated=time.strftime("%Y-%m-%dT%H:%M:%S"))
         Path(path).mkdir(parents=True, exist_ok=True)
-        _write_atomic(record_path, json.dumps(record, indent=2))
+        write_atomic(record_path, json.dumps(record, indent=2))
     except OSError:
         pass  # the directory itself is unwritable: the error message on stderr is all there is
 
