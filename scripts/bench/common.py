@@ -129,7 +129,7 @@ def provenance() -> dict:
 
     script = Path(sys.argv[0]).resolve()
     shown = script.relative_to(ROOT) if ROOT in script.parents else script.name
-    return {"lfd_commit": git("rev-parse", "--short", "HEAD"), "tree_dirty": bool(git("status", "--porcelain", "lfd")),
+    return {"commit": git("rev-parse", "--short", "HEAD"), "tree_dirty": bool(git("status", "--porcelain", "lfd")),
             "command": " ".join(["python", str(shown), *sys.argv[1:]])}
 
 

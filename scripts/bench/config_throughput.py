@@ -55,7 +55,6 @@ def main(argv: list[str]) -> None:
     args = dict(a.split("=", 1) for a in argv)
     rev, repeats = args.get("baseline", "a7c22e7"), int(args.get("repeats", 3))
     steps = {"dqn_cartpole": int(args.get("dqn_steps", 6000)), "sac_her_fetch_reach": int(args.get("sac_steps", 3000))}
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     trees = {"baseline": export(rev), "current": ROOT}
     load_before = os.getloadavg()
     sps: dict[str, dict[str, list[float]]] = {job: {"baseline": [], "current": []} for job in JOBS}
@@ -76,7 +75,6 @@ def main(argv: list[str]) -> None:
         print(f"{job}: baseline {base:.1f}, current {cur:.1f} env steps/s (median of {repeats}); "
               f"ratio current/baseline {cur / base:.3f}")
     write_result("config_throughput", {
-        "command": "python scripts/bench/config_throughput.py " + " ".join(argv), "lfd_commit": commit,
         "baseline_commit": rev, "repeats": repeats, "steps": steps, "jobs": JOBS,
         "load_average_before": load_before, "load_average_after": os.getloadavg(), "results": summary})
 

@@ -34,7 +34,6 @@ COMMANDS = {
 def main(argv: list[str]) -> None:
     args = dict(a.split("=", 1) for a in argv)
     names = args.get("commands", ",".join(COMMANDS)).split(",")
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     rows = {}
     for name in names:
         with tempfile.TemporaryDirectory() as tmp:
@@ -62,8 +61,7 @@ def main(argv: list[str]) -> None:
             print(f"{rows[name]['command']:40s} {wall / 60:6.1f} min  step {final['step']:8d}  "
                   f"return {final['return_mean']:9.2f}  success {success}", flush=True)
     write_result("headline" + ("" if len(names) > 1 else f"-{names[0]}"),
-                 {"lfd_commit": commit, "command": "python scripts/bench/headline.py " + " ".join(argv),
-                  "results": rows})
+                 {"results": rows})
 
 
 if __name__ == "__main__":
