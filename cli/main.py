@@ -443,7 +443,7 @@ def report_command(args: list[str]) -> int:
     from rich.table import Table
 
     from lfd.errors import LfdError
-    from lfd.report.report import build_report, write_report
+    from lfd.report.report import build_report, provenance, write_report
 
     paths = [Path(a) for a in args if "=" not in a]
     options = dict(a.split("=", 1) for a in args if "=" in a)
@@ -459,6 +459,7 @@ def report_command(args: list[str]) -> int:
     report = build_report(paths, options.get("metric", "eval/return"), options.get("x", "step"),
                           options.get("allow_running", "false").lower() in ("1", "true", "yes"), group_by or None)
     out = Path(options["out"]) if "out" in options else (paths[0] / "report" if len(paths) == 1 else Path("lfd-report"))
+    report.update(provenance(["lfd", "report", *args]))  # report.json says how to make it again
     written = write_report(report, out)
     table = Table(title=f"final {report['metric']} over seeds (IQM with 95% bootstrap interval)")
     # a long label wraps (at spaces where it can) rather than being cut off: it tells the rows apart

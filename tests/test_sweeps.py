@@ -35,6 +35,8 @@ def test_joblib_sweep_then_report(lfd, tmp_path):
     out = sweep / "report"
     for name in ("report.csv", "report.md", "report.json", "curves.png", "curves.svg"):
         assert (out / name).stat().st_size > 0
+    saved = json.loads((out / "report.json").read_text())  # it says how to remake it
+    assert saved["command"] == f"lfd report {sweep}" and saved["lfd_version"] and "commit" in saved
     (row,) = list(csv.DictReader(open(out / "report.csv")))
     finals = [json.loads((sweep / j / "run.json").read_text())["final_eval"]["return_mean"] for j in jobs]
     assert int(row["runs"]) == 2 and float(row["mean"]) == pytest.approx(np.mean(finals))

@@ -301,6 +301,21 @@ def build_report(paths: list[Path], metric: str = "eval/return", x: str = "step"
             "status": {k: len(v) for k, v in by_status.items()}}
 
 
+def provenance(command: list[str]) -> dict:
+    """The command that made a report, lfd's version, and the commit of the checkout lfd runs from
+    (None for an installed wheel), so a report.json kept as a result says how to remake it."""
+    import subprocess
+
+    import lfd
+
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(lfd.__file__).resolve().parent,
+                                capture_output=True, text=True, timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {"command": " ".join(command), "commit": commit, "lfd_version": lfd.__version__}
+
+
 def write_report(report: dict, out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     columns = ["group", "env_id", "runs", "mean", "std", "iqm", "iqm_ci_low", "iqm_ci_high", "iqm_normalised",
