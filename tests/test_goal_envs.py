@@ -111,21 +111,22 @@ def test_her_probe_refuses_a_reward_that_changes_with_info():
 
 
 # --------------------------------------------------------- task: normalising relabelled goals
-def latest_checkpoint(run_dir):
-    root = run_dir / "checkpoints"
-    return root / (root / "latest").read_text().strip()
+def her_run_state(lfd, *extra):
+    """A smoke SAC+HER run on the point-goal env with normalisation: its last checkpoint's
+    normaliser statistics and replay buffer."""
+    result = lfd("train", "algo=sac_her", "env=gym", "env.id=LfdTestPointGoal-v0", "preset=smoke",
+                 "env.normalize_obs=true", "trainer.save_replay=true", *extra)
+    assert result.code == 0, result.err[-3000:]
+    root = result.run_dir / "checkpoints"
+    ckpt = root / (root / "latest").read_text().strip()
+    return torch.load(ckpt / "state.pt", weights_only=True)["normalizer"], torch.load(ckpt / "replay.pt", weights_only=True)
 
 
 def test_her_normaliser_sees_relabelled_goals(lfd):
     """The HER baselines normalise the goals the critic sees, i.e. after relabelling: with k = 4
     about 4/5 of them are achieved goals. Here desired goals sit near (5, 5) and achieved goals
     near the origin, so the goal columns' mean tells which ones were counted."""
-    result = lfd("train", "algo=sac_her", "env=gym", "env.id=LfdTestPointGoal-v0", "preset=smoke",
-                 "env.normalize_obs=true", "trainer.save_replay=true", "algo.replay.her_k=4")
-    assert result.code == 0, result.err[-3000:]
-    ckpt = latest_checkpoint(result.run_dir)
-    norm = torch.load(ckpt / "state.pt", weights_only=True)["normalizer"]
-    replay = torch.load(ckpt / "replay.pt", weights_only=True)
+    norm, replay = her_run_state(lfd, "algo.replay.her_k=4")
     ended = replay["ep_end"].numpy()[:, 0] >= 0  # the normaliser counts finished episodes only
     desired = replay["desired_goal"].numpy()[ended, 0].mean(0)
     achieved = replay["next_achieved_goal"].numpy()[ended, 0].mean(0)
@@ -140,12 +141,7 @@ def test_her_normaliser_sees_relabelled_goals(lfd):
 
 def test_her_normaliser_update_can_be_switched_off(lfd):
     """env.normalize_relabelled_goals=false keeps the per-step update with the episode's desired goal."""
-    result = lfd("train", "algo=sac_her", "env=gym", "env.id=LfdTestPointGoal-v0", "preset=smoke",
-                 "env.normalize_obs=true", "trainer.save_replay=true", "env.normalize_relabelled_goals=false")
-    assert result.code == 0, result.err[-3000:]
-    ckpt = latest_checkpoint(result.run_dir)
-    norm = torch.load(ckpt / "state.pt", weights_only=True)["normalizer"]
-    replay = torch.load(ckpt / "replay.pt", weights_only=True)
+    norm, replay = her_run_state(lfd, "env.normalize_relabelled_goals=false")
     np.testing.assert_allclose(norm["mean"].numpy()[-2:], replay["desired_goal"].numpy()[:, 0].mean(0), atol=1e-5)
 
 
