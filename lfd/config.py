@@ -515,6 +515,8 @@ def from_saved(saved: dict | Any, strict: bool = True) -> TrainConfig:
 
 
 def _prune(data: dict, node) -> dict:
+    """``data`` without the keys the structured ``node`` does not declare, recursively through
+    nested schemas (free-form dicts such as env.kwargs are kept whole)."""
     from omegaconf import DictConfig
 
     out = {}
@@ -522,8 +524,9 @@ def _prune(data: dict, node) -> dict:
         if key not in node.keys():
             continue
         child = node._get_node(key)
-        out[key] = _prune(value, child) if isinstance(value, dict) and isinstance(child, DictConfig) \
-            and not child._is_missing() and child._metadata.object_type not in (dict, None) else value
+        is_schema = (isinstance(child, DictConfig) and not child._is_missing()
+                     and child._metadata.object_type not in (dict, None))
+        out[key] = _prune(value, child) if isinstance(value, dict) and is_schema else value
     return out
 
 
