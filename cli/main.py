@@ -347,8 +347,8 @@ def demos_command(args: list[str]) -> int:
         from lfd.demos_cmd import collect_command
 
         cfg = _compose("demos_collect", rest)
-        try:
-            OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+        try:  # typed once, as lfd train's config is (a ??? left unset is one line)
+            cfg = OmegaConf.to_object(cfg)
         except Exception as exc:
             raise LfdError(f"{getattr(exc, 'full_key', '?')}: {str(exc).splitlines()[0]}") from None
         with Progress(console=console, transient=True, disable=not console.is_terminal) as bar:

@@ -6,7 +6,6 @@ import dataclasses
 import json
 
 import numpy as np
-from omegaconf import OmegaConf
 
 from lfd.data.collect import collect
 from lfd.data.minari_io import (check_dataset_id, check_spaces, dataset_info, minari_root, open_dataset,
@@ -30,8 +29,7 @@ def collect_command(cfg, progress=None) -> dict:
     buffers, stats = collect(env, expert.act, cfg.episodes, cfg.seed,
                              cfg.success_only, cfg.max_attempts, progress)
     expert_success = float(np.mean(stats.successes)) if stats.successes else None
-    expert_cfg = dataclasses.asdict(cfg.expert) if dataclasses.is_dataclass(cfg.expert) else OmegaConf.to_container(cfg.expert)
-    description = json.dumps({"made_by": "lfd demos collect", "expert": expert_cfg,
+    description = json.dumps({"made_by": "lfd demos collect", "expert": dataclasses.asdict(cfg.expert),
                               "env": cfg.env.id, "success_only": cfg.success_only, "attempts": stats.attempts,
                               "success_rate": expert_success, "sim_states": bool(buffers[0].infos),
                               "kept_success_rate": 1.0 if cfg.success_only and stats.successes else expert_success})
