@@ -8,8 +8,8 @@ import json
 import numpy as np
 
 from lfd.data.collect import collect
-from lfd.data.minari_io import (check_dataset_id, check_spaces, dataset_info, minari_root, open_dataset,
-                                read_episodes, write_dataset)
+from lfd.data.minari_io import (check_dataset_id, check_spaces, dataset_exists, dataset_info, minari_root,
+                                open_dataset, read_episodes, write_dataset)
 from lfd.envs.sim_state import has_states, restore_sim_state
 from lfd.policy import make_expert
 from lfd.envs.make import make_env
@@ -56,7 +56,7 @@ def default_demos(cfg, log) -> str | None:
         return None
     dataset_id = f"{cfg.env.name}/scripted-v0"
     root = minari_root(cfg.demos.root)
-    if (root / dataset_id / "data").is_dir():
+    if dataset_exists(dataset_id, root):
         log.info("demos: none given; using %s under %s (pass demos=<id> to choose another)", dataset_id, root)
         return dataset_id
     summary = collect_command(CollectConfig(env=cfg.env, expert=ExpertConfig(), episodes=DEFAULT_EPISODES,

@@ -96,11 +96,16 @@ def local_datasets(root: Path) -> list[str]:
         return sorted(minari.list_local_datasets())
 
 
+def dataset_exists(dataset_id: str, root: Path) -> bool:
+    """Whether a complete dataset is under the id (collection renames it into place only when done)."""
+    return (root / dataset_id / "data").is_dir()
+
+
 def open_dataset(dataset_id: str, root: Path):
     """The Minari dataset, or a one-line error: unknown id (listing those that exist), or damage."""
     import minari
 
-    if not (root / dataset_id / "data").is_dir():
+    if not dataset_exists(dataset_id, root):
         known = local_datasets(root) if root.is_dir() else []
         raise LfdError(f"no dataset '{dataset_id}' under {root}; local datasets: {', '.join(known) or 'none'} "
                        "(make one with `lfd demos collect`)")
