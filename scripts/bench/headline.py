@@ -47,11 +47,9 @@ def main(argv: list[str]) -> None:
                 raise SystemExit(f"{name}: {' '.join(cmd)} failed:\n{proc.stderr[-1500:]}")
             (record,) = Path(tmp, "runs").rglob("run.json")
             final = json.loads(record.read_text())["final_eval"]
-            curve = [{"step": s, "wall_time": w, "return": r} for s, w, r in eval_curve(record.parent)]
-            for point, (_, _, success) in zip(curve, eval_curve(record.parent, "eval/success")
-                                              if "eval/success" in record.parent.joinpath("metrics.jsonl").read_text()
-                                              else []):
-                point["success"] = success
+            successes = {s: v for s, _, v in eval_curve(record.parent, "eval/success")}  # {} where none is reported
+            curve = [{"step": s, "wall_time": w, "return": r, "success": successes.get(s)}
+                     for s, w, r in eval_curve(record.parent)]
             demos = [line for line in (proc.stdout + proc.stderr).splitlines() if "demos: none given" in line]
             rows[name] = {"command": "lfd train " + " ".join(COMMANDS[name]), "wall_s": round(wall, 1),
                           "final_eval": final, "evaluations": curve, "load_before": load, "load_after": os.getloadavg(),
