@@ -22,7 +22,7 @@ commands:
   demos info <dataset_id> [root=DIR]
   demos validate <dataset_id> env=<env> [episodes=5|N|all root=DIR]
   report <dir> [<dir> ...] [metric=eval/return x=step|wall_time out=DIR allow_running=false
-                           group_by=KEY[,KEY...]]
+                           group_by=KEY[,KEY...] last=1]
                                table, CSV, Markdown and learning curves over seeds (sweeps or any runs);
                                groups are labelled by the overrides that differ (algo=sac vs algo=td3)
   sweep status <dir>           done, failed, running, lost and missing jobs of a sweep (exit 1 if any failed)
@@ -147,13 +147,12 @@ def _one_line(exc: BaseException) -> str:
     return "; ".join(parts[:2])  # deeper causes repeat omegaconf's internals ('$VALUE' templates)
 
 
-def check_overrides(args: list[str]) -> None:
-    """Compose once before Hydra runs, so a bad option or key is one line, not a report.
-
-    Sweeps (-m) and Hydra's own flags are left to Hydra, which composes them job by job.
+def check_overrides(args: list[str]):
+    """Compose once before Hydra runs, so a bad option or key is one line, not a report; returns
+    the composed config (None for sweeps (-m) and Hydra's own flags: Hydra composes those job by job).
     """
     if any(a.startswith("-") for a in args):
-        return
+        return None
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
@@ -173,6 +172,7 @@ def check_overrides(args: list[str]) -> None:
         # Unknown keys (also +key=...), values left unset (???) and values out of range: one line.
         typed(cfg)
         _check_writable(Path(cfg.runs_root))
+    return cfg
 
 
 def _unknown_key_hint(exc: BaseException) -> str | None:
@@ -272,9 +272,18 @@ def train_command(args: list[str]) -> int:
         args = _saved_choices(run_dir, args) + args + [f"hydra.run.dir={run_dir}", "hydra.output_subdir=null"]
     # `demos=<dataset id>` is shorthand for demos.dataset=<id> (ids contain '/', so demos is no group).
     args = [f"demos.dataset={a.split('=', 1)[1]}" if a.startswith("demos=") else a for a in args]
-    check_overrides(args)
+    composed = check_overrides(args)
     _check_run_dirs(args)
     multirun = any(a in ("-m", "--multirun") for a in args)
+    if composed is not None and not resume and not any(a.startswith("hydra.run.dir=") for a in args):
+        # The directory is taken here, atomically: two runs started in the same second (same algo,
+        # env and seed) would otherwise share Hydra's <stamp>-s<seed> directory and overwrite each other.
+        import time
+
+        from lfd.runs.run_dir import claim_run_dir
+
+        parent = Path(composed.runs_root) / str(composed.algo.name) / str(composed.env.name)
+        args = args + [f"hydra.run.dir={claim_run_dir(parent, time.strftime('%Y%m%d-%H%M%S'), composed.seed)}"]
     sweep_dir = None
     if multirun:  # a known sweep directory, so its jobs can be counted afterwards, whatever the launcher
         given = [a.split("=", 1)[1] for a in args if a.startswith("hydra.sweep.dir=")]
@@ -447,7 +456,7 @@ def report_command(args: list[str]) -> int:
 
     paths = [Path(a) for a in args if "=" not in a]
     options = dict(a.split("=", 1) for a in args if "=" in a)
-    valid = ("metric", "x", "out", "allow_running", "group_by")
+    valid = ("metric", "x", "out", "allow_running", "group_by", "last")
     unknown = set(options) - set(valid)
     if unknown:
         raise LfdError(f"lfd report: unknown option(s) {', '.join(sorted(unknown))}; valid: {', '.join(valid)}")
@@ -456,12 +465,18 @@ def report_command(args: list[str]) -> int:
     group_by = [k.strip() for k in options.get("group_by", "").split(",") if k.strip()]
     if "group_by" in options and not group_by:
         raise LfdError("group_by= needs at least one key, e.g. group_by=algo or group_by=algo.name,reward.lam")
+    try:
+        last = int(options.get("last", 1))
+    except ValueError:
+        raise LfdError(f"last= must be a whole number (evaluations averaged per run), got '{options['last']}'") from None
     report = build_report(paths, options.get("metric", "eval/return"), options.get("x", "step"),
-                          options.get("allow_running", "false").lower() in ("1", "true", "yes"), group_by or None)
+                          options.get("allow_running", "false").lower() in ("1", "true", "yes"), group_by or None,
+                          last)
     out = Path(options["out"]) if "out" in options else (paths[0] / "report" if len(paths) == 1 else Path("lfd-report"))
     report.update(provenance(["lfd", "report", *args]))  # report.json says how to make it again
     written = write_report(report, out)
-    table = Table(title=f"final {report['metric']} over seeds (IQM with 95% bootstrap interval)")
+    scored = "last evaluation" if last == 1 else f"mean of last {last} evaluations"
+    table = Table(title=f"final {report['metric']} ({scored}) over seeds (IQM with 95% bootstrap interval)")
     # a long label wraps (at spaces where it can) rather than being cut off: it tells the rows apart
     table.add_column("group", justify="left", overflow="fold")
     for column in ("runs", "mean", "std", "IQM", "95% CI", "normalised", "step"):

@@ -226,3 +226,22 @@ def test_tensorboard_wandb_offline_and_plain_progress_lines(lfd, monkeypatch):
     # stdout is not a terminal here: the live display falls back to plain periodic lines
     lines = [line for line in result.out.splitlines() if line.startswith("sac pendulum step ")]
     assert any("step 300/300" in line and "steps/s" in line for line in lines)
+
+
+def test_runs_started_in_the_same_second_get_their_own_directories(tmp_path):
+    from lfd.runs.run_dir import claim_run_dir
+
+    first = claim_run_dir(tmp_path / "td3" / "hopper", "20261215-120000", 0)
+    second = claim_run_dir(tmp_path / "td3" / "hopper", "20261215-120000", 0)
+    assert first.name == "20261215-120000-s0" and second.name == "20261215-120000.2-s0"
+    assert first.is_dir() and second.is_dir()
+
+
+def test_two_simultaneous_trains_write_two_run_directories(tmp_path):
+    cmd = [sys.executable, "-m", "cli.main", "train", "algo=ppo", "env=cartpole", "preset=smoke",
+           f"runs_root={tmp_path}", "logger.live=plain", "logger.tensorboard=false"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    assert all(p.wait(timeout=120) == 0 for p in procs), [p.stderr.read()[-500:] for p in procs]
+    done = sorted((tmp_path / "ppo" / "cartpole").glob("*/run.json"))
+    assert len(done) == 2
+    assert all(json.loads(p.read_text())["status"] == "done" for p in done)

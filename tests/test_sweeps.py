@@ -135,6 +135,19 @@ def test_report_groups_seeds_and_normalises(tmp_path):
     assert grid.tolist() == [1000.0, 2000.0] and mean.tolist() == [10.0, 275.0]
 
 
+def test_report_scores_each_run_by_the_mean_of_its_last_k_evaluations(lfd, tmp_path):
+    fake_run(tmp_path, "a0", 0, [0.0, 10.0, 20.0, 90.0])  # one lucky last evaluation
+    fake_run(tmp_path, "a1", 1, [40.0])  # fewer evaluations than k: their mean
+    report = build_report([tmp_path], last=3)
+    (row,) = report["rows"]
+    assert sorted(row["per_run"].values()) == [40.0, pytest.approx(40.0)]  # (10 + 20 + 90) / 3 and 40
+    assert build_report([tmp_path])["rows"][0]["mean"] == 65.0  # last=1: the final evaluation alone
+    out = lfd("report", str(tmp_path), "last=3", f"out={tmp_path / 'out'}")
+    assert out.code == 0, out.err
+    assert "mean of the last 3 evaluations" in (tmp_path / "out" / "report.md").read_text()
+    assert lfd("report", str(tmp_path), "last=0").code == 2
+
+
 def test_report_errors_and_notes(lfd, tmp_path):
     empty = tmp_path / "empty"
     empty.mkdir()

@@ -8,7 +8,8 @@ that record fall back to the config keys that differ, with a group's ``name`` (`
 standing in for its sub-keys. ``group_by=algo,reward.lam`` picks the keys explicitly.
 
 For each group: the number of finished runs, the mean, std and interquartile mean (IQM, 95%
-bootstrap interval) of the last value of ``metric``, the normalised score where the env's random
+bootstrap interval) of each run's final score -- the mean of its last ``last`` values of ``metric``
+(1: the final evaluation; benchmarks use 3, since one evaluation is noisy) -- the normalised score where the env's random
 and expert returns are known, and a mean learning curve with a 95% bootstrap band. Outputs: a
 rich table on the terminal, ``report.csv``, ``report.md``, ``report.json`` and ``curves.png`` /
 ``curves.svg`` in ``out``.
@@ -248,9 +249,11 @@ def group_runs(runs: list[RunRecord], group_by: list[str] | None = None) -> dict
 
 
 def build_report(paths: list[Path], metric: str = "eval/return", x: str = "step", allow_running: bool = False,
-                 group_by: list[str] | None = None):
+                 group_by: list[str] | None = None, last: int = 1):
     if x not in ("step", "wall_time"):
         raise LfdError(f"x must be step or wall_time, got '{x}'")
+    if last < 1:
+        raise LfdError(f"last must be >= 1 (how many final evaluations each run's score averages), got {last}")
     runs = find_runs(paths)
     by_status: dict[str, list[RunRecord]] = {}
     for run in runs:
@@ -286,18 +289,20 @@ def build_report(paths: list[Path], metric: str = "eval/return", x: str = "step"
             if mixed:
                 notes.append(f"group '{label}' mixes runs whose configs differ in {', '.join(mixed[:5])}"
                              f"{', ...' if len(mixed) > 5 else ''} (group_by= to split them)")
-        finals = np.array([r.series(metric, x)[1][-1] for r in members])
+        # A run's score: the mean of its last `last` values (fewer where the run logged fewer).
+        finals = np.array([r.series(metric, x)[1][-last:].mean() for r in members])
         lo, hi = bootstrap_ci(finals)
         env_id = members[0].config.get("env", {}).get("id", "")
         row = {"group": label, "env_id": env_id, "runs": len(members), "mean": float(finals.mean()),
                "std": float(finals.std()), "iqm": iqm(finals), "iqm_ci_low": lo, "iqm_ci_high": hi,
                "final_step": int(min(r.series(metric, "step")[0][-1] for r in members)),
-               "seeds": sorted(r.config.get("seed") for r in members)}
+               "seeds": sorted(r.config.get("seed") for r in members),
+               "per_run": {str(r.path): float(v) for r, v in zip(members, finals)}}
         norm = normalise(env_id, row["iqm"]) if metric == "eval/return" else None
         row["iqm_normalised"] = norm
         rows.append(row)
         curves[label] = curve_band([r.series(metric, x) for r in members])
-    return {"metric": metric, "x": x, "rows": rows, "notes": notes, "curves": curves,
+    return {"metric": metric, "x": x, "last": last, "rows": rows, "notes": notes, "curves": curves,
             "status": {k: len(v) for k, v in by_status.items()}}
 
 
@@ -324,7 +329,9 @@ def write_report(report: dict, out: Path) -> list[Path]:
         writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(report["rows"])
-    md = [f"Final `{report['metric']}` (last evaluation of each run); IQM with a 95% bootstrap interval.", "",
+    last = report.get("last", 1)
+    scored = "last evaluation" if last == 1 else f"mean of the last {last} evaluations"
+    md = [f"Final `{report['metric']}` ({scored} of each run); IQM with a 95% bootstrap interval.", "",
           "| group | runs | mean | std | IQM [95% CI] | normalised IQM | at step |", "|---|---|---|---|---|---|---|"]
     for r in report["rows"]:
         norm = "-" if r["iqm_normalised"] is None else f"{r['iqm_normalised']:.3f}"

@@ -122,6 +122,22 @@ def record_failure(path: Path, error: str) -> None:
 UNSTARTED_ENTRIES = (".hydra", "train.log", "metrics.jsonl", "tb", "wandb", ".write_test")
 
 
+def claim_run_dir(parent: Path, stamp: str, seed) -> Path:
+    """A new run directory no other process holds: ``<stamp>-s<seed>``, or ``<stamp>.2-s<seed>``,
+    ``.3``, ... when that exists. ``mkdir`` is atomic, so of two runs started in the same second
+    each gets its own directory (an unstarted one is removed again by :func:`discard_unstarted`)."""
+    parent = Path(parent)
+    parent.mkdir(parents=True, exist_ok=True)
+    k = 1
+    while True:
+        path = parent / (f"{stamp}-s{seed}" if k == 1 else f"{stamp}.{k}-s{seed}")
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            k += 1
+
+
 def discard_unstarted(path: Path, runs_root: Path | None = None) -> None:
     """Remove the directory of a run refused before it started (no run.json): a refused command
     leaves nothing behind for `lfd report` or `lfd sweep status` to count. Only the entries a run

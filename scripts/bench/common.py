@@ -31,6 +31,57 @@ def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> P
     return Path(found[-1])
 
 
+def run_jobs(jobs: dict[str, list[str]], work: Path, env: dict | None = None, parallel: int = 2) -> dict[str, Path]:
+    """Run several `lfd train` jobs, at most ``parallel`` at a time (this machine has two cores),
+    each in its own runs root ``work/<key>`` (so no two share a directory); key -> run directory.
+    A job that fails is reported and left out, and the others go on."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(item):
+        key, overrides = item
+        try:
+            return key, run_lfd(overrides, work / key.replace("/", "_"), env)
+        except RuntimeError as exc:
+            print(f"job {key} failed: {str(exc)[-600:]}", file=sys.stderr, flush=True)
+            return key, None
+
+    with ThreadPoolExecutor(max_workers=parallel) as pool:
+        done = dict(pool.map(one, jobs.items()))
+    return {k: v for k, v in done.items() if v is not None}
+
+
+LAST_K = 3  # issue 12's protocol: a seed's score is the mean of its last 3 evaluations
+
+
+def seed_report(run_dirs: list[Path], metric: str = "eval/return", out: Path | None = None,
+                last: int = LAST_K) -> dict:
+    """`lfd report` over one group's runs (its seeds): the row it computes (IQM of each seed's mean
+    of its last ``last`` evaluations, with a 95% bootstrap interval), as a dict."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        target = Path(out) if out is not None else Path(tmp)
+        cmd = [sys.executable, "-m", "cli.main", "report", *map(str, run_dirs), f"metric={metric}", f"last={last}",
+               f"out={target}"]
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"lfd report failed: {proc.stderr[-1000:]}")
+        report = json.loads((target / "report.json").read_text())
+    rows = report["rows"]
+    if len(rows) != 1:  # one group's seeds: the runs must differ only in seed
+        raise RuntimeError(f"expected one group, lfd report found {[r['group'] for r in rows]}")
+    row = rows[0]
+    row["per_run"] = {str(Path(k).relative_to(ROOT)) if Path(k).is_relative_to(ROOT) else k: v
+                      for k, v in row["per_run"].items()}
+    return {k: row[k] for k in ("runs", "seeds", "mean", "std", "iqm", "iqm_ci_low", "iqm_ci_high", "final_step",
+                                "per_run")} | {"last": last, "metric": metric}
+
+
+def fmt_row(row: dict) -> str:
+    return (f"IQM {row['iqm']:.3g} [{row['iqm_ci_low']:.3g}, {row['iqm_ci_high']:.3g}] over seeds {row['seeds']} "
+            f"(mean of the last {row['last']} evaluations per seed, at step {row['final_step']})")
+
+
 def lfd_eval(path: Path, episodes, environ: dict | None = None) -> dict:
     """``lfd eval <path> episodes=N`` into a fresh directory, and the evaluation file it wrote."""
     import tempfile

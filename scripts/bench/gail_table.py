@@ -2,7 +2,7 @@
 
     python scripts/bench/gail_table.py [envs=cartpole,acrobot,mountain_car] [trajectories=1,4,7,10]
         [algo=gail] [steps=cartpole:30000,acrobot:50000,mountain_car:100000,pendulum:20000]
-        [eval_episodes=10] [seed=0] [any other lfd train override, e.g. reward.discriminator.reward_form=gail,
+        [eval_episodes=10] [seeds=0,1,2] [any other lfd train override, e.g. reward.discriminator.reward_form=gail,
         or algo=dqn reward=imitation for GAIL's reward on DQN]
 
 Scaled return: 0 = a uniformly random policy, 1 = the scripted expert, both on the evaluation
@@ -13,14 +13,13 @@ and each run's curve; writes bench/results/gail_table-<stamp>.json.
 
 from __future__ import annotations
 
-import json
 import sys
-import tempfile
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bc_table import baseline_return  # noqa: E402
-from common import collect_demos, eval_curve, run_lfd, write_result  # noqa: E402
+from common import ROOT, collect_demos, eval_curve, fmt_row, run_jobs, seed_report, write_result  # noqa: E402
 
 DEFAULT_STEPS = {"cartpole": 30_000, "acrobot": 50_000, "mountain_car": 100_000, "pendulum": 20_000}
 
@@ -29,33 +28,45 @@ def main() -> None:
     args = dict(a.split("=", 1) for a in sys.argv[1:])
     envs = args.get("envs", "cartpole,acrobot,mountain_car").split(",")
     sizes = [int(x) for x in args.get("trajectories", "1,4,7,10").split(",")]
-    algo, seed, evals = args.get("algo", "gail"), int(args.get("seed", 0)), int(args.get("eval_episodes", 10))
+    algo, evals = args.get("algo", "gail"), int(args.get("eval_episodes", 10))
+    seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
     steps = dict(DEFAULT_STEPS)
     if "steps" in args:
         steps.update({k: int(v) for k, v in (kv.split(":") for kv in args["steps"].split(","))})
-    own = ("envs", "trajectories", "algo", "steps", "eval_episodes", "seed")
+    own = ("envs", "trajectories", "algo", "steps", "eval_episodes", "seeds")
     extra = [f"{k}={v}" for k, v in args.items() if k not in own]  # passed to lfd train (e.g. reward=imitation)
-    table = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        environ = {"MINARI_DATASETS_PATH": str(Path(tmp) / "minari")}
-        for env in envs:
-            collect_demos([f"env={env}", f"episodes={max(sizes)}", "success_only=false"], environ)
-            expert, rand = baseline_return(env, "scripted", evals, seed), baseline_return(env, "random", evals, seed)
-            table[env] = {"expert_return": expert, "random_return": rand, "steps": steps[env], "rows": {}}
-            for n in sizes:
-                run = run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/scripted-v0",
-                               f"demos.episodes={n}", "model=mlp_small", f"trainer.total_steps={steps[env]}",
-                               f"trainer.eval_every={steps[env] // 10}", f"trainer.eval_episodes={evals}", *extra],
-                              Path(tmp) / "runs", env=environ)
-                final = json.loads((run / "run.json").read_text())["final_eval"]["return_mean"]
-                curve = eval_curve(run)
-                scaled = (final - rand) / (expert - rand)
-                table[env]["rows"][n] = {"return": final, "scaled": scaled, "wall_s": curve[-1][1], "curve": curve}
-                print(f"{algo} {env:13s} {n:3d} trajectories: return {final:8.1f}  scaled {scaled:5.2f}  "
-                      f"({steps[env]} steps, {curve[-1][1]:.0f} s) curve "
-                      + " ".join(f"{s // 1000}k:{v:.0f}" for s, _, v in curve), flush=True)
-            print(f"{env}: expert {expert:.1f}, random {rand:.1f}", flush=True)
-    write_result("gail_table", {"algo": algo, "seed": seed, "extra": extra, "table": table})
+    table, jobs = {}, {}
+    work = ROOT / "bench" / "work" / f"gail_table-{algo}"
+    environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
+    for env in envs:
+        collect_demos([f"env={env}", f"episodes={max(sizes)}", "success_only=false"], environ, reuse_existing=True)
+        # expert and random returns on the evaluation seeds of seed 0 (the scale; one number per env)
+        expert, rand = baseline_return(env, "scripted", evals, 0), baseline_return(env, "random", evals, 0)
+        table[env] = {"expert_return": expert, "random_return": rand, "steps": steps[env], "rows": {}}
+        for n in sizes:
+            for seed in seeds:
+                jobs[f"{env}/{n}/s{seed}"] = [
+                    f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/scripted-v0", f"demos.episodes={n}",
+                    "model=mlp_small", f"trainer.total_steps={steps[env]}", f"trainer.eval_every={steps[env] // 10}",
+                    f"trainer.eval_episodes={evals}", *extra]
+    done = run_jobs(jobs, work / time.strftime("%Y%m%d-%H%M%S"), environ)
+    for env in envs:
+        expert, rand = table[env]["expert_return"], table[env]["random_return"]
+        for n in sizes:
+            runs = {k.rsplit("/", 1)[1]: r for k, r in done.items() if k.rsplit("/", 1)[0] == f"{env}/{n}"}
+            if not runs:
+                continue
+            headline = seed_report(list(runs.values()))
+            scale = lambda v: (v - rand) / (expert - rand)  # noqa: E731
+            curves = {seed: eval_curve(r) for seed, r in runs.items()}
+            table[env]["rows"][n] = {"headline": headline, "scaled_iqm": scale(headline["iqm"]),
+                                     "scaled_ci": [scale(headline["iqm_ci_low"]), scale(headline["iqm_ci_high"])],
+                                     "curves": curves}
+            print(f"{algo} {env:13s} {n:3d} trajectories: scaled IQM {scale(headline['iqm']):5.2f} "
+                  f"[{scale(headline['iqm_ci_low']):.2f}, {scale(headline['iqm_ci_high']):.2f}]; return "
+                  f"{fmt_row(headline)}", flush=True)
+        print(f"{env}: expert {expert:.1f}, random {rand:.1f}", flush=True)
+    write_result("gail_table", {"algo": algo, "seeds": seeds, "extra": extra, "table": table})
 
 
 if __name__ == "__main__":

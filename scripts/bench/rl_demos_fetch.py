@@ -1,12 +1,20 @@
-"""TD3 + HER + demos (Nair et al. 2018) on FetchPickAndPlace (or FetchPush) from 100 scripted demos.
+"""TD3 + HER + demos (Nair et al. 2018) on FetchPickAndPlace (or FetchPush) from 100 scripted demos,
+over seeds, and its ablations side by side.
 
-    python scripts/bench/rl_demos_fetch.py [env=fetch_pick_and_place] [steps=300000] [demos=100]
-        [algo=td3_her_demos] [eval_every=5000] [seed=0] [extra overrides ...]
+    python scripts/bench/rl_demos_fetch.py [env=fetch_pick_and_place] [steps=40000] [demos=100]
+        [variants=paper,q_weight1] [seeds=0,1,2] [eval_every=5000] [name=rl_demos_fetch] [extra overrides ...]
 
-Prints eval success against env steps and wall time, and the first step at >= 0.9 success.
-Extra `key=value` arguments that contain a dot are passed to `lfd train` (ablations:
-algo.q_filter=false, algo.bc_weight=0, algo.demo_reset_prob=0, algo=td3_her for no demos), and
-reward=mix reward.lam=<lam> for the GAIL + task reward of Zhu et al. (2018).
+Variants (each run for every seed; at most two runs at once, this machine's two cores):
+  paper         algo=td3_her_demos: Nair et al.'s actor loss (lambda1 = q_weight = 0.001, BC summed over
+                demo rows), Q-filter, demo-state resets, 100 demos
+  q_weight1     the same with q_weight=1 (lfd's weighting before issue 12: BC about 1000x weaker)
+  no_q_filter   algo.q_filter=false          no_bc        algo.bc_weight=0
+  no_resets     algo.demo_reset_prob=0       no_demos     algo=td3_her (HER alone, gamma 0.98, batch 512)
+  lam0.5, lam0.9, ...  reward=mix reward.lam=<lam>: Zhu et al. (2018)'s GAIL + task reward mix on the recipe
+Extra `key=value` arguments that contain a dot are passed to every `lfd train` (e.g. algo.batch_size=256).
+Headline per variant: `lfd report`'s IQM over seeds of each seed's mean eval success over its last 3
+evaluations (20 episodes each), with a bootstrap 95% interval; the first step at >= 0.9 beside it.
+Runs are kept under bench/work/rl_demos_fetch/ (git-ignored) so a long run's curve can be read.
 """
 
 from __future__ import annotations
@@ -15,34 +23,62 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, collect_demos, eval_curve, run_lfd, train_sps, write_result  # noqa: E402
+import time
+
+from common import ROOT, collect_demos, eval_curve, fmt_row, run_jobs, seed_report, train_sps, write_result  # noqa: E402
+
+
+VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos", "algo.q_weight=1"],
+            "no_q_filter": ["algo=td3_her_demos", "algo.q_filter=false"],
+            "no_bc": ["algo=td3_her_demos", "algo.bc_weight=0"],
+            "no_resets": ["algo=td3_her_demos", "algo.demo_reset_prob=0"],
+            # HER alone, with the recipe's own settings (td3_her's defaults differ: gamma 0.95, batch 256)
+            "no_demos": ["algo=td3_her", "algo.gamma=0.98", "algo.batch_size=512"]}
+
+
+def variant(name: str) -> list[str]:
+    if name.startswith("lam"):
+        return ["algo=td3_her_demos", "reward=mix", f"reward.lam={float(name[3:])}"]
+    if name not in VARIANTS:
+        raise SystemExit(f"unknown variant '{name}'; valid: {', '.join(VARIANTS)}, lam<value>")
+    return VARIANTS[name]
 
 
 def main() -> None:
     args = dict(a.split("=", 1) for a in sys.argv[1:])
-    env, algo = args.get("env", "fetch_pick_and_place"), args.get("algo", "td3_her_demos")
-    steps, n_demos, seed = int(args.get("steps", 300_000)), int(args.get("demos", 100)), int(args.get("seed", 0))
-    # Passed to lfd train: dotted keys, and the reward group (reward=mix reward.lam=0.5 for Zhu et al.'s mix).
-    extra = [f"{k}={v}" for k, v in args.items() if "." in k or k == "reward"]
-    # Kept (git-ignored) so a long run's curve can be read while it trains, or after a crash.
-    tag = "".join(f"-{k.split('.')[-1]}{v}" for k, v in args.items() if k in ("reward", "reward.lam"))
-    work = ROOT / "bench" / "work" / f"{algo}-{env}-s{seed}{tag}"
+    env, name = args.get("env", "fetch_pick_and_place"), args.get("name", "rl_demos_fetch")
+    steps, n_demos = int(args.get("steps", 40_000)), int(args.get("demos", 100))
+    seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
+    names = args.get("variants", "paper,q_weight1").split(",")
+    extra = [f"{k}={v}" for k, v in args.items() if "." in k]  # passed to every lfd train
+    work = ROOT / "bench" / "work" / name
     work.mkdir(parents=True, exist_ok=True)
     environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
-    collect_demos([f"env={env}", f"episodes={n_demos}", f"dataset={env}/scripted{n_demos}-v0"], environ,
-                  reuse_existing=True)
-    demos = [f"demos={env}/scripted{n_demos}-v0"] if "demos" in algo else []
-    run = run_lfd([f"algo={algo}", f"env={env}", f"seed={seed}", *demos, f"trainer.total_steps={steps}",
-                   f"trainer.eval_every={args.get('eval_every', 5000)}", "trainer.eval_episodes=20",
-                   "trainer.log_every=5000", "trainer.checkpoint_every=50000", *extra], work / "runs",
-                  env=environ)
-    curve = eval_curve(run, "eval/success")
-    first = next(((s, w) for s, w, v in curve if v >= 0.9), None)
-    for s, w, v in curve:
-        print(f"step {s:7d}  {w:7.0f} s  success {v:.2f}")
-    print(f"first >= 0.9: {first}; train steps/s median {train_sps(run):.0f}")
-    write_result("rl_demos_fetch", {"env": env, "algo": algo, "seed": seed, "demos": n_demos, "steps": steps,
-                                    "extra": extra, "curve": curve, "first_at_0.9": first, "train_sps": train_sps(run)})
+    dataset = f"{env}/scripted{n_demos}-v0"
+    collect_demos([f"env={env}", f"episodes={n_demos}", f"dataset={dataset}"], environ, reuse_existing=True)
+    jobs = {}
+    for v in names:
+        overrides = variant(v)
+        demos = [f"demos={dataset}"] if "algo=td3_her_demos" in overrides else []
+        for seed in seeds:
+            jobs[f"{v}/s{seed}"] = [*overrides, f"env={env}", f"seed={seed}", *demos, f"trainer.total_steps={steps}",
+                                    f"trainer.eval_every={args.get('eval_every', 5000)}", "trainer.eval_episodes=20",
+                                    "trainer.log_every=5000", "trainer.checkpoint_every=20000", *extra]
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    done = run_jobs(jobs, work / stamp, environ)
+    results = {}
+    for v in names:
+        runs = {k.split("/")[1]: r for k, r in done.items() if k.split("/")[0] == v}
+        if not runs:
+            continue
+        headline = seed_report(list(runs.values()), "eval/success")
+        curves = {seed: eval_curve(r, "eval/success") for seed, r in runs.items()}
+        firsts = {seed: next((s for s, _, x in c if x >= 0.9), None) for seed, c in curves.items()}
+        results[v] = {"overrides": variant(v), "headline": headline, "first_step_at_0.9": firsts,
+                      "train_sps_median": {seed: train_sps(r) for seed, r in runs.items()}, "curves": curves}
+        print(f"{v:12s} {fmt_row(headline)}; first >= 0.9: {firsts}", flush=True)
+    write_result(name, {"env": env, "demos": n_demos, "steps": steps, "seeds": seeds, "extra": extra,
+                        "variants": results})
 
 
 if __name__ == "__main__":
