@@ -243,6 +243,9 @@ def _saved_choices(run_dir: Path, args: list[str]) -> list[str]:
     return out
 
 
+OPEN_DICTS = ("randomisation.params.", "randomisation.visual.", "env.dynamics.", "env.kwargs.")
+
+
 def train_command(args: list[str]) -> int:
     import hydra
     from omegaconf import OmegaConf
@@ -272,6 +275,9 @@ def train_command(args: list[str]) -> int:
         args = _saved_choices(run_dir, args) + args + [f"hydra.run.dir={run_dir}", "hydra.output_subdir=null"]
     # `demos=<dataset id>` is shorthand for demos.dataset=<id> (ids contain '/', so demos is no group).
     args = [f"demos.dataset={a.split('=', 1)[1]}" if a.startswith("demos=") else a for a in args]
+    # Entries of the free-form dicts (a parameter to randomise, a gymnasium kwarg) need no '+': a new
+    # label is as ordinary as changing an existing one ('++' sets it either way).
+    args = [f"++{a}" if a.startswith(OPEN_DICTS) and "=" in a else a for a in args]
     composed = check_overrides(args)
     _check_run_dirs(args)
     multirun = any(a in ("-m", "--multirun") for a in args)

@@ -12,7 +12,7 @@ from lfd.models.normalizer import RunningNormalizer
 from lfd.registry import ENV_LOOPS, lookup
 from lfd.rewards import check_reward_config
 
-RANDOMISATIONS = ("none",)
+RANDOMISATIONS = ("none", "dynamics", "observation", "action", "visual", "adr")
 
 
 def resolve_device(name: str) -> torch.device:

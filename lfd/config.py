@@ -34,6 +34,10 @@ class EnvConfig:
     normalize_relabelled_goals: bool = True
     max_episode_steps: Optional[int] = None  # null keeps the env's own TimeLimit
     budget: int = 10_000  # default trainer.total_steps for this env: a first look, not a result
+    # What randomisation=dynamics|adr samples on this env unless randomisation.params names its own:
+    # label -> [low, high] (a factor on every element of the field named by the label), or
+    # {field: <model field or list>, names: <pattern(s)>, range: [low, high], mode: scale|add|log_uniform}
+    dynamics: dict[str, Any] = field(default_factory=dict)
 
 
 # ---------------------------------------------------------------------------------------- model
@@ -330,8 +334,64 @@ REWARD_SCHEMAS = {"task": RewardConfig, "imitation": ImitationRewardConfig, "mix
 
 
 @dataclass
+class ObservationNoiseConfig:
+    """Perturbations of what the policy observes (the goal entries of a goal dict stay exact)."""
+
+    noise_std: float = 0.0  # std of Gaussian noise added every step (observation units)
+    bias_std: float = 0.0  # std of a per-episode constant offset, drawn at reset
+    latency: int = 0  # the policy sees the observation of k steps ago (the first one repeated at reset)
+    drop_prob: float = 0.0  # probability a step's observation is dropped (the previous one is seen again)
+
+
+@dataclass
+class ActionNoiseConfig:
+    """Perturbations of what reaches the actuators (continuous actions; latency also for discrete)."""
+
+    noise_std: float = 0.0  # std of Gaussian noise, as a fraction of each dimension's range
+    latency: int = 0  # the env applies the action of k steps ago (zeros, or action 0, at first)
+    repeat_prob: float = 0.0  # probability the previous action is applied again ("sticky" actions)
+    gain_error: float = 0.0  # per episode, each dimension is scaled by U(1 - g, 1 + g)
+
+
+@dataclass
+class ADRConfig:
+    """Automatic domain randomisation (OpenAI et al. 2019, "Solving Rubik's Cube with a Robot Hand").
+
+    Each parameter's range starts at ``initial`` (a factor, e.g. [1, 1] for the nominal model) and may
+    grow up to its ``range`` (the limits). With probability ``boundary_prob`` an episode pins one
+    parameter to one of its current bounds; the episode's performance goes to that bound's buffer;
+    when the buffer holds ``buffer_size`` results its mean >= ``high_threshold`` widens the bound by
+    ``delta``, <= ``low_threshold`` narrows it (never inside ``initial``), and the buffer is emptied.
+    """
+
+    boundary_prob: float = 0.5  # p_b: share of episodes that evaluate a boundary
+    buffer_size: int = 10  # m: results per bound before it moves
+    low_threshold: float = 0.0  # t_L (in units of `metric`)
+    high_threshold: float = 0.0  # t_H: must be > t_L (adr.yaml and the env set real values)
+    delta: float = 0.05  # how far a bound moves per decision (in the parameter's factor units)
+    metric: str = "return"  # return (the episode's task return) | success (its final is_success)
+    initial: list[float] = field(default_factory=lambda: [1.0, 1.0])  # starting range of every parameter
+
+
+@dataclass
 class RandomisationConfig:
-    name: str = "none"  # none: the simulator as shipped (domain randomisation arrives later)
+    """The `randomisation` group: what of the simulator changes from episode to episode.
+
+    Options: none | dynamics | observation | action | visual | adr, composable as a list
+    (randomisation=[dynamics,observation]). The parts that are zero or empty do nothing.
+    """
+
+    name: str = "none"  # the options chosen, joined by '+' (set by each option's YAML)
+    # Dynamics: label -> range or spec (see env.dynamics). Empty: the env's own env.dynamics.
+    params: dict[str, Any] = field(default_factory=dict)
+    dynamics: bool = False  # sample params every episode (randomisation=dynamics or adr sets it)
+    observation: ObservationNoiseConfig = field(default_factory=ObservationNoiseConfig)
+    action: ActionNoiseConfig = field(default_factory=ActionNoiseConfig)
+    # Visuals (rendered frames only: videos, pixel observations): factors and offsets per episode
+    visual: dict[str, Any] = field(default_factory=dict)
+    adr: Optional[ADRConfig] = None  # set by randomisation=adr: the ranges widen while the policy succeeds
+    observe: bool = False  # append the sampled parameter factors to the observation (privileged info)
+    evaluate: bool = False  # evaluate under the randomisation too (default: on the nominal env)
 
 
 # ------------------------------------------------------------------------------ logger / trainer
@@ -407,6 +467,9 @@ RANGES: dict[str, tuple] = {
     "check_every": (1, None, False), "iterations": (1, None, False), "exploration_steps": (0, None, False),
     "target_update_every": (1, None, False), "policy_delay": (1, None, False), "init_alpha": (0.0, None, True),
     "q_weight": (0.0, None, False), "bc_weight": (0.0, None, False),
+    "noise_std": (0.0, None, False), "bias_std": (0.0, None, False), "latency": (0, None, False),
+    "drop_prob": (0.0, 1.0, False), "repeat_prob": (0.0, 1.0, False), "gain_error": (0.0, 1.0, False),
+    "boundary_prob": (0.0, 1.0, False), "buffer_size": (1, None, False), "delta": (0.0, None, True),
 }
 
 

@@ -23,7 +23,10 @@ from lfd.data.storage import ReplayStorage
 from lfd.data.supervised import SupervisedData, split_episodes
 from lfd.demos_cmd import default_demos
 from lfd.envs.episode import run_episode
-from lfd.envs.make import EnvSpec, check_saved_env_id, describe_space, make_env, make_vec_env, policy_input
+from lfd.envs.make import (EnvSpec, check_saved_env_id, describe_space, make_env, make_vec_env, policy_input,
+                           randomise_args)
+from lfd.envs.randomise import dynamics_params
+from lfd.envs.randomise.adr import ADR
 from lfd.errors import LfdError
 from lfd.loops.base import Interrupted
 from lfd.loops.demo_resets import DemoResets
@@ -61,7 +64,10 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     if not cfg.demos.dataset and cfg.demos.collect and not cfg.resume and uses_demos(cfg):
         cfg.demos.dataset = default_demos(cfg, log)  # None (no scripted expert): check_compatible says why
     rng = seed_everything(cfg.seed)
-    eval_env = make_env(cfg.env)
+    adr = build_adr(cfg)
+    # Evaluation sees the nominal env unless randomisation.evaluate (the wrapper still appends the
+    # nominal parameters with randomisation.observe, so the policy's input size is the same).
+    eval_env = make_env(cfg.env, randomise=randomise_args(cfg.randomisation, cfg.env, active=cfg.randomisation.evaluate))
     spec = EnvSpec.of(eval_env)
     check_compatible(cfg, spec)
     run = Run(run_dir, cfg, env_meta(spec, eval_env))
@@ -75,7 +81,7 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         closers.insert(0, logger.close)
         parts = dict(cfg=cfg, run=run, eval_env=eval_env, spec=spec, agent=agent, policy=Policy(agent, spec, device),
                      normalizer=normalizer, rng=rng, logger=logger, device=device, closers=closers,
-                     resumed=checkpoint is not None)
+                     resumed=checkpoint is not None, adr=adr)
         loop = LOOP_BUILDERS[entry.loop](**parts)
         if checkpoint is not None:
             restore(loop, checkpoint, cfg)
@@ -161,29 +167,48 @@ def build_demo_resets(cfg, demos, rng):
     return DemoResets(demos, cfg.algo.demo_reset_prob, rng) if cfg.algo.demo_reset_prob > 0 else None
 
 
-def build_envs(cfg, closers):
-    envs = make_vec_env(cfg.env)
+def build_adr(cfg):
+    """randomisation=adr's shared ranges (None otherwise); its bad settings are refused here, before a run dir."""
+    if cfg.randomisation.adr is None:
+        dynamics_params(cfg.randomisation, cfg.env)  # a bad parameter spec: one line now, not in a worker
+        return None
+    return ADR(dynamics_params(cfg.randomisation, cfg.env), cfg.randomisation.adr)
+
+
+def training_randomise(cfg, run, adr=None):
+    """The training envs' randomisation: each episode's parameters go to <run>/randomisation.jsonl."""
+    return randomise_args(cfg.randomisation, cfg.env, adr=adr, log_path=run.path / "randomisation.jsonl")
+
+
+def build_envs(cfg, closers, run=None, adr=None):
+    envs = make_vec_env(cfg.env, training_randomise(cfg, run, adr) if run is not None else None)
     closers.append(envs.close)
     return envs
 
 
-def build_off_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed):
-    envs = build_envs(cfg, closers)
+def build_off_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
+                     adr=None):
+    envs = build_envs(cfg, closers, run, adr)
     demos = build_demos(cfg, eval_env, normalizer)
     storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.stored_act_dim,
                             spec.goal_dim)
     sampler = build_sampler(cfg.algo, storage, demos, spec, eval_env, rng, device, cfg.trainer.total_steps)
-    return OffPolicyLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage, sampler, rng, logger,
+    loop = OffPolicyLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage, sampler, rng, logger,
                          None, build_demo_resets(cfg, demos, rng), build_reward(cfg, spec, demos, device))
+    loop.adr = adr
+    return loop
 
 
-def build_on_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed):
-    envs = build_envs(cfg, closers)
+def build_on_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
+                    adr=None):
+    envs = build_envs(cfg, closers, run, adr)
     demos = build_demos(cfg, eval_env, normalizer)
     if cfg.algo.bc_warmstart_updates > 0 and not resumed:
         bc_warmstart(cfg, agent, spec, demos, device)
-    return OnPolicyLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, None,
+    loop = OnPolicyLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, None,
                         build_demo_resets(cfg, demos, rng), build_reward(cfg, spec, demos, device))
+    loop.adr = adr
+    return loop
 
 
 def bc_warmstart(cfg, agent, spec, demos, device) -> None:
@@ -200,7 +225,8 @@ def _imitation_parts(run, agent, policy, normalizer, eval_env, rng, logger) -> d
                 logger=logger, display=None)
 
 
-def build_offline(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed):
+def build_offline(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
+                  adr=None):
     """BC and BC-RNN from demos, with whole episodes held out for early stopping."""
     demos = build_demos(cfg, eval_env, normalizer)
     window = cfg.algo.window if isinstance(cfg.algo, BCRNNConfig) else 1
@@ -209,10 +235,11 @@ def build_offline(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logg
                          **_imitation_parts(run, agent, policy, normalizer, eval_env, rng, logger))
 
 
-def build_dagger(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed):
+def build_dagger(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
+                 adr=None):
     """DAgger's first data: demos=<id> if given, else algo.initial_expert_episodes of the expert."""
     demos = build_demos(cfg, eval_env, normalizer)
-    env = make_env(cfg.env)
+    env = make_env(cfg.env, randomise=training_randomise(cfg, run))  # its rollouts are training data
     closers.append(env.close)
     expert = make_expert(cfg.expert.name, env, cfg.env.id, cfg.expert.path, 0.0, cfg.seed)
     if demos is not None:

@@ -3,3 +3,9 @@ name: fetch_slide_dense
 id: FetchSlideDense-v4
 budget: 1000000
 normalize_obs: true
+# What randomisation=dynamics|adr samples: the object's mass and friction and the table's friction
+# (the arm is mocap-driven: its own masses barely matter).
+dynamics:
+  object_mass: {field: body_mass, names: object0, range: [0.5, 2.0]}
+  object_friction: {field: geom_friction, names: object0, range: [0.5, 1.5]}
+  table_friction: {field: geom_friction, names: table0, range: [0.5, 1.5]}

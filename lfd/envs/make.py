@@ -52,7 +52,17 @@ def slug(text: str) -> str:
     return re.sub(r"[^a-z0-9_.-]+", "_", str(text).lower())
 
 
-def _make_one(env_id: str, kwargs: dict, max_episode_steps: Optional[int], render_mode=None) -> gym.Env:
+def _make_one(env_id: str, kwargs: dict, max_episode_steps: Optional[int], render_mode=None,
+              randomise: Optional[dict] = None, index: int = 0) -> gym.Env:
+    env = _make_plain(env_id, kwargs, max_episode_steps, render_mode)
+    if randomise is not None:  # the randomisation group's wrapper (lfd.envs.randomise), outermost
+        from lfd.envs.randomise import RandomisedEnv
+
+        env = RandomisedEnv(env, index=index, **randomise)
+    return env
+
+
+def _make_plain(env_id: str, kwargs: dict, max_episode_steps: Optional[int], render_mode=None) -> gym.Env:
     register_robotics()
     extra = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
     try:
@@ -100,20 +110,32 @@ def is_goal_space(space: gym.Space) -> bool:
             and all(isinstance(space.spaces.get(k), gym.spaces.Box) for k in GOAL_KEYS))
 
 
-def make_env(env_cfg, render_mode=None) -> gym.Env:
-    """A single env (evaluation, video)."""
-    return _make_one(env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, render_mode)
+def randomise_args(randomisation, env_cfg, active: bool = True, adr=None, log_path=None) -> Optional[dict]:
+    """The RandomisedEnv arguments for a randomisation config, or None when it changes nothing."""
+    from lfd.envs.randomise import dynamics_params, is_active
+
+    if not is_active(randomisation):
+        return None
+    return {"cfg": randomisation, "params": dynamics_params(randomisation, env_cfg), "adr": adr, "active": active,
+            "log_path": log_path}
 
 
-def make_vec_env(env_cfg) -> gym.vector.VectorEnv:
+def make_env(env_cfg, render_mode=None, randomise: Optional[dict] = None) -> gym.Env:
+    """A single env (evaluation, video); ``randomise``: :func:`randomise_args`, or None for the plain env."""
+    return _make_one(env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, render_mode, randomise)
+
+
+def make_vec_env(env_cfg, randomise: Optional[dict] = None) -> gym.vector.VectorEnv:
     """``env.num_envs`` copies with same-step autoreset; async runs one process per copy."""
     if env_cfg.num_envs < 1:
         raise LfdError(f"env.num_envs must be >= 1, got {env_cfg.num_envs}")
+    if randomise is not None and randomise["adr"] is not None and env_cfg.vector_mode != "sync":
+        raise LfdError("randomisation=adr needs env.vector_mode=sync (the envs share one set of ADR ranges)")
     # Fail here, in this process, with a clear message, rather than inside a worker.
-    probe = make_env(env_cfg)
+    probe = make_env(env_cfg, randomise=None if randomise is None else {**randomise, "log_path": None})
     probe.close()
-    fn = functools.partial(_make_one, env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps)
-    fns = [fn] * env_cfg.num_envs
+    fns = [functools.partial(_make_one, env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, None, randomise, i)
+           for i in range(env_cfg.num_envs)]
     kwargs = {"autoreset_mode": AutoresetMode.SAME_STEP}
     if env_cfg.vector_mode == "sync":
         return gym.vector.SyncVectorEnv(fns, **kwargs)

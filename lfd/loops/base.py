@@ -84,6 +84,8 @@ class EnvLoop:
         self.last_eval: dict = {}
         self.demo_resets = demo_resets
         self.reward = reward  # a RewardMix (lfd.rewards), or None: the env's reward as it is
+        self.adr = None  # randomisation=adr's ranges (lfd.envs.randomise.adr), shared with the envs
+        self.unstable_episodes = 0  # episodes a randomised sample made numerically unstable
         self.ep_return, self.ep_length = np.zeros(self.n), np.zeros(self.n, dtype=np.int64)
 
     # ------------------------------------------------------------------------ checkpoint state
@@ -92,6 +94,8 @@ class EnvLoop:
                  "rng": rng_state(self.rng), "counters": self.counters.state_dict()}
         if self.reward is not None:
             state["reward"] = self.reward.state_dict()
+        if self.adr is not None:
+            state["adr"] = self.adr.state_dict()
         return state
 
     def load_state_dict(self, state: dict, replay: dict | None) -> None:
@@ -101,6 +105,10 @@ class EnvLoop:
         self.counters = Counters(**{k: type(getattr(Counters(), k))(v) for k, v in state["counters"].items()})
         if self.reward is not None and "reward" in state:
             self.reward.load_state_dict(state["reward"])
+        if self.adr is not None:
+            if "adr" not in state:
+                raise LfdError("the checkpoint has no ADR ranges (it was not trained with randomisation=adr)")
+            self.adr.load_state_dict(state["adr"])
 
     @property
     def step(self) -> int:
@@ -190,6 +198,10 @@ class EnvLoop:
                         "episodes": self.counters.episodes})
         if self.demo_resets is not None:
             metrics["train/demo_resets"] = self.demo_resets.count
+        if self.adr is not None:
+            metrics.update(self.adr.metrics())
+        if self.unstable_episodes:
+            metrics["train/unstable_episodes"] = self.unstable_episodes
         self.logger.log(self.counters.step, self.counters.wall_time, metrics)
         self.display.update(self.counters.step, sps=sps)
 
@@ -216,6 +228,16 @@ def evaluate_and_log(policy, env, cfg, step: int, wall_time: float, logger, disp
 def _next_multiple(step: int, every: int) -> float:
     """The first multiple of ``every`` above ``step`` (never, for every <= 0)."""
     return float("inf") if every <= 0 else (step // every + 1) * every
+
+
+def unstable_envs(info: dict, n: int) -> np.ndarray:
+    """Which envs ended this step because a randomised sample made the simulator unstable."""
+    from lfd.envs.randomise import UNSTABLE
+
+    final = info.get("final_info", {})
+    if UNSTABLE not in final:
+        return np.zeros(n, dtype=bool)
+    return np.asarray(final[UNSTABLE], dtype=bool) & np.asarray(final.get(f"_{UNSTABLE}", np.ones(n, bool)), dtype=bool)
 
 
 def final_observations(next_obs, info: dict, done: np.ndarray):

@@ -15,7 +15,7 @@ import torch
 
 from lfd.envs.make import policy_input
 from lfd.errors import LfdError
-from lfd.loops.base import EnvLoop, final_observations
+from lfd.loops.base import EnvLoop, final_observations, unstable_envs
 from lfd.loops.guard import check_actions, check_state
 
 
@@ -105,7 +105,14 @@ class OffPolicyLoop(EnvLoop):
             self._update()
         done = np.logical_or(terminated, truncated)
         final_obs = final_observations(next_obs, info, done)
-        self.storage.add(self._transition(obs, unit_action, reward, final_obs, terminated), done)
+        unstable = unstable_envs(info, self.n)
+        if unstable.any():  # a randomised sample blew the simulator up: nothing of this step is learnt from
+            # (the row holds every env's transition, so the other envs' transitions of this step go too)
+            self.unstable_episodes += int(unstable.sum())
+            for i in np.flatnonzero(done):
+                self.storage._end_episode(i)
+        else:
+            self.storage.add(self._transition(obs, unit_action, reward, final_obs, terminated), done)
         if self.demo_resets is not None:
             next_obs = self.demo_resets.apply(self.envs, next_obs, done)
         if self.relabel_for_normalizer is None:

@@ -15,7 +15,7 @@ import torch
 
 from lfd.data.rollout import Rollout, RolloutBatch, gae
 from lfd.envs.make import policy_input
-from lfd.loops.base import EnvLoop, final_observations
+from lfd.loops.base import EnvLoop, final_observations, unstable_envs
 from lfd.loops.guard import check_actions, check_metrics, check_state
 
 
@@ -47,6 +47,9 @@ class OnPolicyLoop(EnvLoop):
             check_actions(action, self.counters.step, self.state_dict)  # no NaN action reaches the env
             next_obs, reward, terminated, truncated, info = self.envs.step(spec.to_env_action(action))
             done = np.logical_or(terminated, truncated)
+            # An unstable randomised sample: the wrapper ended the episode with reward 0 and the last
+            # finite observation (a rollout has fixed size, so the step stays in it, truncated).
+            self.unstable_episodes += int(unstable_envs(info, self.n).sum())
             final = policy_input(final_observations(next_obs, info, done))
             rollout.add(x, action, log_prob, value, reward, final, terminated, done)
             if self.demo_resets is not None:

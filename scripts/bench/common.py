@@ -31,8 +31,9 @@ def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> P
     return Path(found[-1])
 
 
-def run_jobs(jobs: dict[str, list[str]], work: Path, env: dict | None = None, parallel: int = 2) -> dict[str, Path]:
-    """Run several `lfd train` jobs, at most ``parallel`` at a time (this machine has two cores),
+def run_jobs(jobs: dict[str, list[str]], work: Path, env: dict | None = None, parallel: int | None = None) -> dict[str, Path]:
+    """Run several `lfd train` jobs, at most ``parallel`` at a time (default 2, this machine's two
+    cores; LFD_BENCH_PARALLEL=1 when another benchmark holds a core),
     each in its own runs root ``work/<key>`` (so no two share a directory); key -> run directory.
     A job that fails is reported and left out, and the others go on."""
     from concurrent.futures import ThreadPoolExecutor
@@ -45,6 +46,7 @@ def run_jobs(jobs: dict[str, list[str]], work: Path, env: dict | None = None, pa
             print(f"job {key} failed: {str(exc)[-600:]}", file=sys.stderr, flush=True)
             return key, None
 
+    parallel = parallel or int(os.environ.get("LFD_BENCH_PARALLEL", 2))
     with ThreadPoolExecutor(max_workers=parallel) as pool:
         done = dict(pool.map(one, jobs.items()))
     return {k: v for k, v in done.items() if v is not None}
