@@ -148,10 +148,23 @@ class RandomisedEnv(gym.Wrapper):
         self.act_queue = deque([zero] * a.latency, maxlen=a.latency) if self.active and a.latency else None
         self.applied = zero
 
+    def _mujoco_warnings(self) -> int:
+        """MuJoCo's count of non-finite or huge positions, velocities, accelerations: on one it resets the simulation by itself (no NaN
+        ever reaches the observation), so a blown-up sample must be caught by this counter."""
+        data = getattr(self.env.unwrapped, "data", None)
+        if data is None or not hasattr(data, "warning"):
+            return 0
+        import mujoco
+
+        w = mujoco.mjtWarning
+        return sum(int(data.warning[k].number) for k in (w.mjWARN_BADQACC, w.mjWARN_BADQVEL, w.mjWARN_BADQPOS))
+
     def step(self, action):
         action = self._perturb_action(action)
+        warnings = self._mujoco_warnings()
         obs, reward, terminated, truncated, info = self.env.step(action)
-        if not _finite(obs) or not np.isfinite(reward):  # an unstable sample: end here, learn nothing from it
+        blew_up = self._mujoco_warnings() > warnings
+        if blew_up or not _finite(obs) or not np.isfinite(reward):  # an unstable sample: end here, learn nothing from it
             info = {**info, UNSTABLE: True}
             self._log({"env": self.index, "episode": self.episode, "unstable": True, "params": self.parameters()})
             return self._observe(self.last_good, perturb=False), 0.0, False, True, info

@@ -214,7 +214,7 @@ class Dynamics:
             if values is not None:
                 for p, targets, v in zip(self.params, self.targets, values):
                     for field, index in targets:
-                        base, sel = self.nominal[field], slice(None) if index is None else index
+                        base, sel = self.nominal[field], Ellipsis if index is None else index
                         written[field][sel] = base[sel] + v if p.mode == "add" else base[sel] * v
             for field, value in written.items():
                 self._write(field, value)
