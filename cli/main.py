@@ -246,6 +246,12 @@ def _saved_choices(run_dir: Path, args: list[str]) -> list[str]:
 OPEN_DICTS = ("randomisation.params.", "randomisation.visual.", "env.dynamics.", "env.kwargs.")
 
 
+def open_dict_overrides(args: list[str]) -> list[str]:
+    """Entries of the free-form dicts (a parameter to randomise, a gymnasium kwarg) need no '+': a new
+    label is as ordinary as changing an existing one ('++' sets it either way)."""
+    return [f"++{a}" if a.startswith(OPEN_DICTS) and "=" in a else a for a in args]
+
+
 def train_command(args: list[str]) -> int:
     import hydra
     from omegaconf import OmegaConf
@@ -275,9 +281,7 @@ def train_command(args: list[str]) -> int:
         args = _saved_choices(run_dir, args) + args + [f"hydra.run.dir={run_dir}", "hydra.output_subdir=null"]
     # `demos=<dataset id>` is shorthand for demos.dataset=<id> (ids contain '/', so demos is no group).
     args = [f"demos.dataset={a.split('=', 1)[1]}" if a.startswith("demos=") else a for a in args]
-    # Entries of the free-form dicts (a parameter to randomise, a gymnasium kwarg) need no '+': a new
-    # label is as ordinary as changing an existing one ('++' sets it either way).
-    args = [f"++{a}" if a.startswith(OPEN_DICTS) and "=" in a else a for a in args]
+    args = open_dict_overrides(args)
     composed = check_overrides(args)
     _check_run_dirs(args)
     multirun = any(a in ("-m", "--multirun") for a in args)
@@ -361,7 +365,7 @@ def demos_command(args: list[str]) -> int:
 
         from lfd.demos_cmd import collect_command
 
-        cfg = _compose("demos_collect", rest)
+        cfg = _compose("demos_collect", open_dict_overrides(rest))
         try:  # typed once, as lfd train's config is (a ??? left unset is one line)
             cfg = OmegaConf.to_object(cfg)
         except Exception as exc:

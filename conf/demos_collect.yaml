@@ -4,4 +4,5 @@ defaults:
   - collect_schema
   - env: fetch_pick_and_place
   - expert: scripted
+  - randomisation: none
   - _self_

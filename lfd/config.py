@@ -228,6 +228,9 @@ class CollectConfig:
     max_attempts: Optional[int] = None  # give up after this many episodes (null: 10 x episodes)
     dataset: Optional[str] = None  # null: <env.name>/<expert.name>-v0
     root: Optional[str] = None  # Minari's data root (null: $MINARI_DATASETS_PATH or ~/.minari/datasets)
+    # Collect under domain randomisation (randomisation=dynamics ...): each step records the episode's
+    # parameters with its simulator state, so demo-state resets and `lfd demos validate` restore both
+    randomisation: Any = field(default_factory=lambda: RandomisationConfig())
 
 
 @dataclass

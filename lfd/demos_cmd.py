@@ -12,13 +12,13 @@ from lfd.data.minari_io import (check_dataset_id, check_spaces, dataset_exists, 
                                 open_dataset, read_episodes, write_dataset)
 from lfd.envs.sim_state import has_states, restore_sim_state
 from lfd.policy import make_expert
-from lfd.envs.make import make_env
+from lfd.envs.make import make_env, randomise_args
 from lfd.errors import LfdError
 
 
 def collect_command(cfg, progress=None) -> dict:
     """Roll out the expert, keep (successful) episodes, write the dataset; returns a summary."""
-    env = make_env(cfg.env)
+    env = make_env(cfg.env, randomise=randomise_args(cfg.randomisation, cfg.env))
     expert = make_expert(cfg.expert.name, env, cfg.env.id, cfg.expert.path, cfg.expert.noise, cfg.seed)
     dataset_id = cfg.dataset or f"{cfg.env.name}/{cfg.expert.name}-v0"
     check_dataset_id(dataset_id)  # before rolling anything out
@@ -32,7 +32,8 @@ def collect_command(cfg, progress=None) -> dict:
     description = json.dumps({"made_by": "lfd demos collect", "expert": dataclasses.asdict(cfg.expert),
                               "env": cfg.env.id, "success_only": cfg.success_only, "attempts": stats.attempts,
                               "success_rate": expert_success, "sim_states": bool(buffers[0].infos),
-                              "kept_success_rate": 1.0 if cfg.success_only and stats.successes else expert_success})
+                              "kept_success_rate": 1.0 if cfg.success_only and stats.successes else expert_success,
+                              "randomisation": randomisation_record(cfg)})
     path = write_dataset(dataset_id, buffers, env, root, f"lfd-{cfg.expert.name}", description)
     env.close()
     return {"dataset_id": dataset_id, "path": str(path), "episodes": stats.episodes, "attempts": stats.attempts,
@@ -40,6 +41,19 @@ def collect_command(cfg, progress=None) -> dict:
             "return_mean": float(np.mean(stats.returns)), "seconds": stats.seconds,
             "steps_per_s": stats.steps / max(stats.seconds, 1e-9),
             "attempted_steps_per_s": stats.steps * stats.attempts / max(stats.episodes, 1) / max(stats.seconds, 1e-9)}
+
+
+def randomisation_record(cfg) -> dict | None:
+    """What a dataset collected under randomisation keeps of it: enough to rebuild the parameters
+    (``lfd demos validate`` restores each step's recorded values through them)."""
+    from lfd.envs.randomise import dynamics_params, is_active
+
+    if not is_active(cfg.randomisation):
+        return None
+    params = dynamics_params(cfg.randomisation, cfg.env)
+    return {"name": cfg.randomisation.name, "labels": [p.label for p in params],
+            "params": {p.label: {"field": list(p.fields), "names": None if p.names is None else list(p.names),
+                                 "range": [p.low, p.high], "mode": p.mode} for p in params}}
 
 
 DEFAULT_EPISODES = 50  # the dataset `lfd train` collects itself when an algorithm needs demos and none are given
@@ -73,6 +87,18 @@ def info_command(dataset_id: str, root: str | None = None) -> dict:
     return dataset_info(dataset_id, root)
 
 
+def _recorded_randomisation(dataset, env_cfg):
+    """A dataset collected under dynamics randomisation: the wrapper that can restore its parameters."""
+    from lfd.config import RandomisationConfig
+
+    from lfd.data.minari_io import _lfd_description
+
+    record = _lfd_description(dataset.storage.metadata).get("randomisation")
+    if not isinstance(record, dict) or not record or not record.get("params"):
+        return None
+    return randomise_args(RandomisationConfig(name="dynamics", dynamics=True, params=record["params"]), env_cfg)
+
+
 def validate_command(dataset_id: str, env_cfg, root: str | None = None, episodes: int | None = 5) -> dict:
     """Spaces match the env, and replaying recorded states with recorded actions reproduces the
     recorded next observations (the check that demo-state resets will work).
@@ -80,8 +106,8 @@ def validate_command(dataset_id: str, env_cfg, root: str | None = None, episodes
     Replays the first ``episodes`` episodes (None: all of them); the summary says how many of the
     dataset's episodes that was, so a pass on 5 is not read as a pass on every one.
     """
-    env = make_env(env_cfg)
     dataset = open_dataset(dataset_id, minari_root(root))
+    env = make_env(env_cfg, randomise=_recorded_randomisation(dataset, env_cfg))
     check_spaces(dataset, env, dataset_id)
     total = dataset.total_episodes
     wanted = total if episodes is None else min(episodes, total)

@@ -164,7 +164,13 @@ def build_demos(cfg, env, normalizer):
 
 def build_demo_resets(cfg, demos, rng):
     """Demo-state resets for a fraction algo.demo_reset_prob of training episodes, or None."""
-    return DemoResets(demos, cfg.algo.demo_reset_prob, rng) if cfg.algo.demo_reset_prob > 0 else None
+    if cfg.algo.demo_reset_prob <= 0:
+        return None
+    if "randomisation" in (demos.states or {}) and not (cfg.randomisation.dynamics or cfg.randomisation.adr):
+        raise LfdError(f"demos {demos.dataset_id} were collected under dynamics randomisation: demo-state resets "
+                       "restore their parameters, so the run must randomise the same ones (randomisation=dynamics), "
+                       "or set algo.demo_reset_prob=0")
+    return DemoResets(demos, cfg.algo.demo_reset_prob, rng)
 
 
 def build_adr(cfg):

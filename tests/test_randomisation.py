@@ -211,3 +211,34 @@ def test_more_one_line_errors(lfd):
     assert classic.code == 2 and "has no constant 'mass'; it has: gravity, masscart" in classic.err
     noise = lfd("train", "algo=dqn", "env=cartpole", "preset=smoke", "randomisation=action")
     assert noise.code == 2 and "need continuous actions" in noise.err
+
+
+def test_demos_collected_under_randomisation_record_and_replay_their_parameters(lfd):
+    collected = lfd("demos", "collect", "env=fetch_push", "episodes=3", "randomisation=dynamics",
+                    "randomisation.params.object_mass={field:body_mass,names:object0,range:[0.2,0.4]}")
+    assert collected.code == 0, collected.err
+    import minari
+
+    from lfd.data.minari_io import minari_root
+    from lfd.demos_cmd import validate_command
+    from lfd.envs.make import make_env
+    from lfd.envs.sim_state import restore_sim_state
+
+    dataset = minari.load_dataset("fetch_push/scripted-v0")
+    episodes = list(dataset.iterate_episodes())
+    per_episode = [ep.infos["randomisation"][:, 0] for ep in episodes]
+    assert all(np.all(v == v[0]) for v in per_episode)  # one sample per episode, on every step's state
+    assert len({float(v[0]) for v in per_episode}) == 3 and all(0.2 <= v[0] <= 0.4 for v in per_episode)
+    from omegaconf import OmegaConf
+
+    env_cfg = OmegaConf.create({"id": "FetchPush-v4", "name": "fetch_push", "kwargs": {}, "max_episode_steps": None,
+                                "dynamics": {}})
+    report = validate_command("fetch_push/scripted-v0", env_cfg, None, None)
+    assert report["valid"] and report["max_replay_error"] < 1e-9, report
+    nominal = make_env(env_cfg)
+    nominal.reset(seed=0)
+    with pytest.raises(LfdError, match="collected under dynamics randomisation"):
+        restore_sim_state(nominal, {k: v[0] for k, v in episodes[0].infos.items()})
+    refused = lfd("train", "algo=td3_her_demos", "env=fetch_push", "demos=fetch_push/scripted-v0", "preset=smoke")
+    assert refused.code == 2 and "collected under dynamics randomisation" in refused.err
+    assert minari_root(None).exists()

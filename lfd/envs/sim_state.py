@@ -24,9 +24,29 @@ def has_states(infos) -> bool:
     return bool(infos) and any(k in infos for k in STATE_KEYS)
 
 
+def randomiser(env: gym.Env):
+    """The env's RandomisedEnv wrapper (lfd.envs.randomise) when it samples parameters, else None."""
+    from lfd.envs.randomise import RandomisedEnv
+
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, RandomisedEnv) and env.params:
+            return env
+        env = env.env
+    return None
+
+
 def sim_state(env: gym.Env) -> Optional[dict]:
     """The simulator state of the env's current observation: MuJoCo's, or a classic-control env's
-    ``state`` vector; None for other envs."""
+    ``state`` vector; None for other envs. Under dynamics randomisation it includes the episode's
+    parameter values (``randomisation``), which the model needs to reproduce the next step."""
+    state = _sim_state(env)
+    wrapper = randomiser(env)
+    if state is not None and wrapper is not None:
+        state["randomisation"] = wrapper.values.copy()
+    return state
+
+
+def _sim_state(env: gym.Env) -> Optional[dict]:
     u = env.unwrapped
     data = getattr(u, "data", None)
     if data is None or not hasattr(data, "qpos"):
@@ -52,6 +72,12 @@ def restore_sim_state(env: gym.Env, state: dict, elapsed_steps: int = 0):
     """
     import mujoco
 
+    if "randomisation" in state:  # the model's parameters first: the state was recorded under them
+        wrapper = randomiser(env)
+        if wrapper is None:
+            raise LfdError("the recorded states were collected under dynamics randomisation; restoring them needs "
+                           "an env that randomises the same parameters (randomisation=dynamics)")
+        wrapper.set_values(np.asarray(state["randomisation"], dtype=np.float64))
     u = env.unwrapped
     if "classic_state" in state:
         return _restore_classic_state(env, state, elapsed_steps)

@@ -99,6 +99,16 @@ class RandomisedEnv(gym.Wrapper):
             values = [values.get(p.label, p.nominal) for p in self.params]
         self.fixed = np.asarray(values, dtype=np.float64)
 
+    def set_values(self, values: np.ndarray) -> None:
+        """Write these parameter values into the simulator now, for the running episode (a demo-state
+        reset or a replay restores the parameters its state was recorded under)."""
+        if len(values) != len(self.params):
+            raise LfdError(f"recorded randomisation parameters have {len(values)} values; this env randomises "
+                           f"{len(self.params)} ({', '.join(p.label for p in self.params)})")
+        self.values = np.asarray(values, dtype=np.float64).copy()
+        self.dynamics.apply(self.values)
+        self._log({"env": self.index, "episode": self.episode, "params": self.parameters(), "restored": True})
+
     def _draw(self) -> np.ndarray:
         self.pin = None
         if self.fixed is not None:
