@@ -1,0 +1,218 @@
+"""Write bench/RESULTS.md from the result files in bench/results/ (the only way that file is made).
+
+    python scripts/bench/results_md.py [prune=true]
+
+One section per benchmark, from its latest result file (`<name>-<YYYYMMDD-HHMMSS>.json`): the
+numbers it measured, the reference figure from the paper or peer beside them where one exists, the
+command that reproduces it, and where it came from (commit, date, machine load). `prune=true` first
+deletes every result file but the latest of each benchmark (git keeps the history), as issue 12's
+protocol asks. Files written before the protocol (no `commit` key, one seed) are listed as such.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+RESULTS = ROOT / "bench" / "results"
+STAMP = re.compile(r"^(?P<name>.+)-(?P<stamp>\d{8}-\d{6})(?P<rest>.*)$")
+
+# The figure each benchmark is compared against: the paper's or the peer's, as their authors report it.
+REFERENCES = {
+    "fetch_reach_learning": "SB3 (RL Zoo settings) reaches success 1.0 from about 4,000 env steps",
+    "fetch_reach_throughput": "targets: lfd >= 2x SB3 with 64x64 nets, >= 1x with 256x256x256 (same recipe, 1 thread)",
+    "rl_demos_fetch": "Nair et al. (2018) solve PickAndPlace from 100 demos; their curves use 8+ workers and far more "
+                      "env steps than this CPU budget",
+    "rl_demos_fetch_ablations": "Nair et al. (2018), Fig. 5: removing the BC loss or the Q-filter hurts; resets help most "
+                                "on the harder tasks",
+    "rl_demos_fetch_lam": "Zhu et al. (2018): a mix of GAIL and task reward beats either alone on their block tasks",
+    "dqfd_classic": "Hester et al. (2018) report DQfD ahead of DQN early in training on Atari (no classic-control "
+                    "numbers): here, steps to within 10% of the scripted expert",
+    "gail_table": "Ho & Ermon (2016), Table 1: GAIL about 1.0 scaled on CartPole, Acrobot, MountainCar "
+                  "(1-10 trajectories, TRPO, far more env steps)",
+    "td3_hopper_peers": "CleanRL TD3 Hopper-v4 about 3,100 at 1M steps; Fujimoto et al. (2018) about 3,500 at 1M",
+    "config_throughput": "target: the typed config costs no throughput (ratio about 1.0)",
+    "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
+}
+
+
+def latest_files() -> dict[str, list[Path]]:
+    """Benchmark name -> its result files (json files and report directories), oldest first."""
+    found: dict[str, list[Path]] = {}
+    for path in sorted(RESULTS.iterdir()):
+        m = STAMP.match(path.stem if path.is_file() else path.name)
+        if m is None:
+            continue
+        found.setdefault(m["name"], []).append(path)
+    for name in found:
+        found[name].sort(key=lambda p: STAMP.match(p.stem if p.is_file() else p.name)["stamp"])
+    return found
+
+
+def prune(found: dict[str, list[Path]]) -> None:
+    import shutil
+
+    for name, paths in found.items():
+        jsons = [p for p in paths if p.suffix == ".json"]
+        keep = {jsons[-1]} if jsons else {paths[-1]}
+        stamp = STAMP.match(max(keep).stem)["stamp"]
+        for p in paths:
+            if p in keep or stamp in p.name:  # the latest json and what was written beside it (.md, report dir)
+                continue
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+            print(f"removed {p.relative_to(ROOT)}")
+
+
+def fmt(x, digits: int = 3) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}"
+    return str(x)
+
+
+def iqm_cell(h: dict) -> str:
+    return f"{fmt(h['iqm'])} [{fmt(h['iqm_ci_low'])}, {fmt(h['iqm_ci_high'])}]"
+
+
+# ------------------------------------------------------------------------------ per benchmark
+def section_fetch_reach_learning(d: dict) -> list[str]:
+    h = d["headline"]
+    firsts = [r["first_step_at_0.95"] for r in d["runs"].values()]
+    return ["| seeds | final success, IQM [95% CI] (mean of last 3 evals) | first step >= 0.95 per seed |",
+            "|---|---|---|", f"| {h['seeds']} | {iqm_cell(h)} | {firsts} |"]
+
+
+def section_fetch_reach_throughput(d: dict) -> list[str]:
+    out = ["| nets | lfd sync steps/s | lfd async | SB3 | sync / SB3 | async / SB3 |", "|---|---|---|---|---|---|"]
+    for net, r in d["results"].items():
+        lfd = r["lfd"]
+        out.append(f"| {net} | {fmt(lfd['sync']['sps'])} | {fmt(lfd.get('async', {}).get('sps'))} | "
+                   f"{fmt(r['sb3']['sps'])} | {fmt(lfd['sync']['ratio_vs_sb3'])} | "
+                   f"{fmt(lfd.get('async', {}).get('ratio_vs_sb3'))} |")
+    return out
+
+
+def section_variants(d: dict) -> list[str]:
+    out = ["| variant | eval success, IQM [95% CI] (mean of last 3 evals) | at step | first step >= 0.9 per seed |",
+           "|---|---|---|---|"]
+    for name, v in d["variants"].items():
+        h = v["headline"]
+        out.append(f"| {name} (`{' '.join(v['overrides'])}`) | {iqm_cell(h)} | {h['final_step']} | "
+                   f"{list(v['first_step_at_0.9'].values())} |")
+    return out
+
+
+def section_dqfd_classic(d: dict) -> list[str]:
+    out = ["| env | variant | return, IQM [95% CI] | first step within 10% of expert, per seed | expert |",
+           "|---|---|---|---|---|"]
+    for env, r in d["results"].items():
+        for name, v in r.items():
+            if isinstance(v, dict) and "headline" in v:
+                out.append(f"| {env} | {name} | {iqm_cell(v['headline'])} | "
+                           f"{list(v['first_step_within_10pct_of_expert'].values())} | {fmt(r['expert_return'])} |")
+    return out
+
+
+def section_gail_table(d: dict) -> list[str]:
+    out = ["| env | trajectories | scaled return, IQM [95% CI] | return IQM | expert / random |", "|---|---|---|---|---|"]
+    for env, t in d["table"].items():
+        for n, row in t["rows"].items():
+            lo, hi = row["scaled_ci"]
+            out.append(f"| {env} | {n} | {fmt(row['scaled_iqm'])} [{fmt(lo)}, {fmt(hi)}] | {fmt(row['headline']['iqm'])} | "
+                       f"{fmt(t['expert_return'])} / {fmt(t['random_return'])} |")
+    return out
+
+
+def section_td3_hopper_peers(d: dict) -> list[str]:
+    out = ["| side | return, IQM [95% CI] (mean of last 3 evals) | seeds | last step | complete |", "|---|---|---|---|---|"]
+    for side in ("lfd", "sb3"):
+        s = d["summary"].get(side)
+        if s:
+            lo, hi = s["iqm_ci"]
+            out.append(f"| {side} | {fmt(s['iqm'])} [{fmt(lo)}, {fmt(hi)}] | {sorted(s['final_mean_last3'])} | "
+                       f"{list(s['last_step'].values())} | {s['complete']} |")
+    if "ratio_lfd_over_sb3" in d["summary"]:
+        out.append(f"\nlfd / SB3: {fmt(d['summary']['ratio_lfd_over_sb3'])}")
+    return out
+
+
+def section_config_throughput(d: dict) -> list[str]:
+    out = ["| job | baseline steps/s | this tree | ratio |", "|---|---|---|---|"]
+    for job, r in d["results"].items():
+        out.append(f"| {job} | {fmt(r['baseline_median_sps'])} | {fmt(r['current_median_sps'])} | {fmt(r['ratio'])} |")
+    return out
+
+
+def section_headline(d: dict) -> list[str]:
+    out = ["| command | wall s | final return | final success |", "|---|---|---|---|"]
+    for r in d["results"].values():
+        f = r.get("final_eval") or {}
+        out.append(f"| `{r['command']}` | {fmt(r.get('wall_s'))} | {fmt(f.get('return_mean'))} | "
+                   f"{fmt(f.get('success_rate'))} |")
+    return out
+
+
+SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
+            "fetch_reach_throughput": section_fetch_reach_throughput,
+            "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
+            "rl_demos_fetch_lam": section_variants, "dqfd_classic": section_dqfd_classic,
+            "gail_table": section_gail_table, "td3_hopper_peers": section_td3_hopper_peers,
+            "config_throughput": section_config_throughput, "headline": section_headline}
+
+
+def render(found: dict[str, list[Path]]) -> str:
+    lines = ["# Benchmark results", "",
+             "Generated by `python scripts/bench/results_md.py` from the latest file of each benchmark in "
+             "`bench/results/` (never edited by hand). Headline numbers follow issue 12's protocol: final "
+             "performance over seeds, each seed scored by the mean of its last 3 evaluations, aggregated by "
+             "the interquartile mean (IQM) with a bootstrap 95% interval (`lfd report`). Files from before the "
+             "protocol (single seed, no commit recorded) are listed at the end.", ""]
+    legacy = []
+    for name, paths in sorted(found.items()):
+        jsons = [p for p in paths if p.suffix == ".json"]
+        if not jsons:
+            continue
+        latest = jsons[-1]
+        d = json.loads(latest.read_text())
+        commit = d.get("commit") or d.get("lfd_commit")
+        section = SECTIONS.get(name)
+        if section is None or commit is None:
+            legacy.append(f"- `{latest.relative_to(ROOT)}`" + (f" (`{d['command']}`)" if d.get("command") else ""))
+            continue
+        machine = d.get("machine", {})
+        lines += [f"## {name}", ""]
+        try:
+            lines += section(d)
+        except (KeyError, TypeError) as exc:  # a result written by an older version of its script
+            legacy.append(f"- `{latest.relative_to(ROOT)}` (older format: {exc})")
+            lines.pop(), lines.pop()
+            continue
+        if name in REFERENCES:
+            lines += ["", f"Reference: {REFERENCES[name]}."]
+        lines += ["", f"Reproduce: `{d.get('command', '?')}` (commit {commit}"
+                  + (", uncommitted changes" if d.get("tree_dirty") else "")
+                  + f"; {machine.get('date', '?')}, {machine.get('cpus', '?')} CPUs, load average "
+                  f"{machine.get('load_average', '?')}; file `{latest.relative_to(ROOT)}`)", ""]
+    if legacy:
+        lines += ["## Before the protocol", "", "Single-seed or hand-assembled results kept for their curves; "
+                  "not headline numbers.", "", *legacy, ""]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    args = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a)
+    found = latest_files()
+    if args.get("prune", "false") == "true":
+        prune(found)
+        found = latest_files()
+    out = ROOT / "bench" / "RESULTS.md"
+    out.write_text(render(found))
+    print(f"wrote {out.relative_to(ROOT)}")
+
+
+if __name__ == "__main__":
+    main()
