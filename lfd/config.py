@@ -384,7 +384,7 @@ class RandomisationConfig:
     (randomisation=[dynamics,observation]). The parts that are zero or empty do nothing.
     """
 
-    name: str = "none"  # the options chosen, joined by '+' (set by each option's YAML)
+    name: str = "none"  # the option chosen (the last one of a list: each part sets only its own keys)
     # Dynamics: label -> range or spec (see env.dynamics). Empty: the env's own env.dynamics.
     params: dict[str, Any] = field(default_factory=dict)
     dynamics: bool = False  # sample params every episode (randomisation=dynamics or adr sets it)
