@@ -10,6 +10,7 @@ Variants (each run for every seed; at most two runs at once, this machine's two 
   q_weight1     the same with q_weight=1 (lfd's weighting before issue 12: BC about 1000x weaker)
   no_q_filter   algo.q_filter=false          no_bc        algo.bc_weight=0
   no_resets     algo.demo_reset_prob=0       no_demos     algo=td3_her (HER alone, gamma 0.98, batch 512)
+  dr, adr       randomisation=dynamics | adr (issue 14): object mass/friction, table friction
   lam0.5, lam0.9, ...  reward=mix reward.lam=<lam>: Zhu et al. (2018)'s GAIL + task reward mix on the recipe
 Extra `key=value` arguments that contain a dot are passed to every `lfd train` (e.g. algo.batch_size=256).
 Headline per variant: `lfd report`'s IQM over seeds of each seed's mean eval success over its last 3
@@ -32,6 +33,10 @@ VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos",
             "no_q_filter": ["algo=td3_her_demos", "algo.q_filter=false"],
             "no_bc": ["algo=td3_her_demos", "algo.bc_weight=0"],
             "no_resets": ["algo=td3_her_demos", "algo.demo_reset_prob=0"],
+            # issue 14: domain randomisation of the object's mass and friction and the table's friction
+            # (env.dynamics), and ADR over the same parameters, growing from the nominal model
+            "dr": ["algo=td3_her_demos", "randomisation=dynamics"],
+            "adr": ["algo=td3_her_demos", "randomisation=adr"],
             # HER alone, with the recipe's own settings (td3_her's defaults differ: gamma 0.95, batch 256)
             "no_demos": ["algo=td3_her", "algo.gamma=0.98", "algo.batch_size=512"]}
 
