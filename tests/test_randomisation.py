@@ -242,3 +242,23 @@ def test_demos_collected_under_randomisation_record_and_replay_their_parameters(
     refused = lfd("train", "algo=td3_her_demos", "env=fetch_push", "demos=fetch_push/scripted-v0", "preset=smoke")
     assert refused.code == 2 and "collected under dynamics randomisation" in refused.err
     assert minari_root(None).exists()
+
+
+def test_visual_randomisation_changes_colours_lights_and_contrast_per_episode():
+    cfg = replace(DR, dynamics=False, visual={"geom_rgba": {"field": "geom_rgba", "range": [0.5, 0.9]},
+                                               "light_pos": {"field": "light_pos", "range": [-0.5, 0.5], "mode": "add"},
+                                               "contrast": [0.5, 0.6]})
+    env = RandomisedEnv(gym.make("Hopper-v5", render_mode="rgb_array", width=64, height=64), cfg, [])
+    model = env.unwrapped.model
+    nominal_rgba, nominal_light = model.geom_rgba.copy(), model.light_pos.copy()
+    env.reset(seed=0)
+    first = model.geom_rgba.copy()
+    ratio = first[nominal_rgba > 0] / nominal_rgba[nominal_rgba > 0]
+    assert np.all((ratio >= 0.5 - 1e-9) & (ratio <= 0.9 + 1e-9)) and np.allclose(ratio, ratio[0])
+    assert np.all(np.abs(model.light_pos - nominal_light) <= 0.5) and not np.allclose(model.light_pos, nominal_light)
+    frame = env.render()
+    plain = env.env.render()
+    assert frame.std() < plain.std()  # contrast < 1 pulls every pixel towards the frame's mean
+    env.reset(seed=1)
+    assert not np.allclose(model.geom_rgba, first)
+    env.close()  # free the GL context while EGL is still loaded

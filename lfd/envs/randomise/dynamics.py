@@ -188,6 +188,10 @@ class Dynamics:
                 candidates = [n] + ([parents[int(self.env.model.geom_bodyid[i])]] if parents else [])
                 if p.names is None or any(fnmatch.fnmatchcase(c, pat) for c in candidates for pat in p.names):
                     hit.append(i)
+            env_id = self.env.spec.id if self.env.spec else type(self.env).__name__
+            if not names:
+                raise LfdError(f"randomisation parameter '{p.label}': {env_id} has no {PLURAL.get(kind, kind + 's')} "
+                               f"for {field}")
             if not hit:
                 shown = sorted(set(names + (parents or [])))
                 raise LfdError(f"randomisation parameter '{p.label}': names {list(p.names)} match no {kind} of "
