@@ -84,13 +84,13 @@ def fmt_row(row: dict) -> str:
             f"(mean of the last {row['last']} evaluations per seed, at step {row['final_step']})")
 
 
-def lfd_eval(path: Path, episodes, environ: dict | None = None) -> dict:
-    """``lfd eval <path> episodes=N`` into a fresh directory, and the evaluation file it wrote."""
+def lfd_eval(path: Path, episodes, environ: dict | None = None, extra: list[str] | None = None) -> dict:
+    """``lfd eval <path> episodes=N [extra...]`` into a fresh directory, and the evaluation file it wrote."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as out:
         done = subprocess.run([sys.executable, "-m", "cli.main", "eval", str(path), f"episodes={episodes}",
-                               f"out={out}"], cwd=ROOT, capture_output=True, text=True,
+                               f"out={out}", *(extra or [])], cwd=ROOT, capture_output=True, text=True,
                               env={**os.environ, **(environ or {})})
         if done.returncode != 0:
             raise SystemExit(done.stderr)

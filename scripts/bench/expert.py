@@ -1,0 +1,73 @@
+"""Train (or continue) an expert for the imitation tables, pick its checkpoint on held-out seeds, score it.
+
+    python scripts/bench/expert.py env=hopper [algo=td3] [steps=1000000] [seed=0] [select_episodes=10]
+        [eval_episodes=10] [run=<existing run dir: select from it instead of training>]
+
+Issue 12's protocol for experts: one documented command each (this one), as strong as a standard
+run gets (CleanRL's TD3 at 1M steps: Hopper about 3.1k, HalfCheetah about 9.6k), and selected on
+seeds disjoint from the evaluation seeds. The run lives in bench/experts/<env>/ (git-ignored),
+keeps every checkpoint (trainer.keep_checkpoints=0, one every 50k steps) and continues with
+`lfd train resume=` when run again, so 1M steps can be spread over several sessions.
+
+Selection: each kept checkpoint is evaluated on `select_episodes` episodes with seeds from
+SELECTION_SEED (5,000,000: never an evaluation seed, which are seed + 1,000,000 + i); the best one
+is then scored on the evaluation seeds, and that score is reported scaled against D4RL's expert
+reference (Fu et al. 2020: Hopper 3234.3, HalfCheetah 12135.0, random 20.3 / -280.2).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import ROOT, lfd_eval, write_result  # noqa: E402
+
+SELECTION_SEED = 5_000_000
+D4RL = {"hopper": (20.272305, 3234.3), "halfcheetah": (-280.178953, 12135.0), "walker2d": (1.629008, 4592.3)}
+RECIPE = ["algo.learning_starts=10000", "algo.batch_size=256", "model=mlp"]
+
+
+def train(env: str, algo: str, steps: int, seed: int) -> Path:
+    root = ROOT / "bench" / "experts" / env
+    existing = sorted(root.glob(f"{algo}/{env}/*/run.json"))
+    if existing:
+        args = [f"resume={existing[-1].parent}", f"trainer.total_steps={steps}"]
+    else:
+        args = [f"algo={algo}", f"env={env}", f"seed={seed}", *RECIPE, f"trainer.total_steps={steps}",
+                "trainer.eval_every=25000", "trainer.eval_episodes=10", "trainer.checkpoint_every=50000",
+                "trainer.keep_checkpoints=0", f"runs_root={root}"]
+    subprocess.run([sys.executable, "-m", "cli.main", "train", *args, "logger.live=plain",
+                    "logger.tensorboard=false"], cwd=ROOT, check=True)
+    return sorted(root.glob(f"{algo}/{env}/*/run.json"))[-1].parent
+
+
+def main() -> None:
+    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    env, algo = args.get("env", "hopper"), args.get("algo", "td3")
+    steps, seed = int(args.get("steps", 1_000_000)), int(args.get("seed", 0))
+    run = Path(args["run"]) if "run" in args else train(env, algo, steps, seed)
+    checkpoints = sorted((run / "checkpoints").glob("step_*"), key=lambda p: int(p.name.split("_")[1]))
+    if not checkpoints:
+        raise SystemExit(f"{run}: no checkpoints")
+    selection = {}
+    for ckpt in checkpoints:
+        result = lfd_eval(ckpt, int(args.get("select_episodes", 10)), extra=[f"seed={SELECTION_SEED}"])
+        selection[ckpt.name] = result["return_mean"]
+        print(f"{ckpt.name}: selection return {result['return_mean']:.1f}", flush=True)
+    best = max(selection, key=selection.get)
+    scored = lfd_eval(run / "checkpoints" / best, int(args.get("eval_episodes", 10)))  # the evaluation seeds
+    out = {"env": env, "algo": algo, "run_dir": str(run.relative_to(ROOT)) if ROOT in run.parents else str(run),
+           "selection_seed": SELECTION_SEED, "selection": selection, "expert_checkpoint": best,
+           "eval_return": scored["return_mean"], "eval_return_std": scored["return_std"]}
+    if env in D4RL:
+        random, expert = D4RL[env]
+        out["d4rl_normalised"] = (scored["return_mean"] - random) / (expert - random)
+    print(f"expert {best}: eval return {scored['return_mean']:.1f}"
+          + (f", D4RL-normalised {out['d4rl_normalised']:.2f}" if "d4rl_normalised" in out else ""))
+    write_result(f"expert-{env}", out)
+
+
+if __name__ == "__main__":
+    main()
