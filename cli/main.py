@@ -18,6 +18,13 @@ commands:
                                -m for sweeps, --cfg job to print the config; --help [algo=X env=Y]:
                                the groups' options and what every key means (--hydra-help: Hydra's)
   eval <run_dir|checkpoint> [episodes=N deterministic=true video=false seed=S device=cpu out=DIR]
+                               on the nominal env (wrapped as trained), or with
+       [randomisation=none|dynamics|observation|action|visual|adr randomisation.<key>=<value>]
+                               under that randomisation, drawn per episode from the evaluation seeds
+       [robustness=<param>:<low>:<high>:<points>[,<param>:<low>:<high>:<points>] | robustness=packer]
+                               a grid over 1-2 parameters (a label of env.dynamics, a model field such
+                               as body_mass, a constant such as force_mag), or Packer et al. 2018's
+                               Default/Random/Extreme rows: robustness[_packer].json, .md, .png
   demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
   demos info <dataset_id> [root=DIR]
   demos validate <dataset_id> env=<env> [episodes=5|N|all root=DIR]
@@ -34,6 +41,7 @@ examples:
   lfd report runs/multirun/<stamp> metric=eval/success
   lfd train resume=runs/sac_her/fetch_reach/<stamp>
   lfd eval runs/sac_her/fetch_reach/<stamp> episodes=50
+  lfd eval runs/td3/hopper/<stamp> robustness=density:0.5:1.5:5,friction:0.25:3:5 episodes=10
 """
 
 EXIT_USER_ERROR = 2
@@ -42,12 +50,9 @@ EXIT_INTERRUPTED = 130
 
 def conf_dir() -> Path:
     """conf/ beside cli/ in a checkout (and editable installs); lfd/conf inside an installed wheel."""
-    checkout = Path(__file__).resolve().parent.parent / "conf"
-    if (checkout / "train.yaml").is_file():
-        return checkout
-    import lfd
+    from lfd.config import conf_dir as lfd_conf_dir
 
-    return Path(lfd.__file__).resolve().parent / "conf"
+    return lfd_conf_dir()
 
 
 def exit_code(exc: Exception) -> int:
@@ -431,11 +436,16 @@ def eval_command(args: list[str]) -> int:
         return 0
     from lfd.eval_run import evaluate_checkpoint, parse_eval_args
 
-    result = evaluate_checkpoint(parse_eval_args(args))
+    ecfg = parse_eval_args(args)
+    result = evaluate_checkpoint(ecfg, args, progress=lambda line: print(line, file=sys.stderr, flush=True))
+    if ecfg.robustness is not None:
+        return print_robustness(result)
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"lfd eval: {result['algo']} on {result['env_id']} (step {result['step']})")
+    under = result["randomisation"]["label"]
+    table = Table(title=f"lfd eval: {result['algo']} on {result['env_id']} (step {result['step']})"
+                  + (f" under randomisation {under}" if under else ""))
     for column in ("episodes", "return mean", "return std", "success rate", "episode length"):
         table.add_column(column, justify="right")
     success = "-" if result["success_rate"] is None else f"{result['success_rate']:.2f}"
@@ -446,6 +456,26 @@ def eval_command(args: list[str]) -> int:
     # a new file per evaluation (earlier ones are kept); soft_wrap keeps each path on one line
     console.print(f"wrote {result['eval_json']}" + (f" and {result['video']}" if "video" in result else ""),
                   soft_wrap=True, markup=False, highlight=False)
+    return 0
+
+
+def print_robustness(record: dict) -> int:
+    """The study's table (the Markdown file holds the same), then the files it wrote."""
+    from rich.console import Console
+    from rich.table import Table
+
+    title, header, rows = record["table"]
+    table = Table(title=title)
+    for i, column in enumerate(header):
+        table.add_column(column, justify="left" if i == 0 else "right")
+    for row in rows:
+        table.add_row(*row)
+    console = Console()
+    console.print(table)
+    files = record["files"]
+    for key in ("json", "md", "png"):
+        if key in files:
+            console.print(f"wrote {files[key]}", soft_wrap=True, markup=False, highlight=False)
     return 0
 
 

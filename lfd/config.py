@@ -600,6 +600,15 @@ def as_dict(cfg) -> dict:
     return OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)
 
 
+def conf_dir():
+    """conf/ beside lfd/ in a checkout (and editable installs); lfd/conf inside an installed wheel."""
+    from pathlib import Path
+
+    package = Path(__file__).resolve().parent
+    checkout = package.parent / "conf"
+    return checkout if (checkout / "train.yaml").is_file() else package / "conf"
+
+
 def register_schemas() -> None:
     """Put the schemas in Hydra's ConfigStore, where conf/*.yaml find them by their defaults."""
     cs = ConfigStore.instance()

@@ -12,12 +12,13 @@ from typing import Optional
 import numpy as np
 
 from lfd.envs.episode import run_episode
+from lfd.envs.randomise import UNSTABLE
 from lfd.errors import LfdError
 
 
 def evaluate(policy, env, episodes: int, seed: int, deterministic: bool = True,
              video_path: Optional[Path] = None, fps: int = 25) -> dict:
-    returns, lengths, successes, frames = [], [], [], []
+    returns, lengths, successes, frames, unstable = [], [], [], [], 0
     for i in range(episodes):
         episode = run_episode(env, lambda obs: policy.act(obs, deterministic), seed + i,
                               reset=getattr(policy, "reset", None), render=_render if video_path is not None else None)
@@ -26,10 +27,13 @@ def evaluate(policy, env, episodes: int, seed: int, deterministic: bool = True,
         frames.extend(episode.frames)
         if episode.success is not None:
             successes.append(episode.success)
+        unstable += bool(episode.last_info.get(UNSTABLE))  # a randomised sample the simulator could not take
     result = {"episodes": episodes, "return_mean": float(np.mean(returns)),
               "return_std": float(np.std(returns)), "length_mean": float(np.mean(lengths)),
               "success_rate": float(np.mean(successes)) if successes else None,
               "returns": [round(r, 4) for r in returns]}
+    if unstable:
+        result["unstable_episodes"] = unstable
     if video_path is not None:
         write_video(video_path, frames, fps)
         result["video"] = str(video_path)

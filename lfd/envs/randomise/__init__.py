@@ -54,14 +54,15 @@ class RandomisedEnv(gym.Wrapper):
     ``active=False`` keeps the nominal env (evaluation, unless randomisation.evaluate) while still
     giving the same observation space (the nominal factors are appended when ``observe``).
     :meth:`fix` pins the parameters to given values for every following episode (robustness grids,
-    demo-state resets).
+    demo-state resets). ``stream`` keeps a second wrapper on the same env (lfd eval's hidden
+    parameters) from drawing the very numbers this one draws from the same reset seed.
     """
 
     def __init__(self, env: gym.Env, cfg, params: list[Param], adr: Optional[ADR] = None, active: bool = True,
-                 log_path: Optional[Path] = None, index: int = 0):
+                 log_path: Optional[Path] = None, index: int = 0, stream: int = 0):
         super().__init__(env)
         self.cfg, self.params, self.adr, self.active = cfg, params, adr, active
-        self.log_path, self.index = log_path, index
+        self.log_path, self.index, self.stream = log_path, index, stream
         self.dynamics = Dynamics(env, params) if params else None
         visual = {k: v for k, v in dict(cfg.visual or {}).items() if k != "contrast"}  # contrast acts on frames
         self.visual = Dynamics(env, parse_params(visual, "randomisation.visual")) if visual else None
@@ -116,7 +117,7 @@ class RandomisedEnv(gym.Wrapper):
     # ------------------------------------------------------------------------------- episodes
     def reset(self, *, seed=None, options=None):
         if seed is not None:  # the same seed, the same parameters; another seed, others
-            self.rng = np.random.default_rng([int(seed), 0x5EED])
+            self.rng = np.random.default_rng([int(seed), 0x5EED] + ([self.stream] if self.stream else []))
         self.values = self._draw()
         if self.dynamics is not None:
             self.dynamics.apply(self.values)

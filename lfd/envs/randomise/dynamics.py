@@ -232,6 +232,27 @@ class Dynamics:
             self.env.total_mass = self.env.masspole + self.env.masscart
             self.env.polemass_length = self.env.masspole * self.env.length
 
+    def read_back(self) -> np.ndarray:
+        """Each parameter's value as the simulator holds it now, read from its first field (the mean
+        factor, or offset, over the elements it touches whose nominal value is non-zero): what a
+        robustness grid records as proof that a value reached the model."""
+        out = []
+        for p, targets in zip(self.params, self.targets):
+            if self.mujoco:
+                field, index = targets[0]
+                sel = slice(None) if index is None else index
+                live = np.atleast_1d(self._array(field))[sel].astype(np.float64).ravel()
+                base = np.atleast_1d(self.nominal[field])[sel].astype(np.float64).ravel()
+            else:
+                field = targets[0][1]
+                live, base = np.array([float(getattr(self.env, field))]), np.array([self.nominal[field]])
+            if p.mode == "add":
+                out.append(float(np.mean(live - base)))
+            else:
+                nonzero = base != 0
+                out.append(float(np.mean(live[nonzero] / base[nonzero])) if nonzero.any() else float("nan"))
+        return np.array(out)
+
     def current(self, field: str):
         """The live value of a field (tests; the robustness grid's record)."""
         return np.array(self._array(field)) if self.mujoco else getattr(self.env, field)
