@@ -5,14 +5,17 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from lfd.config import ActorCriticConfig, OffPolicyConfig, OnPolicyConfig
+from lfd.algos.residual import PolicyBase, ResidualAgent, ScriptedBase, saved_base
+from lfd.config import ActorCriticConfig, BCRNNConfig, OffPolicyConfig, OnPolicyConfig, as_dict, from_saved
+from lfd.envs.experts import has_continuous_scripted_expert
 from lfd.envs.make import EnvSpec
 from lfd.errors import LfdError, one_of
 from lfd.models.normalizer import RunningNormalizer
-from lfd.registry import ENV_LOOPS, lookup
+from lfd.registry import ALGORITHMS, ENV_LOOPS, lookup
 from lfd.rewards import check_reward_config
 
 RANDOMISATIONS = ("none", "dynamics", "observation", "action", "visual", "adr")
+RESIDUAL_BASES = ("none", "scripted", "checkpoint")  # algo.residual (lfd/algos/residual.py)
 
 
 def resolve_device(name: str) -> torch.device:
@@ -89,6 +92,57 @@ def _check_off_policy(cfg, spec: EnvSpec) -> None:
     if sampler == "her" and not spec.goal:
         raise LfdError(f"algo {algo.name} uses HER, which needs a goal-conditioned env; "
                        f"{cfg.env.id} has no achieved/desired goal: use algo={algo.name.removesuffix('_her')}")
+    if isinstance(algo, ActorCriticConfig):
+        _check_residual(cfg, spec)
+
+
+def _check_residual(cfg, spec: EnvSpec) -> None:
+    """A residual policy's base must exist and act on this env (on-policy, BC, DAgger and DQN-style
+    configs do not declare algo.residual: the config refuses it there, naming the algos that do)."""
+    algo = cfg.algo
+    if algo.residual not in RESIDUAL_BASES:
+        raise one_of("algo.residual", algo.residual, RESIDUAL_BASES)
+    if algo.residual_path and algo.residual != "checkpoint":
+        raise LfdError(f"algo.residual_path names a base policy, which only algo.residual=checkpoint uses "
+                       f"(algo.residual={algo.residual})")
+    if algo.residual == "scripted" and not has_continuous_scripted_expert(cfg.env.id):
+        raise LfdError(f"algo.residual=scripted: lfd has no scripted expert with continuous actions for {cfg.env.id} "
+                       "(it has: Fetch{Reach,Push,PickAndPlace}-v4 and Dense, Pendulum-v1); "
+                       "use algo.residual=checkpoint algo.residual_path=<a run on this env>")
+    if algo.residual == "checkpoint" and not algo.residual_path:
+        raise LfdError("algo.residual=checkpoint needs algo.residual_path=<run dir or checkpoint> (the base policy)")
+    if algo.residual == "checkpoint" and not cfg.resume:  # a resumed run's checkpoint holds its base
+        from lfd.runs.checkpoint import read_meta
+
+        ckpt = base_checkpoint(algo.residual_path)
+        check_base_fits(read_meta(ckpt), spec, ckpt)
+
+
+def base_checkpoint(path: str):
+    from lfd.runs.checkpoint import resolve_checkpoint
+
+    try:
+        return resolve_checkpoint(path)
+    except LfdError as exc:
+        raise LfdError(f"algo.residual_path: {exc}") from None
+
+
+def check_base_fits(meta: dict, spec: EnvSpec, ckpt) -> None:
+    """A checkpoint can be a residual's base only if it acts on this env: same input and action sizes,
+    continuous actions."""
+    if "config" not in meta:
+        raise LfdError(f"algo.residual_path: {ckpt}/meta.json has no config: not an lfd checkpoint")
+    if meta.get("action_space", {}).get("type") == "Discrete":
+        raise LfdError(f"algo.residual_path: {ckpt} acts with discrete actions; a residual's base needs continuous ones")
+    # A recurrent policy acts on its observation history, which replay batches do not carry.
+    algo = meta["config"].get("algo", {}).get("name", "?")
+    if algo in ALGORITHMS and issubclass(ALGORITHMS[algo].schema, BCRNNConfig):
+        raise LfdError(f"algo.residual_path: {ckpt} is a recurrent policy ({algo}); a residual's base must act "
+                       "on one observation (bc, dagger or an RL run)")
+    trained = (meta.get("obs_dim"), meta.get("act_dim"))
+    if trained != (spec.obs_dim, spec.act_dim):
+        raise LfdError(f"algo.residual_path: {ckpt} was trained on {meta.get('env_id')} (obs {trained[0]}, actions "
+                       f"{trained[1]}); this env has obs {spec.obs_dim}, actions {spec.act_dim}: the base must act on it")
 
 
 def _check_demo_resets(cfg) -> None:
@@ -100,11 +154,41 @@ def _check_demo_resets(cfg) -> None:
         raise LfdError("algo.demo_reset_prob > 0 restores simulator states in-process: use env.vector_mode=sync")
 
 
-def build_agent(cfg, spec: EnvSpec, device: torch.device):
-    """The agent and the input normaliser it owns."""
+def build_agent(cfg, spec: EnvSpec, device: torch.device, base_state: dict | None = None):
+    """The agent and the input normaliser it owns; with algo.residual, the agent is the learner on
+    top of its base controller (``base_state``: the base a checkpoint recorded, rebuilt from there)."""
     normalizer = RunningNormalizer(spec.obs_dim, clip=cfg.env.normalize_clip,
                                    enabled=cfg.env.normalize_obs, device=device)
     entry = lookup(cfg.algo.name)
     extra = {"discrete": spec.discrete} if entry.actions == "any" else {}  # BC: Gaussian or categorical
     agent = entry.agent(cfg.algo, cfg.model, spec.obs_dim, spec.act_dim, normalizer, device, **extra)
+    if getattr(cfg.algo, "residual", "none") != "none":
+        agent = ResidualAgent(agent, build_base(cfg, spec, device, base_state), cfg.algo.residual_burn_in)
     return agent, normalizer
+
+
+def build_base(cfg, spec: EnvSpec, device: torch.device, base_state: dict | None = None):
+    """A residual policy's base: the scripted expert for env.id, or a checkpoint's policy, read from
+    ``base_state`` when a checkpoint of this run recorded it, else from algo.residual_path."""
+    if cfg.algo.residual == "scripted":
+        return ScriptedBase(cfg.env.id, spec)
+    if base_state is not None:
+        return policy_base(base_state["config"], base_state, spec, device, base_state["source"])
+    from lfd.runs.checkpoint import load_checkpoint
+
+    ckpt = base_checkpoint(cfg.algo.residual_path)
+    state, meta, _ = load_checkpoint(ckpt)
+    check_base_fits(meta, spec, ckpt)
+    return policy_base(meta["config"], state, spec, device, str(ckpt.resolve()))
+
+
+def policy_base(config: dict, state: dict, spec: EnvSpec, device: torch.device, source: str) -> PolicyBase:
+    """The base policy rebuilt from its config and its ``agent`` and ``normalizer`` weights."""
+    base_cfg = from_saved(config, strict=False)
+    agent, normalizer = build_agent(base_cfg, spec, device, saved_base(state["agent"]))  # a residual base nests
+    try:
+        agent.load_state_dict(state["agent"])
+        normalizer.load_state_dict(state["normalizer"])
+    except (KeyError, RuntimeError) as exc:
+        raise LfdError(f"algo.residual_path: {source} does not fit its own config ({exc.__class__.__name__})") from None
+    return PolicyBase(agent, normalizer, as_dict(base_cfg), source)

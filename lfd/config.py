@@ -73,7 +73,7 @@ class OffPolicyConfig:
     name: str = MISSING  # the algorithm's registry key (same as its conf/algo file name)
     batch_size: int = 256  # transitions per gradient update
     gamma: float = 0.99  # discount
-    learning_starts: int = 1000  # env steps of uniform random actions before the first update
+    learning_starts: int = 1000  # env steps before the first update, acting at random (a residual policy: as its base)
     train_every: int = 1  # env steps (per env) between update phases
     updates_per_step: float = 1.0  # gradient updates per env step (num_envs counted)
     replay: ReplayConfig = field(default_factory=ReplayConfig)  # storage and sampler: algo.replay.*
@@ -95,6 +95,18 @@ class ActorCriticConfig(OffPolicyConfig):
     bc_weight: float = 0.0  # lambda2 (x N_D): weight of the behaviour-cloning loss on demo rows
     q_weight: float = 1.0  # lambda1: weight of -mean Q(s, pi(s)) in the actor loss
     q_filter: bool = True  # apply the BC loss only where Q(s, a_demo) > Q(s, pi(s))
+    # Residual policy learning (Silver et al. 2018; Johannink et al. 2019): the action is clip(base(s) +
+    # residual(s)) and the algorithm learns the residual, which starts at exactly 0 (the first policy is the
+    # base; warm-up steps act with it, not at random). The base controller: none (a plain policy) | scripted
+    # (lfd's scripted expert for env.id) | checkpoint (the policy of algo.residual_path)
+    residual: str = "none"
+    # residual=checkpoint: an lfd run directory or checkpoints/step_<n>; its policy is copied into this run's
+    # checkpoints, so `lfd eval` and resume do not need it afterwards
+    residual_path: Optional[str] = None
+    residual_scale: float = 1.0  # the residual's range, [-scale, scale] in the [-1, 1] action units (smaller: nearer the base)
+    # updates of the critic alone before the residual's first step, so a critic that has not yet learnt
+    # the base's values does not pull the policy off it (Silver et al. froze the actor for at least 2,000)
+    residual_burn_in: int = 2000
 
 
 @dataclass
@@ -470,6 +482,7 @@ RANGES: dict[str, tuple] = {
     "noise_std": (0.0, None, False), "bias_std": (0.0, None, False), "latency": (0, None, False),
     "drop_prob": (0.0, 1.0, False), "repeat_prob": (0.0, 1.0, False), "gain_error": (0.0, 1.0, False),
     "boundary_prob": (0.0, 1.0, False), "buffer_size": (1, None, False), "delta": (0.0, None, True),
+    "residual_scale": (0.0, 2.0, True), "residual_burn_in": (0, None, False),
 }
 
 

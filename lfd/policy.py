@@ -40,6 +40,7 @@ def load_policy(path, env=None, device: str = "cpu"):
     Returns the policy; ``policy.cfg`` and ``policy.meta`` say what it was trained on. With ``env``
     given, its spaces must match the checkpoint's.
     """
+    from lfd.algos.residual import saved_base
     from lfd.build import build_agent, resolve_device
     from lfd.config import from_saved
     from lfd.envs.make import check_saved_env_id, make_env
@@ -58,7 +59,7 @@ def load_policy(path, env=None, device: str = "cpu"):
         raise LfdError(f"checkpoint {ckpt} was trained on {meta['env_id']} (obs {meta.get('obs_dim')}, "
                        f"actions {meta.get('act_dim')}); this env has obs {spec.obs_dim}, actions {spec.act_dim}")
     dev = resolve_device(device)
-    agent, normalizer = build_agent(cfg, spec, dev)
+    agent, normalizer = build_agent(cfg, spec, dev, saved_base(state.get("agent")))  # a residual's base: from here
     try:
         agent.load_state_dict(state["agent"])
         normalizer.load_state_dict(state["normalizer"])

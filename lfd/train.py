@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
+from lfd.algos.residual import saved_base
 from lfd.build import build_agent, check_compatible, resolve_device, uses_demos
 from lfd.config import BCRNNConfig, as_dict, from_saved, typed
 from lfd.data.demos import load_demos
@@ -75,7 +76,7 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     closers = [eval_env.close]
     display, loop, started = None, None, False
     try:
-        agent, normalizer = build_agent(cfg, spec, device)
+        agent, normalizer = build_agent(cfg, spec, device, resumed_residual_base(cfg, checkpoint))
         logger = MetricsLogger(run.path, cfg.logger, f"{cfg.algo.name}-{cfg.env.name}-s{cfg.seed}", as_dict(cfg),
                                resume=False if checkpoint is None else read_meta(checkpoint)["step"])
         closers.insert(0, logger.close)
@@ -138,6 +139,14 @@ def resume_config(cfg, run_dir: Path, overrides: list[str]):
                            f"keeps its config (only {', '.join(RESUMABLE)} may change)")
     saved.resume = str(run_dir)
     return saved
+
+
+def resumed_residual_base(cfg, checkpoint: Path | None) -> dict | None:
+    """A resumed residual run's checkpoint base, from its own checkpoint (not algo.residual_path,
+    which may have moved since); None for every other run."""
+    if checkpoint is None or getattr(cfg.algo, "residual", "none") != "checkpoint":
+        return None
+    return saved_base(load_checkpoint(checkpoint)[0]["agent"])
 
 
 def setup_torch(cfg) -> torch.device:

@@ -17,22 +17,33 @@ _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
 class DeterministicActor(nn.Module):
-    """a = tanh(MLP(s)): actions in [-1, 1] (TD3, DDPG)."""
+    """a = scale * tanh(MLP(s)): actions in [-1, 1] (TD3, DDPG); a residual policy's actor has its
+    own ``scale`` (algo.residual_scale) and starts at exactly 0 (``zero_output``)."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], act: str):
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], act: str, scale: float = 1.0,
+                 zero_output: bool = False):
         super().__init__()
         self.net = mlp(obs_dim, hidden, act_dim, act)
+        self.scale = scale
+        if zero_output:
+            zero_last_layer(self.net)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.net(obs))
+        action = torch.tanh(self.net(obs))
+        return action if self.scale == 1.0 else self.scale * action
 
 
 class TanhGaussianActor(nn.Module):
-    """a = tanh(u), u ~ N(mu(s), sigma(s)): SAC's squashed Gaussian policy."""
+    """a = scale * tanh(u), u ~ N(mu(s), sigma(s)): SAC's squashed Gaussian policy (``scale`` and
+    ``zero_output`` as for :class:`DeterministicActor`; log pi stays that of tanh(u), unscaled)."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], act: str):
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], act: str, scale: float = 1.0,
+                 zero_output: bool = False):
         super().__init__()
         self.net = mlp(obs_dim, hidden, 2 * act_dim, act)
+        self.scale = scale
+        if zero_output:
+            zero_last_layer(self.net)
 
     def forward(self, obs: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Returns (action, log pi(action | obs))."""
@@ -44,7 +55,28 @@ class TanhGaussianActor(nn.Module):
         # The tanh change of variables, log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)),
         # written in the form that stays finite for large |u|.
         log_prob = (-0.5 * eps.pow(2) - log_std - 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
-        return torch.tanh(u), log_prob - _HALF_LOG_2PI * mean.shape[-1]
+        action = torch.tanh(u)
+        return action if self.scale == 1.0 else self.scale * action, log_prob - _HALF_LOG_2PI * mean.shape[-1]
+
+
+def zero_last_layer(net: nn.Sequential) -> None:
+    """Zero weights and bias of the output layer: the network's first output is exactly 0 for every
+    input (a residual policy starts as its base), while the layer's gradient is not zero, so it learns."""
+    with torch.no_grad():
+        net[-1].weight.zero_()
+        net[-1].bias.zero_()
+
+
+def plus_base(action: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
+    """A residual policy's action: clip(base + residual) in [-1, 1]; without a base, the action itself."""
+    return action if base is None else (base + action).clamp(-1.0, 1.0)
+
+
+def residual_actor_options(cfg) -> dict:
+    """The actor's output scale and zero start for a residual policy (algo.residual != none), else none."""
+    if getattr(cfg, "residual", "none") == "none":
+        return {}
+    return {"scale": cfg.residual_scale, "zero_output": True}
 
 
 def build_actor_critic(agent, actor: nn.Module, n_critics: int, obs_dim: int, act_dim: int, model_cfg, cfg,
@@ -64,9 +96,11 @@ def build_actor_critic(agent, actor: nn.Module, n_critics: int, obs_dim: int, ac
 
 
 @torch.no_grad()
-def noisy_action(actor: nn.Module, obs: torch.Tensor, noise: float, deterministic: bool) -> torch.Tensor:
-    """mu(s), plus Gaussian exploration noise of std ``noise`` while collecting, kept in [-1, 1]."""
-    action = actor(obs)
+def noisy_action(actor: nn.Module, obs: torch.Tensor, noise: float, deterministic: bool,
+                 base: torch.Tensor | None = None) -> torch.Tensor:
+    """mu(s) (a residual policy: clip(base + mu(s))), plus Gaussian exploration noise of std ``noise``
+    while collecting, kept in [-1, 1]. The noise is on the action the env gets, the total one."""
+    action = plus_base(actor(obs), base)
     if not deterministic:
         action = (action + noise * torch.randn_like(action)).clamp(-1.0, 1.0)
     return action
@@ -122,7 +156,10 @@ def actor_step(agent, actor_loss: torch.Tensor, batch, obs: torch.Tensor, bc_act
     demo rows and ``algo.bc_weight > 0``: ``bc_action`` is the action the actor clones (TD3/DDPG:
     mu(s); SAC: its mean, tanh(mu(s))), ``q_bc_action`` the critic's value of it for the filter.
     ``actor_loss`` (the algorithm's own: -mean Q, or SAC's) is weighted by ``algo.q_weight``
-    (Nair et al.'s lambda1) whenever demo rows are in the batch."""
+    (Nair et al.'s lambda1) whenever demo rows are in the batch. While ``agent.freeze_actor`` is set
+    (a residual policy's critic burn-in) the actor takes no step."""
+    if getattr(agent, "freeze_actor", False):
+        return
     if uses_bc(agent, batch):
         if agent.cfg.q_weight != 1.0:
             actor_loss = agent.cfg.q_weight * actor_loss

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import torch
 
-from lfd.algos.common import n_step_td_target, weighted_td_loss
+from lfd.algos.common import n_step_td_target, plus_base, weighted_td_loss
 from lfd.algos.ddpg import DDPG
 from lfd.data.storage import Batch
 
@@ -26,7 +26,8 @@ class DDPGfD(DDPG):
             return 0.0
         with torch.no_grad():
             n_next = self.normalizer(batch.n_next_obs)
-            n_target = n_step_td_target(batch, self.critic_target(n_next, self.actor_target(n_next))[0])
+            n_action = plus_base(self.actor_target(n_next), batch.n_next_base_action)
+            n_target = n_step_td_target(batch, self.critic_target(n_next, n_action)[0])
         n_loss, _ = weighted_td_loss(q[None], n_target, batch)
         return self.cfg.n_step_weight * n_loss
 

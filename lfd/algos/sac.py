@@ -8,6 +8,11 @@ learned temperature alpha with target entropy -dim(A).
     L_Q    = sum_i mean (Q_i(s, a) - y)^2
     L_pi   = mean (alpha log pi(a~|s) - min_i Q_i(s, a~)),                         a~ ~ pi(.|s)
     L_alpha = -mean log(alpha) (log pi(a~|s) + target_entropy)
+
+As a residual policy (lfd/algos/residual.py) a~ is clip(b(s) + r~), r~ = scale tanh(u) the residual's
+sample and b the batch's base action; log pi stays the density of tanh(u) in its own [-1, 1] units,
+so target_entropy = -dim(A) asks the residual for the relative spread a plain SAC policy has (its
+exploration shrinks with algo.residual_scale), and the clip at the bounds is not in log pi.
 """
 
 from __future__ import annotations
@@ -16,23 +21,24 @@ import math
 
 import torch
 
-from lfd.algos.common import (TanhGaussianActor, actor_step, adam, build_actor_critic, polyak_update, step_on,
-                               td_target, uses_bc, weighted_td_loss)
+from lfd.algos.common import (TanhGaussianActor, actor_step, adam, build_actor_critic, plus_base, polyak_update,
+                               residual_actor_options, step_on, td_target, uses_bc, weighted_td_loss)
 from lfd.data.storage import Batch
 
 
 class SAC:
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
         self.cfg, self.normalizer, self.device = cfg, normalizer, device
-        actor = TanhGaussianActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation)
+        actor = TanhGaussianActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation,
+                                  **residual_actor_options(cfg))
         build_actor_critic(self, actor, 2, obs_dim, act_dim, model_cfg, cfg, device, actor_target=False)
         self.log_alpha = torch.tensor(math.log(cfg.init_alpha), device=device, requires_grad=True)
         self.target_entropy = float(-act_dim if cfg.target_entropy is None else cfg.target_entropy)
         self.alpha_opt = adam([self.log_alpha], cfg.alpha_lr)
 
     @torch.no_grad()
-    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
-        return self.actor(self.normalizer(obs), deterministic)[0]
+    def act(self, obs: torch.Tensor, deterministic: bool = False, base: torch.Tensor | None = None) -> torch.Tensor:
+        return plus_base(self.actor(self.normalizer(obs), deterministic)[0], base)
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
         n = batch.obs.shape[0]
@@ -42,9 +48,10 @@ class SAC:
         # One actor pass over s and s' (as SB3, the policy's actions are drawn before the critic
         # step): a~ for the actor loss keeps its graph, a' for the target is detached.
         actions, log_probs = self.actor(both)
-        action, log_prob = actions[:n], log_probs[:n]
+        action, log_prob = plus_base(actions[:n], batch.base_action), log_probs[:n]
         with torch.no_grad():
-            next_action, next_log_prob = actions[n:].detach(), log_probs[n:].detach()
+            next_action = plus_base(actions[n:].detach(), batch.next_base_action)
+            next_log_prob = log_probs[n:].detach()
             next_q = self.critic_target(next_obs, next_action).min(0).values - alpha * next_log_prob
             target = td_target(batch, self.cfg.gamma, next_q)
         q = self.critic(obs, batch.action)
@@ -58,7 +65,7 @@ class SAC:
                    "entropy": -log_prob.detach().mean(), "alpha": alpha}
         mean_action = q_mean = None
         if uses_bc(self, batch):  # BC clones (and the Q-filter judges) the policy's mean, not a sample of it
-            mean_action = self.actor(obs, deterministic=True)[0]
+            mean_action = plus_base(self.actor(obs, deterministic=True)[0], batch.base_action)
             q_mean = self.q_now(obs, mean_action)
         actor_step(self, actor_loss, batch, obs, mean_action, q_mean, metrics)
         if self.cfg.autotune_alpha:

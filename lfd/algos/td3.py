@@ -7,6 +7,9 @@ Three changes to DDPG: twin critics with the minimum in the target, target polic
     a'  = clip(mu'(s') + clip(eps, -c, c), -1, 1),  eps ~ N(0, sigma)
     y   = r + gamma (1 - terminated) min_i Q'_i(s', a')
     L_Q = sum_i mean (Q_i(s, a) - y)^2;   L_mu = -mean Q_1(s, mu(s))
+
+As a residual policy (lfd/algos/residual.py) mu(s) is clip(b(s) + mu_r(s)) with the base action b
+of the batch (``batch.base_action``, ``batch.next_base_action``); the smoothing noise is on the total.
 """
 
 from __future__ import annotations
@@ -14,8 +17,8 @@ from __future__ import annotations
 
 import torch
 
-from lfd.algos.common import (DeterministicActor, actor_step, build_actor_critic, noisy_action, polyak_update, step_on,
-                               td_target, weighted_td_loss)
+from lfd.algos.common import (DeterministicActor, actor_step, build_actor_critic, noisy_action, plus_base, polyak_update,
+                               residual_actor_options, step_on, td_target, weighted_td_loss)
 from lfd.data.storage import Batch
 
 
@@ -24,15 +27,16 @@ class TD3:
 
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
         self.cfg, self.normalizer, self.device = cfg, normalizer, device
-        actor = DeterministicActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation)
+        actor = DeterministicActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation,
+                                   **residual_actor_options(cfg))
         build_actor_critic(self, actor, self.n_critics, obs_dim, act_dim, model_cfg, cfg, device, actor_target=True)
         self.updates = 0
 
-    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
-        return noisy_action(self.actor, self.normalizer(obs), self.cfg.exploration_noise, deterministic)
+    def act(self, obs: torch.Tensor, deterministic: bool = False, base: torch.Tensor | None = None) -> torch.Tensor:
+        return noisy_action(self.actor, self.normalizer(obs), self.cfg.exploration_noise, deterministic, base)
 
-    def target_action(self, next_obs: torch.Tensor) -> torch.Tensor:
-        action = self.actor_target(next_obs)
+    def target_action(self, next_obs: torch.Tensor, next_base: torch.Tensor | None = None) -> torch.Tensor:
+        action = plus_base(self.actor_target(next_obs), next_base)
         noise = (self.cfg.target_noise * torch.randn_like(action)).clamp(
             -self.cfg.target_noise_clip, self.cfg.target_noise_clip)
         return (action + noise).clamp(-1.0, 1.0)
@@ -40,7 +44,7 @@ class TD3:
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
         obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
         with torch.no_grad():
-            next_q = self.critic_target(next_obs, self.target_action(next_obs)).min(0).values
+            next_q = self.critic_target(next_obs, self.target_action(next_obs, batch.next_base_action)).min(0).values
             target = td_target(batch, self.cfg.gamma, next_q)
         q = self.critic(obs, batch.action)
         critic_loss, self.td_error = weighted_td_loss(q, target, batch)
@@ -49,7 +53,7 @@ class TD3:
 
         self.updates += 1
         if self.updates % self.cfg.policy_delay == 0:
-            policy_action = self.actor(obs)
+            policy_action = plus_base(self.actor(obs), batch.base_action)
             q_policy = self.critic(obs, policy_action)[0]
             actor_step(self, -q_policy.mean(), batch, obs, policy_action, q_policy, metrics)
             polyak_update(self.critic_target, self.critic, self.cfg.tau)

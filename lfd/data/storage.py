@@ -35,6 +35,11 @@ class Batch:
     n_next_obs: Optional[torch.Tensor] = None
     n_terminated: Optional[torch.Tensor] = None
     n_discount: Optional[torch.Tensor] = None
+    # A residual policy's base action (lfd/algos/residual.py) at obs, next_obs and n_next_obs, in
+    # [-1, 1] units, for the goal each row carries (relabelled or not); None without a residual.
+    base_action: Optional[torch.Tensor] = None
+    next_base_action: Optional[torch.Tensor] = None
+    n_next_base_action: Optional[torch.Tensor] = None
 
 
 class ReplayStorage:

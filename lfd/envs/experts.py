@@ -20,57 +20,109 @@ def _clip(v: np.ndarray) -> np.ndarray:
     return np.clip(v, -1.0, 1.0)
 
 
-def reach_expert(obs: dict) -> np.ndarray:
-    """Proportional control of the gripper towards the goal (solves FetchReach)."""
-    grip = obs["observation"][:3]
-    return np.concatenate([_clip((obs["desired_goal"] - grip) * 10.0), [0.0]])
+# The continuous experts are written for a batch of observations (rows), so that a residual policy
+# (lfd/algos/residual.py) can ask for the base action of a whole replay batch in one call; the
+# per-observation experts below are a batch of one, so both ways give the same actions bit for bit.
+def _gripper(command: float, n: int) -> np.ndarray:
+    return np.full((n, 1), command)
 
 
-def pick_and_place_expert(obs: dict) -> np.ndarray:
+def reach_actions(obs: dict) -> np.ndarray:
+    """Proportional control of the gripper towards the goal (solves FetchReach). Rows: observations."""
+    grip = obs["observation"][:, :3]
+    return np.concatenate([_clip((obs["desired_goal"] - grip) * 10.0), _gripper(0.0, len(grip))], axis=1)
+
+
+def pick_and_place_actions(obs: dict) -> np.ndarray:
     """Approach above the object, descend with the gripper open, close, carry it to the goal."""
     o, goal = obs["observation"], obs["desired_goal"]
-    grip, obj = o[:3], o[3:6]
-    fingers = o[9] + o[10]
+    n = len(o)
+    grip, obj = o[:, :3], o[:, 3:6]
+    fingers = o[:, 9] + o[:, 10]
     rel = obj - grip
     above = obj + np.array([0.0, 0.0, 0.03])
-    grasped = np.linalg.norm(rel) < 0.02 and fingers < 0.055
-    if grasped:
-        return np.concatenate([_clip((goal - obj) * 6.0), [-1.0]])
-    if np.linalg.norm(rel[:2]) > 0.01:  # not over the object yet: go above it, gripper open
-        return np.concatenate([_clip((above - grip) * 10.0), [1.0]])
-    if rel[2] < -0.005:  # over it: descend, open
-        return np.concatenate([_clip((obj - grip) * 10.0), [1.0]])
-    return np.array([0.0, 0.0, 0.0, -1.0])  # at the object: close
+    grasped = (np.linalg.norm(rel, axis=1) < 0.02) & (fingers < 0.055)
+    carry = np.concatenate([_clip((goal - obj) * 6.0), _gripper(-1.0, n)], axis=1)
+    not_over = np.linalg.norm(rel[:, :2], axis=1) > 0.01  # not over the object yet: go above it, gripper open
+    approach = np.concatenate([_clip((above - grip) * 10.0), _gripper(1.0, n)], axis=1)
+    over_it = rel[:, 2] < -0.005  # over it: descend, open
+    descend = np.concatenate([_clip((obj - grip) * 10.0), _gripper(1.0, n)], axis=1)
+    close = np.tile([0.0, 0.0, 0.0, -1.0], (n, 1))  # at the object: close
+    return np.select([grasped[:, None], not_over[:, None], over_it[:, None]], [carry, approach, descend], close)
 
 
-def push_expert(obs: dict) -> np.ndarray:
+def push_actions(obs: dict) -> np.ndarray:
     """Get behind the block on the side opposite the goal, descend, push it to the goal and stop.
 
     Succeeds in about 90% of episodes (blocks that slide off the line are not recovered): collect
     with successful-episodes-only filtering.
     """
     o, goal = obs["observation"], obs["desired_goal"]
-    grip, obj = o[:3], o[3:6]
-    to_goal = goal[:2] - obj[:2]
-    distance = np.linalg.norm(to_goal)
-    if distance < 0.02:  # there: stand still, the block has momentum enough
-        return np.zeros(4)
-    direction = to_goal / distance
+    n = len(o)
+    grip, obj = o[:, :3], o[:, 3:6]
+    to_goal = goal[:, :2] - obj[:, :2]
+    distance = np.linalg.norm(to_goal, axis=1)
+    there = distance < 0.02  # there: stand still, the block has momentum enough
+    with np.errstate(divide="ignore", invalid="ignore"):  # rows at the goal divide by 0; they stand still
+        direction = to_goal / distance[:, None]
     behind = obj.copy()
-    behind[:2] -= direction * 0.05
+    behind[:, :2] -= direction * 0.05
     offset = behind - grip
-    if np.linalg.norm(offset[:2]) > 0.02:  # travel to the spot behind the block, above the table
-        if grip[2] < obj[2] + 0.03 and np.linalg.norm(offset[:2]) > 0.04:
-            return np.concatenate([_clip(np.array([0.0, 0.0, obj[2] + 0.06 - grip[2]]) * 10.0), [-1.0]])
-        target = behind + np.array([0.0, 0.0, 0.05])
-        return np.concatenate([_clip((target - grip) * 10.0), [-1.0]])
-    if grip[2] > obj[2] + 0.01:  # behind it: descend to the block's height
-        return np.concatenate([_clip(offset * 10.0), [-1.0]])
+    away = np.linalg.norm(offset[:, :2], axis=1)
+    travel = away > 0.02  # travel to the spot behind the block, above the table
+    climb = travel & (grip[:, 2] < obj[:, 2] + 0.03) & (away > 0.04)
+    lift = np.zeros((n, 3))
+    lift[:, 2] = obj[:, 2] + 0.06 - grip[:, 2]
+    climb_action = np.concatenate([_clip(lift * 10.0), _gripper(-1.0, n)], axis=1)
+    target = behind + np.array([0.0, 0.0, 0.05])
+    travel_action = np.concatenate([_clip((target - grip) * 10.0), _gripper(-1.0, n)], axis=1)
+    above_it = grip[:, 2] > obj[:, 2] + 0.01  # behind it: descend to the block's height
+    descend_action = np.concatenate([_clip(offset * 10.0), _gripper(-1.0, n)], axis=1)
     # Push along the line to the goal, slowing down near it, correcting sideways drift.
     speed = np.clip(distance * 3.0, 0.15, 0.6)
-    lateral = offset[:2] - np.dot(offset[:2], direction) * direction
-    move = direction * speed + lateral * 10.0
-    return np.concatenate([_clip(move), [_clip(np.array([offset[2] * 10.0]))[0]], [-1.0]])
+    along = np.sum(offset[:, :2] * direction, axis=1)
+    lateral = offset[:, :2] - along[:, None] * direction
+    move = direction * speed[:, None] + lateral * 10.0
+    push = np.concatenate([_clip(move), _clip(offset[:, 2:3] * 10.0), _gripper(-1.0, n)], axis=1)
+    conditions = [c[:, None] for c in (there, climb, travel, above_it)]
+    with np.errstate(invalid="ignore"):
+        return np.select(conditions, [np.zeros((n, 4)), climb_action, travel_action, descend_action], push)
+
+
+def pendulum_actions(obs: np.ndarray) -> np.ndarray:
+    """Energy pumping (torque along the swing while below the upright energy), then a PD hold
+    once near the top: about -140 mean return over 30 seeds (random: about -1,180).
+
+    The dynamics are theta'' = 15 sin(theta) + 3 u (theta = 0 upright), whose swing energy
+    0.5 theta'^2 + 15 cos(theta) equals 15 at the top; torques are in the env's units (|u| <= 2).
+    """
+    cos, sin, theta_dot = obs[:, 0], obs[:, 1], obs[:, 2]
+    theta = np.arctan2(sin, cos)
+    hold = -(12.0 * theta + 2.5 * theta_dot)
+    energy = 0.5 * theta_dot**2 + 15.0 * cos
+    pump = np.where(np.abs(theta_dot) > 1e-3, 2.0 * np.sign(theta_dot * (15.0 - energy)), 2.0)
+    return np.clip(np.where(cos > 0.85, hold, pump), -2.0, 2.0).astype(np.float32)[:, None]
+
+
+def as_rows(obs):
+    """A single observation (dict or array) as a batch of one."""
+    return {k: np.asarray(v)[None] for k, v in obs.items()} if isinstance(obs, dict) else np.asarray(obs)[None]
+
+
+def reach_expert(obs: dict) -> np.ndarray:
+    return reach_actions(as_rows(obs))[0]
+
+
+def pick_and_place_expert(obs: dict) -> np.ndarray:
+    return pick_and_place_actions(as_rows(obs))[0]
+
+
+def push_expert(obs: dict) -> np.ndarray:
+    return push_actions(as_rows(obs))[0]
+
+
+def pendulum_expert(obs: np.ndarray) -> np.ndarray:
+    return pendulum_actions(as_rows(obs))[0]
 
 
 def mountain_car_expert(obs: np.ndarray) -> int:
@@ -88,23 +140,6 @@ def acrobot_expert(obs: np.ndarray) -> int:
     return 2 if obs[5] > 0 else 0
 
 
-def pendulum_expert(obs: np.ndarray) -> np.ndarray:
-    """Energy pumping (torque along the swing while below the upright energy), then a PD hold
-    once near the top: about -140 mean return over 30 seeds (random: about -1,180).
-
-    The dynamics are theta'' = 15 sin(theta) + 3 u (theta = 0 upright), whose swing energy
-    0.5 theta'^2 + 15 cos(theta) equals 15 at the top; torques are in the env's units (|u| <= 2).
-    """
-    cos, sin, theta_dot = obs
-    theta = np.arctan2(sin, cos)
-    if cos > 0.85:
-        u = -(12.0 * theta + 2.5 * theta_dot)
-    else:
-        energy = 0.5 * theta_dot**2 + 15.0 * cos
-        u = 2.0 * np.sign(theta_dot * (15.0 - energy)) if abs(theta_dot) > 1e-3 else 2.0
-    return np.array([np.clip(u, -2.0, 2.0)], dtype=np.float32)
-
-
 SCRIPTED: dict[str, Callable] = {
     "Pendulum": pendulum_expert,
     "FetchReach": reach_expert,
@@ -114,16 +149,27 @@ SCRIPTED: dict[str, Callable] = {
     "CartPole": cartpole_expert,
     "Acrobot": acrobot_expert,
 }
+# The same continuous experts, a batch of observations at a time (what ScriptedExpert calls).
+BATCHED: dict[str, Callable] = {"Pendulum": pendulum_actions, "FetchReach": reach_actions,
+                                "FetchPickAndPlace": pick_and_place_actions, "FetchPush": push_actions}
 DISCRETE = ("MountainCar", "CartPole", "Acrobot")
 ACTION_BOUND = {"Pendulum": 2.0}  # scripted actions are in env units; the rest have bounds of 1
 
 
+def _task(env_id: str) -> str:
+    return env_id.split("-")[0].removesuffix("Dense")
+
+
 def has_scripted_expert(env_id: str) -> bool:
-    return env_id.split("-")[0].removesuffix("Dense") in SCRIPTED
+    return _task(env_id) in SCRIPTED
+
+
+def has_continuous_scripted_expert(env_id: str) -> bool:
+    return _task(env_id) in BATCHED
 
 
 def scripted_expert_for(env_id: str) -> Callable[[dict], np.ndarray]:
-    base = env_id.split("-")[0].removesuffix("Dense")
+    base = _task(env_id)
     if base not in SCRIPTED:
         raise LfdError(f"no scripted expert for {env_id}; envs with one: Fetch{{Reach,Push,PickAndPlace}}-v4 "
                        "(and Dense), MountainCar-v0, CartPole-v1, Acrobot-v1, Pendulum-v1")
@@ -131,10 +177,12 @@ def scripted_expert_for(env_id: str) -> Callable[[dict], np.ndarray]:
 
 
 class ScriptedExpert:
-    """A scripted controller behind the act(obs) seam (batched observations are handled row by row)."""
+    """A scripted controller behind the act(obs) seam: one observation, or a batch (rows). Discrete
+    experts are called row by row; continuous ones take the whole batch at once (``BATCHED``)."""
 
     def __init__(self, env_id: str):
         self.fn = scripted_expert_for(env_id)
+        self.batched = BATCHED.get(_task(env_id))
         self.discrete = env_id.split("-")[0] in DISCRETE
         self.bound = ACTION_BOUND.get(env_id.split("-")[0], 1.0)
 
@@ -142,11 +190,10 @@ class ScriptedExpert:
         if self.discrete:
             obs = np.asarray(obs)
             return np.array([self.fn(o) for o in obs]) if obs.ndim == 2 else np.int64(self.fn(obs))
-        if isinstance(obs, dict) and np.ndim(obs["observation"]) == 2:
-            action = np.stack([self.fn({k: v[i] for k, v in obs.items()}) for i in range(len(obs["observation"]))])
-        else:
-            action = self.fn(obs)
-        return np.clip(action, -self.bound, self.bound).astype(np.float32)
+        single = np.ndim(obs["observation"] if isinstance(obs, dict) else obs) == 1
+        action = self.batched(as_rows(obs) if single else obs)
+        action = np.clip(action, -self.bound, self.bound).astype(np.float32)
+        return action[0] if single else action
 
 
 class NoisyActions:

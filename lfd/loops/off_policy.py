@@ -87,7 +87,8 @@ class OffPolicyLoop(EnvLoop):
         modes give the same numbers for the same seed.
         """
         obs = self.obs
-        if self.counters.step < self.algo.learning_starts:
+        # Warm-up steps act at random, except a residual policy's: it starts as its base controller.
+        if self.counters.step < self.algo.learning_starts and not getattr(self.agent, "acts_during_warmup", False):
             if self.spec.discrete:
                 unit_action = self.rng.integers(0, self.spec.act_dim, size=(self.n, 1)).astype(np.float32)
             else:
