@@ -133,7 +133,8 @@ def check_base_fits(meta: dict, spec: EnvSpec, ckpt) -> None:
     if "config" not in meta:
         raise LfdError(f"algo.residual_path: {ckpt}/meta.json has no config: not an lfd checkpoint")
     if meta.get("action_space", {}).get("type") == "Discrete":
-        raise LfdError(f"algo.residual_path: {ckpt} acts with discrete actions; a residual's base needs continuous ones")
+        raise LfdError(f"algo.residual_path: {ckpt} acts with discrete actions; a residual's base needs "
+                       "continuous ones")
     # A recurrent policy acts on its observation history, which replay batches do not carry.
     algo = meta["config"].get("algo", {}).get("name", "?")
     if algo in ALGORITHMS and issubclass(ALGORITHMS[algo].schema, BCRNNConfig):
@@ -142,7 +143,8 @@ def check_base_fits(meta: dict, spec: EnvSpec, ckpt) -> None:
     trained = (meta.get("obs_dim"), meta.get("act_dim"))
     if trained != (spec.obs_dim, spec.act_dim):
         raise LfdError(f"algo.residual_path: {ckpt} was trained on {meta.get('env_id')} (obs {trained[0]}, actions "
-                       f"{trained[1]}); this env has obs {spec.obs_dim}, actions {spec.act_dim}: the base must act on it")
+                       f"{trained[1]}); this env has obs {spec.obs_dim}, actions {spec.act_dim}: the base must act "
+                       "on it")
 
 
 def _check_demo_resets(cfg) -> None:

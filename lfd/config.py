@@ -103,10 +103,13 @@ class ActorCriticConfig(OffPolicyConfig):
     # residual=checkpoint: an lfd run directory or checkpoints/step_<n>; its policy is copied into this run's
     # checkpoints, so `lfd eval` and resume do not need it afterwards
     residual_path: Optional[str] = None
-    residual_scale: float = 1.0  # the residual's range, [-scale, scale] in the [-1, 1] action units (smaller: nearer the base)
+    residual_scale: float = 1.0  # the residual's range: [-scale, scale] in [-1, 1] action units (small: near the base)
     # updates of the critic alone before the residual's first step, so a critic that has not yet learnt
     # the base's values does not pull the policy off it (Silver et al. froze the actor for at least 2,000)
     residual_burn_in: int = 2000
+    # weight of the mean squared residual (in [-1, 1] action units) in the actor loss: the residual moves only
+    # where the critic's gain outweighs it (the HER baselines' action_l2, 1.0, which Silver et al. kept)
+    residual_l2: float = 1.0
 
 
 @dataclass
@@ -482,7 +485,7 @@ RANGES: dict[str, tuple] = {
     "noise_std": (0.0, None, False), "bias_std": (0.0, None, False), "latency": (0, None, False),
     "drop_prob": (0.0, 1.0, False), "repeat_prob": (0.0, 1.0, False), "gain_error": (0.0, 1.0, False),
     "boundary_prob": (0.0, 1.0, False), "buffer_size": (1, None, False), "delta": (0.0, None, True),
-    "residual_scale": (0.0, 2.0, True), "residual_burn_in": (0, None, False),
+    "residual_scale": (0.0, 2.0, True), "residual_burn_in": (0, None, False), "residual_l2": (0.0, None, False),
 }
 
 

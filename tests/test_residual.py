@@ -79,7 +79,7 @@ def test_a_zero_residual_reproduces_the_scripted_expert_exactly(algo):
     for _ in range(50):  # one whole episode: every phase of the script (approach, descend, grasp, carry)
         scripted = expert.act(as_policy_sees(obs))
         x = torch.as_tensor(policy_input(obs)[None])
-        assert np.array_equal(agent.act(x, deterministic=True)[0].numpy(), scripted)  # bit for bit (Fetch: units = env's)
+        assert np.array_equal(agent.act(x, deterministic=True)[0].numpy(), scripted)  # bit for bit (Fetch's units)
         action = policy.act(obs)  # what the env gets: through lfd's [-1, 1] -> bounds map, as any lfd policy's
         assert np.array_equal(action, spec.to_env_action(scripted).astype(np.float32))
         np.testing.assert_allclose(action, expert.act(obs), atol=1e-6)  # the float64 observation: equal up to rounding
@@ -151,6 +151,7 @@ def test_smoke_training_and_lfd_eval_apply_the_base(lfd):
     assert result.code == 0, result.err
     lines = [e for e in read_jsonl(result.run_dir / "metrics.jsonl") if "train/residual_abs" in e]
     assert lines and 0 < lines[-1]["train/residual_abs"] <= 0.5  # the actor learnt, within its scale
+    assert lines[-1]["train/residual_l2_loss"] > 0  # and paid for moving away from the base
     state, meta, _ = load_checkpoint(resolve_checkpoint(result.run_dir))
     assert state["agent"]["base"] == {"kind": "scripted", "env_id": PICK}
     assert meta["config"]["algo"]["residual"] == "scripted"
@@ -230,7 +231,9 @@ def test_burn_in_trains_the_critic_alone_first():
     (["algo=td3", "env=pendulum", "algo.residual_path=/x"], "only algo.residual=checkpoint"),
     (["algo=td3", "env=pendulum", "algo.residual=scripted", "algo.residual_scale=0"], "residual_scale must be > 0"),
     (["algo=td3", "env=pendulum", "algo.residual=scripted", "algo.residual_scale=3"], "<= 2, got 3"),
-    (["algo=td3", "env=pendulum", "algo.residual=scripted", "algo.residual_burn_in=-1"], "residual_burn_in must be >= 0"),
+    (["algo=td3", "env=pendulum", "algo.residual=scripted", "algo.residual_burn_in=-1"],
+     "residual_burn_in must be >= 0"),
+    (["algo=td3", "env=pendulum", "algo.residual=scripted", "algo.residual_l2=-1"], "residual_l2 must be >= 0"),
 ])
 def test_bad_residual_input_is_one_line(lfd, args, message):
     result = lfd("train", "preset=smoke", *args)
@@ -244,5 +247,25 @@ def test_cfg_job_shows_the_residual_keys(lfd):
 
     result = lfd("train", "algo=td3_her", "env=fetch_pick_and_place", "algo.residual=scripted", "--cfg", "job")
     algo = yaml.safe_load(result.out)["algo"]
-    assert (algo["residual"], algo["residual_path"], algo["residual_scale"], algo["residual_burn_in"]) == \
-        ("scripted", None, 1.0, 2000)
+    keys = ("residual", "residual_path", "residual_scale", "residual_burn_in", "residual_l2")
+    assert tuple(algo[k] for k in keys) == ("scripted", None, 1.0, 2000, 1.0)
+
+
+@pytest.mark.parametrize("env_id", ["FetchReach-v4", "FetchPush-v4", PICK, "Pendulum-v1"])
+def test_the_batched_scripted_experts_give_every_row_its_own_action(env_id):
+    """A replay batch's base actions come from one call: each row must get what it would alone."""
+    from lfd.envs.make import register_robotics
+    import gymnasium as gym
+
+    register_robotics()
+    env, expert, rng = gym.make(env_id), ScriptedExpert(env_id), np.random.default_rng(0)
+    rows = []
+    for seed in range(4):  # states of noisy expert episodes: every phase of the script
+        obs, _ = env.reset(seed=seed)
+        for _ in range(50):
+            rows.append(obs)
+            noisy = expert.act(obs) + 0.3 * env.action_space.high * rng.standard_normal(env.action_space.shape)
+            obs, *_ = env.step(np.clip(noisy, env.action_space.low, env.action_space.high).astype(np.float32))
+    batch = ({k: np.stack([r[k] for r in rows]) for k in rows[0]} if isinstance(rows[0], dict) else np.stack(rows))
+    assert np.array_equal(expert.act(batch), np.stack([expert.act(r) for r in rows]))
+    env.close()

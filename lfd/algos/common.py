@@ -151,13 +151,14 @@ def weighted_td_loss(q: torch.Tensor, target: torch.Tensor, batch) -> tuple[torc
 
 
 def actor_step(agent, actor_loss: torch.Tensor, batch, obs: torch.Tensor, bc_action: torch.Tensor | None,
-               q_bc_action: torch.Tensor | None, metrics: dict) -> None:
+               q_bc_action: torch.Tensor | None, metrics: dict, residual: torch.Tensor | None = None) -> None:
     """The actor's gradient step, with Nair et al.'s Q-filtered BC term added where the batch has
     demo rows and ``algo.bc_weight > 0``: ``bc_action`` is the action the actor clones (TD3/DDPG:
     mu(s); SAC: its mean, tanh(mu(s))), ``q_bc_action`` the critic's value of it for the filter.
     ``actor_loss`` (the algorithm's own: -mean Q, or SAC's) is weighted by ``algo.q_weight``
     (Nair et al.'s lambda1) whenever demo rows are in the batch. While ``agent.freeze_actor`` is set
-    (a residual policy's critic burn-in) the actor takes no step."""
+    (a residual policy's critic burn-in) the actor takes no step; a residual policy passes its
+    ``residual`` (deterministic, before the base is added) for the ``algo.residual_l2`` penalty."""
     if getattr(agent, "freeze_actor", False):
         return
     if uses_bc(agent, batch):
@@ -167,6 +168,12 @@ def actor_step(agent, actor_loss: torch.Tensor, batch, obs: torch.Tensor, bc_act
                                  agent.cfg.q_filter)
         actor_loss = actor_loss + agent.cfg.bc_weight * bc
         metrics.update(bc_metrics)
+    if residual is not None and agent.cfg.residual_l2 > 0:
+        # mean of the squared residual over rows and action dimensions, in [-1, 1] action units (the HER
+        # baselines' action_l2, which Silver et al.'s residual kept): it moves only where Q gains more
+        penalty = residual.pow(2).mean()
+        actor_loss = actor_loss + agent.cfg.residual_l2 * penalty
+        metrics["residual_l2_loss"] = penalty.detach()
     step_on(actor_loss, agent.actor_params, agent.actor_opt)
     metrics["actor_loss"] = actor_loss.detach()
 

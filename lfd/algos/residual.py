@@ -7,7 +7,9 @@ DAgger, an RL run, another residual run) -- acts, and the off-policy algorithm l
 added to its action. The residual's output layer starts at zero, so the first policy *is* the base
 (and the loop's warm-up steps act with it instead of at random); ``algo.residual_scale`` bounds the
 residual to [-scale, scale]; ``algo.residual_burn_in`` trains the critic alone for that many updates
-first (Silver et al.'s burn-in), so a random critic does not pull the policy off a good base.
+first (Silver et al.'s burn-in), so a random critic does not pull the policy off a good base; and
+``algo.residual_l2`` adds the mean squared residual to the actor loss (the HER baselines' action_l2,
+which on a residual policy is a cost of leaving the base).
 
 Design. The base is a pure function of the policy input x = observation ++ desired goal, raw (before
 the normaliser), which is exactly what replay stores and what every :class:`~lfd.data.storage.Batch`

@@ -12,7 +12,8 @@ learned temperature alpha with target entropy -dim(A).
 As a residual policy (lfd/algos/residual.py) a~ is clip(b(s) + r~), r~ = scale tanh(u) the residual's
 sample and b the batch's base action; log pi stays the density of tanh(u) in its own [-1, 1] units,
 so target_entropy = -dim(A) asks the residual for the relative spread a plain SAC policy has (its
-exploration shrinks with algo.residual_scale), and the clip at the bounds is not in log pi.
+exploration shrinks with algo.residual_scale), and the clip at the bounds is not in log pi. The
+algo.residual_l2 penalty is on the mean residual scale tanh(mu(s)), so it leaves the spread to alpha.
 """
 
 from __future__ import annotations
@@ -63,11 +64,14 @@ class SAC:
         actor_loss = (alpha * log_prob - q_policy).mean()
         metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean(),
                    "entropy": -log_prob.detach().mean(), "alpha": alpha}
-        mean_action = q_mean = None
+        mean_action = q_mean = mean_residual = None
+        if uses_bc(self, batch) or batch.base_action is not None:
+            mean_residual = self.actor(obs, deterministic=True)[0]  # (a residual policy's L2 is on its mean)
         if uses_bc(self, batch):  # BC clones (and the Q-filter judges) the policy's mean, not a sample of it
-            mean_action = plus_base(self.actor(obs, deterministic=True)[0], batch.base_action)
+            mean_action = plus_base(mean_residual, batch.base_action)
             q_mean = self.q_now(obs, mean_action)
-        actor_step(self, actor_loss, batch, obs, mean_action, q_mean, metrics)
+        actor_step(self, actor_loss, batch, obs, mean_action, q_mean, metrics,
+                   mean_residual if batch.base_action is not None else None)
         if self.cfg.autotune_alpha:
             alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             step_on(alpha_loss, [self.log_alpha], self.alpha_opt)

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import torch
 
-from lfd.algos.common import (DeterministicActor, actor_step, build_actor_critic, noisy_action, plus_base, polyak_update,
-                               residual_actor_options, step_on, td_target, weighted_td_loss)
+from lfd.algos.common import (DeterministicActor, actor_step, build_actor_critic, noisy_action, plus_base,
+                               polyak_update, residual_actor_options, step_on, td_target, weighted_td_loss)
 from lfd.data.storage import Batch
 
 
@@ -53,9 +53,11 @@ class TD3:
 
         self.updates += 1
         if self.updates % self.cfg.policy_delay == 0:
-            policy_action = plus_base(self.actor(obs), batch.base_action)
+            residual = self.actor(obs)  # the action itself, without a base
+            policy_action = plus_base(residual, batch.base_action)
             q_policy = self.critic(obs, policy_action)[0]
-            actor_step(self, -q_policy.mean(), batch, obs, policy_action, q_policy, metrics)
+            actor_step(self, -q_policy.mean(), batch, obs, policy_action, q_policy, metrics,
+                       residual if batch.base_action is not None else None)
             polyak_update(self.critic_target, self.critic, self.cfg.tau)
             polyak_update(self.actor_target, self.actor, self.cfg.tau)
         return metrics

@@ -5,6 +5,10 @@ expert can label any state a learner visits (DAgger) and not only states of its 
 Fetch actions are end-effector displacements (x 0.05 m per step) plus a gripper command
 (+1 opens, -1 closes); the observation starts with the gripper position, then (for the object
 tasks) the object position, its position relative to the gripper, and the two finger positions.
+
+The continuous experts (``*_actions``) take a batch of observations (rows), so that a residual
+policy (lfd/algos/residual.py) gets the base action of a whole replay batch in one call; the
+per-observation ``*_expert`` functions are a batch of one, so both give the same actions bit for bit.
 """
 
 from __future__ import annotations
@@ -20,9 +24,6 @@ def _clip(v: np.ndarray) -> np.ndarray:
     return np.clip(v, -1.0, 1.0)
 
 
-# The continuous experts are written for a batch of observations (rows), so that a residual policy
-# (lfd/algos/residual.py) can ask for the base action of a whole replay batch in one call; the
-# per-observation experts below are a batch of one, so both ways give the same actions bit for bit.
 def _gripper(command: float, n: int) -> np.ndarray:
     return np.full((n, 1), command)
 
