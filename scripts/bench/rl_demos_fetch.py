@@ -12,7 +12,8 @@ Variants (each run for every seed; at most two runs at once, this machine's two 
   no_resets     algo.demo_reset_prob=0       no_demos     algo=td3_her (HER alone, gamma 0.98, batch 512)
   dr, adr       randomisation=dynamics | adr (issue 14): object mass/friction, table friction
   lam0.5, lam0.9, ...  reward=mix reward.lam=<lam>: Zhu et al. (2018)'s GAIL + task reward mix on the recipe
-Extra `key=value` arguments that contain a dot are passed to every `lfd train` (e.g. algo.batch_size=256).
+`runs=paper/s1:<run dir>,...` reports finished runs (e.g. from an earlier session, same settings) for
+those variant/seed pairs instead of training them. Extra `key=value` arguments that contain a dot are passed to every `lfd train` (e.g. algo.batch_size=256).
 Headline per variant: `lfd report`'s IQM over seeds of each seed's mean eval success over its last 3
 evaluations (20 episodes each), with a bootstrap 95% interval; the first step at >= 0.9 beside it.
 Runs are kept under bench/work/rl_demos_fetch/ (git-ignored) so a long run's curve can be read.
@@ -20,12 +21,12 @@ Runs are kept under bench/work/rl_demos_fetch/ (git-ignored) so a long run's cur
 
 from __future__ import annotations
 
+import json
 import sys
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import time
-
 from common import ROOT, collect_demos, eval_curve, fmt_row, run_jobs, seed_report, train_sps, write_result  # noqa: E402
 
 
@@ -69,8 +70,16 @@ def main() -> None:
             jobs[f"{v}/s{seed}"] = [*overrides, f"env={env}", f"seed={seed}", *demos, f"trainer.total_steps={steps}",
                                     f"trainer.eval_every={args.get('eval_every', 5000)}", "trainer.eval_episodes=20",
                                     "trainer.log_every=5000", "trainer.checkpoint_every=20000", *extra]
+    given = dict(kv.split(":", 1) for kv in args["runs"].split(",")) if args.get("runs") else {}
+    for key, path in given.items():  # already trained: check it is what this job would have run
+        if key not in jobs:
+            raise SystemExit(f"runs={key}:... names no job of this benchmark; jobs: {', '.join(jobs)}")
+        status = json.loads((Path(path) / "run.json").read_text())
+        if status.get("status") != "done" or status.get("step") != steps:
+            raise SystemExit(f"{path}: not a finished {steps}-step run ({status.get('status')}, step {status.get('step')})")
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    done = run_jobs(jobs, work / stamp, environ)
+    done = run_jobs({k: v for k, v in jobs.items() if k not in given}, work / stamp, environ)
+    done.update({k: Path(v).resolve() for k, v in given.items()})
     results = {}
     for v in names:
         runs = {k.split("/")[1]: r for k, r in done.items() if k.split("/")[0] == v}
@@ -83,6 +92,7 @@ def main() -> None:
                       "train_sps_median": {seed: train_sps(r) for seed, r in runs.items()}, "curves": curves}
         print(f"{v:12s} {fmt_row(headline)}; first >= 0.9: {firsts}", flush=True)
     write_result(name, {"env": env, "demos": n_demos, "steps": steps, "seeds": seeds, "extra": extra,
+                        "reused_runs": {k: str(Path(v).resolve().relative_to(ROOT)) for k, v in given.items()},
                         "variants": results})
 
 
