@@ -1,0 +1,52 @@
+"""Issue 14: a residual policy (Silver et al. 2018; Johannink et al. 2019) on a degraded controller.
+
+    python scripts/bench/residual_fetch.py [env=fetch_pick_and_place] [steps=20000] [seeds=0,1,2]
+        [degrade=observation] [noise=0.004] [eval_every=2000]
+
+The base is lfd's scripted PickAndPlace expert, degraded by the env: Gaussian observation noise of
+std `noise` (randomisation=observation; 0.004 takes the expert from success 1.0 to about 0.4 on
+this machine's check). Evaluation runs under the same degradation (randomisation.evaluate=true),
+20 episodes every `eval_every` steps. Variants, each for every seed, at equal env steps:
+  base      algo.residual=scripted with no updates (learning_starts > steps): the degraded expert alone
+  residual  algo=td3_her algo.residual=scripted: TD3+HER learns a residual on top of it
+Headline: `lfd report`'s IQM over seeds of each seed's mean success over its last 3 evaluations.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import ROOT, eval_curve, fmt_row, run_jobs, seed_report, write_result  # noqa: E402
+
+
+def main() -> None:
+    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    env, steps = args.get("env", "fetch_pick_and_place"), int(args.get("steps", 20_000))
+    seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
+    noise = float(args.get("noise", 0.004))
+    degrade = ["randomisation=observation", f"randomisation.observation.noise_std={noise}",
+               "randomisation.evaluate=true"]
+    common = [f"env={env}", "algo=td3_her", "algo.residual=scripted", f"trainer.total_steps={steps}",
+              f"trainer.eval_every={args.get('eval_every', 2000)}", "trainer.eval_episodes=20",
+              "trainer.log_every=2000", *degrade]
+    variants = {"base": [f"algo.learning_starts={steps + 1}"], "residual": []}
+    jobs = {f"{v}/s{seed}": [*common, f"seed={seed}", *extra] for v, extra in variants.items() for seed in seeds}
+    done = run_jobs(jobs, ROOT / "bench" / "work" / "residual_fetch" / time.strftime("%Y%m%d-%H%M%S"))
+    results = {}
+    for v in variants:
+        runs = {k.split("/")[1]: r for k, r in done.items() if k.split("/")[0] == v}
+        if not runs:
+            continue
+        headline = seed_report(list(runs.values()), "eval/success")
+        results[v] = {"overrides": common + variants[v], "headline": headline,
+                      "curves": {s: eval_curve(r, "eval/success") for s, r in runs.items()}}
+        print(f"{v:9s} {fmt_row(headline)}", flush=True)
+    write_result("residual_fetch", {"env": env, "steps": steps, "seeds": seeds, "observation_noise": noise,
+                                    "variants": results})
+
+
+if __name__ == "__main__":
+    main()
