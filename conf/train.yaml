@@ -4,6 +4,7 @@
 defaults:
   - train_schema
   - reward: task  # before algo: algo=gail switches it to imitation (a command-line reward= still wins)
+  - dynamics: none  # before algo: algo=lqr|ilqr switch it to true (the env's own dynamics)
   - algo: sac_her
   - env: fetch_reach
   - model: mlp

@@ -200,6 +200,62 @@ class TRPOConfig(OnPolicyConfig):
     vf_epochs: int = 5  # passes of value regression per rollout
 
 
+# ------------------------------------------------------------------------------ planners
+@dataclass
+class PlannerConfig:
+    """What the planning loop reads (lqr, ilqr): controllers that act by planning on a model of the
+    dynamics (the `dynamics` group) rather than by a learned policy. They make no gradient updates:
+    trainer.total_steps counts the env steps they act for, and evaluations score the controller."""
+
+    name: str = MISSING  # the algorithm's registry key (same as its conf/algo file name)
+    # What the planner minimises. auto: the env's own -reward where lfd computes it from (s, a)
+    # (Pendulum-v1: angle^2 + 0.1 theta_dot^2 + 0.001 u^2), else quadratic | reward: that -reward
+    # (an error where lfd does not know it) | quadratic: sum_t dx'Q dx + du'R du, dx = x - setpoint
+    # (in the state's tangent space), du = u - action_setpoint; iLQR adds terminal_weight dx_T'Q dx_T.
+    # The run's log says which cost it uses.
+    cost: str = "auto"
+    # x*, the quadratic cost's target: a planning state, (qpos, qvel) on MuJoCo envs (plus act for
+    # models with activations), (theta, theta_dot) on Pendulum-v1; null: the env's initial state
+    # (init_qpos, init_qvel: upright for InvertedPendulum and InvertedDoublePendulum)
+    setpoint: Optional[list[float]] = None
+    # u*, in the env's action units; null: the action that holds x* (least squares on the model; 0 at rest)
+    action_setpoint: Optional[list[float]] = None
+    # Q's diagonal, one weight per tangent coordinate (positions, then velocities); null: 1 per
+    # position, 0.1 per velocity
+    state_weights: Optional[list[float]] = None
+    action_weights: Optional[list[float]] = None  # R's diagonal, one per action dimension; null: 0.01 each
+
+
+@dataclass
+class LQRConfig(PlannerConfig):
+    """Infinite-horizon LQR about (setpoint, action_setpoint); the cost's Q and R are its weights."""
+
+    name: str = "lqr"
+
+
+@dataclass
+class ILQRConfig(PlannerConfig):
+    """iLQR as model-predictive control: replans every env step from the true state."""
+
+    name: str = "ilqr"
+    # env steps each plan looks ahead (Pendulum-v1: 0.05 s each). 40 scored best from Pendulum-v1's
+    # random starts (eval return -123; 50 and 60 often swing the long way round, -180 to -240), but
+    # from rest hanging down it finds no swing-up: that needs 50
+    horizon: int = 40
+    iterations: int = 5  # iLQR iterations at most per env step, warm-started from the last plan shifted by one
+    first_iterations: int = 50  # iterations at most for an episode's first plan (no plan to warm-start from)
+    terminal_weight: float = 1.0  # the plan's final state costs this times its per-step state cost
+    # Levenberg-Marquardt regularisation of the backward pass (Tassa et al. 2012): V_xx + mu I
+    mu_init: float = 1.0  # mu at the start of every solve
+    mu_min: float = 1e-6  # a mu shrinking below this becomes 0
+    mu_max: float = 1e10  # a solve stops when mu must grow past this (no step lowers the cost)
+    mu_factor: float = 2.0  # Delta_0: mu grows by at least this factor after a failed step, shrinks after a success
+    line_search_steps: int = 10  # forward-pass step sizes tried per iteration: alpha = 1, 1/2, 1/4, ...
+    # Stop when an iteration improves the cost by less than this fraction, or changes no control by
+    # more than this fraction of the action range
+    tolerance: float = 1e-4
+
+
 # ------------------------------------------------------------------------------- demos / expert
 @dataclass
 class DemosConfig:
@@ -397,6 +453,27 @@ class RandomisationConfig:
     evaluate: bool = False  # evaluate under the randomisation too (default: on the nominal env)
 
 
+# ------------------------------------------------------------------------------------ dynamics
+@dataclass
+class DynamicsConfig:
+    """The `dynamics` group: the model a planner (algo=lqr|ilqr) predicts the next state with.
+    none for every model-free algorithm; true: the env's own dynamics, known exactly (the MuJoCo
+    simulator; Pendulum-v1's equations). Learned models (ensemble, mlp, gn) are to come."""
+
+    name: str = "none"  # none | true (`dynamics=true`)
+
+
+@dataclass
+class TrueDynamicsConfig(DynamicsConfig):
+    name: str = "true"
+    # MuJoCo envs' Jacobians: finite-difference step (mjd_transitionFD, or of the env step under RK4)
+    fd_eps: float = 1e-6
+    fd_centered: bool = True  # centred differences: twice the steps of one-sided ones, error O(eps^2)
+
+
+DYNAMICS_SCHEMAS = {"none": DynamicsConfig, "true": TrueDynamicsConfig}
+
+
 # ------------------------------------------------------------------------------ logger / trainer
 @dataclass
 class WandbConfig:
@@ -431,6 +508,7 @@ class TrainConfig:
     model: ModelConfig = MISSING
     reward: Any = MISSING  # one of REWARD_SCHEMAS
     randomisation: RandomisationConfig = MISSING
+    dynamics: Any = MISSING  # one of DYNAMICS_SCHEMAS
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     demos: DemosConfig = field(default_factory=DemosConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)  # DAgger's teacher
@@ -445,7 +523,7 @@ class TrainConfig:
 
 ALGO_SCHEMAS = {"ppo": PPOConfig, "trpo": TRPOConfig, "sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig,
                 "ddpgfd": DDPGfDConfig, "dqn": DQNConfig, "dqfd": DQfDConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
-                "dagger": DAggerConfig}
+                "dagger": DAggerConfig, "lqr": LQRConfig, "ilqr": ILQRConfig}
 
 
 def extra_n_step(algo) -> int:
@@ -473,6 +551,10 @@ RANGES: dict[str, tuple] = {
     "noise_std": (0.0, None, False), "bias_std": (0.0, None, False), "latency": (0, None, False),
     "drop_prob": (0.0, 1.0, False), "repeat_prob": (0.0, 1.0, False), "gain_error": (0.0, 1.0, False),
     "boundary_prob": (0.0, 1.0, False), "buffer_size": (1, None, False), "delta": (0.0, None, True),
+    "horizon": (1, None, False), "first_iterations": (1, None, False), "terminal_weight": (0.0, None, False),
+    "mu_init": (0.0, None, False), "mu_min": (0.0, None, False), "mu_max": (0.0, None, True),
+    "mu_factor": (1.0, None, True), "line_search_steps": (1, None, False), "tolerance": (0.0, None, False),
+    "fd_eps": (0.0, None, True),
 }
 
 
@@ -566,8 +648,14 @@ def from_saved(saved: dict | Any, strict: bool = True) -> TrainConfig:
     reward_name = data.get("reward", {}).get("name", "task")
     if reward_name not in REWARD_SCHEMAS:
         raise LfdError(f"saved config: unknown reward '{reward_name}'")
+    dynamics_name = (data.get("dynamics") or {}).get("name", "none")  # none: a run from before the group
+    if isinstance(dynamics_name, bool):  # an unquoted `name: true` read back by YAML
+        dynamics_name = "true" if dynamics_name else "false"
+    if dynamics_name not in DYNAMICS_SCHEMAS:
+        raise LfdError(f"saved config: unknown dynamics '{dynamics_name}'")
     base.algo = OmegaConf.structured(lookup(algo_name).schema)
     base.reward = OmegaConf.structured(REWARD_SCHEMAS[reward_name])
+    base.dynamics = OmegaConf.structured(DYNAMICS_SCHEMAS[dynamics_name])
     for name, schema in (("env", EnvConfig), ("model", ModelConfig), ("randomisation", RandomisationConfig)):
         base[name] = OmegaConf.structured(schema)  # the groups' schemas, so _prune can see their keys
     if not strict:
@@ -615,4 +703,6 @@ def register_schemas() -> None:
     for name, schema in REWARD_SCHEMAS.items():
         cs.store(group="schema/reward", name=name, node=schema)
     cs.store(group="schema/randomisation", name="none", node=RandomisationConfig)
+    for name, schema in DYNAMICS_SCHEMAS.items():
+        cs.store(group="schema/dynamics", name=name, node=schema)
     cs.store(group="schema/logger", name="logger", node=LoggerConfig)

@@ -1,0 +1,142 @@
+"""The MuJoCo simulator as a known model (``dynamics=true`` on gymnasium's MuJoCo envs).
+
+One env step of a gymnasium ``MujocoEnv`` is ``frame_skip`` calls of ``mj_step`` with ``data.ctrl``
+held at the action (``do_simulation``); the model here takes exactly that step, on its own
+``MjData`` sharing the env's ``MjModel`` (so the planner never disturbs the env it acts in, and a
+randomised model's current parameters are the ones it plans with). The planning state is
+x = (qpos, qvel, act) of size nq + nv + na; its tangent space (MuJoCo's 2 nv + na) is the same
+coordinates for hinge and slide joints.
+
+Jacobians, in MuJoCo's tangent space, by one of two routes that give the same matrices:
+
+- ``mujoco.mjd_transitionFD`` where the model's integrator allows it (Euler, implicit,
+  implicitfast: HalfCheetah, Pusher). It linearises one ``mj_step``; the env step chains the
+  ``frame_skip`` substeps it takes, A_env = A_k ... A_1 and B_env = sum_i (A_k ... A_{i+1}) B_i, the
+  chain rule of the composed map with each A_i, B_i taken at the substep's own state (at an
+  equilibrium all A_i are equal: A_env = A^k, B_env = sum_i A^i B). Chaining the substeps rather
+  than differencing the whole step keeps MuJoCo's own treatment of the solver's warm start.
+- Centred finite differences of the env step itself (``frame_skip`` mj_steps from a perturbed
+  state, the warm start held fixed) where it does not: ``mjd_transitionFD`` refuses the RK4
+  integrator, which most gymnasium MuJoCo envs use, the inverted pendulums among them.
+  Perturbations are tangent vectors (``mj_integratePos``, ``mj_differentiatePos``), so free and
+  ball joints' quaternions stay on their manifold. The cost is that of the first route:
+  2 (2 nv + na + nu) env steps.
+
+tests/test_lqr.py checks both against finite differences of the real env step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lfd.dynamics.base import Dynamics
+
+
+class MujocoDynamics(Dynamics):
+    def __init__(self, env, fd_eps: float = 1e-6, fd_centered: bool = True):
+        import mujoco
+
+        self._mj = mujoco
+        unwrapped = env.unwrapped
+        self.model = unwrapped.model
+        self.data = mujoco.MjData(self.model)  # scratch: rollouts and differences happen here
+        self.frame_skip = int(unwrapped.frame_skip)
+        self.fd_eps, self.fd_centered = float(fd_eps), bool(fd_centered)
+        m = self.model
+        self.nq, self.nv, self.na = m.nq, m.nv, m.na
+        self.state_size = m.nq + m.nv + m.na
+        self.tangent_size = 2 * m.nv + m.na
+        self.position_size = m.nv
+        self.action_size = m.nu
+        self.action_low = np.asarray(env.action_space.low, dtype=np.float64)
+        self.action_high = np.asarray(env.action_space.high, dtype=np.float64)
+        self.dt = float(m.opt.timestep * self.frame_skip)
+        self.env_id = env.spec.id if env.spec is not None else type(unwrapped).__name__
+        self.state_names = "(qpos, qvel" + (", act)" if m.na else ")")
+        self._init_state = np.concatenate([unwrapped.init_qpos, unwrapped.init_qvel, np.zeros(m.na)])
+        self._a = np.zeros((self.tangent_size, self.tangent_size))  # mjd_transitionFD's outputs
+        self._b = np.zeros((self.tangent_size, self.action_size))
+
+    def read_state(self, env, obs) -> np.ndarray:
+        data = env.unwrapped.data
+        return np.concatenate([data.qpos, data.qvel, data.act])
+
+    def default_setpoint(self) -> np.ndarray:
+        return self._init_state.copy()  # the env's initial qpos, qvel: upright for the inverted pendulums
+
+    def _load(self, x: np.ndarray, u: np.ndarray) -> None:
+        d, nq, nv = self.data, self.nq, self.nv
+        d.qpos[:] = x[:nq]
+        d.qvel[:] = x[nq:nq + nv]
+        d.act[:] = x[nq + nv:]
+        d.ctrl[:] = u
+
+    def _state(self) -> np.ndarray:
+        d = self.data
+        return np.concatenate([d.qpos, d.qvel, d.act])
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._load(x, self.clip_action(u))
+        self._mj.mj_step(self.model, self.data, nstep=self.frame_skip)
+        return self._state()
+
+    @property
+    def uses_transition_fd(self) -> bool:
+        """Whether mjd_transitionFD can linearise this model's mj_step (it refuses RK4)."""
+        return self.model.opt.integrator != self._mj.mjtIntegrator.mjINT_RK4
+
+    def linearise(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        u = self.clip_action(u)
+        return self._chain_transition_fd(x, u) if self.uses_transition_fd else self._difference_env_step(x, u)
+
+    def _chain_transition_fd(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mj = self._mj
+        self._load(x, u)
+        a_env, b_env = np.eye(self.tangent_size), np.zeros((self.tangent_size, self.action_size))
+        for _ in range(self.frame_skip):
+            mj.mjd_transitionFD(self.model, self.data, self.fd_eps, self.fd_centered, self._a, self._b, None, None)
+            a_env = self._a @ a_env
+            b_env = self._a @ b_env + self._b
+            mj.mj_step(self.model, self.data)  # on to the next substep's state (ctrl held)
+        return a_env, b_env
+
+    def _difference_env_step(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        eps, centred = self.fd_eps, self.fd_centered
+        self._load(x, u)
+        self._mj.mj_forward(self.model, self.data)
+        warm = self.data.qacc_warmstart.copy()  # every perturbed step starts the solver from the same guess
+
+        def step_from(dx, du):
+            self.data.qacc_warmstart[:] = warm
+            return self.step(self._perturbed(x, dx), u + du)
+
+        n, m = self.tangent_size, self.action_size
+        base = None if centred else step_from(np.zeros(n), np.zeros(m))
+        columns = []
+        for i in range(n + m):  # one column of [A B] per tangent direction and per action
+            delta = np.zeros(n + m)
+            delta[i] = eps
+            plus = step_from(delta[:n], delta[n:])
+            minus = step_from(-delta[:n], -delta[n:]) if centred else base
+            columns.append(self.difference(plus, minus) / (2 * eps if centred else eps))
+        jac = np.stack(columns, axis=1)
+        return jac[:, :n], jac[:, n:]
+
+    def _perturbed(self, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """x moved by the tangent vector dx."""
+        if self.nq == self.nv:
+            return x + dx
+        nq, nv = self.nq, self.nv
+        qpos = x[:nq].copy()
+        self._mj.mj_integratePos(self.model, qpos, dx[:nv], 1.0)
+        return np.concatenate([qpos, x[nq:] + dx[nv:]])
+
+    def difference(self, x: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        if self.nq == self.nv:  # hinge and slide joints only: the tangent space is the coordinates
+            return x - ref
+        if x.ndim > 1:
+            return np.stack([self.difference(xi, ri) for xi, ri in zip(x, np.broadcast_to(ref, x.shape))])
+        nq, nv = self.nq, self.nv
+        dq = np.zeros(nv)
+        self._mj.mj_differentiatePos(self.model, dq, 1.0, ref[:nq], x[:nq])  # quaternions on their manifold
+        return np.concatenate([dq, x[nq:] - ref[nq:]])
