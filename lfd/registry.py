@@ -4,7 +4,9 @@ An entry names the update (one class per file in ``lfd/algos``), its config sche
 ``lfd/config.py``) and the loop family that drives it (``lfd/loops``, built in ``lfd/train.py``'s
 LOOP_BUILDERS). Variants such as ``sac_her`` share an update and a schema and differ only in their
 YAML (here: the sampler); adversarial imitation (gail, airl, gcl) is a policy learner plus
-``algo.adversary`` and the reward group (``lfd/rewards``).
+``algo.adversary`` and the reward group (``lfd/rewards``). Planners (lqr, ilqr) are no updates:
+their entry names the controller (``lfd/algos/lqr.py``, ``ilqr.py``), built on the model the
+``dynamics`` group names, and the planning loop.
 """
 
 from __future__ import annotations
@@ -17,24 +19,27 @@ from lfd.algos.ddpg import DDPG
 from lfd.algos.ddpgfd import DDPGfD
 from lfd.algos.dqfd import DQfD
 from lfd.algos.dqn import DQN
+from lfd.algos.ilqr import ILQR
+from lfd.algos.lqr import LQR
 from lfd.algos.ppo import PPO
 from lfd.algos.sac import SAC
 from lfd.algos.td3 import TD3
 from lfd.algos.trpo import TRPO
 from lfd.config import (BCConfig, BCRNNConfig, DAggerConfig, DDPGConfig, DDPGfDConfig, DQfDConfig, DQNConfig,
-                        PPOConfig, SACConfig, TD3Config, TRPOConfig)
+                        ILQRConfig, LQRConfig, PPOConfig, SACConfig, TD3Config, TRPOConfig)
 from lfd.errors import one_of
 
 
 @dataclass(frozen=True)
 class AlgoEntry:
-    agent: type
+    agent: type  # the update (or, for the planning loop, the planner)
     schema: type  # its config dataclass
     loop: str  # which loop in lfd/loops drives it
     actions: str  # continuous | discrete | any
 
 
-ENV_LOOPS = ("off_policy", "on_policy")  # the loops that step envs and count env steps (resumable)
+# The loops that step envs and count env steps (resumable); planning acts by planning on a model.
+ENV_LOOPS = ("off_policy", "on_policy", "planning")
 
 ALGORITHMS: dict[str, AlgoEntry] = {
     "ppo": AlgoEntry(PPO, PPOConfig, "on_policy", "any"),
@@ -59,6 +64,8 @@ ALGORITHMS: dict[str, AlgoEntry] = {
     "bc": AlgoEntry(BC, BCConfig, "offline", "any"),
     "bc_rnn": AlgoEntry(BCRNN, BCRNNConfig, "offline", "continuous"),
     "dagger": AlgoEntry(BC, DAggerConfig, "dagger", "any"),
+    "lqr": AlgoEntry(LQR, LQRConfig, "planning", "continuous"),  # known dynamics: dynamics=true
+    "ilqr": AlgoEntry(ILQR, ILQRConfig, "planning", "continuous"),
 }
 
 
