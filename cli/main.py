@@ -184,10 +184,10 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
     if not match:
         return None
     key, schema, group = match.groups()
-    from lfd.config import REWARD_SCHEMAS
+    from lfd.config import DYNAMICS_SCHEMAS, REWARD_SCHEMAS
     from lfd.registry import ALGORITHMS
 
-    options = {"reward": {n: s for n, s in REWARD_SCHEMAS.items()},
+    options = {"reward": dict(REWARD_SCHEMAS), "dynamics": dict(DYNAMICS_SCHEMAS),
                "algo": {n: e.schema for n, e in ALGORITHMS.items()}}.get(group, {})
     having = sorted(n for n, s in options.items() if key in s.__dataclass_fields__)
     where = f"; it belongs to {group}={'|'.join(having)}" if having else ""
@@ -236,14 +236,30 @@ def _saved_choices(run_dir: Path, args: list[str]) -> list[str]:
         return []  # resume reports the unreadable config itself
     chosen = {a.split("=", 1)[0] for a in args if "=" in a}
     out = []
-    for group in ("algo", "env", "model", "reward"):
+    for group in ("algo", "env", "model", "reward", "dynamics"):
         name = (saved.get(group) or {}).get("name")
+        name = str(name).lower() if isinstance(name, bool) else name
         if group not in chosen and name and (conf_dir() / group / f"{name}.yaml").is_file():
             out.append(f"{group}={name}")
     return out
 
 
 OPEN_DICTS = ("randomisation.params.", "randomisation.visual.", "env.dynamics.", "env.kwargs.")
+# Group options whose names YAML and Hydra's override grammar read as booleans (dynamics=true)
+BOOLEAN_NAMED_OPTIONS = {"dynamics": ("true",)}
+
+
+def quote_boolean_options(args: list[str]) -> list[str]:
+    """``dynamics=true`` as Hydra needs it, ``dynamics='true'``: unquoted it is a bool, which Hydra
+    refuses as a group's option (also within a sweep's list, dynamics=true,none)."""
+    out = []
+    for arg in args:
+        key, sep, value = arg.partition("=")
+        names = BOOLEAN_NAMED_OPTIONS.get(key.lstrip("~+"))
+        if sep and names:
+            value = ",".join(f"'{v}'" if v in names else v for v in value.split(","))
+        out.append(f"{key}{sep}{value}")
+    return out
 
 
 def open_dict_overrides(args: list[str]) -> list[str]:
@@ -263,6 +279,7 @@ def train_command(args: list[str]) -> int:
     register_schemas()
     if not OmegaConf.has_resolver("slug"):
         OmegaConf.register_new_resolver("slug", slug)
+    args = quote_boolean_options(args)
     if any(a in ("-h", "--help") for a in args):  # lfd's help; --hydra-help still reaches Hydra's
         from cli.train_help import train_help
 
@@ -278,7 +295,8 @@ def train_command(args: list[str]) -> int:
         # Continue in the same directory; Hydra's record of the first composition stays as it was.
         # Compose with the run's own group choices, so that an override of one of its keys is judged
         # against its schema (a PPO run's algo.n_steps), not the default algo's.
-        args = _saved_choices(run_dir, args) + args + [f"hydra.run.dir={run_dir}", "hydra.output_subdir=null"]
+        args = quote_boolean_options(_saved_choices(run_dir, args)) + args + [f"hydra.run.dir={run_dir}",
+                                                                               "hydra.output_subdir=null"]
     # `demos=<dataset id>` is shorthand for demos.dataset=<id> (ids contain '/', so demos is no group).
     args = [f"demos.dataset={a.split('=', 1)[1]}" if a.startswith("demos=") else a for a in args]
     args = open_dict_overrides(args)

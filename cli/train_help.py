@@ -22,8 +22,8 @@ from pathlib import Path
 
 # The groups a user turns, in the order they matter; conf/ also holds internal groups (schema/*
 # in the ConfigStore, preset_algo: the per-algo part of a preset), which are not choices.
-GROUPS = ("algo", "env", "model", "reward", "randomisation", "logger", "expert", "preset")
-SECTIONS = ("algo", "env", "trainer", "model", "reward", "logger", "demos", "expert", "randomisation")
+GROUPS = ("algo", "env", "model", "reward", "randomisation", "dynamics", "logger", "expert", "preset")
+SECTIONS = ("algo", "env", "trainer", "model", "reward", "logger", "demos", "expert", "randomisation", "dynamics")
 
 
 @lru_cache(maxsize=None)
@@ -90,7 +90,7 @@ def group_options(conf: Path, group: str) -> list[str]:
 
 
 def render(conf: Path, cfg, choices: dict[str, str]) -> str:
-    from lfd.config import REWARD_SCHEMAS, TrainConfig
+    from lfd.config import DYNAMICS_SCHEMAS, REWARD_SCHEMAS, TrainConfig
     from lfd.registry import ALGORITHMS
 
     width = max(shutil.get_terminal_size((100, 24)).columns, 80)
@@ -110,16 +110,16 @@ def render(conf: Path, cfg, choices: dict[str, str]) -> str:
             options.append("(none*)")
         lead = f"  {group:<15}"
         out += textwrap.wrap(" ".join(options), width, initial_indent=lead, subsequent_indent=" " * len(lead))
-    # algo and reward are typed Any in TrainConfig: their schema follows from the option chosen
+    # algo, reward and dynamics are typed Any in TrainConfig: their schema follows from the option chosen
     schemas = {**typing.get_type_hints(TrainConfig), "algo": ALGORITHMS[cfg.algo.name].schema,
-               "reward": REWARD_SCHEMAS[cfg.reward.name]}
+               "reward": REWARD_SCHEMAS[cfg.reward.name], "dynamics": DYNAMICS_SCHEMAS[cfg.dynamics.name]}
     table = []
     for section in SECTIONS:
         schema = schemas[section]
         # a group's own `name` is its option, listed above
         table += [r for r in rows(cfg, schema, section) if not (r[0] == f"{section}.name" and section in GROUPS)]
     table += [r for r in rows(cfg, TrainConfig, "") if "." not in r[0] and r[0] not in SECTIONS]
-    picked = " ".join(f"{g}={choices[g]}" for g in ("algo", "env", "reward") if g in choices)
+    picked = " ".join(f"{g}={choices[g]}" for g in ("algo", "env", "reward", "dynamics") if g in choices)
     out += ["", f"keys for {picked} (set any with key=value; values shown are this choice's):"]
     key_w = min(max(len(k) for k, _, _ in table) + 2, 40)
     val_w = min(max(len(v) for _, v, _ in table) + 2, 16)

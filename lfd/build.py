@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from lfd.config import ActorCriticConfig, OffPolicyConfig, OnPolicyConfig
+from lfd.config import ActorCriticConfig, OffPolicyConfig, OnPolicyConfig, PlannerConfig
 from lfd.envs.make import EnvSpec
 from lfd.errors import LfdError, one_of
 from lfd.models.normalizer import RunningNormalizer
@@ -59,6 +59,11 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
                        f"continuous ones: use sac, td3 or ddpg")
     if not spec.discrete and not (np.all(np.isfinite(spec.action_low)) and np.all(np.isfinite(spec.action_high))):
         raise LfdError(f"env {cfg.env.id} has unbounded actions; lfd's actors need a bounded Box")
+    if entry.loop == "planning":
+        _check_planner(cfg)
+    elif cfg.dynamics.name != "none":
+        raise LfdError(f"dynamics={cfg.dynamics.name} is the model a planner plans with (algo=lqr|ilqr); "
+                       f"algo {cfg.algo.name} learns without a model: drop dynamics=")
     if entry.loop == "offline" and not cfg.demos.dataset:
         raise LfdError(f"algo {cfg.algo.name} learns from demonstrations: give demos=<dataset id> "
                        "(make one with `lfd demos collect`)")
@@ -91,6 +96,19 @@ def _check_off_policy(cfg, spec: EnvSpec) -> None:
                        f"{cfg.env.id} has no achieved/desired goal: use algo={algo.name.removesuffix('_her')}")
 
 
+def _check_planner(cfg) -> None:
+    """Planners: a model to plan with, their own cost, and training envs whose states they can read.
+    (Whether lfd knows the env's dynamics, and the setpoint's size, are checked as the planner is built.)"""
+    name = cfg.algo.name
+    if cfg.dynamics.name == "none":
+        raise LfdError(f"algo {name} plans with a model of the dynamics: dynamics=true (the env's own)")
+    if cfg.reward.name != "task":
+        raise LfdError(f"algo {name} minimises its own cost (algo.cost); reward={cfg.reward.name} needs an "
+                       "algorithm that learns from rewards")
+    if cfg.env.vector_mode != "sync":
+        raise LfdError(f"algo {name} reads each training env's state in-process: use env.vector_mode=sync")
+
+
 def _check_demo_resets(cfg) -> None:
     resets = cfg.algo.demo_reset_prob
     if resets > 0 and not cfg.demos.dataset:
@@ -100,11 +118,29 @@ def _check_demo_resets(cfg) -> None:
         raise LfdError("algo.demo_reset_prob > 0 restores simulator states in-process: use env.vector_mode=sync")
 
 
-def build_agent(cfg, spec: EnvSpec, device: torch.device):
-    """The agent and the input normaliser it owns."""
+def build_agent(cfg, spec: EnvSpec, device: torch.device, env=None):
+    """The agent and the input normaliser it owns. A planner (algo=lqr|ilqr) is built on a model of
+    ``env``'s dynamics (the `dynamics` group); its normaliser is off (it plans on true states)."""
+    entry = lookup(cfg.algo.name)
+    if entry.loop == "planning":
+        from lfd.dynamics import build_dynamics
+
+        if env is None:
+            raise LfdError(f"algo {cfg.algo.name} plans on a model of an env: build it with the env")
+        normalizer = RunningNormalizer(spec.obs_dim, enabled=False, device=device)
+        return entry.agent(cfg.algo, build_dynamics(cfg.dynamics, env)), normalizer
     normalizer = RunningNormalizer(spec.obs_dim, clip=cfg.env.normalize_clip,
                                    enabled=cfg.env.normalize_obs, device=device)
-    entry = lookup(cfg.algo.name)
     extra = {"discrete": spec.discrete} if entry.actions == "any" else {}  # BC: Gaussian or categorical
     agent = entry.agent(cfg.algo, cfg.model, spec.obs_dim, spec.act_dim, normalizer, device, **extra)
     return agent, normalizer
+
+
+def build_policy(cfg, agent, spec: EnvSpec, device: torch.device, env):
+    """The ``act(obs) -> action`` seam for ``agent`` acting in ``env``: a planner reads its state off
+    that env (lfd.policy.PlanningPolicy); a learned agent maps observations (lfd.policy.Policy)."""
+    from lfd.policy import PlanningPolicy, Policy
+
+    if isinstance(cfg.algo, PlannerConfig):
+        return PlanningPolicy(agent, env)
+    return Policy(agent, spec, device)

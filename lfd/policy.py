@@ -4,6 +4,7 @@ experts (scripted, a trained run, random) behind the same seam.
 :class:`Policy` flattens goal observations, keeps the batch dimension the env gave, and maps the
 networks' [-1, 1] actions to the env's bounds. Evaluation, DAgger and demo collection use this
 seam for learned policies and experts alike (:func:`lfd.envs.episode.run_episode`).
+:class:`PlanningPolicy` puts a planner (algo=lqr|ilqr) behind the same seam.
 """
 
 from __future__ import annotations
@@ -34,13 +35,36 @@ class Policy:
         return action if self.spec.discrete else action.astype(np.float32)
 
 
+class PlanningPolicy:
+    """A planner (lfd/algos/planning.py) seen from the env's side. It is bound to one env: its
+    model reads the planning state off that env (the simulator's own state, for dynamics=true), so
+    ``act`` must be given that env's observations, one at a time. The planner's per-step metrics
+    (planning ms, iLQR iterations, costs) accumulate in ``metrics`` until popped."""
+
+    def __init__(self, planner, env):
+        from lfd.runs.metrics import MeanAccumulator
+
+        self.planner, self.env = planner, env
+        self.agent = planner  # what a checkpoint holds (load_policy's callers read policy.agent)
+        self.metrics = MeanAccumulator()
+
+    def reset(self) -> None:
+        self.planner.reset()
+
+    def act(self, obs, deterministic: bool = True) -> np.ndarray:
+        x = self.planner.dynamics.read_state(self.env, obs)
+        action = self.planner.act(x)
+        self.metrics.add(self.planner.metrics)
+        return action.astype(np.float32)
+
+
 def load_policy(path, env=None, device: str = "cpu"):
     """A Policy rebuilt from an lfd run directory or checkpoint (config and weights from disk).
 
     Returns the policy; ``policy.cfg`` and ``policy.meta`` say what it was trained on. With ``env``
     given, its spaces must match the checkpoint's.
     """
-    from lfd.build import build_agent, resolve_device
+    from lfd.build import build_agent, build_policy, resolve_device
     from lfd.config import from_saved
     from lfd.envs.make import check_saved_env_id, make_env
     from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
@@ -58,15 +82,15 @@ def load_policy(path, env=None, device: str = "cpu"):
         raise LfdError(f"checkpoint {ckpt} was trained on {meta['env_id']} (obs {meta.get('obs_dim')}, "
                        f"actions {meta.get('act_dim')}); this env has obs {spec.obs_dim}, actions {spec.act_dim}")
     dev = resolve_device(device)
-    agent, normalizer = build_agent(cfg, spec, dev)
+    agent, normalizer = build_agent(cfg, spec, dev, probe)
     try:
         agent.load_state_dict(state["agent"])
         normalizer.load_state_dict(state["normalizer"])
-    except (KeyError, RuntimeError) as exc:
-        raise LfdError(f"checkpoint {ckpt} does not fit its own config ({exc.__class__.__name__})") from None
-    if env is None:
+    except (KeyError, RuntimeError, ValueError) as exc:
+        raise LfdError(f"checkpoint {ckpt} does not fit its own config ({exc.__class__.__name__}: {exc})") from None
+    policy = build_policy(cfg, agent, spec, dev, probe)
+    if env is None and not isinstance(policy, PlanningPolicy):  # a planner keeps the env it reads its state from
         probe.close()
-    policy = Policy(agent, spec, dev)
     policy.cfg, policy.meta, policy.checkpoint = cfg, meta, ckpt
     return policy
 

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from lfd.build import build_agent, check_compatible, resolve_device, uses_demos
+from lfd.build import build_agent, build_policy, check_compatible, resolve_device, uses_demos
 from lfd.config import BCRNNConfig, as_dict, from_saved, typed
 from lfd.data.demos import load_demos
 from lfd.data.samplers import build_sampler
@@ -33,7 +33,8 @@ from lfd.loops.demo_resets import DemoResets
 from lfd.loops.imitation import DAggerLoop, OfflineBCLoop
 from lfd.loops.off_policy import OffPolicyLoop
 from lfd.loops.on_policy import OnPolicyLoop
-from lfd.policy import Policy, make_expert
+from lfd.loops.planning import PlanningLoop
+from lfd.policy import PlanningPolicy, make_expert
 from lfd.registry import ENV_LOOPS, lookup
 from lfd.rewards import build_reward
 from lfd.runs.checkpoint import load_checkpoint, read_meta, resolve_checkpoint
@@ -47,7 +48,7 @@ log = logging.getLogger("lfd")
 # What a resumed run may change: how long it goes on and how it reports, not what it learns.
 RESUMABLE = ("trainer.total_steps", "trainer.log_every", "trainer.eval_every", "trainer.eval_episodes",
              "trainer.checkpoint_every", "trainer.keep_checkpoints", "logger", "device", "threads")
-GROUPS = ("algo", "env", "model", "reward", "randomisation", "logger", "preset")
+GROUPS = ("algo", "env", "model", "reward", "randomisation", "dynamics", "logger", "preset")
 
 
 def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
@@ -75,11 +76,12 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     closers = [eval_env.close]
     display, loop, started = None, None, False
     try:
-        agent, normalizer = build_agent(cfg, spec, device)
+        agent, normalizer = build_agent(cfg, spec, device, eval_env)
         logger = MetricsLogger(run.path, cfg.logger, f"{cfg.algo.name}-{cfg.env.name}-s{cfg.seed}", as_dict(cfg),
                                resume=False if checkpoint is None else read_meta(checkpoint)["step"])
         closers.insert(0, logger.close)
-        parts = dict(cfg=cfg, run=run, eval_env=eval_env, spec=spec, agent=agent, policy=Policy(agent, spec, device),
+        parts = dict(cfg=cfg, run=run, eval_env=eval_env, spec=spec, agent=agent,
+                     policy=build_policy(cfg, agent, spec, device, eval_env),
                      normalizer=normalizer, rng=rng, logger=logger, device=device, closers=closers,
                      resumed=checkpoint is not None, adr=adr)
         loop = LOOP_BUILDERS[entry.loop](**parts)
@@ -261,9 +263,25 @@ def build_dagger(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logge
                       **_imitation_parts(run, agent, policy, normalizer, eval_env, rng, logger))
 
 
+def build_planning(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
+                   adr=None):
+    """A planner acting in every training env: one copy per env, each on a model of that env."""
+    from lfd.dynamics import build_dynamics
+
+    envs = build_envs(cfg, closers, run, adr)
+    log.info("%s (dynamics=%s)", agent.describe(), cfg.dynamics.name)
+
+    def make_actor(env):
+        return PlanningPolicy(agent.spawn(build_dynamics(cfg.dynamics, env)), env)
+
+    loop = PlanningLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, None, make_actor)
+    loop.adr = adr
+    return loop
+
+
 # One builder per loop family (the registry names each algorithm's loop).
 LOOP_BUILDERS = {"off_policy": build_off_policy, "on_policy": build_on_policy, "offline": build_offline,
-                 "dagger": build_dagger}
+                 "dagger": build_dagger, "planning": build_planning}
 
 
 def restore(loop, checkpoint: Path, cfg) -> None:

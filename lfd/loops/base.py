@@ -208,14 +208,20 @@ class EnvLoop:
     def _evaluate(self) -> dict:
         check_state(self.agent.state_dict(), self.counters.step)  # no NaN actions into the eval env
         self.last_eval = evaluate_and_log(self.policy, self.eval_env, self.cfg, self.counters.step,
-                                          self.counters.wall_time, self.logger, self.display)
+                                          self.counters.wall_time, self.logger, self.display, self._eval_extra)
         return self.last_eval
 
+    def _eval_extra(self) -> dict:
+        """Metrics of the evaluation just run, beside eval/return (a planner's planning time)."""
+        return {}
 
-def evaluate_and_log(policy, env, cfg, step: int, wall_time: float, logger, display, extra: dict | None = None) -> dict:
+
+def evaluate_and_log(policy, env, cfg, step: int, wall_time: float, logger, display, extra=None) -> dict:
     """The evaluation every loop runs: ``trainer.eval_episodes`` episodes on the run's evaluation
-    seeds, logged as ``eval/*`` (plus ``extra``) and shown on the display. Returns the result and step."""
+    seeds, logged as ``eval/*`` (plus ``extra``: a dict, or a function called after the episodes
+    that returns one) and shown on the display. Returns the result and step."""
     result = evaluate(policy, env, cfg.trainer.eval_episodes, seed=cfg.seed + EVAL_SEED_OFFSET)
+    extra = extra() if callable(extra) else extra
     metrics = {"eval/return": result["return_mean"], "eval/return_std": result["return_std"],
                "eval/length": result["length_mean"], **(extra or {})}
     if result["success_rate"] is not None:
