@@ -174,11 +174,13 @@ def test_lqr_run_through_the_cli_then_lfd_eval(lfd, tmp_path):
 
 
 def test_ilqr_mpc_on_a_mujoco_env_through_the_cli(lfd):
-    result = lfd("train", "algo=ilqr", "env=inverted_pendulum", "env.max_episode_steps=40", "algo.horizon=10",
-                 "algo.first_iterations=10", "trainer.total_steps=40", "trainer.log_every=20",
+    result = lfd("train", "algo=ilqr", "env=inverted_pendulum", "env.max_episode_steps=40", "env.num_envs=2",
+                 "algo.horizon=10", "algo.first_iterations=10", "trainer.total_steps=80", "trainer.log_every=40",
                  "trainer.eval_episodes=1")
     assert result.code == 0, result.err
     rows = [json.loads(line) for line in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
+    last_train = [row for row in rows if "sps" in row][-1]  # step 80: 40 steps in each of the 2 envs
+    assert last_train["train/episode_length"] == 40.0 and last_train["episodes"] == 2  # a planner per env, each held up
     final = rows[-1]
     assert final["eval/return"] == 40.0  # held for the (shortened) episode
     assert final["eval/cost_after"] <= final["eval/cost_before"] and final["eval/iterations"] >= 1
@@ -207,6 +209,7 @@ def test_cfg_job_and_help_show_the_dynamics_group(lfd):
     (["algo=lqr", "env=pendulum", "dynamics=none"], "algo lqr plans with a model of the dynamics"),
     (["algo=ilqr", "env=inverted_pendulum", "algo.cost=reward"], "cannot compute InvertedPendulum-v5's reward"),
     (["algo=lqr", "env=pendulum", "algo.setpoint=[0,0]"], "add algo.cost=quadratic"),
+    (["algo=lqr", "env=pendulum", "env.vector_mode=async"], "use env.vector_mode=sync"),
 ])
 def test_bad_planner_input_is_one_line_and_leaves_no_run_dir(lfd, args, message):
     result = lfd("train", *args)
