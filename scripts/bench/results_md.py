@@ -36,6 +36,8 @@ REFERENCES = {
     "td3_hopper_peers": "CleanRL TD3 Hopper-v4 about 3,100 at 1M steps; Fujimoto et al. (2018) about 3,500 at 1M",
     "config_throughput": "target: the typed config costs no throughput (ratio about 1.0)",
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
+    "ilqr_lqr": "anassinator/ilqr's pendulum example: 166 iterations, cost 1632 -> 706, final angle 0.043 rad "
+                "(dt 0.02, N 300, torque squashed to [-1, 1], its own cost: only iterations and angle compare)",
 }
 
 
@@ -156,12 +158,33 @@ def section_headline(d: dict) -> list[str]:
     return out
 
 
+def section_ilqr_lqr(d: dict) -> list[str]:
+    o = d["ilqr_open_loop"]
+    out = ["| iLQR on Pendulum-v1 from hanging | iterations | cost before -> after | final angle (rad) | ms per step | return |",
+           "|---|---|---|---|---|---|",
+           f"| open loop, {o['horizon']} steps ({fmt(o['seconds'])} s) | {o['iterations']} | "
+           f"{fmt(o['cost_before'], 4)} -> {fmt(o['cost_after'], 4)} | {fmt(o['final_angle'])} | - | - |"]
+    for m in d["ilqr_mpc_from_hanging"]:
+        out.append(f"| MPC, horizon {m['horizon']}, 200 steps | {fmt(m['iterations_per_step'])} per step | - | "
+                   f"{fmt(m['final_angle'])} | {fmt(m['ms_per_step_mean'])} | {fmt(m['return'], 4)} |")
+    c = d["ilqr_cli"]
+    out.append(f"| `{c['command']}`, {c['eval_episodes']} random starts | {fmt(c['eval_iterations'])} per step | - | "
+               f"- | {fmt(c['eval_plan_ms'])} | {fmt(c['eval_return'], 4)} |")
+    r = d["lqr_region_of_attraction"]
+    out += ["", f"LQR on {r['env']}: share of {r['states_per_scale']} initial states held for {r['steps']} steps "
+            f"({r['perturbation']})", "", "| s | " + " | ".join(r["held_fraction"]) + " |",
+            "|---|" + "---|" * len(r["held_fraction"]),
+            "| held | " + " | ".join(fmt(v) for v in r["held_fraction"].values()) + " |"]
+    return out
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
             "rl_demos_fetch_lam": section_variants, "dqfd_classic": section_dqfd_classic,
             "gail_table": section_gail_table, "td3_hopper_peers": section_td3_hopper_peers,
-            "config_throughput": section_config_throughput, "headline": section_headline}
+            "config_throughput": section_config_throughput, "headline": section_headline,
+            "ilqr_lqr": section_ilqr_lqr}
 
 
 def render(found: dict[str, list[Path]]) -> str:
