@@ -238,10 +238,10 @@ class ILQRConfig(PlannerConfig):
     """iLQR as model-predictive control: replans every env step from the true state."""
 
     name: str = "ilqr"
-    # env steps each plan looks ahead (Pendulum-v1: 0.05 s each). 40 scored best from Pendulum-v1's
-    # random starts (eval return -123; 50 and 60 often swing the long way round, -180 to -240), but
-    # from rest hanging down it finds no swing-up: that needs 50
-    horizon: int = 40
+    # env steps each plan looks ahead (Pendulum-v1: 0.05 s each). On Pendulum-v1, 15 to 30 score
+    # about -145 from its 10 evaluation starts and swing up from rest hanging down; 40 and 50 score
+    # -178 and -211 (more long ways round), and 40 finds no swing-up from hanging
+    horizon: int = 25
     iterations: int = 5  # iLQR iterations at most per env step, warm-started from the last plan shifted by one
     first_iterations: int = 50  # iterations at most for an episode's first plan (no plan to warm-start from)
     terminal_weight: float = 1.0  # the plan's final state costs this times its per-step state cost

@@ -135,8 +135,7 @@ def test_ilqr_mpc_swings_pendulum_up_from_hanging_and_holds_it():
     env = gym.make("Pendulum-v1")
     env.reset(seed=0)
     env.unwrapped.state = np.array([np.pi, 0.0])
-    # 2.5 s ahead: from rest at the bottom, the default 2 s (best from Pendulum's random starts) finds no swing-up
-    planner = ILQR(ILQRConfig(horizon=50), build_dynamics(TRUE, env))
+    planner = ILQR(ILQRConfig(), build_dynamics(TRUE, env))
     policy = PlanningPolicy(planner, env)
     obs, rewards = env.unwrapped._get_obs(), []
     for _ in range(200):
@@ -190,7 +189,7 @@ def test_cfg_job_and_help_show_the_dynamics_group(lfd):
     job = lfd("train", "algo=ilqr", "env=pendulum", "--cfg", "job")
     assert job.code == 0, job.err
     cfg = yaml.safe_load(job.out)
-    assert cfg["dynamics"]["name"] == "true" and cfg["algo"]["cost"] == "auto" and cfg["algo"]["horizon"] == 40
+    assert cfg["dynamics"]["name"] == "true" and cfg["algo"]["cost"] == "auto" and cfg["algo"]["horizon"] == 25
     explicit = lfd("train", "algo=lqr", "env=pendulum", "dynamics=true", "--cfg", "job")  # Hydra reads true as a bool
     assert explicit.code == 0, explicit.err
     helped = lfd("train", "--help", "algo=ilqr", "env=pendulum")

@@ -1,6 +1,6 @@
 """Known-dynamics control (dynamics=true): iLQR swinging Pendulum-v1 up, LQR's region of attraction.
 
-    python scripts/bench/ilqr_lqr.py [horizon=120] [mpc_horizons=40,50] [roa_states=50]
+    python scripts/bench/ilqr_lqr.py [horizon=120] [mpc_horizons=25,40,50] [roa_states=50]
         [roa_scales=0.05,0.1,0.2,0.3,0.5,0.75,1.0] [roa_steps=1000] [cli_episodes=10] [seed=0]
 
 1. iLQR from hanging at rest (theta = pi, theta_dot = 0) on lfd's model of Pendulum-v1, with its
@@ -159,7 +159,7 @@ def main() -> None:
           f"{open_loop['iterations']} iterations, cost {open_loop['cost_before']:.1f} -> {open_loop['cost_after']:.1f} "
           f"(monotone: {open_loop['monotone']}), final angle {open_loop['final_angle']:.3f} rad, "
           f"{open_loop['wall_s']:.2f} s", flush=True)
-    mpc = [mpc_from_hanging(int(h)) for h in args.get("mpc_horizons", "40,50").split(",")]
+    mpc = [mpc_from_hanging(int(h)) for h in args.get("mpc_horizons", "25,40,50").split(",")]
     for m in mpc:
         print(f"iLQR MPC, Pendulum-v1 from hanging, horizon {m['horizon']}: return {m['return']:.1f}, final angle "
               f"{m['final_angle']:.3f} rad, {m['ms_per_step_mean']:.2f} ms per step (median "
