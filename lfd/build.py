@@ -6,7 +6,8 @@ import numpy as np
 import torch
 
 from lfd.algos.residual import PolicyBase, ResidualAgent, ScriptedBase, saved_base
-from lfd.config import ActorCriticConfig, BCRNNConfig, OffPolicyConfig, OnPolicyConfig, as_dict, from_saved
+from lfd.config import (ActorCriticConfig, BCRNNConfig, OffPolicyConfig, OnPolicyConfig, PlannerConfig, as_dict,
+                        from_saved)
 from lfd.envs.experts import has_continuous_scripted_expert
 from lfd.envs.make import EnvSpec
 from lfd.errors import LfdError, one_of
@@ -62,6 +63,11 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
                        f"continuous ones: use sac, td3 or ddpg")
     if not spec.discrete and not (np.all(np.isfinite(spec.action_low)) and np.all(np.isfinite(spec.action_high))):
         raise LfdError(f"env {cfg.env.id} has unbounded actions; lfd's actors need a bounded Box")
+    if entry.loop == "planning":
+        _check_planner(cfg)
+    elif cfg.dynamics.name != "none":
+        raise LfdError(f"dynamics={cfg.dynamics.name} is the model a planner plans with (algo=lqr|ilqr); "
+                       f"algo {cfg.algo.name} learns without a model: drop dynamics=")
     if entry.loop == "offline" and not cfg.demos.dataset:
         raise LfdError(f"algo {cfg.algo.name} learns from demonstrations: give demos=<dataset id> "
                        "(make one with `lfd demos collect`)")
@@ -147,6 +153,19 @@ def check_base_fits(meta: dict, spec: EnvSpec, ckpt) -> None:
                        "on it")
 
 
+def _check_planner(cfg) -> None:
+    """Planners: a model to plan with, their own cost, and training envs whose states they can read.
+    (Whether lfd knows the env's dynamics, and the setpoint's size, are checked as the planner is built.)"""
+    name = cfg.algo.name
+    if cfg.dynamics.name == "none":
+        raise LfdError(f"algo {name} plans with a model of the dynamics: dynamics=true (the env's own)")
+    if cfg.reward.name != "task":
+        raise LfdError(f"algo {name} minimises its own cost (algo.cost); reward={cfg.reward.name} needs an "
+                       "algorithm that learns from rewards")
+    if cfg.env.vector_mode != "sync":
+        raise LfdError(f"algo {name} reads each training env's state in-process: use env.vector_mode=sync")
+
+
 def _check_demo_resets(cfg) -> None:
     resets = cfg.algo.demo_reset_prob
     if resets > 0 and not cfg.demos.dataset:
@@ -156,12 +175,21 @@ def _check_demo_resets(cfg) -> None:
         raise LfdError("algo.demo_reset_prob > 0 restores simulator states in-process: use env.vector_mode=sync")
 
 
-def build_agent(cfg, spec: EnvSpec, device: torch.device, base_state: dict | None = None):
-    """The agent and the input normaliser it owns; with algo.residual, the agent is the learner on
-    top of its base controller (``base_state``: the base a checkpoint recorded, rebuilt from there)."""
+def build_agent(cfg, spec: EnvSpec, device: torch.device, env=None, base_state: dict | None = None):
+    """The agent and the input normaliser it owns. A planner (algo=lqr|ilqr) is built on a model of
+    ``env``'s dynamics (the `dynamics` group); its normaliser is off (it plans on true states). With
+    algo.residual, the agent is the learner on top of its base controller (``base_state``: the base a
+    checkpoint recorded, rebuilt from there)."""
+    entry = lookup(cfg.algo.name)
+    if entry.loop == "planning":
+        from lfd.dynamics import build_dynamics
+
+        if env is None:
+            raise LfdError(f"algo {cfg.algo.name} plans on a model of an env: build it with the env")
+        normalizer = RunningNormalizer(spec.obs_dim, enabled=False, device=device)
+        return entry.agent(cfg.algo, build_dynamics(cfg.dynamics, env)), normalizer
     normalizer = RunningNormalizer(spec.obs_dim, clip=cfg.env.normalize_clip,
                                    enabled=cfg.env.normalize_obs, device=device)
-    entry = lookup(cfg.algo.name)
     extra = {"discrete": spec.discrete} if entry.actions == "any" else {}  # BC: Gaussian or categorical
     agent = entry.agent(cfg.algo, cfg.model, spec.obs_dim, spec.act_dim, normalizer, device, **extra)
     if getattr(cfg.algo, "residual", "none") != "none":
@@ -187,10 +215,20 @@ def build_base(cfg, spec: EnvSpec, device: torch.device, base_state: dict | None
 def policy_base(config: dict, state: dict, spec: EnvSpec, device: torch.device, source: str) -> PolicyBase:
     """The base policy rebuilt from its config and its ``agent`` and ``normalizer`` weights."""
     base_cfg = from_saved(config, strict=False)
-    agent, normalizer = build_agent(base_cfg, spec, device, saved_base(state["agent"]))  # a residual base nests
+    agent, normalizer = build_agent(base_cfg, spec, device, base_state=saved_base(state["agent"]))  # bases nest
     try:
         agent.load_state_dict(state["agent"])
         normalizer.load_state_dict(state["normalizer"])
     except (KeyError, RuntimeError) as exc:
         raise LfdError(f"algo.residual_path: {source} does not fit its own config ({exc.__class__.__name__})") from None
     return PolicyBase(agent, normalizer, as_dict(base_cfg), source)
+
+
+def build_policy(cfg, agent, spec: EnvSpec, device: torch.device, env):
+    """The ``act(obs) -> action`` seam for ``agent`` acting in ``env``: a planner reads its state off
+    that env (lfd.policy.PlanningPolicy); a learned agent maps observations (lfd.policy.Policy)."""
+    from lfd.policy import PlanningPolicy, Policy
+
+    if isinstance(cfg.algo, PlannerConfig):
+        return PlanningPolicy(agent, env)
+    return Policy(agent, spec, device)
