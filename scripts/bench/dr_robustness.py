@@ -1,7 +1,7 @@
 """Issue 14: nominal training vs domain randomisation vs ADR, evaluated as Packer et al. (2018) do.
 
     python scripts/bench/dr_robustness.py [env=cartpole] [algo=ppo] [steps=50000] [seeds=0,1,2]
-        [variants=nominal,dr,adr] [episodes=20] [grid=force:0.25:2.5:6,length:0.25:2.5:6]
+        [variants=nominal,dr,adr] [episodes=20] [grid=force:0.25:2.5:6,length:0.25:2.5:6] [trained=<work dir>]
 
 Each variant trains `algo` on `env` for `steps` env steps per seed (at most two runs at once):
   nominal  the simulator as shipped
@@ -65,8 +65,19 @@ def main() -> None:
         for seed in seeds:
             jobs[f"{v}/s{seed}"] = [f"algo={algo}", f"env={env}", f"seed={seed}", f"trainer.total_steps={steps}",
                                     f"trainer.eval_every={max(steps // 10, 1)}", "trainer.eval_episodes=10", *extra]
-    work = ROOT / "bench" / "work" / f"dr_robustness-{env}" / time.strftime("%Y%m%d-%H%M%S")
-    done = run_jobs(jobs, work)
+    if "trained" in args:  # the runs of an earlier call (its work directory): evaluate them again
+        work = Path(args["trained"]).resolve()
+        done = {}
+        for key in jobs:
+            found = sorted((work / key.replace("/", "_")).glob("*/*/*/run.json"))
+            if found and json.loads(found[-1].read_text()).get("status") == "done":
+                done[key] = found[-1].parent
+        missing = sorted(set(jobs) - set(done))
+        if missing:
+            raise SystemExit(f"trained={work}: no finished run for {', '.join(missing)}")
+    else:
+        work = ROOT / "bench" / "work" / f"dr_robustness-{env}" / time.strftime("%Y%m%d-%H%M%S")
+        done = run_jobs(jobs, work)
     results = {}
     for v in names:
         runs = {k.split("/")[1]: r for k, r in done.items() if k.split("/")[0] == v}
@@ -74,7 +85,8 @@ def main() -> None:
         grids = {seed: robustness(r, grid, max(episodes // 4, 3)) for seed, r in runs.items()}
         rows = {}
         for row in ("default", "random", "extreme"):
-            values = np.array([p["rows"][row]["return_mean"] for p in packer.values()])
+            values = np.array([next(r for r in p["rows"] if r["condition"].lower() == row)["return_mean"]
+                               for p in packer.values()])
             lo, hi = bootstrap_ci(values)
             rows[row] = {"iqm": iqm(values), "ci": [lo, hi], "per_seed": values.tolist()}
         adr_ranges = {}
