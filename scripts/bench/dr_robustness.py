@@ -65,16 +65,15 @@ def main() -> None:
         for seed in seeds:
             jobs[f"{v}/s{seed}"] = [f"algo={algo}", f"env={env}", f"seed={seed}", f"trainer.total_steps={steps}",
                                     f"trainer.eval_every={max(steps // 10, 1)}", "trainer.eval_episodes=10", *extra]
-    if "trained" in args:  # the runs of an earlier call (its work directory): evaluate them again
+    if "trained" in args:  # the finished runs of an earlier call (its work directory); the rest trained now
         work = Path(args["trained"]).resolve()
         done = {}
         for key in jobs:
             found = sorted((work / key.replace("/", "_")).glob("*/*/*/run.json"))
             if found and json.loads(found[-1].read_text()).get("status") == "done":
                 done[key] = found[-1].parent
-        missing = sorted(set(jobs) - set(done))
-        if missing:
-            raise SystemExit(f"trained={work}: no finished run for {', '.join(missing)}")
+        missing = {k: v for k, v in jobs.items() if k not in done}  # trained now, into the same directory
+        done.update(run_jobs(missing, work))
     else:
         work = ROOT / "bench" / "work" / f"dr_robustness-{env}" / time.strftime("%Y%m%d-%H%M%S")
         done = run_jobs(jobs, work)
