@@ -262,3 +262,10 @@ def test_visual_randomisation_changes_colours_lights_and_contrast_per_episode():
     env.reset(seed=1)
     assert not np.allclose(model.geom_rgba, first)
     env.close()  # free the GL context while EGL is still loaded
+
+
+def test_dynamics_on_an_env_with_no_known_constants_is_refused():
+    from lfd.envs.randomise.dynamics import Dynamics
+
+    with pytest.raises(LfdError, match="needs a MuJoCo env or a classic-control env with known constants"):
+        Dynamics(gym.make("FrozenLake-v1"), parse_params({"m": [0.5, 1.5]}))
