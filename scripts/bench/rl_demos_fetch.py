@@ -12,6 +12,8 @@ Variants (each run for every seed; at most two runs at once, this machine's two 
   no_resets     algo.demo_reset_prob=0       no_demos     algo=td3_her (HER alone, gamma 0.98, batch 512)
   dr, adr       randomisation=dynamics | adr (issue 14): object mass/friction, table friction
   lam0.5, lam0.9, ...  reward=mix reward.lam=<lam>: Zhu et al. (2018)'s GAIL + task reward mix on the recipe
+`grid=object_mass:0.5:2:4,object_friction:0.5:1.5:3` also evaluates every run over that robustness grid
+(`lfd eval <run> robustness=<grid> episodes=grid_episodes`, default 10) and keeps the tables.
 `runs=paper/s1:<run dir>,...` reports finished runs (e.g. from an earlier session, same settings) for
 those variant/seed pairs instead of training them. Extra `key=value` arguments that contain a dot are passed to every `lfd train` (e.g. algo.batch_size=256).
 Headline per variant: `lfd report`'s IQM over seeds of each seed's mean eval success over its last 3
@@ -48,6 +50,20 @@ def variant(name: str) -> list[str]:
     if name not in VARIANTS:
         raise SystemExit(f"unknown variant '{name}'; valid: {', '.join(VARIANTS)}, lam<value>")
     return VARIANTS[name]
+
+
+def robustness_grid(run: Path, grid: str, episodes: int) -> dict:
+    """`lfd eval <run> robustness=<grid>`: the success over a grid of fixed parameter values."""
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as out:
+        proc = subprocess.run([sys.executable, "-m", "cli.main", "eval", str(run), f"robustness={grid}",
+                               f"episodes={episodes}", f"out={out}"], cwd=ROOT, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"lfd eval {run} robustness={grid}: {proc.stderr[-600:]}")
+        (written,) = Path(out).glob("robustness*.json")
+        return json.loads(written.read_text())
 
 
 def main() -> None:
@@ -88,7 +104,9 @@ def main() -> None:
         headline = seed_report(list(runs.values()), "eval/success")
         curves = {seed: eval_curve(r, "eval/success") for seed, r in runs.items()}
         firsts = {seed: next((s for s, _, x in c if x >= 0.9), None) for seed, c in curves.items()}
-        results[v] = {"overrides": variant(v), "headline": headline, "first_step_at_0.9": firsts,
+        grids = {seed: robustness_grid(r, args["grid"], int(args.get("grid_episodes", 10)))
+                 for seed, r in runs.items()} if args.get("grid") else {}
+        results[v] = {"overrides": variant(v), "headline": headline, "first_step_at_0.9": firsts, "grids": grids,
                       "train_sps_median": {seed: train_sps(r) for seed, r in runs.items()}, "curves": curves}
         print(f"{v:12s} {fmt_row(headline)}; first >= 0.9: {firsts}", flush=True)
     write_result(name, {"env": env, "demos": n_demos, "steps": steps, "seeds": seeds, "extra": extra,
