@@ -6,8 +6,8 @@ import numpy as np
 import torch
 
 from lfd.algos.residual import PolicyBase, ResidualAgent, ScriptedBase, saved_base
-from lfd.config import (ActorCriticConfig, BCRNNConfig, OffPolicyConfig, OnPolicyConfig, PlannerConfig, as_dict,
-                        from_saved)
+from lfd.config import (ActorCriticConfig, BCRNNConfig, EnsembleDynamicsConfig, OffPolicyConfig, OnPolicyConfig,
+                        PETSConfig, as_dict, from_saved)
 from lfd.envs.experts import has_continuous_scripted_expert
 from lfd.envs.make import EnvSpec
 from lfd.errors import LfdError, one_of
@@ -66,7 +66,7 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
     if entry.loop == "planning":
         _check_planner(cfg)
     elif cfg.dynamics.name != "none":
-        raise LfdError(f"dynamics={cfg.dynamics.name} is the model a planner plans with (algo=lqr|ilqr); "
+        raise LfdError(f"dynamics={cfg.dynamics.name} is the model a planner plans with (algo=lqr|ilqr|pets); "
                        f"algo {cfg.algo.name} learns without a model: drop dynamics=")
     if entry.loop == "offline" and not cfg.demos.dataset:
         raise LfdError(f"algo {cfg.algo.name} learns from demonstrations: give demos=<dataset id> "
@@ -156,14 +156,34 @@ def check_base_fits(meta: dict, spec: EnvSpec, ckpt) -> None:
 def _check_planner(cfg) -> None:
     """Planners: a model to plan with, their own cost, and training envs whose states they can read.
     (Whether lfd knows the env's dynamics, and the setpoint's size, are checked as the planner is built.)"""
-    name = cfg.algo.name
+    name, learned = cfg.algo.name, isinstance(cfg.algo, PETSConfig)
     if cfg.dynamics.name == "none":
-        raise LfdError(f"algo {name} plans with a model of the dynamics: dynamics=true (the env's own)")
+        model = "dynamics=ensemble|mlp (learned)" if learned else "dynamics=true (the env's own)"
+        raise LfdError(f"algo {name} plans with a model of the dynamics: {model}")
+    if learned and cfg.dynamics.name not in ("ensemble", "mlp"):
+        raise LfdError(f"algo {name} learns its model: dynamics=ensemble|mlp, not dynamics={cfg.dynamics.name}")
+    if not learned and cfg.dynamics.name != "true":
+        raise LfdError(f"algo {name} plans on known dynamics (dynamics=true); dynamics={cfg.dynamics.name} is "
+                       "learned, for algo=pets")
+    if learned:
+        _check_pets(cfg)
     if cfg.reward.name != "task":
         raise LfdError(f"algo {name} minimises its own cost (algo.cost); reward={cfg.reward.name} needs an "
                        "algorithm that learns from rewards")
     if cfg.env.vector_mode != "sync":
         raise LfdError(f"algo {name} reads each training env's state in-process: use env.vector_mode=sync")
+
+
+def _check_pets(cfg) -> None:
+    """Sizes that cannot work together, said before anything is built."""
+    algo, model = cfg.algo, cfg.dynamics
+    if isinstance(model, EnsembleDynamicsConfig) and model.elites > model.members:
+        raise LfdError(f"dynamics.elites ({model.elites}) must be <= dynamics.members ({model.members})")
+    if algo.planner != "random" and algo.population < algo.elites:
+        raise LfdError(f"algo.population ({algo.population}) must be >= algo.elites ({algo.elites}): "
+                       f"{algo.planner} refits to the best algo.elites of them")
+    if cfg.demos.dataset:
+        raise LfdError("algo=pets does not read demonstrations yet (demos= would seed its data): drop demos=")
 
 
 def _check_demo_resets(cfg) -> None:
@@ -229,6 +249,6 @@ def build_policy(cfg, agent, spec: EnvSpec, device: torch.device, env):
     that env (lfd.policy.PlanningPolicy); a learned agent maps observations (lfd.policy.Policy)."""
     from lfd.policy import PlanningPolicy, Policy
 
-    if isinstance(cfg.algo, PlannerConfig):
+    if lookup(cfg.algo.name).loop == "planning":
         return PlanningPolicy(agent, env)
     return Policy(agent, spec, device)

@@ -271,6 +271,37 @@ class ILQRConfig(PlannerConfig):
     tolerance: float = 1e-4
 
 
+@dataclass
+class PETSConfig:
+    """PETS (Chua et al. 2018): model-predictive control on a learned model (dynamics=ensemble|mlp).
+    Every env step a sampling planner (algo.planner) searches action sequences on the model, all
+    candidates and their particles rolled out as one batch, and the first action is taken; the
+    model is refitted on all transitions so far every algo.train_every env steps. The planning loop
+    drives it: trainer.total_steps counts env steps (the random ones included)."""
+
+    name: str = "pets"
+    # The sequence optimiser (lfd/algos/shooting.py): random (random shooting) | cem (as PETS) |
+    # icem (Pinneri et al. 2020: coloured noise, kept elites, a shrinking population)
+    planner: str = "cem"
+    horizon: int = 25  # env steps each plan looks ahead (PETS' cartpole: 25)
+    population: int = 200  # candidate sequences per iteration (PETS: 400-500; fewer keep a CPU under ~1 s/step)
+    elites: int = 20  # best candidates the Gaussian is refitted to (PETS: 40; ignored by random shooting)
+    iterations: int = 5  # refits per env step (PETS: 5; random shooting does one round)
+    alpha: float = 0.1  # the weight the old mean and std keep at each refit (PETS' and iCEM's 0.1)
+    beta: float = 2.0  # icem: the noise's power spectrum is 1/f^beta (0 white; iCEM's 2-2.5 brown-ish)
+    keep_fraction: float = 0.3  # icem: this fraction of the elites joins the next iteration's samples
+    population_decay: float = 1.25  # icem: iteration i samples max(population / decay^i, 2 elites)
+    particles: int = 20  # samples of the model's randomness per candidate (PETS: 20; dynamics=mlp: use 1)
+    # What the plan maximises. auto: the env's reward where lfd computes it from (s, a, s') -- Pendulum-v1:
+    # -(angle^2 + 0.1 theta_dot^2 + 0.001 u^2) at s; InvertedPendulum-v4/v5: +1 for every step whose s'
+    # is finite with |pole angle| <= 0.2 rad, up to the first that is not (the env ends there) -- else
+    # the model's learned reward head | known: that reward (an error where lfd has none) | learned.
+    # The run's log says which one it uses.
+    reward: str = "auto"
+    random_steps: int = 200  # the first env steps act uniformly at random (the model's first data)
+    train_every: int = 200  # env steps between refits of the model on all data (the first at random_steps)
+
+
 # ------------------------------------------------------------------------------- demos / expert
 @dataclass
 class DemosConfig:
@@ -471,9 +502,10 @@ class RandomisationConfig:
 # ------------------------------------------------------------------------------------ dynamics
 @dataclass
 class DynamicsConfig:
-    """The `dynamics` group: the model a planner (algo=lqr|ilqr) predicts the next state with.
-    none for every model-free algorithm; true: the env's own dynamics, known exactly (the MuJoCo
-    simulator; Pendulum-v1's equations). Learned models (ensemble, mlp, gn) are to come."""
+    """The `dynamics` group: the model a planner predicts the next state with. none for every
+    model-free algorithm; true (algo=lqr|ilqr): the env's own dynamics, known exactly (the MuJoCo
+    simulator; Pendulum-v1's equations); ensemble | mlp (algo=pets): learned from the run's
+    transitions. (gn is to come.)"""
 
     name: str = "none"  # none | true (`dynamics=true`)
 
@@ -486,7 +518,40 @@ class TrueDynamicsConfig(DynamicsConfig):
     fd_centered: bool = True  # centred differences: twice the steps of one-sided ones, error O(eps^2)
 
 
-DYNAMICS_SCHEMAS = {"none": DynamicsConfig, "true": TrueDynamicsConfig}
+@dataclass
+class LearnedDynamicsConfig(DynamicsConfig):
+    """A model learned on the run's transitions (lfd/dynamics/learned.py): (s, a) -> (s' - s, r)."""
+
+    hidden: int = 200  # units per hidden layer (PETS: 200)
+    layers: int = 3  # hidden layers, SiLU (PETS: 3-4)
+    lr: float = 1e-3  # Adam's learning rate
+    weight_decay: float = 5e-5  # Adam's L2 penalty (PETS' code: 2.5e-5 to 1e-4 by layer)
+    batch_size: int = 256  # rows per gradient step, per member
+    epochs: int = 50  # passes over the training split at most per fit
+    patience: int = 5  # a fit stops after this many epochs in which no member's held-out MSE improved
+    holdout_fraction: float = 0.2  # share of transitions held out for early stopping and elite choice
+
+
+@dataclass
+class EnsembleDynamicsConfig(LearnedDynamicsConfig):
+    """PETS' probabilistic ensemble: Gaussian members on bootstrap resamples, elites propagate."""
+
+    name: str = "ensemble"
+    members: int = 7  # Gaussian MLPs, one batched computation (PETS: 5; mbrl-lib: 7)
+    elites: int = 5  # the members with the lowest held-out MSE, which carry the particles
+    # ts1: each particle draws a new elite every step | tsinf: each keeps the one it drew (Chua et al.'s TS1, TSinf)
+    propagation: str = "tsinf"
+
+
+@dataclass
+class MLPDynamicsConfig(LearnedDynamicsConfig):
+    """One deterministic MLP trained by squared error: the baseline the ensemble is compared against."""
+
+    name: str = "mlp"
+
+
+DYNAMICS_SCHEMAS = {"none": DynamicsConfig, "true": TrueDynamicsConfig, "ensemble": EnsembleDynamicsConfig,
+                    "mlp": MLPDynamicsConfig}
 
 
 # ------------------------------------------------------------------------------ logger / trainer
@@ -538,7 +603,7 @@ class TrainConfig:
 
 ALGO_SCHEMAS = {"ppo": PPOConfig, "trpo": TRPOConfig, "sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig,
                 "ddpgfd": DDPGfDConfig, "dqn": DQNConfig, "dqfd": DQfDConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
-                "dagger": DAggerConfig, "lqr": LQRConfig, "ilqr": ILQRConfig}
+                "dagger": DAggerConfig, "lqr": LQRConfig, "ilqr": ILQRConfig, "pets": PETSConfig}
 
 
 def extra_n_step(algo) -> int:
@@ -570,7 +635,10 @@ RANGES: dict[str, tuple] = {
     "horizon": (1, None, False), "first_iterations": (1, None, False), "terminal_weight": (0.0, None, False),
     "mu_init": (0.0, None, False), "mu_min": (0.0, None, False), "mu_max": (0.0, None, True),
     "mu_factor": (1.0, None, True), "line_search_steps": (1, None, False), "tolerance": (0.0, None, False),
-    "fd_eps": (0.0, None, True),
+    "fd_eps": (0.0, None, True), "population": (1, None, False), "elites": (1, None, False),
+    "members": (1, None, False), "particles": (1, None, False), "alpha": (0.0, 1.0, False),
+    "keep_fraction": (0.0, 1.0, False), "population_decay": (1.0, None, False), "random_steps": (0, None, False),
+    "layers": (1, None, False), "weight_decay": (0.0, None, False),
 }
 
 

@@ -6,7 +6,8 @@ LOOP_BUILDERS). Variants such as ``sac_her`` share an update and a schema and di
 YAML (here: the sampler); adversarial imitation (gail, airl, gcl) is a policy learner plus
 ``algo.adversary`` and the reward group (``lfd/rewards``). Planners (lqr, ilqr) are no updates:
 their entry names the controller (``lfd/algos/lqr.py``, ``ilqr.py``), built on the model the
-``dynamics`` group names, and the planning loop.
+``dynamics`` group names, and the planning loop; pets learns its model (dynamics=ensemble|mlp) in
+that loop.
 """
 
 from __future__ import annotations
@@ -21,12 +22,13 @@ from lfd.algos.dqfd import DQfD
 from lfd.algos.dqn import DQN
 from lfd.algos.ilqr import ILQR
 from lfd.algos.lqr import LQR
+from lfd.algos.pets import PETS
 from lfd.algos.ppo import PPO
 from lfd.algos.sac import SAC
 from lfd.algos.td3 import TD3
 from lfd.algos.trpo import TRPO
 from lfd.config import (BCConfig, BCRNNConfig, DAggerConfig, DDPGConfig, DDPGfDConfig, DQfDConfig, DQNConfig,
-                        ILQRConfig, LQRConfig, PPOConfig, SACConfig, TD3Config, TRPOConfig)
+                        ILQRConfig, LQRConfig, PETSConfig, PPOConfig, SACConfig, TD3Config, TRPOConfig)
 from lfd.errors import one_of
 
 
@@ -66,6 +68,7 @@ ALGORITHMS: dict[str, AlgoEntry] = {
     "dagger": AlgoEntry(BC, DAggerConfig, "dagger", "any"),
     "lqr": AlgoEntry(LQR, LQRConfig, "planning", "continuous"),  # known dynamics: dynamics=true
     "ilqr": AlgoEntry(ILQR, ILQRConfig, "planning", "continuous"),
+    "pets": AlgoEntry(PETS, PETSConfig, "planning", "continuous"),  # a learned model: dynamics=ensemble|mlp
 }
 
 

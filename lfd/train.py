@@ -280,8 +280,9 @@ def build_planning(cfg, run, eval_env, spec, agent, policy, normalizer, rng, log
     envs = build_envs(cfg, closers, run, adr)
     log.info("%s (dynamics=%s)", agent.describe(), cfg.dynamics.name)
 
-    def make_actor(env):
-        return PlanningPolicy(agent.spawn(build_dynamics(cfg.dynamics, env)), env)
+    def make_actor(env):  # a learned model is one, shared: fitted on every env's transitions
+        model = agent.dynamics if agent.dynamics.learned else build_dynamics(cfg.dynamics, env)
+        return PlanningPolicy(agent.spawn(model), env)
 
     loop = PlanningLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, None, make_actor)
     loop.adr = adr

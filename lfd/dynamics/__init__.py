@@ -2,9 +2,10 @@
 
 ``dynamics=true`` is the environment's own dynamics, known exactly: the MuJoCo simulator for
 gymnasium's MuJoCo envs (:mod:`lfd.dynamics.mujoco_sim`) and the equations of Pendulum-v1
-(:mod:`lfd.dynamics.pendulum`). Learned models (``ensemble``, ``mlp``, ``gn``) are to come: each is
-a :class:`~lfd.dynamics.base.Dynamics` whose ``read_state`` takes the observation, built here by
-name, and trained by the planning loop on the transitions it collects (lfd/loops/planning.py).
+(:mod:`lfd.dynamics.pendulum`). Learned models (``ensemble``, ``mlp``: :mod:`lfd.dynamics.learned`;
+``gn`` is to come) are :class:`~lfd.dynamics.base.Dynamics` whose ``read_state`` takes the
+observation, built here by name, and trained by algo=pets on the transitions the planning loop
+collects (lfd/loops/planning.py).
 """
 
 from __future__ import annotations
@@ -12,13 +13,18 @@ from __future__ import annotations
 from lfd.dynamics.base import Dynamics
 from lfd.errors import LfdError, one_of
 
-DYNAMICS = ("none", "true")  # the options of conf/dynamics/
+DYNAMICS = ("none", "true", "ensemble", "mlp")  # the options of conf/dynamics/
+LEARNED = ("ensemble", "mlp")
 
 
 def build_dynamics(dynamics_cfg, env) -> Dynamics:
     """The model ``dynamics_cfg`` names, for the env it will plan in (one per env: it reads that env)."""
     if dynamics_cfg.name == "true":
         return true_dynamics(env, dynamics_cfg)
+    if dynamics_cfg.name in LEARNED:
+        from lfd.dynamics.learned import LearnedDynamics
+
+        return LearnedDynamics(dynamics_cfg, env)
     if dynamics_cfg.name == "none":
         raise LfdError("a planner needs a model of the dynamics: dynamics=true (the env's own)")
     raise one_of("dynamics", dynamics_cfg.name, DYNAMICS)

@@ -25,6 +25,7 @@ class Dynamics:
     dt: float  # seconds per env step
     env_id: str
     state_names: str  # what x holds, for messages, e.g. "(qpos, qvel)"
+    learned = False  # a model fitted on the run's transitions (lfd/dynamics/learned.py): one shared by all envs
 
     def read_state(self, env, obs) -> np.ndarray:
         """The planning state of ``env`` now (a known model reads the simulator; a learned one, ``obs``)."""

@@ -1,4 +1,4 @@
-"""The planning loop: controllers that act by planning on a model (algo=lqr|ilqr, `dynamics` group).
+"""The planning loop: controllers that act by planning on a model (algo=lqr|ilqr|pets, `dynamics` group).
 
 Every env step, each training env's planner plans from that env's state and acts; there are no
 gradient updates. Counters, the log/evaluation/checkpoint schedule, Ctrl-C and resume are
@@ -7,16 +7,19 @@ gradient updates. Counters, the log/evaluation/checkpoint schedule, Ctrl-C and r
 and the planner's own metrics (iLQR: ``train/iterations``, ``train/cost_before``, ``train/cost_after``
 of each step's solve); evaluations add the same under ``eval/``.
 
-Learned models (dynamics=ensemble|mlp|gn, for PETS or MBPO-style methods) extend this loop: store
-each step's transitions (lfd/data/storage.py), fit the model every so many steps in
-``_iteration``, and checkpoint it beside the planner's state (``state_dict``).
+A planner that learns its model (``agent.learns``: algo=pets on dynamics=ensemble|mlp) also gets,
+here: uniformly random actions for its first ``algo.random_steps``; every step's transitions (the
+true final observation where an episode ended), recorded in the agent; and a refit of the model
+whenever ``agent.fit_due(step)``, logged as ``train/model_*`` (train and held-out NLL and MSE,
+epochs). The model and its data are in the agent's ``state_dict``: checkpoints, resume and
+``lfd eval`` carry them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from lfd.loops.base import EnvLoop
+from lfd.loops.base import EnvLoop, final_observations
 from lfd.loops.guard import check_actions
 
 
@@ -33,16 +36,31 @@ class PlanningLoop(EnvLoop):
         super()._begin()
         self.actors = [self.make_actor(env) for env in self.envs.envs]  # SyncVectorEnv: the envs themselves
 
+    @property
+    def learns(self) -> bool:
+        return getattr(self.agent, "learns", False)
+
+    def _actions(self) -> np.ndarray:
+        if self.learns and self.counters.step < self.algo.random_steps:  # the model's first data
+            space = self.envs.single_action_space
+            return self.rng.uniform(space.low, space.high, (self.n,) + space.shape).astype(np.float32)
+        return np.stack([actor.act(_row(self.obs, i)) for i, actor in enumerate(self.actors)])
+
     def _iteration(self) -> None:
-        actions = np.stack([actor.act(_row(self.obs, i)) for i, actor in enumerate(self.actors)])
+        actions = self._actions()
         check_actions(actions, self.counters.step, self.state_dict)  # a model that blew up: one line
         next_obs, reward, terminated, truncated, info = self.envs.step(actions)
         done = np.logical_or(terminated, truncated)
+        if self.learns:
+            self.agent.record(self.obs, actions, reward, final_observations(next_obs, info, done))
         for i in np.flatnonzero(done):  # a new episode: no warm start from the last one's plan
             self.actors[i].reset()
         self._track_episodes(reward, done, info)
         self.counters.step += self.n
         self.obs = next_obs
+        if self.learns and self.agent.fit_due(self.counters.step):
+            self.update_metrics.add(self.agent.fit(self.counters.step))
+            self.counters.updates += 1
 
     def _log_train(self, sps: float) -> None:
         for actor in self.actors:

@@ -1,0 +1,179 @@
+"""PETS: probabilistic ensembles with trajectory sampling, as model-predictive control.
+
+Chua, Calandra, McAllister & Levine (2018), "Deep Reinforcement Learning in a Handful of Trials using
+Probabilistic Dynamics Models". The loop (lfd/loops/planning.py) acts at random for
+``algo.random_steps``, records every transition here, and calls :meth:`PETS.fit` every
+``algo.train_every`` env steps, which refits the model (``dynamics=ensemble``: lfd/dynamics/learned.py)
+on all of them. Every env step, the planner (``algo.planner``, lfd/algos/shooting.py) searches action
+sequences from the observation: each candidate is rolled out as ``algo.particles`` particles through
+the model's elites (TS1 or TSinf), its return is the particles' mean sum of rewards, and the first
+action of the plan is taken; the next step starts from this plan shifted by one (its last action
+repeated).
+
+The reward a plan is scored with (``algo.reward``): the env's own where lfd computes it from
+(s, a, s') (:func:`known_reward`), else the model's learned reward head.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import torch
+
+from lfd.algos.planning import Planner
+from lfd.algos.shooting import build_shooting
+from lfd.errors import LfdError, one_of
+
+REWARDS = ("auto", "known", "learned")
+POLE_LIMIT = 0.2  # InvertedPendulum's terminal |angle| (rad): gymnasium's healthy range is [-0.2, 0.2]
+
+
+def pendulum_reward(states: torch.Tensor, plans: torch.Tensor) -> torch.Tensor:
+    """Pendulum-v1's reward at the state before each step: obs = (cos theta, sin theta, theta_dot),
+    r = -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2), u clipped to +-2, theta in [-pi, pi)."""
+    theta = torch.atan2(states[..., :-1, 1], states[..., :-1, 0])
+    speed = states[..., :-1, 2]
+    torque = plans[:, None, :, 0].clamp(-2.0, 2.0)
+    return -(theta ** 2 + 0.1 * speed ** 2 + 0.001 * torque ** 2)
+
+
+def inverted_pendulum_reward(states: torch.Tensor, plans: torch.Tensor) -> torch.Tensor:
+    """InvertedPendulum-v4/v5's reward: 1 for a step whose s' is healthy (all finite, |pole angle| =
+    |obs[1]| <= 0.2), 0 for the one that is not, where the env terminates; so a particle earns 1 per
+    step up to its first unhealthy state and nothing after it (the episode would have ended)."""
+    after = states[..., 1:, :]
+    healthy = torch.isfinite(after).all(-1) & (after[..., 1].abs() <= POLE_LIMIT)
+    return torch.cumprod(healthy.float(), dim=-1)
+
+
+KNOWN_REWARDS = {  # env id -> (reward of (states (C, P, T + 1, n), plans (C, T, m)) -> (C, P, T), what it is)
+    "Pendulum-v1": (pendulum_reward, "Pendulum-v1's reward -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2)"),
+    "InvertedPendulum-v5": (inverted_pendulum_reward, "InvertedPendulum's healthy reward (+1 per step while "
+                            "|angle| <= 0.2 and finite, 0 from the first step that is not)"),
+    "InvertedPendulum-v4": (inverted_pendulum_reward, "InvertedPendulum's healthy reward (+1 per step while "
+                            "|angle| <= 0.2 and finite, 0 from the first step that is not)"),
+}
+
+
+def known_reward(env_id: str):
+    """(reward function, description) where lfd knows ``env_id``'s reward from (s, a, s'); else None."""
+    return KNOWN_REWARDS.get(env_id)
+
+
+class TransitionData:
+    """Every transition the run has collected, as growing arrays (the model is refitted on all of them)."""
+
+    FIELDS = ("obs", "action", "reward", "next_obs")
+
+    def __init__(self):
+        self.chunks = {k: [] for k in self.FIELDS}
+        self.size = 0
+
+    def add(self, obs, action, reward, next_obs) -> None:
+        for key, value in zip(self.FIELDS, (obs, action, reward, next_obs)):
+            self.chunks[key].append(np.asarray(value, dtype=np.float32))
+        self.size += len(obs)
+
+    def arrays(self) -> dict:
+        return {k: np.concatenate(v) if v else np.zeros((0,)) for k, v in self.chunks.items()}
+
+    def state_dict(self) -> dict:
+        return {k: torch.as_tensor(v) for k, v in self.arrays().items()} if self.size else {}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.chunks = {k: [state[k].numpy()] if k in state else [] for k in self.FIELDS}
+        self.size = len(state["obs"]) if "obs" in state else 0
+
+
+class PETS(Planner):
+    learns = True  # the planning loop records transitions and calls fit (lfd/loops/planning.py)
+
+    def __init__(self, cfg, dynamics):
+        if not getattr(dynamics, "learned", False):
+            raise LfdError("algo=pets plans on a model it learns: dynamics=ensemble|mlp")
+        super().__init__(cfg, dynamics)
+        low = torch.as_tensor(dynamics.action_low, dtype=torch.float32)
+        high = torch.as_tensor(dynamics.action_high, dtype=torch.float32)
+        self.shooting = build_shooting(cfg, low, high)
+        self.reward_fn, self.reward_source = self._reward(cfg, dynamics)
+        self.data = TransitionData()
+        self.next_fit = cfg.random_steps if cfg.random_steps > 0 else cfg.train_every
+        self.last_plan: torch.Tensor | None = None
+
+    @staticmethod
+    def _reward(cfg, dynamics):
+        if cfg.reward not in REWARDS:
+            raise one_of("algo.reward", cfg.reward, REWARDS)
+        known = known_reward(dynamics.env_id)
+        if cfg.reward == "known" and known is None:
+            raise LfdError(f"algo.reward=known: lfd cannot compute {dynamics.env_id}'s reward from (s, a, s'); "
+                           f"it knows {', '.join(KNOWN_REWARDS)}: use algo.reward=learned")
+        if cfg.reward == "learned" or known is None:
+            return None, "the model's learned reward head"
+        return known
+
+    # ------------------------------------------------------------------------------- acting
+    def reset(self) -> None:
+        self.last_plan = None
+        self.shooting.reset()
+
+    def warm_start(self) -> torch.Tensor:
+        """The last plan shifted one step (its last action repeated); an episode's first: the bounds' middle."""
+        if self.last_plan is None:
+            middle = (self.shooting.low + self.shooting.high) / 2.0
+            return middle.expand(self.cfg.horizon, -1).clone()
+        return torch.cat([self.last_plan[1:], self.last_plan[-1:]])
+
+    def returns(self, x: np.ndarray, plans: torch.Tensor) -> torch.Tensor:
+        """Each candidate's return: the mean over its particles of the summed rewards."""
+        states, learned = self.dynamics.rollout_batch(x, plans, self.cfg.particles)
+        rewards = learned if self.reward_fn is None else self.reward_fn(states, plans)
+        total = rewards.sum(-1).mean(-1)
+        return torch.nan_to_num(total, nan=-math.inf)  # a diverged particle makes its candidate the worst
+
+    def plan(self, x: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            plan, metrics = self.shooting.optimise(lambda plans: self.returns(x, plans), self.warm_start())
+        self.last_plan = plan
+        self.metrics = dict(metrics)
+        return plan[0].double().numpy()
+
+    # ------------------------------------------------------------------------------ learning
+    def record(self, obs, action, reward, next_obs) -> None:
+        self.data.add(obs, action, reward, next_obs)
+
+    def fit_due(self, step: int) -> bool:
+        return step >= self.next_fit and self.data.size > 0
+
+    def fit(self, step: int) -> dict:
+        """Refit the model on all data; the next fit is train_every steps on."""
+        data = self.data.arrays()
+        metrics = self.dynamics.fit(data["obs"], data["action"], data["reward"], data["next_obs"])
+        self.next_fit = step + self.cfg.train_every
+        return metrics
+
+    # ------------------------------------------------------------------------ the Planner seam
+    def spawn(self, dynamics) -> "PETS":
+        """The same planner acting in another env: it shares this one's model and data (one model is
+        learned from every env's transitions) and keeps its own warm start."""
+        other = copy.copy(self)
+        other.shooting = copy.copy(self.shooting)
+        other.reset()
+        return other
+
+    def describe(self) -> str:
+        cfg = self.cfg
+        return (f"pets on {self.dynamics.env_id}: {self.dynamics.describe()}; {cfg.planner} planner, horizon "
+                f"{cfg.horizon}, population {cfg.population}, {cfg.particles} particles; planning reward: "
+                f"{self.reward_source}")
+
+    def state_dict(self) -> dict:
+        return {"model": self.dynamics.state_dict(), "data": self.data.state_dict(),
+                "next_fit": torch.tensor(self.next_fit)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.dynamics.load_state_dict(state["model"])
+        self.data.load_state_dict(state["data"])
+        self.next_fit = int(state["next_fit"])

@@ -1,0 +1,345 @@
+"""Learned dynamics models: a probabilistic ensemble (``dynamics=ensemble``) and one deterministic MLP
+(``dynamics=mlp``, the baseline it is compared against).
+
+Chua, Calandra, McAllister & Levine (2018), "Deep Reinforcement Learning in a Handful of Trials using
+Probabilistic Dynamics Models" (PETS): N members, each a Gaussian MLP that predicts the state's change
+and the reward, mean and log-variance, from (s, a):
+
+    (s' - s, r) ~ N(mu_theta(s, a), diag(exp(logvar_theta(s, a))))
+
+- log-variance bounded softly, as the paper's code does: logvar = max - softplus(max - raw), then
+  logvar = min + softplus(logvar - min), with ``max`` and ``min`` learned per output and pulled
+  together by 0.01 (sum max - sum min) in the loss (so the bounds tighten to the data's noise);
+- inputs (s, a) and targets (s' - s, r) normalised by the data's mean and standard deviation, fitted
+  on the training split at each fit;
+- trained by the Gaussian NLL on bootstrap resamples (one per member) of the training split, with a
+  held-out split and early stopping on its MSE; each member keeps its best held-out weights, and the
+  ``elites`` members with the lowest held-out MSE are the ones that propagate particles;
+- members are one batched computation: every layer's weights are an (N, in, out) tensor applied with
+  ``torch.baddbmm``, so N members and all particles of all candidates cost one call per layer.
+
+Propagation (the paper's trajectory sampling): each particle is carried by one elite; TS1 draws a new
+elite for every particle at every step, TSinf draws it once per plan and keeps it. A particle's next
+state is sampled from its member's Gaussian; the reward head's mean is the learned reward.
+
+The planning state is the observation (``read_state``): a learned model plans on what it sees.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from lfd.dynamics.base import Dynamics
+from lfd.errors import LfdError
+
+PROPAGATIONS = ("ts1", "tsinf")
+LOGVAR_BOUND_WEIGHT = 0.01  # the paper's code: 0.01 * (sum max_logvar - sum min_logvar)
+
+
+class BatchedLinear(torch.nn.Module):
+    """N independent linear layers as one (N, in, out) weight: y_n = x_n W_n + b_n for all n at once."""
+
+    def __init__(self, members: int, inputs: int, outputs: int):
+        super().__init__()
+        bound = 1.0 / math.sqrt(inputs)  # torch.nn.Linear's default init, per member
+        self.weight = torch.nn.Parameter(torch.empty(members, inputs, outputs).uniform_(-bound, bound))
+        self.bias = torch.nn.Parameter(torch.empty(members, 1, outputs).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:  # x: (N, B, in)
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class GaussianEnsemble(torch.nn.Module):
+    """N MLPs (SiLU, as the paper's swish) predicting mean and bounded log-variance, or only the mean."""
+
+    def __init__(self, members: int, inputs: int, outputs: int, hidden: int, layers: int, probabilistic: bool):
+        super().__init__()
+        sizes = [inputs] + [hidden] * layers
+        self.hidden = torch.nn.ModuleList(BatchedLinear(members, a, b) for a, b in zip(sizes, sizes[1:]))
+        self.head = BatchedLinear(members, sizes[-1], 2 * outputs if probabilistic else outputs)
+        self.members, self.outputs, self.probabilistic = members, outputs, probabilistic
+        # The soft bounds start wide (the paper's -10 and 0.5, in normalised units) and are learned.
+        self.max_logvar = torch.nn.Parameter(torch.full((members, 1, outputs), 0.5))
+        self.min_logvar = torch.nn.Parameter(torch.full((members, 1, outputs), -10.0))
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(mean, logvar) of shape (N, B, outputs) for inputs (N, B, in); logvar is None if deterministic."""
+        for layer in self.hidden:
+            x = F.silu(layer(x))
+        out = self.head(x)
+        if not self.probabilistic:
+            return out, None
+        mean, raw = out[..., :self.outputs], out[..., self.outputs:]
+        logvar = self.max_logvar - F.softplus(self.max_logvar - raw)
+        logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
+        return mean, logvar
+
+    def loss(self, mean, logvar, target) -> torch.Tensor:
+        """Gaussian NLL (constant dropped) summed over outputs, mean over rows, summed over members;
+        the deterministic model's is the squared error."""
+        if logvar is None:
+            return ((mean - target) ** 2).sum(-1).mean(-1).sum()
+        nll = (((mean - target) ** 2) * torch.exp(-logvar) + logvar).sum(-1).mean(-1).sum()
+        return nll + LOGVAR_BOUND_WEIGHT * (self.max_logvar.sum() - self.min_logvar.sum())
+
+
+class Standardiser:
+    """x -> (x - mean) / std, fitted on data (std floored: a constant input stays finite)."""
+
+    def __init__(self, size: int):
+        self.mean, self.std = torch.zeros(size), torch.ones(size)
+
+    def fit(self, data: torch.Tensor) -> None:
+        self.mean = data.mean(0)
+        self.std = data.std(0).clamp_min(1e-6) if len(data) > 1 else torch.ones(data.shape[1])
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean) / self.std
+
+    def state_dict(self) -> dict:
+        return {"mean": self.mean.clone(), "std": self.std.clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.mean, self.std = state["mean"].float(), state["std"].float()
+
+
+class LearnedDynamics(Dynamics):
+    """A model learned from the transitions the planning loop collects; see the module docstring.
+    ``dynamics=ensemble``: N probabilistic members, ``elites`` of them propagate; ``dynamics=mlp``: one
+    deterministic member (its TS is trivial: every particle follows the mean)."""
+
+    learned = True
+    state_names = "(the observation)"
+
+    def __init__(self, cfg, env):
+        obs_shape = env.observation_space.shape
+        if obs_shape is None or len(obs_shape) != 1:
+            raise LfdError(f"dynamics={cfg.name} models flat observations; this env's are {env.observation_space}")
+        self.cfg = cfg
+        self.probabilistic = cfg.name == "ensemble"
+        self.members = cfg.members if self.probabilistic else 1
+        self.elite_count = cfg.elites if self.probabilistic else 1
+        if self.elite_count > self.members:
+            raise LfdError(f"dynamics.elites ({self.elite_count}) must be <= dynamics.members ({self.members})")
+        self.propagation = cfg.propagation if self.probabilistic else "tsinf"
+        if self.propagation not in PROPAGATIONS:
+            raise LfdError(f"unknown dynamics.propagation '{self.propagation}'; valid: {', '.join(PROPAGATIONS)}")
+        self.state_size = self.tangent_size = int(obs_shape[0])
+        self.position_size = 0
+        self.action_size = int(env.action_space.shape[0])
+        self.action_low = np.asarray(env.action_space.low, dtype=np.float64)
+        self.action_high = np.asarray(env.action_space.high, dtype=np.float64)
+        unwrapped = env.unwrapped
+        self.dt = float(getattr(unwrapped, "dt", 1.0))
+        self.env_id = env.spec.id if env.spec is not None else type(unwrapped).__name__
+        inputs, outputs = self.state_size + self.action_size, self.state_size + 1  # (s, a) -> (s' - s, r)
+        self.net = GaussianEnsemble(self.members, inputs, outputs, cfg.hidden, cfg.layers, self.probabilistic)
+        self.input_norm, self.target_norm = Standardiser(inputs), Standardiser(outputs)
+        self.elites = torch.arange(self.elite_count)
+        self.assignment: torch.Tensor | None = None  # each particle's elite (index into self.elites), last rollout
+        self.fitted = False
+
+    # ------------------------------------------------------------------------ the Dynamics seam
+    def read_state(self, env, obs) -> np.ndarray:
+        return np.asarray(obs, dtype=np.float64).reshape(-1)
+
+    def default_setpoint(self) -> np.ndarray:
+        raise LfdError(f"dynamics={self.cfg.name} is a learned model: it has no setpoint (use algo=pets)")
+
+    @torch.no_grad()
+    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The elites' mean prediction of s'."""
+        mean = self.predict_mean(torch.as_tensor(x, dtype=torch.float32)[None],
+                                 torch.as_tensor(self.clip_action(u), dtype=torch.float32)[None])
+        return mean[0, :-1].double().numpy()
+
+    def linearise(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Jacobians of the elites' mean prediction of s', by autograd."""
+        xs, us = torch.as_tensor(x, dtype=torch.float32), torch.as_tensor(u, dtype=torch.float32)
+        a, b = torch.autograd.functional.jacobian(lambda s, v: self.predict_mean(s[None], v[None])[0, :-1], (xs, us))
+        return a.double().numpy(), b.double().numpy()
+
+    # ---------------------------------------------------------------------------- predictions
+    def forward_members(self, states: torch.Tensor, actions: torch.Tensor):
+        """Every member on the same rows: (mean, logvar) of (s' - s, r) in env units, (N, B, state + 1)."""
+        inputs = self.input_norm(torch.cat([states, actions], -1)).expand(self.members, -1, -1)
+        mean, logvar = self.net(inputs)
+        std = self.target_norm.std
+        return mean * std + self.target_norm.mean, None if logvar is None else logvar + 2 * torch.log(std)
+
+    def predict_mean(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """The elites' mean (s', r), averaged over elites: (B, state + 1)."""
+        mean, _ = self.forward_members(states, actions)
+        mean = mean[self.elites].mean(0)
+        return torch.cat([states + mean[:, :-1], mean[:, -1:]], -1)
+
+    def new_assignment(self, rows: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Each row's elite, balanced: a random permutation dealt round the elites."""
+        order = torch.randperm(rows, generator=generator)
+        assignment = torch.empty(rows, dtype=torch.long)
+        assignment[order] = torch.arange(rows) % self.elite_count
+        return assignment
+
+    def propagate(self, states: torch.Tensor, actions: torch.Tensor, assignment: torch.Tensor,
+                  generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step of every particle through its own elite: (s' sampled, r mean), shapes (R, state), (R,).
+
+        Rows are grouped by elite into one (E, R / E, in) batch (padded with a dummy row where R is not
+        a multiple of E), so each row runs through only its own member, all in one batched forward."""
+        rows, elites = len(states), self.elite_count
+        per_member = -(-rows // elites)
+        # order rows by member; pad each member's group to per_member with the dummy row `rows`
+        sorted_rows = torch.argsort(assignment, stable=True)
+        counts = torch.bincount(assignment, minlength=elites)
+        slot = torch.arange(rows) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
+        index = torch.full((elites, per_member), rows, dtype=torch.long)
+        index[assignment[sorted_rows], slot] = sorted_rows
+        inputs = torch.cat([states, actions], -1)
+        inputs = torch.cat([inputs, inputs[:1]], 0)[index]  # (E, per_member, in)
+        net_in = self.input_norm(inputs)
+        mean, logvar = self._elite_forward(net_in)
+        std = self.target_norm.std
+        mean = mean * std + self.target_norm.mean
+        if logvar is not None:
+            noise = torch.randn(mean.shape, generator=generator)
+            delta = mean[..., :-1] + torch.exp(0.5 * logvar[..., :-1]) * std[:-1] * noise[..., :-1]
+        else:
+            delta = mean[..., :-1]
+        out = torch.empty(rows + 1, self.state_size + 1)
+        out[index.reshape(-1)] = torch.cat([delta, mean[..., -1:]], -1).reshape(-1, self.state_size + 1)
+        out = out[:rows]
+        return states + out[:, :-1], out[:, -1]
+
+    def _elite_forward(self, x: torch.Tensor):
+        """The elites' forward on (E, B, in): the full ensemble's weights, sliced to the elites."""
+        elites = self.elites
+        for layer in self.net.hidden:
+            x = F.silu(torch.baddbmm(layer.bias[elites], x, layer.weight[elites]))
+        out = torch.baddbmm(self.net.head.bias[elites], x, self.net.head.weight[elites])
+        if not self.probabilistic:
+            return out, None
+        n = self.net.outputs
+        mean, raw = out[..., :n], out[..., n:]
+        hi, lo = self.net.max_logvar[elites], self.net.min_logvar[elites]
+        logvar = hi - F.softplus(hi - raw)
+        return mean, lo + F.softplus(logvar - lo)
+
+    @torch.no_grad()
+    def rollout_batch(self, x0: np.ndarray, plans: torch.Tensor, particles: int,
+                      generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every candidate plan (C, T, m), ``particles`` particles each, from x0: states (C, P, T + 1, n)
+        and learned rewards (C, P, T). TSinf keeps ``self.assignment`` for the whole rollout; TS1 draws
+        a new one every step (``self.assignment`` is then the last step's)."""
+        candidates, steps, _ = plans.shape
+        rows = candidates * particles
+        state = torch.as_tensor(x0, dtype=torch.float32).expand(rows, -1)
+        actions = plans.repeat_interleave(particles, 0)  # row = candidate * P + particle
+        states, rewards = [state], []
+        assignment = self.new_assignment(rows, generator)
+        for t in range(steps):
+            if self.propagation == "ts1" and t > 0:
+                assignment = self.new_assignment(rows, generator)
+            state, reward = self.propagate(state, actions[:, t], assignment, generator)
+            states.append(state)
+            rewards.append(reward)
+        self.assignment = assignment
+        states = torch.stack(states, 1).reshape(candidates, particles, steps + 1, -1)
+        return states, torch.stack(rewards, 1).reshape(candidates, particles, steps)
+
+    # ------------------------------------------------------------------------------- training
+    def fit(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
+            generator: torch.Generator | None = None) -> dict:
+        """Train on all transitions (see the module docstring); returns train/val NLL and MSE."""
+        cfg = self.cfg
+        inputs = torch.as_tensor(np.concatenate([obs, actions], -1), dtype=torch.float32)
+        targets = torch.as_tensor(np.concatenate([next_obs - obs, rewards[:, None]], -1), dtype=torch.float32)
+        rows = len(inputs)
+        held = int(round(cfg.holdout_fraction * rows)) if rows >= 10 else 0
+        order = torch.randperm(rows, generator=generator)
+        val, train = order[:held], order[held:]
+        self.input_norm.fit(inputs[train])
+        self.target_norm.fit(targets[train])
+        x, y = self.input_norm(inputs), self.target_norm(targets)
+        # one bootstrap resample of the training split per member (the deterministic MLP: the split itself)
+        boot = (train[torch.randint(len(train), (self.members, len(train)), generator=generator)]
+                if self.probabilistic else train[None])
+        optimiser = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        best = torch.full((self.members,), float("inf"))
+        best_state = {k: v.clone() for k, v in self.net.state_dict().items()}
+        stale, epochs = 0, 0
+        for epochs in range(1, cfg.epochs + 1):
+            self._epoch(x, y, boot, optimiser, generator)
+            if held == 0:
+                continue
+            score = self._member_errors(x[val], y[val])[0]
+            improved = score < best - 1e-4 * best.abs()  # each member keeps its best held-out weights
+            if improved.any():
+                best = torch.where(improved, score, best)
+                self._keep(best_state, improved)
+                stale = 0
+            else:
+                stale += 1
+                if stale >= cfg.patience:
+                    break
+        if held:
+            self.net.load_state_dict(best_state)
+            self.elites = torch.sort(torch.argsort(best)[:self.elite_count]).values
+        self.fitted = True
+        return self._fit_metrics(x, y, train, val, epochs)
+
+    def _epoch(self, x, y, boot, optimiser, generator) -> None:
+        size = boot.shape[1]
+        shuffled = boot[:, torch.randperm(size, generator=generator)]
+        for start in range(0, size, self.cfg.batch_size):
+            index = shuffled[:, start:start + self.cfg.batch_size]  # (N, B): each member its own rows
+            mean, logvar = self.net(x[index])
+            loss = self.net.loss(mean, logvar, y[index])
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+
+    @torch.no_grad()
+    def _member_errors(self, x, y) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each member's MSE and Gaussian NLL (per output, normalised units) on rows (x, y)."""
+        mean, logvar = self.net(x.expand(self.members, -1, -1))
+        mse = ((mean - y) ** 2).mean((1, 2))
+        if logvar is None:
+            return mse, mse
+        nll = 0.5 * (((mean - y) ** 2) * torch.exp(-logvar) + logvar + math.log(2 * math.pi)).mean((1, 2))
+        return mse, nll
+
+    def _keep(self, best_state: dict, improved: torch.Tensor) -> None:
+        for name, value in self.net.state_dict().items():
+            best_state[name][improved] = value[improved]
+
+    def _fit_metrics(self, x, y, train, val, epochs: int) -> dict:
+        mse, nll = self._member_errors(x[train], y[train])
+        out = {"model_train_mse": float(mse[self.elites].mean()), "model_train_nll": float(nll[self.elites].mean()),
+               "model_epochs": epochs, "model_rows": len(x)}
+        if len(val):
+            mse, nll = self._member_errors(x[val], y[val])
+            out.update(model_val_mse=float(mse[self.elites].mean()), model_val_nll=float(nll[self.elites].mean()))
+        return out
+
+    # ----------------------------------------------------------------------------- checkpoint
+    def state_dict(self) -> dict:
+        return {"net": {k: v.clone() for k, v in self.net.state_dict().items()},
+                "input_norm": self.input_norm.state_dict(), "target_norm": self.target_norm.state_dict(),
+                "elites": self.elites.clone(), "fitted": torch.tensor(self.fitted)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.input_norm.load_state_dict(state["input_norm"])
+        self.target_norm.load_state_dict(state["target_norm"])
+        self.elites = state["elites"].long()
+        self.fitted = bool(state["fitted"])
+
+    def describe(self) -> str:
+        if self.probabilistic:
+            return (f"ensemble of {self.members} Gaussian MLPs ({self.cfg.layers}x{self.cfg.hidden}), "
+                    f"{self.elite_count} elites, {self.propagation.upper()} propagation")
+        return f"deterministic MLP ({self.cfg.layers}x{self.cfg.hidden})"
