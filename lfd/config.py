@@ -526,7 +526,7 @@ class LearnedDynamicsConfig(DynamicsConfig):
     layers: int = 3  # hidden layers, SiLU (PETS: 3-4)
     lr: float = 1e-3  # Adam's learning rate
     weight_decay: float = 5e-5  # Adam's L2 penalty (PETS' code: 2.5e-5 to 1e-4 by layer)
-    batch_size: int = 256  # rows per gradient step, per member
+    batch_size: int = 64  # rows per gradient step, per member (PETS: 32)
     epochs: int = 50  # passes over the training split at most per fit
     patience: int = 5  # a fit stops after this many epochs in which no member's held-out MSE improved
     holdout_fraction: float = 0.2  # share of transitions held out for early stopping and elite choice

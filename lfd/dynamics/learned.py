@@ -276,7 +276,7 @@ class LearnedDynamics(Dynamics):
             if held == 0:
                 continue
             score = self._member_errors(x[val], y[val])[0]
-            improved = score < best - 1e-4 * best.abs()  # each member keeps its best held-out weights
+            improved = score < best * (1 - 1e-4)  # each member keeps its best held-out weights (best: inf at first)
             if improved.any():
                 best = torch.where(improved, score, best)
                 self._keep(best_state, improved)
