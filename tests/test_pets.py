@@ -182,14 +182,15 @@ def test_icem_noise_is_coloured_and_its_elites_are_kept_into_the_next_step():
 
 # ------------------------------------------------------------------------------- through the CLI
 def test_pets_learns_pendulum_in_a_few_hundred_steps(lfd):
-    result = lfd("train", "algo=pets", "env=pendulum", "trainer.total_steps=400", "algo.random_steps=200",
-                 "algo.train_every=200", "trainer.eval_episodes=1", "trainer.log_every=200", *SMALL_MODEL,
-                 "algo.population=80", "algo.elites=8", "algo.iterations=3", "algo.particles=4", "algo.horizon=15")
+    result = lfd("train", "algo=pets", "env=pendulum", "trainer.total_steps=600", "algo.random_steps=200",
+                 "algo.train_every=200", "trainer.eval_episodes=1", "trainer.log_every=200", "dynamics.hidden=64",
+                 "dynamics.layers=2", "algo.population=100", "algo.elites=10", "algo.iterations=3",
+                 "algo.particles=5", "algo.horizon=20")
     assert result.code == 0, result.err
     rows = [json.loads(line) for line in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
     random_return = rows[0]["train/episode_return"]  # the first episode acted at random
     assert random_return < -700
-    assert rows[-1]["eval/return"] > -500, rows[-1]  # random actions score about -1200 on Pendulum-v1
+    assert rows[-1]["eval/return"] > -400, rows[-1]  # random actions score about -1200 on Pendulum-v1
     fitted = [row for row in rows if "train/model_val_nll" in row]
     assert fitted and all(row["train/model_val_mse"] < 0.2 for row in fitted)
     assert rows[-1]["eval/plan_ms"] > 0 and "reward -(theta^2" in (result.run_dir / "train.log").read_text()
