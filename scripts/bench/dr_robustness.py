@@ -12,8 +12,7 @@ Then every run is evaluated with `lfd eval <run> robustness=packer` (Default: no
 parameters drawn from Packer's R ranges; Extreme: from E ranges outside R; `episodes` each) and
 with `lfd eval <run> robustness=<grid>` (a 2-D grid of fixed factors). Headline per variant and
 row: the IQM over seeds of the mean return, with a bootstrap 95% interval (lfd.report.stats).
-Packer et al.'s table reports, for PPO on CartPole, returns of roughly 190-200 (out of 200 in
-their v0 CartPole) in D/R and lower in E; here CartPole-v1 pays up to 500.
+CartPole-v1 pays up to 500 (Packer et al. used the 200-step v0).
 """
 
 from __future__ import annotations

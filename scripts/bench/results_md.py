@@ -35,6 +35,13 @@ REFERENCES = {
                   "(1-10 trajectories, TRPO, far more env steps)",
     "td3_hopper_peers": "CleanRL TD3 Hopper-v4 about 3,100 at 1M steps; Fujimoto et al. (2018) about 3,500 at 1M",
     "config_throughput": "target: the typed config costs no throughput (ratio about 1.0)",
+    "dr_robustness-cartpole": "Packer et al. (2018): agents trained on the nominal env lose most under the extreme "
+                              "(E) ranges, and training on the random ranges (R) narrows that gap",
+    "residual_fetch": "Silver et al. (2018): a residual on a flawed controller learns faster than RL from scratch and "
+                      "ends above the controller",
+    "pets": "Chua et al. (2018): PETS solves these tasks in a handful of episodes; targets from issue 15 "
+            "(InvertedPendulum 1000 within 2k steps, Pendulum >= -200 within 5k)",
+    "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe",
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
     "ilqr_lqr": "anassinator/ilqr's pendulum example: 166 iterations, cost 1632 -> 706, final angle 0.043 rad "
                 "(dt 0.02, N 300, torque squashed to [-1, 1], its own cost: only iterations and angle compare)",
@@ -178,13 +185,51 @@ def section_ilqr_lqr(d: dict) -> list[str]:
     return out
 
 
+def section_dr_robustness(d: dict) -> list[str]:
+    out = [f"{d['algo']} on {d['env']}, {d['steps']} env steps per seed; eval return per Packer et al. row "
+           f"({d['episodes']} episodes, parameters drawn per episode), IQM over seeds [95% CI]:", "",
+           "| trained | Default (D) | Random (R) | Extreme (E) |", "|---|---|---|---|"]
+    for v, r in d["variants"].items():
+        cells = [f"{fmt(r['packer'][row]['iqm'])} [{fmt(r['packer'][row]['ci'][0])}, {fmt(r['packer'][row]['ci'][1])}]"
+                 for row in ("default", "random", "extreme")]
+        out.append(f"| {v} | " + " | ".join(cells) + " |")
+    adr = d["variants"].get("adr", {}).get("adr_final_ranges")
+    if adr:
+        out += ["", "ADR's final ranges per seed: " + "; ".join(
+            f"{s}: " + ", ".join(f"{k[4:]} {fmt(v)}" for k, v in r.items() if k != "adr/moves") for s, r in adr.items())]
+    return out
+
+
+def section_residual_fetch(d: dict) -> list[str]:
+    out = [f"Base: the scripted expert under observation noise std {d['observation_noise']}; "
+           f"{d['steps']} env steps per seed.", "", "| variant | eval success, IQM [95% CI] (mean of last 3 evals) |",
+           "|---|---|"]
+    for v, r in d["variants"].items():
+        out.append(f"| {v} | {iqm_cell(r['headline'])} |")
+    return out
+
+
+def section_pets(d: dict) -> list[str]:
+    out = ["| env | steps | algo | final return (IQM over seeds) | first step at target | plan ms/step |",
+           "|---|---|---|---|---|---|"]
+    for env, e in d["envs"].items():
+        for algo in ("pets", "sac"):
+            r = e.get(algo)
+            if r:
+                out.append(f"| {env} (target {fmt(e['target'])}) | {e['steps']} | {algo} | {fmt(r['report']['iqm'])} | "
+                           f"{r.get('first_step_at_target')} | {r.get('plan_ms_per_step', '-')} |")
+    return out
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
             "rl_demos_fetch_lam": section_variants, "dqfd_classic": section_dqfd_classic,
             "gail_table": section_gail_table, "td3_hopper_peers": section_td3_hopper_peers,
             "config_throughput": section_config_throughput, "headline": section_headline,
-            "ilqr_lqr": section_ilqr_lqr}
+            "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
+            "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
+            "pets": section_pets, "rl_demos_fetch_dr": section_variants}
 
 
 def render(found: dict[str, list[Path]]) -> str:
