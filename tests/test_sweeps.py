@@ -148,6 +148,21 @@ def test_report_scores_each_run_by_the_mean_of_its_last_k_evaluations(lfd, tmp_p
     assert lfd("report", str(tmp_path), "last=0").code == 2
 
 
+def test_a_metrics_file_torn_in_the_middle_is_corrupt_and_left_out(tmp_path):
+    fake_run(tmp_path, "good", 0, [1.0, 2.0])
+    bad = fake_run(tmp_path, "bad", 1, [1.0, 2.0, 3.0])
+    lines = (bad / "metrics.jsonl").read_text().splitlines()
+    lines[1] = lines[1][5:]  # two writers interleaved: a torn row with rows after it
+    (bad / "metrics.jsonl").write_text("\n".join(lines) + "\n")
+    torn_last = fake_run(tmp_path, "crashed", 2, [1.0, 4.0])
+    with open(torn_last / "metrics.jsonl", "a") as f:
+        f.write('{"step": 3000, "eval/ret')  # cut short by a crash: the rows before it stand
+    report = build_report([tmp_path])
+    (row,) = report["rows"]
+    assert row["runs"] == 2 and row["seeds"] == [0, 2]
+    assert any("1 corrupt run(s)" in n and "bad" in n for n in report["notes"])
+
+
 def test_report_errors_and_notes(lfd, tmp_path):
     empty = tmp_path / "empty"
     empty.mkdir()

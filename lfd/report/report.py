@@ -69,6 +69,22 @@ def job_status(record: dict) -> str:
     return status
 
 
+def read_events(path: Path) -> tuple[list[dict], bool]:
+    """The metric rows of a metrics.jsonl, and whether it is corrupt. A malformed *last* line is a
+    write cut short by a crash (the rows before it stand); a malformed line with rows after it means
+    the file was written by two processes at once or edited, and nothing in it can be trusted."""
+    if not path.is_file():
+        return [], False
+    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    events = []
+    for i, line in enumerate(lines):
+        try:
+            events.append(json.loads(line))
+        except json.JSONDecodeError:
+            return events, i < len(lines) - 1
+    return events, False
+
+
 def find_runs(paths: list[Path], allow_none: bool = False) -> list[RunRecord]:
     """Every run (a directory with run.json) under ``paths``; a path that does not exist, or (unless
     ``allow_none``) no run at all, is an error."""
@@ -85,15 +101,10 @@ def find_runs(paths: list[Path], allow_none: bool = False) -> list[RunRecord]:
             config = {}
             if (run_dir / "config.yaml").is_file():
                 config = OmegaConf.to_container(OmegaConf.load(run_dir / "config.yaml"))
-            events = []
-            if (run_dir / "metrics.jsonl").is_file():
-                for line in (run_dir / "metrics.jsonl").read_text().splitlines():
-                    try:
-                        events.append(json.loads(line))
-                    except json.JSONDecodeError:
-                        break  # a line cut short by a crash ends the readable record
+            events, corrupt = read_events(run_dir / "metrics.jsonl")
             overrides, choices = read_overrides(run_dir, record)
-            runs.append(RunRecord(run_dir, job_status(record), config, events, overrides, choices))
+            status = "corrupt" if corrupt else job_status(record)
+            runs.append(RunRecord(run_dir, status, config, events, overrides, choices))
     if not runs and not allow_none:
         raise LfdError(f"no lfd runs (no run.json) under {', '.join(str(p) for p in paths)}")
     return runs
@@ -277,7 +288,7 @@ def build_report(paths: list[Path], metric: str = "eval/return", x: str = "step"
     notes = []
     if partial:
         notes.append(f"metrics not logged by every run (left out of comparisons): {', '.join(sorted(partial))}")
-    for status in ("failed", "lost", "interrupted", "unreadable"):
+    for status in ("failed", "lost", "interrupted", "unreadable", "corrupt"):
         if by_status.get(status):
             notes.append(f"{len(by_status[status])} {status} run(s), not in the statistics: " +
                          ", ".join(str(r.path) for r in by_status[status]))
