@@ -505,7 +505,7 @@ class DynamicsConfig:
     """The `dynamics` group: the model a planner predicts the next state with. none for every
     model-free algorithm; true (algo=lqr|ilqr): the env's own dynamics, known exactly (the MuJoCo
     simulator; Pendulum-v1's equations); ensemble | mlp (algo=pets): learned from the run's
-    transitions. (gn is to come.)"""
+    transitions; residual (algo=pets): the nominal simulator plus a learned correction. (gn is to come.)"""
 
     name: str = "none"  # none | true (`dynamics=true`)
 
@@ -550,8 +550,23 @@ class MLPDynamicsConfig(LearnedDynamicsConfig):
     name: str = "mlp"
 
 
+@dataclass
+class ResidualDynamicsConfig(LearnedDynamicsConfig):
+    """Residual physics (lfd/dynamics/residual.py): the nominal MuJoCo simulator (the env as shipped)
+    plus one deterministic MLP trained on real transitions to predict x' - f_sim(x, u)."""
+
+    name: str = "residual"
+    hidden: int = 64  # units per hidden layer of the correction (it learns a small error, not the physics)
+    layers: int = 2  # hidden layers, SiLU
+    epochs: int = 200  # passes over the training split at most per fit
+    patience: int = 20  # a fit stops after this many epochs without a better held-out MSE
+    # the simulator's Jacobians (linearise): finite-difference step, as dynamics=true's
+    fd_eps: float = 1e-6
+    fd_centered: bool = True
+
+
 DYNAMICS_SCHEMAS = {"none": DynamicsConfig, "true": TrueDynamicsConfig, "ensemble": EnsembleDynamicsConfig,
-                    "mlp": MLPDynamicsConfig}
+                    "mlp": MLPDynamicsConfig, "residual": ResidualDynamicsConfig}
 
 
 # ------------------------------------------------------------------------------ logger / trainer

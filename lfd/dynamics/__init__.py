@@ -5,7 +5,8 @@ gymnasium's MuJoCo envs (:mod:`lfd.dynamics.mujoco_sim`) and the equations of Pe
 (:mod:`lfd.dynamics.pendulum`). Learned models (``ensemble``, ``mlp``: :mod:`lfd.dynamics.learned`;
 ``gn`` is to come) are :class:`~lfd.dynamics.base.Dynamics` whose ``read_state`` takes the
 observation, built here by name, and trained by algo=pets on the transitions the planning loop
-collects (lfd/loops/planning.py).
+collects (lfd/loops/planning.py). ``residual`` (:mod:`lfd.dynamics.residual`) is both: the nominal
+simulator plus a correction learned the same way.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 from lfd.dynamics.base import Dynamics
 from lfd.errors import LfdError, one_of
 
-DYNAMICS = ("none", "true", "ensemble", "mlp")  # the options of conf/dynamics/
+DYNAMICS = ("none", "true", "ensemble", "mlp", "residual")  # the options of conf/dynamics/
 LEARNED = ("ensemble", "mlp")
 
 
@@ -25,6 +26,10 @@ def build_dynamics(dynamics_cfg, env) -> Dynamics:
         from lfd.dynamics.learned import LearnedDynamics
 
         return LearnedDynamics(dynamics_cfg, env)
+    if dynamics_cfg.name == "residual":
+        from lfd.dynamics.residual import ResidualPhysicsDynamics
+
+        return ResidualPhysicsDynamics(dynamics_cfg, env)
     if dynamics_cfg.name == "none":
         raise LfdError("a planner needs a model of the dynamics: dynamics=true (the env's own)")
     raise one_of("dynamics", dynamics_cfg.name, DYNAMICS)

@@ -115,8 +115,10 @@ class LearnedDynamics(Dynamics):
     learned = True
     state_names = "(the observation)"
 
-    def __init__(self, cfg, env):
-        obs_shape = env.observation_space.shape
+    def __init__(self, cfg, env, state_size: int | None = None):
+        """``state_size``: the length of the state it models (default: the env's flat observation's;
+        lfd/dynamics/residual.py gives the simulator state's)."""
+        obs_shape = env.observation_space.shape if state_size is None else (state_size,)
         if obs_shape is None or len(obs_shape) != 1:
             raise LfdError(f"dynamics={cfg.name} models flat observations; this env's are {env.observation_space}")
         self.cfg = cfg
