@@ -75,8 +75,8 @@ def _check_observation_is_state(shipped, model, env_id: str) -> None:
     if not same or m.na or m.nq != m.nv:
         raise LfdError(f"dynamics=residual plans on the simulator state (qpos, qvel) and learns it from the "
                        f"observation: {env_id}'s observation is not that state (InvertedPendulum-v5's is; "
-                       "HalfCheetah/Hopper/Walker2d/Swimmer's with env kwarg "
-                       "exclude_current_positions_from_observation=False)")
+                       "HalfCheetah/Hopper/Walker2d/Swimmer's with "
+                       "+env.kwargs.exclude_current_positions_from_observation=false)")
 
 
 class ResidualPhysicsDynamics(Dynamics):
@@ -109,6 +109,7 @@ class ResidualPhysicsDynamics(Dynamics):
     def difference(self, x: np.ndarray, ref: np.ndarray) -> np.ndarray:
         return self.sim.difference(x, ref)
 
+    @torch.no_grad()
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         u = self.clip_action(u)
         correction, _ = self.corrections(torch.as_tensor(x, dtype=torch.float32)[None],
