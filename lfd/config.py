@@ -560,9 +560,8 @@ class ResidualDynamicsConfig(LearnedDynamicsConfig):
     layers: int = 2  # hidden layers, SiLU
     epochs: int = 200  # passes over the training split at most per fit
     patience: int = 20  # a fit stops after this many epochs without a better held-out MSE
-    # the simulator's Jacobians (linearise): finite-difference step, as dynamics=true's
-    fd_eps: float = 1e-6
-    fd_centered: bool = True
+    fd_eps: float = 1e-6  # the simulator's Jacobians (linearise): finite-difference step, as dynamics=true's
+    fd_centered: bool = True  # centred differences: twice the steps of one-sided ones, error O(eps^2)
 
 
 DYNAMICS_SCHEMAS = {"none": DynamicsConfig, "true": TrueDynamicsConfig, "ensemble": EnsembleDynamicsConfig,
