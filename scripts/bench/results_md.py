@@ -41,6 +41,8 @@ REFERENCES = {
                       "ends above the controller",
     "pets": "Chua et al. (2018): PETS solves these tasks in a handful of episodes; targets from issue 15 "
             "(InvertedPendulum 1000 within 2k steps, Pendulum >= -200 within 5k)",
+    "residual_physics": "Ajay et al. (2018), Zeng et al. (2019): a learned residual on an analytical simulator "
+                        "predicts the real system better than either alone",
     "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe",
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
     "ilqr_lqr": "anassinator/ilqr's pendulum example: 166 iterations, cost 1632 -> 706, final angle 0.043 rad "
@@ -221,6 +223,17 @@ def section_pets(d: dict) -> list[str]:
     return out
 
 
+def section_residual_physics(d: dict) -> list[str]:
+    a = d["args"]
+    ks = sorted(next(iter(d["table"].values())), key=int)
+    out = [f"{a['env']} with body masses x{a['mass']}; held-out open-loop k-step MSE, mean [min, max] over seeds "
+           f"{a['seeds']}:", "", "| model | " + " | ".join(f"k={k}" for k in ks) + " |", "|---|" + "---|" * len(ks)]
+    for model, row in d["table"].items():
+        out.append(f"| {model} | " + " | ".join(f"{fmt(row[k]['mean'])} [{fmt(row[k]['min'])}, {fmt(row[k]['max'])}]"
+                                              for k in ks) + " |")
+    return out
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
@@ -229,7 +242,8 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "config_throughput": section_config_throughput, "headline": section_headline,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
-            "pets": section_pets, "rl_demos_fetch_dr": section_variants}
+            "pets": section_pets, "rl_demos_fetch_dr": section_variants,
+            "residual_physics": section_residual_physics}
 
 
 def render(found: dict[str, list[Path]]) -> str:
