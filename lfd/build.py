@@ -65,6 +65,8 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
         raise LfdError(f"env {cfg.env.id} has unbounded actions; lfd's actors need a bounded Box")
     if entry.loop == "planning":
         _check_planner(cfg)
+    elif entry.loop == "mbpo":
+        _check_mbpo(cfg, spec)
     elif cfg.dynamics.name != "none":
         raise LfdError(f"dynamics={cfg.dynamics.name} is the model a planner plans with (algo=lqr|ilqr|pets); "
                        f"algo {cfg.algo.name} learns without a model: drop dynamics=")
@@ -184,6 +186,30 @@ def _check_pets(cfg) -> None:
                        f"{algo.planner} refits to the best algo.elites of them")
     if cfg.demos.dataset:
         raise LfdError("algo=pets does not read demonstrations yet (demos= would seed its data): drop demos=")
+
+
+def _check_mbpo(cfg, spec: EnvSpec) -> None:
+    """MBPO: a probabilistic ensemble to roll out, the task's reward, flat observations, a uniform D_env."""
+    from lfd.algos.mbpo import check_schedule
+
+    algo = cfg.algo
+    if cfg.dynamics.name != "ensemble":
+        raise LfdError(f"algo mbpo rolls out a learned probabilistic ensemble: dynamics=ensemble, not "
+                       f"dynamics={cfg.dynamics.name}")
+    if cfg.dynamics.elites > cfg.dynamics.members:
+        raise LfdError(f"dynamics.elites ({cfg.dynamics.elites}) must be <= dynamics.members ({cfg.dynamics.members})")
+    if cfg.reward.name != "task":
+        raise LfdError(f"algo mbpo learns the task's reward with its model; reward={cfg.reward.name} is not "
+                       "supported yet (use reward=task)")
+    if spec.goal or len(spec.obs_shape) != 1:
+        raise LfdError(f"algo mbpo models flat observations; {cfg.env.id} has {spec.obs_shape}"
+                       + (" with goals" if spec.goal else ""))
+    if algo.replay.sampler != "uniform" or algo.replay.n_step != 1:
+        raise LfdError("algo mbpo mixes uniform 1-step batches of D_env and D_model: algo.replay.sampler=uniform, "
+                       "algo.replay.n_step=1")
+    if cfg.demos.dataset or algo.demo_share > 0 or algo.bc_weight > 0 or algo.residual != "none":
+        raise LfdError("algo mbpo does not use demonstrations or a residual base yet: drop demos= and those keys")
+    check_schedule(algo.rollout_length)
 
 
 def _check_demo_resets(cfg) -> None:

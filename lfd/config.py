@@ -122,6 +122,31 @@ class SACConfig(ActorCriticConfig):
 
 
 @dataclass
+class MBPOConfig(SACConfig):
+    """MBPO (Janner et al. 2019): SAC trained mostly on short rollouts of a learned model (dynamics=ensemble)
+    branched from real states. The off-policy loop's keys (batch_size, updates_per_step, learning_starts,
+    replay.*) and SAC's keep their meaning: algo.replay is D_env, the real transitions."""
+
+    name: str = "mbpo"
+    learning_starts: int = 500  # env steps at random before the first model fit and the first update
+    updates_per_step: float = 5.0  # SAC updates per env step (the paper: 20-40 on GPU; 5 keeps a CPU run short)
+    model_train_every: int = 250  # env steps between fits of the model on all of D_env (the paper: 250)
+    rollout_every: int = 250  # env steps between rounds of model rollouts (the paper: 250, after each fit)
+    rollout_batch: int = 400  # start states per round, drawn uniformly from D_env (the paper: 100k on GPU)
+    # The rollout length k: [start_step, end_step, k_min, k_max], k_min before start_step, then linear in the
+    # env step up to k_max at end_step (the paper's schedule; Hopper: [20000, 100000, 1, 15]); k is rounded down
+    rollout_length: list[int] = field(default_factory=lambda: [0, 10000, 1, 1])
+    # D_model keeps the rollouts of this many epochs (of epoch_length env steps each), then the oldest go
+    model_retain_epochs: int = 1
+    epoch_length: int = 1000  # env steps per epoch, for model_retain_epochs (the paper's 1000)
+    real_ratio: float = 0.05  # share of each SAC batch drawn from D_env; the rest from D_model (the paper: 0.05)
+    # Where a model rollout stops: auto -- the env's own termination where lfd knows it from s'
+    # (InvertedPendulum: |pole angle| > 0.2; Hopper: its healthy z, angle and state ranges), else none |
+    # none: rollouts never terminate (they are k steps long; Pendulum-v1 never terminates anyway)
+    termination: str = "auto"
+
+
+@dataclass
 class TD3Config(ActorCriticConfig):
     name: str = "td3"
     policy_delay: int = 2  # critic updates per actor/target update
@@ -603,7 +628,8 @@ class TrainConfig:
 
 ALGO_SCHEMAS = {"ppo": PPOConfig, "trpo": TRPOConfig, "sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig,
                 "ddpgfd": DDPGfDConfig, "dqn": DQNConfig, "dqfd": DQfDConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
-                "dagger": DAggerConfig, "lqr": LQRConfig, "ilqr": ILQRConfig, "pets": PETSConfig}
+                "dagger": DAggerConfig, "lqr": LQRConfig, "ilqr": ILQRConfig, "pets": PETSConfig,
+                "mbpo": MBPOConfig}
 
 
 def extra_n_step(algo) -> int:
@@ -639,6 +665,8 @@ RANGES: dict[str, tuple] = {
     "members": (1, None, False), "particles": (1, None, False), "alpha": (0.0, 1.0, False),
     "keep_fraction": (0.0, 1.0, False), "population_decay": (1.0, None, False), "random_steps": (0, None, False),
     "layers": (1, None, False), "weight_decay": (0.0, None, False),
+    "real_ratio": (0.0, 1.0, False), "model_train_every": (1, None, False), "rollout_every": (1, None, False),
+    "rollout_batch": (1, None, False), "model_retain_epochs": (1, None, False), "epoch_length": (1, None, False),
 }
 
 

@@ -7,7 +7,8 @@ YAML (here: the sampler); adversarial imitation (gail, airl, gcl) is a policy le
 ``algo.adversary`` and the reward group (``lfd/rewards``). Planners (lqr, ilqr) are no updates:
 their entry names the controller (``lfd/algos/lqr.py``, ``ilqr.py``), built on the model the
 ``dynamics`` group names, and the planning loop; pets learns its model (dynamics=ensemble|mlp) in
-that loop.
+that loop. mbpo is SAC in the off-policy loop with a learned ensemble beside the replay (its own loop
+family, ``mbpo``: lfd/loops/mbpo.py).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from lfd.algos.sac import SAC
 from lfd.algos.td3 import TD3
 from lfd.algos.trpo import TRPO
 from lfd.config import (BCConfig, BCRNNConfig, DAggerConfig, DDPGConfig, DDPGfDConfig, DQfDConfig, DQNConfig,
-                        ILQRConfig, LQRConfig, PETSConfig, PPOConfig, SACConfig, TD3Config, TRPOConfig)
+                        ILQRConfig, LQRConfig, MBPOConfig, PETSConfig, PPOConfig, SACConfig, TD3Config, TRPOConfig)
 from lfd.errors import one_of
 
 
@@ -41,7 +42,7 @@ class AlgoEntry:
 
 
 # The loops that step envs and count env steps (resumable); planning acts by planning on a model.
-ENV_LOOPS = ("off_policy", "on_policy", "planning")
+ENV_LOOPS = ("off_policy", "on_policy", "planning", "mbpo")
 
 ALGORITHMS: dict[str, AlgoEntry] = {
     "ppo": AlgoEntry(PPO, PPOConfig, "on_policy", "any"),
@@ -69,6 +70,8 @@ ALGORITHMS: dict[str, AlgoEntry] = {
     "lqr": AlgoEntry(LQR, LQRConfig, "planning", "continuous"),  # known dynamics: dynamics=true
     "ilqr": AlgoEntry(ILQR, ILQRConfig, "planning", "continuous"),
     "pets": AlgoEntry(PETS, PETSConfig, "planning", "continuous"),  # a learned model: dynamics=ensemble|mlp
+    # SAC on a learned ensemble's rollouts (dynamics=ensemble): the off-policy loop with a model (lfd/loops/mbpo.py)
+    "mbpo": AlgoEntry(SAC, MBPOConfig, "mbpo", "continuous"),
 }
 
 

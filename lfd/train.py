@@ -289,9 +289,27 @@ def build_planning(cfg, run, eval_env, spec, agent, policy, normalizer, rng, log
     return loop
 
 
+def build_mbpo(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
+               adr=None):
+    """The off-policy loop's parts plus the model, D_model and the sampler that mixes D_env with it."""
+    from lfd.algos.mbpo import MixedSampler
+    from lfd.dynamics import build_dynamics
+    from lfd.loops.mbpo import MBPOLoop, ModelBuffer, model_buffer_capacity
+
+    envs = build_envs(cfg, closers, run, adr)
+    storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.stored_act_dim)
+    real = build_sampler(cfg.algo, storage, None, spec, eval_env, rng, device, cfg.trainer.total_steps)
+    model_buffer = ModelBuffer(model_buffer_capacity(cfg.algo), spec.obs_dim, spec.stored_act_dim)
+    sampler = MixedSampler(real, model_buffer, cfg.algo.real_ratio, rng, device)
+    loop = MBPOLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage, sampler, rng, logger, None,
+                    model=build_dynamics(cfg.dynamics, eval_env), model_buffer=model_buffer)
+    loop.adr = adr
+    return loop
+
+
 # One builder per loop family (the registry names each algorithm's loop).
 LOOP_BUILDERS = {"off_policy": build_off_policy, "on_policy": build_on_policy, "offline": build_offline,
-                 "dagger": build_dagger, "planning": build_planning}
+                 "dagger": build_dagger, "planning": build_planning, "mbpo": build_mbpo}
 
 
 def restore(loop, checkpoint: Path, cfg) -> None:

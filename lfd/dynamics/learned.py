@@ -185,8 +185,10 @@ class LearnedDynamics(Dynamics):
         return assignment
 
     def propagate(self, states: torch.Tensor, actions: torch.Tensor, assignment: torch.Tensor,
-                  generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """One step of every particle through its own elite: (s' sampled, r mean), shapes (R, state), (R,).
+                  generator: torch.Generator | None = None,
+                  sample_reward: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step of every particle through its own elite: (s' sampled, r mean), shapes (R, state), (R,);
+        ``sample_reward`` draws r from its Gaussian too (MBPO's rollouts: the paper samples both).
 
         Rows are grouped by elite into one (E, R / E, in) batch (padded with a dummy row where R is not
         a multiple of E), so each row runs through only its own member, all in one batched forward."""
@@ -206,11 +208,13 @@ class LearnedDynamics(Dynamics):
         mean = mean * std + self.target_norm.mean
         if logvar is not None:
             noise = torch.randn(mean.shape, generator=generator)
-            delta = mean[..., :-1] + torch.exp(0.5 * logvar[..., :-1]) * std[:-1] * noise[..., :-1]
+            sampled = mean + torch.exp(0.5 * logvar) * std * noise
+            delta = sampled[..., :-1]
+            reward = sampled[..., -1:] if sample_reward else mean[..., -1:]
         else:
-            delta = mean[..., :-1]
+            delta, reward = mean[..., :-1], mean[..., -1:]
         out = torch.empty(rows + 1, self.state_size + 1)
-        out[index.reshape(-1)] = torch.cat([delta, mean[..., -1:]], -1).reshape(-1, self.state_size + 1)
+        out[index.reshape(-1)] = torch.cat([delta, reward], -1).reshape(-1, self.state_size + 1)
         out = out[:rows]
         return states + out[:, :-1], out[:, -1]
 

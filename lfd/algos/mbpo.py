@@ -1,0 +1,177 @@
+"""MBPO: SAC on short branched rollouts of a learned model.
+
+Janner, Fu, Zhang & Levine (2019), "When to Trust Your Model: Model-Based Policy Optimization". The
+policy learner is lfd's SAC, unchanged; what MBPO adds is where its batches come from:
+
+- the model (``dynamics=ensemble``, lfd/dynamics/learned.py: PETS' probabilistic ensemble, held-out
+  split, early stopping, elites) is fitted on D_env, the real replay, every ``algo.model_train_every``
+  env steps;
+- every ``algo.rollout_every`` env steps, ``algo.rollout_batch`` start states are drawn from D_env and
+  rolled out k steps with the current policy through the model (each row, each step, a random elite:
+  TS1; next state and reward sampled from that elite's Gaussian), the transitions going to D_model, a
+  ring sized for ``algo.model_retain_epochs`` epochs of rollouts; k follows the paper's linear schedule
+  ``algo.rollout_length = [start_step, end_step, k_min, k_max]``;
+- SAC's batches draw ``algo.real_ratio`` of their rows from D_env, the rest from D_model.
+
+Short rollouts are the point of the paper: the model's error compounds with k, so MBPO branches many
+short rollouts from real states rather than simulating whole episodes. Rows stop where lfd knows the
+env's termination from s' (:data:`TERMINATIONS`: the healthy checks of InvertedPendulum and Hopper);
+elsewhere rollouts run their k steps (no learned termination). This module holds those parts; the loop
+that drives them is lfd/loops/mbpo.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from lfd.data.storage import Batch, concat_batches
+from lfd.errors import LfdError, one_of
+
+TERMINATION_MODES = ("auto", "none")
+POLE_LIMIT = 0.2  # InvertedPendulum: |pole angle| = |obs[1]| above this ends the episode
+
+
+def inverted_pendulum_done(next_obs: torch.Tensor) -> torch.Tensor:
+    """InvertedPendulum-v4/v5: terminated unless every entry is finite and |angle| <= 0.2."""
+    healthy = torch.isfinite(next_obs).all(-1) & (next_obs[:, 1].abs() <= POLE_LIMIT)
+    return ~healthy
+
+
+def hopper_done(next_obs: torch.Tensor) -> torch.Tensor:
+    """Hopper-v4/v5 (positions after x in the observation): healthy while z = obs[0] > 0.7, the torso
+    angle obs[1] is in (-0.2, 0.2) and obs[1:] (the rest of qpos and qvel) is inside (-100, 100)."""
+    z, angle, rest = next_obs[:, 0], next_obs[:, 1], next_obs[:, 1:]
+    healthy = (torch.isfinite(next_obs).all(-1) & (z > 0.7) & (angle.abs() < 0.2)
+               & ((rest > -100) & (rest < 100)).all(-1))
+    return ~healthy
+
+
+TERMINATIONS = {  # env id -> terminated(s' (R, n)) -> (R,) bool, where lfd knows it from the observation
+    "InvertedPendulum-v5": inverted_pendulum_done, "InvertedPendulum-v4": inverted_pendulum_done,
+    "Hopper-v5": hopper_done, "Hopper-v4": hopper_done,
+}
+
+
+def termination_for(mode: str, env_id: str):
+    """The rollouts' termination function (None: rows never terminate) and what it is, for the log."""
+    if mode not in TERMINATION_MODES:
+        raise one_of("algo.termination", mode, TERMINATION_MODES)
+    if mode == "auto" and env_id in TERMINATIONS:
+        return TERMINATIONS[env_id], f"{env_id}'s own termination (from s')"
+    return None, "none (rollouts run k steps)"
+
+
+def rollout_length(schedule, step: int) -> int:
+    """The paper's schedule: k_min until start_step, linear to k_max at end_step, k_max after."""
+    start, end, k_min, k_max = schedule
+    if step <= start or end <= start:
+        return int(k_min if step <= start else k_max)
+    fraction = min((step - start) / (end - start), 1.0)
+    return int(math.floor(k_min + fraction * (k_max - k_min)))
+
+
+def check_schedule(schedule) -> None:
+    if len(schedule) != 4:
+        raise LfdError(f"algo.rollout_length is [start_step, end_step, k_min, k_max], got {list(schedule)}")
+    start, end, k_min, k_max = schedule
+    if start < 0 or end < start or k_min < 1 or k_max < 1:
+        raise LfdError(f"algo.rollout_length {list(schedule)}: needs 0 <= start_step <= end_step and k_min, k_max >= 1")
+
+
+@torch.no_grad()
+def model_rollouts(model, act, start: torch.Tensor, steps: int, terminated_fn=None,
+                   generator: torch.Generator | None = None) -> dict:
+    """Roll ``start`` (R, n) ``steps`` steps through ``model`` with actions ``act(obs) -> [-1, 1] units``.
+
+    Each step draws a new elite per row (TS1) and samples s' and r from it. A row that terminates
+    (``terminated_fn``) or leaves the finite numbers is stored with that step and not continued.
+    Returns flat arrays obs, action, reward, next_obs, terminated (all steps' rows together) and the
+    mean number of steps a row ran (``mean_length``)."""
+    parts = {k: [] for k in ("obs", "action", "reward", "next_obs", "terminated")}
+    state, alive, lengths = start, torch.ones(len(start), dtype=torch.bool), torch.zeros(len(start))
+    for _ in range(steps):
+        if not alive.any():
+            break
+        obs = state[alive]
+        action = act(obs).float()
+        assignment = model.new_assignment(len(obs), generator)
+        next_obs, reward = model.propagate(obs, action, assignment, generator, sample_reward=True)
+        finite = torch.isfinite(next_obs).all(-1) & torch.isfinite(reward)
+        done = terminated_fn(next_obs) if terminated_fn is not None else torch.zeros(len(obs), dtype=torch.bool)
+        keep = finite  # a diverged prediction teaches nothing: dropped, and its row stops
+        for key, value in (("obs", obs), ("action", action), ("reward", reward), ("next_obs", next_obs),
+                           ("terminated", done.float())):
+            parts[key].append(value[keep])
+        lengths[alive] += 1
+        rows = alive.nonzero(as_tuple=True)[0]
+        alive[rows[~finite | done]] = False
+        state = state.clone()
+        state[rows[keep]] = next_obs[keep]
+    out = {k: torch.cat(v).numpy() if v else np.zeros((0,)) for k, v in parts.items()}
+    out["mean_length"] = float(lengths.mean()) if len(lengths) else 0.0
+    return out
+
+
+class ModelBuffer:
+    """D_model: a flat ring of model transitions (no episodes: rollouts are a few steps from real states)."""
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int):
+        self.capacity = capacity
+        self.fields = {"obs": np.zeros((capacity, obs_dim), np.float32),
+                       "next_obs": np.zeros((capacity, obs_dim), np.float32),
+                       "action": np.zeros((capacity, act_dim), np.float32),
+                       "reward": np.zeros(capacity, np.float32), "terminated": np.zeros(capacity, np.float32)}
+        self.written = 0  # unwrapped: the next row is written % capacity
+
+    def __len__(self) -> int:
+        return min(self.written, self.capacity)
+
+    def add(self, rows: dict) -> None:
+        n = len(rows["obs"])
+        if n == 0:
+            return
+        if n > self.capacity:  # more than fits: only the newest rows stay
+            rows, n = {k: rows[k][-self.capacity:] for k in self.fields}, self.capacity
+        index = (self.written + np.arange(n)) % self.capacity
+        for key, value in self.fields.items():
+            value[index] = rows[key]
+        self.written += n
+
+    def sample(self, rng: np.random.Generator, n: int, device) -> Batch:
+        index = rng.integers(0, len(self), size=n)
+
+        def t(key):
+            return torch.from_numpy(np.ascontiguousarray(self.fields[key][index])).to(device)
+
+        return Batch(obs=t("obs"), action=t("action"), reward=t("reward"), next_obs=t("next_obs"),
+                     terminated=t("terminated"))
+
+
+class MixedSampler:
+    """SAC's batches: ``real_ratio`` of the rows from D_env (its own sampler), the rest from D_model.
+    Until D_model has rows, batches are all real. ``model_share`` is the last batch's model fraction."""
+
+    def __init__(self, real_sampler, model_buffer: ModelBuffer, real_ratio: float, rng: np.random.Generator,
+                 device):
+        if not 0.0 <= real_ratio <= 1.0:
+            raise LfdError(f"algo.real_ratio must be in [0, 1], got {real_ratio}")
+        self.real, self.model, self.real_ratio, self.rng = real_sampler, model_buffer, real_ratio, rng
+        self.device = torch.device(device)
+        self.model_share = 0.0
+
+    def sample(self, batch_size: int) -> Batch:
+        n_real = batch_size if len(self.model) == 0 else int(round(self.real_ratio * batch_size))
+        parts = []
+        if n_real > 0:
+            parts.append(self.real.sample(n_real))
+        if n_real < batch_size:
+            parts.append(self.model.sample(self.rng, batch_size - n_real, self.device))
+        self.model_share = 1.0 - n_real / batch_size
+        if len(parts) == 1:
+            batch = parts[0]
+            batch.index = None if n_real == 0 else batch.index
+            return batch
+        return concat_batches(parts)  # (index is dropped: priorities are not kept for model rows)
