@@ -190,7 +190,7 @@ def _check_pets(cfg) -> None:
 
 def _check_mbpo(cfg, spec: EnvSpec) -> None:
     """MBPO: a probabilistic ensemble to roll out, the task's reward, flat observations, a uniform D_env."""
-    from lfd.algos.mbpo import check_schedule
+    from lfd.algos.mbpo import TERMINATION_MODES, check_schedule
 
     algo = cfg.algo
     if cfg.dynamics.name != "ensemble":
@@ -210,6 +210,8 @@ def _check_mbpo(cfg, spec: EnvSpec) -> None:
     if cfg.demos.dataset or algo.demo_share > 0 or algo.bc_weight > 0 or algo.residual != "none":
         raise LfdError("algo mbpo does not use demonstrations or a residual base yet: drop demos= and those keys")
     check_schedule(algo.rollout_length)
+    if algo.termination not in TERMINATION_MODES:
+        raise one_of("algo.termination", algo.termination, TERMINATION_MODES)
 
 
 def _check_demo_resets(cfg) -> None:
