@@ -164,3 +164,16 @@ def test_bad_mbpo_input_is_one_line_and_leaves_no_run_dir(lfd, args, message):
     assert result.code == 2, result.err
     assert message in result.err and result.err.strip().count("\n") == 0, result.err
     assert not result.runs_root.exists() or not any(result.runs_root.iterdir())
+
+
+def test_mbpo_learns_to_balance_the_inverted_pendulum_beyond_random(lfd):
+    # A weaker assertion than "beats SAC" (that needs thousands of steps, minutes on a CPU): random
+    # actions hold the pole for ~5-10 steps; a few hundred MBPO steps hold it several times longer.
+    result = lfd("train", "algo=mbpo", "env=inverted_pendulum", "trainer.total_steps=600", "trainer.eval_every=0",
+                 "trainer.log_every=200", "trainer.eval_episodes=2", "algo.learning_starts=200",
+                 "algo.updates_per_step=3", "algo.batch_size=64", "algo.model_train_every=200",
+                 "algo.rollout_every=100", "algo.rollout_batch=200", *SMALL_MODEL)
+    assert result.code == 0, result.err
+    rows = [json.loads(line) for line in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert rows[0]["train/episode_length"] < 12  # the random warm-up
+    assert rows[-1]["eval/return"] > 30, rows[-1]
