@@ -1,16 +1,18 @@
 """MBPO (algo=mbpo, dynamics=ensemble) against lfd's SAC at equal env steps.
 
     python scripts/bench/mbpo.py [seeds=0,1,2] [envs=inverted_pendulum] [ip_steps=5000] [hopper_steps=20000]
-        [evals=4] [eval_episodes=5] [updates_per_step=5] [batch_size=256] [real_ratio=0.05] [rollout_batch=400]
-        [k_max=1] [hidden=200] [layers=3] [parallel=2]
+        [evals=4] [eval_episodes=5] [updates_per_step=5] [sac_updates_per_step=same]
+        [batch_size=256] [real_ratio=0.05] [rollout_batch=400]
+        [k_max=15] [hidden=200] [layers=3] [parallel=2]
 
 - InvertedPendulum-v5 (default): the target is return 1000 (the time limit, always upright);
   rollouts stop at its known termination (|angle| > 0.2); k = 1 (the paper's schedule for it).
 - Hopper-v5 (``envs=inverted_pendulum,hopper``): the target is 3000; k grows linearly from 1 at 20% of
   the budget to ``k_max`` at the end (the paper: 1 to 15 over 20k-100k steps).
 
-Both algorithms get the same env steps, the same SAC settings (updates_per_step, batch size,
-learning_starts) and the same evaluation steps; MBPO differs only by its model and the batch mix.
+Both algorithms get the same env steps, the same SAC settings (batch size, learning_starts, and
+updates_per_step unless ``sac_updates_per_step`` is given) and the same evaluation steps; MBPO differs
+only by its model and the batch mix.
 Reported per env and algorithm: lfd report's row over the seeds (IQM of each seed's last evaluation),
 each seed's final evaluation, the first step a seed reached the target, wall seconds per run, and
 MBPO's last held-out model MSE.
@@ -29,9 +31,17 @@ TARGETS = {"inverted_pendulum": 1000.0, "hopper": 3000.0}
 
 
 def shared_overrides(env: str, steps: int, args: dict) -> list[str]:
-    """What SAC and MBPO share: the env, the warm-up and the update rate."""
+    """What SAC and MBPO share: the env, the warm-up and the batch size."""
     return [f"env={env}", f"algo.learning_starts={min(1000, max(steps // 10, 100))}",
-            f"algo.updates_per_step={args['updates_per_step']}", f"algo.batch_size={args['batch_size']}"]
+            f"algo.batch_size={args['batch_size']}"]
+
+
+def updates(algo: str, args: dict) -> list[str]:
+    """MBPO's update rate; SAC's is the same unless sac_updates_per_step says otherwise (the paper
+    compares MBPO's 20-40 updates per step against SAC's usual 1)."""
+    rate = args["updates_per_step"] if algo == "mbpo" or args["sac_updates_per_step"] == "same" \
+        else args["sac_updates_per_step"]
+    return [f"algo.updates_per_step={rate}"]
 
 
 def mbpo_overrides(env: str, steps: int, args: dict) -> list[str]:
@@ -58,7 +68,7 @@ def last_metric(run_dir: Path, key: str):
 
 def main() -> None:
     args = {"seeds": "0,1,2", "envs": "inverted_pendulum", "ip_steps": "5000", "hopper_steps": "20000", "evals": "4",
-            "eval_episodes": "5", "updates_per_step": "5", "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "400", "k_max": "15",
+            "eval_episodes": "5", "updates_per_step": "5", "sac_updates_per_step": "same", "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "400", "k_max": "15",
             "hidden": "200", "layers": "3", "parallel": "2"}
     args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
     seeds = [int(s) for s in args["seeds"].split(",")]
@@ -68,8 +78,8 @@ def main() -> None:
     for env, steps in budgets.items():
         for seed in seeds:
             common = [*shared_overrides(env, steps, args), *schedule(steps, args), f"seed={seed}"]
-            jobs[f"mbpo/{env}/s{seed}"] = mbpo_overrides(env, steps, args) + common
-            jobs[f"sac/{env}/s{seed}"] = ["algo=sac"] + common
+            jobs[f"mbpo/{env}/s{seed}"] = mbpo_overrides(env, steps, args) + updates("mbpo", args) + common
+            jobs[f"sac/{env}/s{seed}"] = ["algo=sac"] + updates("sac", args) + common
     with tempfile.TemporaryDirectory(prefix="lfd-bench-mbpo-") as work:
         runs = run_jobs(jobs, Path(work), parallel=int(args["parallel"]))
         result = {"args": args, "envs": {}}
