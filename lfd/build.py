@@ -49,6 +49,9 @@ def uses_demos(cfg) -> str | None:
 def check_compatible(cfg, spec: EnvSpec) -> None:
     """Errors for combinations that cannot work, before any env step or network is built (once per run)."""
     entry = lookup(cfg.algo.name)
+    if entry.loop == "mbpo" and cfg.reward.name != "task":  # said before the reward's own demands (demos=)
+        raise LfdError(f"algo mbpo learns the task's reward with its model; reward={cfg.reward.name} is not "
+                       "supported yet (use reward=task)")
     check_reward_config(cfg)
     if cfg.reward.name != "task" and entry.loop not in ENV_LOOPS:
         raise LfdError(f"reward={cfg.reward.name} needs an algorithm that learns from rewards; {cfg.algo.name} "
@@ -198,9 +201,6 @@ def _check_mbpo(cfg, spec: EnvSpec) -> None:
                        f"dynamics={cfg.dynamics.name}")
     if cfg.dynamics.elites > cfg.dynamics.members:
         raise LfdError(f"dynamics.elites ({cfg.dynamics.elites}) must be <= dynamics.members ({cfg.dynamics.members})")
-    if cfg.reward.name != "task":
-        raise LfdError(f"algo mbpo learns the task's reward with its model; reward={cfg.reward.name} is not "
-                       "supported yet (use reward=task)")
     if spec.goal or len(spec.obs_shape) != 1:
         raise LfdError(f"algo mbpo models flat observations; {cfg.env.id} has {spec.obs_shape}"
                        + (" with goals" if spec.goal else ""))

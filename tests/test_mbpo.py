@@ -158,6 +158,7 @@ def test_mbpo_checkpoint_resume_and_eval_round_trip(lfd, tmp_path):
     (["algo=mbpo", "env=inverted_pendulum", "algo.rollout_length=[0,100,1]"], "algo.rollout_length is [start_step"),
     (["algo=mbpo", "env=inverted_pendulum", "algo.termination=learned"], "algo.termination"),
     (["algo=mbpo", "env=inverted_pendulum", "algo.replay.sampler=per"], "algo.replay.sampler=uniform"),
+    (["algo=mbpo", "env=inverted_pendulum", "reward=imitation"], "reward=imitation is not supported yet"),
 ])
 def test_bad_mbpo_input_is_one_line_and_leaves_no_run_dir(lfd, args, message):
     result = lfd("train", *args)
