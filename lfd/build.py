@@ -49,6 +49,9 @@ def uses_demos(cfg) -> str | None:
 def check_compatible(cfg, spec: EnvSpec) -> None:
     """Errors for combinations that cannot work, before any env step or network is built (once per run)."""
     entry = lookup(cfg.algo.name)
+    if entry.loop == "mbpo" and cfg.reward.name != "task":  # said before the reward's own demands (demos=)
+        raise LfdError(f"algo mbpo learns the task's reward with its model; reward={cfg.reward.name} is not "
+                       "supported yet (use reward=task)")
     check_reward_config(cfg)
     if cfg.reward.name != "task" and entry.loop not in ENV_LOOPS:
         raise LfdError(f"reward={cfg.reward.name} needs an algorithm that learns from rewards; {cfg.algo.name} "
@@ -65,6 +68,8 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
         raise LfdError(f"env {cfg.env.id} has unbounded actions; lfd's actors need a bounded Box")
     if entry.loop == "planning":
         _check_planner(cfg)
+    elif entry.loop == "mbpo":
+        _check_mbpo(cfg, spec)
     elif cfg.dynamics.name != "none":
         raise LfdError(f"dynamics={cfg.dynamics.name} is the model a planner plans with (algo=lqr|ilqr|pets); "
                        f"algo {cfg.algo.name} learns without a model: drop dynamics=")
@@ -185,6 +190,29 @@ def _check_pets(cfg) -> None:
                        f"{algo.planner} refits to the best algo.elites of them")
     if cfg.demos.dataset:
         raise LfdError("algo=pets does not read demonstrations yet (demos= would seed its data): drop demos=")
+
+
+def _check_mbpo(cfg, spec: EnvSpec) -> None:
+    """MBPO: a probabilistic ensemble to roll out, the task's reward, flat observations, a uniform D_env."""
+    from lfd.algos.mbpo import TERMINATION_MODES, check_schedule
+
+    algo = cfg.algo
+    if cfg.dynamics.name != "ensemble":
+        raise LfdError(f"algo mbpo rolls out a learned probabilistic ensemble: dynamics=ensemble, not "
+                       f"dynamics={cfg.dynamics.name}")
+    if cfg.dynamics.elites > cfg.dynamics.members:
+        raise LfdError(f"dynamics.elites ({cfg.dynamics.elites}) must be <= dynamics.members ({cfg.dynamics.members})")
+    if spec.goal or len(spec.obs_shape) != 1:
+        raise LfdError(f"algo mbpo models flat observations; {cfg.env.id} has {spec.obs_shape}"
+                       + (" with goals" if spec.goal else ""))
+    if algo.replay.sampler != "uniform" or algo.replay.n_step != 1:
+        raise LfdError("algo mbpo mixes uniform 1-step batches of D_env and D_model: algo.replay.sampler=uniform, "
+                       "algo.replay.n_step=1")
+    if cfg.demos.dataset or algo.demo_share > 0 or algo.bc_weight > 0 or algo.residual != "none":
+        raise LfdError("algo mbpo does not use demonstrations or a residual base yet: drop demos= and those keys")
+    check_schedule(algo.rollout_length)
+    if algo.termination not in TERMINATION_MODES:
+        raise one_of("algo.termination", algo.termination, TERMINATION_MODES)
 
 
 def _check_demo_resets(cfg) -> None:
