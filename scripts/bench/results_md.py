@@ -253,7 +253,7 @@ def render(found: dict[str, list[Path]]) -> str:
              "performance over seeds, each seed scored by the mean of its last 3 evaluations, aggregated by "
              "the interquartile mean (IQM) with a bootstrap 95% interval (`lfd report`). Files from before the "
              "protocol (single seed, no commit recorded) are listed at the end.", ""]
-    legacy = []
+    legacy, untabled = [], []
     for name, paths in sorted(found.items()):
         jsons = [p for p in paths if p.suffix == ".json"]
         if not jsons:
@@ -262,8 +262,11 @@ def render(found: dict[str, list[Path]]) -> str:
         d = json.loads(latest.read_text())
         commit = d.get("commit") or d.get("lfd_commit")
         section = SECTIONS.get(name)
-        if section is None or commit is None:
+        if commit is None:
             legacy.append(f"- `{latest.relative_to(ROOT)}`" + (f" (`{d['command']}`)" if d.get("command") else ""))
+            continue
+        if section is None:  # a result with provenance that has no table here yet
+            untabled.append(f"- `{latest.relative_to(ROOT)}` (`{d.get('command', '?')}`, commit {commit})")
             continue
         machine = d.get("machine", {})
         lines += [f"## {name}", ""]
@@ -279,6 +282,9 @@ def render(found: dict[str, list[Path]]) -> str:
                   + (", uncommitted changes" if d.get("tree_dirty") else "")
                   + f"; {machine.get('date', '?')}, {machine.get('cpus', '?')} CPUs, load average "
                   f"{machine.get('load_average', '?')}; file `{latest.relative_to(ROOT)}`)", ""]
+    if untabled:
+        lines += ["## Other results", "", "Written with provenance; no table in this file yet (read the JSON).", "",
+                  *untabled, ""]
     if legacy:
         lines += ["## Before the protocol", "", "Single-seed or hand-assembled results kept for their curves; "
                   "not headline numbers.", "", *legacy, ""]
