@@ -31,7 +31,7 @@ REFERENCES = {
     "rl_demos_fetch_lam": "Zhu et al. (2018): a mix of GAIL and task reward beats either alone on their block tasks",
     "dqfd_classic": "Hester et al. (2018) report DQfD ahead of DQN early in training on Atari (no classic-control "
                     "numbers): here, steps to within 10% of the scripted expert",
-    "gail_table": "Ho & Ermon (2016), Table 1: GAIL about 1.0 scaled on CartPole, Acrobot, MountainCar "
+    "gail_table": "Ho & Ermon (2016): GAIL reaches about the expert (1.0 scaled) on CartPole, Acrobot, MountainCar "
                   "(1-10 trajectories, TRPO, far more env steps)",
     "td3_hopper_peers": "CleanRL TD3 Hopper-v4 about 3,100 at 1M steps; Fujimoto et al. (2018) about 3,500 at 1M",
     "config_throughput": "target: the typed config costs no throughput (ratio about 1.0)",
