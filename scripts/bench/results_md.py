@@ -26,7 +26,7 @@ REFERENCES = {
     "fetch_reach_throughput": "targets: lfd >= 2x SB3 with 64x64 nets, >= 1x with 256x256x256 (same recipe, 1 thread)",
     "rl_demos_fetch": "Nair et al. (2018) solve PickAndPlace from 100 demos; their curves use 8+ workers and far more "
                       "env steps than this CPU budget",
-    "rl_demos_fetch_ablations": "Nair et al. (2018), Fig. 5: removing the BC loss or the Q-filter hurts; resets help most "
+    "rl_demos_fetch_ablations": "Nair et al. (2018), ablations: removing the BC loss or the Q-filter hurts; resets help most "
                                 "on the harder tasks",
     "rl_demos_fetch_lam": "Zhu et al. (2018): a mix of GAIL and task reward beats either alone on their block tasks",
     "dqfd_classic": "Hester et al. (2018) report DQfD ahead of DQN early in training on Atari (no classic-control "
