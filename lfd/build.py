@@ -53,6 +53,9 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
         raise LfdError(f"algo mbpo learns the task's reward with its model; reward={cfg.reward.name} is not "
                        "supported yet (use reward=task)")
     check_reward_config(cfg)
+    if cfg.reward.bonus != "none" and entry.loop not in ("off_policy", "on_policy"):
+        raise LfdError(f"reward.bonus={cfg.reward.bonus} is a reward for an algorithm that learns from rewards in "
+                       f"the env; {cfg.algo.name} does not (use reward.bonus=none, or sac, td3, dqn, ppo, ...)")
     if cfg.reward.name != "task" and entry.loop not in ENV_LOOPS:
         raise LfdError(f"reward={cfg.reward.name} needs an algorithm that learns from rewards; {cfg.algo.name} "
                        "imitates actions directly (use reward=task)")

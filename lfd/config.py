@@ -428,10 +428,86 @@ class DiscriminatorConfig:
 
 
 @dataclass
+class RNDConfig:
+    """Random network distillation (Burda et al. 2018): the error of a predictor of a fixed random net."""
+
+    hidden: list[int] = field(default_factory=lambda: [128, 128])  # predictor's and target's hidden layers
+    embedding: int = 64  # output width of the target and the predictor
+    predictor_fraction: float = 0.25  # share of each batch the predictor trains on (CleanRL's update_proportion)
+    obs_clip: float = 5.0  # whitened observations are clipped to [-obs_clip, obs_clip]
+
+
+@dataclass
+class ICMConfig:
+    """Intrinsic curiosity module (Pathak et al. 2017): forward-model error in a learned feature space."""
+
+    hidden: list[int] = field(default_factory=lambda: [64, 64])  # feature net, inverse and forward models
+    features: int = 32  # width of the feature space phi(s)
+    forward_weight: float = 0.2  # beta of (1 - beta) L_inverse + beta L_forward (the paper's 0.2)
+
+
+@dataclass
+class DisagreementConfig:
+    """Self-supervised exploration via disagreement (Pathak et al. 2019): variance across forward models."""
+
+    members: int = 5  # forward models in the ensemble
+    hidden: list[int] = field(default_factory=lambda: [64, 64])
+
+
+@dataclass
+class CountConfig:
+    """SimHash counts (Tang et al. 2017): bonus 1 / sqrt(n(phi(s)))."""
+
+    bits: int = 32  # k: sign bits of the random projection phi(s) = sgn(A g(s))
+    encoder: str = "raw"  # raw: g(s) = the whitened state | autoencoder: g(s) = a learned latent code
+    latent: int = 16  # width of the autoencoder's latent (encoder=autoencoder)
+    hidden: list[int] = field(default_factory=lambda: [64])  # autoencoder's hidden layers
+
+
+@dataclass
+class EpisodicConfig:
+    """Episodic curiosity through reachability (Savinov et al. 2018)."""
+
+    embedding: int = 32  # width of the embedding the comparator reads
+    hidden: list[int] = field(default_factory=lambda: [64, 64])
+    reachable_steps: int = 5  # k: pairs at most k steps apart are labelled reachable
+    negative_gap: int = 25  # pairs at least this many steps apart are labelled unreachable (the paper's gamma k)
+    memory: int = 200  # embeddings kept per episode (a random one is replaced when full)
+    novelty_threshold: float = 0.5  # an observation this novel (1 - similarity) or more is added to memory
+    similarity_percentile: float = 90.0  # the aggregate of comparator scores over the memory
+
+
+@dataclass
+class IntrinsicConfig:
+    """Settings shared by every exploration bonus, and each bonus's own (reward.intrinsic.<bonus>.*)."""
+
+    lr: float = 1e-3  # Adam step size of the bonus's networks
+    batch_size: int = 256  # rows per training step
+    # Training steps: `updates` every `update_every` env steps (off-policy, on replay); on-policy,
+    # updates * rollout size / update_every steps on each rollout.
+    updates: int = 1
+    update_every: int = 4
+    # Each bonus is divided by the running std of its discounted return (RND's normalisation), with
+    # this discount; the return runs across episode ends (intrinsic returns are non-episodic)
+    gamma: float = 0.99
+    normalize: bool = True
+    normalize_window: int = 10_000  # the std is over about this many recent returns (0: all of them)
+    rnd: RNDConfig = field(default_factory=RNDConfig)
+    icm: ICMConfig = field(default_factory=ICMConfig)
+    disagreement: DisagreementConfig = field(default_factory=DisagreementConfig)
+    count: CountConfig = field(default_factory=CountConfig)
+    episodic: EpisodicConfig = field(default_factory=EpisodicConfig)
+
+
+@dataclass
 class RewardConfig:
     """reward=task: the environment's own reward, unchanged."""
 
     name: str = "task"  # task | imitation | mix | learned
+    # An exploration bonus added to any reward form: r = ... + bonus_weight * r_intrinsic (lfd/rewards/intrinsic)
+    bonus: str = "none"  # none | rnd | icm | disagreement | count | episodic
+    bonus_weight: float = 0.1  # beta, the weight of the (normalised) intrinsic term
+    intrinsic: IntrinsicConfig = field(default_factory=IntrinsicConfig)
 
 
 @dataclass
@@ -679,6 +755,9 @@ RANGES: dict[str, tuple] = {
     "members": (1, None, False), "particles": (1, None, False), "alpha": (0.0, 1.0, False),
     "keep_fraction": (0.0, 1.0, False), "population_decay": (1.0, None, False), "random_steps": (0, None, False),
     "layers": (1, None, False), "weight_decay": (0.0, None, False),
+    "bonus_weight": (0.0, None, False), "predictor_fraction": (0.0, 1.0, True), "obs_clip": (0.0, None, True),
+    "forward_weight": (0.0, 1.0, False), "bits": (1, None, False), "reachable_steps": (1, None, False),
+    "memory": (1, None, False), "normalize_window": (0, None, False), "embedding": (1, None, False), "features": (1, None, False),
     "real_ratio": (0.0, 1.0, False), "model_train_every": (1, None, False), "rollout_every": (1, None, False),
     "rollout_batch": (1, None, False), "model_retain_epochs": (1, None, False), "epoch_length": (1, None, False),
 }

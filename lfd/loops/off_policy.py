@@ -114,6 +114,8 @@ class OffPolicyLoop(EnvLoop):
                 self.storage._end_episode(i)
         else:
             self.storage.add(self._transition(obs, unit_action, reward, final_obs, terminated), done)
+            if self.reward is not None:  # counts, memories and statistics of exploration bonuses
+                self.reward.observe(policy_input(obs), unit_action, policy_input(final_obs), terminated, done)
         if self.demo_resets is not None:
             next_obs = self.demo_resets.apply(self.envs, next_obs, done)
         if self.relabel_for_normalizer is None:

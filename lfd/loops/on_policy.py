@@ -52,6 +52,8 @@ class OnPolicyLoop(EnvLoop):
             self.unstable_episodes += int(unstable_envs(info, self.n).sum())
             final = policy_input(final_observations(next_obs, info, done))
             rollout.add(x, action, log_prob, value, reward, final, terminated, done)
+            if self.reward is not None:  # counts, memories and statistics of exploration bonuses
+                self.reward.observe(x, action, final, terminated, done)
             if self.demo_resets is not None:
                 next_obs = self.demo_resets.apply(self.envs, next_obs, done)
             self._track_episodes(reward, done, info)

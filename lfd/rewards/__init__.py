@@ -3,7 +3,8 @@
 ``task`` is the env's reward untouched (no RewardMix at all); ``imitation`` (lam = 1) and ``mix``
 (lam in [0, 1]) add an adversary trained against the demos while the policy learns (GAIL's, AIRL's
 or GCL's, as ``algo.adversary`` says); ``learned`` freezes the reward of a finished run and
-retrains a fresh policy on it. The terms are summed in :mod:`lfd.rewards.mix`; the adversaries
+retrains a fresh policy on it. Any of them can add an exploration bonus (``reward.bonus``,
+:mod:`lfd.rewards.intrinsic`). The terms are summed in :mod:`lfd.rewards.mix`; the adversaries
 live in :mod:`lfd.rewards.adversarial`.
 """
 
@@ -15,6 +16,7 @@ from lfd.config import ImitationRewardConfig, LearnedRewardConfig, MixRewardConf
 from lfd.errors import LfdError, one_of
 from lfd.rewards.adversarial import make_adversary
 from lfd.rewards.adversarial.term import AdversarialTerm
+from lfd.rewards.intrinsic import build_intrinsic, check_bonus_config
 from lfd.rewards.mix import RewardMix
 
 REWARDS = ("task", "imitation", "mix", "learned")
@@ -25,6 +27,7 @@ def check_reward_config(cfg) -> None:
     rcfg = cfg.reward
     if rcfg.name not in REWARDS:
         raise one_of("reward", rcfg.name, REWARDS)
+    check_bonus_config(cfg)
     if isinstance(rcfg, ImitationRewardConfig) and not cfg.demos.dataset:
         raise LfdError(f"reward={rcfg.name} trains a discriminator against demonstrations: give demos=<dataset id> "
                        "(make one with `lfd demos collect`)")
@@ -35,7 +38,19 @@ def check_reward_config(cfg) -> None:
 
 
 def build_reward(cfg, spec, demos, device) -> RewardMix | None:
-    """The run's RewardMix, or None for the env's own reward."""
+    """The run's RewardMix, or None for the env's own reward (and no exploration bonus)."""
+    mix = build_reward_form(cfg, spec, demos, device)
+    intrinsic = build_intrinsic(cfg, spec, device)
+    if intrinsic is None:
+        return mix
+    if mix is None:
+        mix = RewardMix({}, {"task": 1.0}, False, device)
+    mix.add_term("intrinsic", intrinsic, cfg.reward.bonus_weight, self_normalised=True)
+    return mix
+
+
+def build_reward_form(cfg, spec, demos, device) -> RewardMix | None:
+    """The reward option's terms (task, imitation, mix, learned), before any exploration bonus."""
     rcfg, gamma = cfg.reward, cfg.algo.gamma
     if isinstance(rcfg, LearnedRewardConfig):
         return load_learned_reward(Path(rcfg.path), cfg, spec, device)

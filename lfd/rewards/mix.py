@@ -1,12 +1,14 @@
 """The reward a policy learns from, summed in one place: r = sum_i w_i * term_i.
 
-Today's terms are ``task`` (the env's reward) and ``imitation`` (an adversary's reward,
+The terms are ``task`` (the env's reward), ``imitation`` (an adversary's reward,
 :class:`lfd.rewards.adversarial.term.AdversarialTerm`), weighted ``1 - lam`` and ``lam``
-(Zhu et al. 2018: r = lam r_imitation + (1 - lam) r_task). A further term (an exploration bonus)
-is one more entry in ``terms`` and ``weights``: it provides ``score(rows)``, optionally
-``train_on_rollout(rows, agent)`` and ``maybe_update(step, sample, agent)``, and ``state_dict``.
+(Zhu et al. 2018: r = lam r_imitation + (1 - lam) r_task), and ``intrinsic`` (an exploration
+bonus, :class:`lfd.rewards.intrinsic.term.IntrinsicTerm`), weighted ``reward.bonus_weight``. A term
+provides ``score(rows)``, ``train_on_rollout(rows, agent)``, ``maybe_update(step, sample, agent)``,
+``state_dict``, and optionally ``observe(rows, done)`` (every env step's new transitions).
 A term with weight 0 is not added at all, so lam = 0 and lam = 1 give the pure rewards exactly.
-With ``normalize``, each term is divided by its running standard deviation before the sum.
+With ``normalize``, each term is divided by its running standard deviation before the sum (an
+exploration bonus normalises itself, by its discounted return's std).
 """
 
 from __future__ import annotations
@@ -47,6 +49,14 @@ class RewardMix:
     def __init__(self, terms: dict, weights: dict[str, float], normalize: bool, device):
         self.terms, self.weights, self.normalize, self.device = terms, weights, normalize, device
         self.scales = {name: RunningScale() for name in weights}
+        self.self_normalised: set[str] = set()  # terms that scale themselves (exploration bonuses)
+
+    def add_term(self, name: str, term, weight: float, self_normalised: bool = False) -> None:
+        """One more term, e.g. an exploration bonus beside the task and imitation terms."""
+        self.terms[name], self.weights[name] = term, weight
+        self.scales[name] = RunningScale()
+        if self_normalised:
+            self.self_normalised.add(name)
 
     def total(self, task: np.ndarray, scored: dict[str, np.ndarray]) -> tuple[np.ndarray, dict]:
         """sum_i w_i term_i, and each term's mean (``reward/<term>``) and the total's."""
@@ -57,7 +67,7 @@ class RewardMix:
             if weight == 0.0:
                 continue
             x = values[name]
-            if self.normalize:
+            if self.normalize and name not in self.self_normalised:
                 self.scales[name].update(x)
                 x = self.scales[name].scale(x)
             total = total + (x if weight == 1.0 else weight * x)
@@ -70,6 +80,18 @@ class RewardMix:
             scored[name], term_metrics = term.score(term.with_log_pi(rows, agent))
             metrics.update(term_metrics)
         return scored, metrics
+
+    def observe(self, obs, action, next_obs, terminated, done) -> None:
+        """Every env step's new transitions (policy inputs, arrays over envs), for terms that count or
+        remember what was visited (exploration bonuses); the others ignore them."""
+        watching = [t for t in self.terms.values() if hasattr(t, "observe")]
+        if not watching:
+            return
+        rows = {k: torch.as_tensor(np.asarray(v, dtype=np.float32), device=self.device)
+                for k, v in (("obs", obs), ("action", action), ("next_obs", next_obs), ("terminated", terminated))}
+        rows["action"] = rows["action"].reshape(rows["obs"].shape[0], -1)
+        for term in watching:
+            term.observe(rows, np.asarray(done))
 
     # --------------------------------------------------------------------- on-policy seam
     def on_rollout(self, rollout, agent) -> tuple[np.ndarray, dict]:

@@ -1,0 +1,38 @@
+"""Exploration bonuses: intrinsic reward terms added to any reward form.
+
+    r = lam r_imitation + (1 - lam) r_task + bonus_weight * r_intrinsic
+
+``reward.bonus`` names one bonus (one file each here); its own settings are
+``reward.intrinsic.<bonus>.*`` and the shared ones (learning rate, training schedule,
+normalisation) ``reward.intrinsic.*``. :class:`lfd.rewards.intrinsic.term.IntrinsicTerm` adapts
+a bonus to the reward mix, which logs it as ``reward/intrinsic``.
+"""
+
+from __future__ import annotations
+
+from lfd.errors import one_of
+from lfd.rewards.intrinsic.rnd import RND
+from lfd.rewards.intrinsic.term import IntrinsicTerm
+
+BONUSES: dict[str, type] = {"rnd": RND}
+
+
+def check_bonus_config(cfg) -> None:
+    """One-line errors for a bonus that cannot work here (before any env step)."""
+    rcfg = cfg.reward
+    if rcfg.bonus != "none" and rcfg.bonus not in BONUSES:
+        raise one_of("reward.bonus", rcfg.bonus, ("none", *BONUSES))
+
+
+def build_intrinsic(cfg, spec, device) -> IntrinsicTerm | None:
+    """The run's exploration term, or None (reward.bonus=none, or a weight of 0: then nothing changes)."""
+    rcfg = cfg.reward
+    if rcfg.bonus == "none" or rcfg.bonus_weight == 0.0:
+        return None
+    icfg = rcfg.intrinsic
+    state_dim = spec.obs_dim - spec.goal_dim
+    # act_dim: the action vector's width, or the number of discrete actions (rows hold their index)
+    bonus = BONUSES[rcfg.bonus](getattr(icfg, rcfg.bonus), icfg, state_dim, spec.act_dim, spec.discrete, device,
+                                cfg.seed)
+    return IntrinsicTerm(bonus, icfg, cfg.env.num_envs, state_dim, device, cfg.seed)
+
