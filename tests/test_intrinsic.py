@@ -1,0 +1,179 @@
+"""The exploration-bonus seam (lfd/rewards/intrinsic): RND's novelty, the return-std normalisation,
+checkpoints, and the bonus inside real runs of both loop families."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+import torch
+from conftest import read_jsonl
+from omegaconf import OmegaConf
+
+from lfd.config import IntrinsicConfig, RNDConfig
+from lfd.rewards.intrinsic.rnd import RND
+from lfd.rewards.intrinsic.term import IntrinsicTerm, RunningMoments
+
+STATE_DIM = 3
+
+
+def rows_at(states: np.ndarray) -> dict:
+    x = torch.as_tensor(states, dtype=torch.float32)
+    return {"obs": x, "next_obs": x, "action": torch.zeros(len(x), 1), "terminated": torch.zeros(len(x))}
+
+
+def make_term(seed: int = 0, **icfg) -> IntrinsicTerm:
+    icfg = OmegaConf.structured(IntrinsicConfig(**icfg))
+    bonus = RND(icfg.rnd, icfg, STATE_DIM, 1, True, torch.device("cpu"), seed)
+    return IntrinsicTerm(bonus, icfg, 2, STATE_DIM, torch.device("cpu"), seed)
+
+
+def familiar_and_novel(rng):
+    """Visited states near the origin, and states the agent has never been near."""
+    familiar = rng.normal(0.0, 0.3, size=(512, STATE_DIM))
+    novel = rng.normal(0.0, 0.3, size=(256, STATE_DIM)) + np.array([3.0, -3.0, 3.0])
+    return familiar, novel
+
+
+def test_rnd_bonus_is_larger_on_novel_states_than_on_visited_ones():
+    rng = np.random.default_rng(0)
+    term = make_term()
+    familiar, novel = familiar_and_novel(rng)
+    for chunk in np.split(familiar, 256):  # the states arrive two envs at a time, as in a run
+        term.observe(rows_at(chunk), np.zeros(2, bool))
+    before = term.score(rows_at(familiar))[0].mean()
+    term._train(term.states(rows_at(familiar)), 300)
+    visited, unseen = term.score(rows_at(familiar))[0].mean(), term.score(rows_at(novel))[0].mean()
+    assert visited < 0.2 * before  # the predictor learned the visited states
+    assert unseen > 5 * visited
+
+
+def test_the_predictor_trains_on_its_fraction_of_each_batch_only():
+    term = make_term(rnd=RNDConfig(predictor_fraction=0.25))
+    bonus = term.bonus
+    seen = []
+    original = bonus._error
+
+    def spy(x):
+        out = original(x)
+        out.register_hook(lambda g: seen.append((g != 0).float().mean().item()))
+        return out
+
+    bonus._error = spy
+    bonus.update(rows_at(np.random.default_rng(0).normal(size=(4000, STATE_DIM))))
+    assert seen and abs(seen[0] - 0.25) < 0.03
+
+
+def test_normalisation_keeps_the_bonus_scale_bounded_whatever_the_raw_scale():
+    # Raw bonuses 1e-4 and 1e4: after normalisation both give a bonus of the same order.
+    scored = []
+    for raw_scale in (1e-4, 1e4):
+        term = make_term(normalize_window=2000)
+        term.bonus.reward = lambda rows, s=raw_scale: s * (1.0 + rows["next_obs"][:, 0].abs())
+        states = np.random.default_rng(1).normal(size=(2000, STATE_DIM))
+        for chunk in np.split(states, 1000):
+            term.observe(rows_at(chunk), np.zeros(2, bool))
+        scored.append(term.score(rows_at(states))[0].mean())
+    assert 1e-3 < scored[0] < 1.0 and scored[0] == pytest.approx(scored[1], rel=1e-3)
+
+
+def test_the_normalising_window_forgets_an_untrained_start():
+    moments = RunningMoments(window=100)
+    moments.update(np.full(100, 1000.0) * np.random.default_rng(0).normal(size=100))
+    for _ in range(50):
+        moments.update(np.random.default_rng(1).normal(size=100))
+    assert moments.std < 5.0  # the 1000-sized start has faded; without a window it would stay ~ 140
+    unwindowed = RunningMoments()
+    unwindowed.update(np.full(100, 1000.0) * np.random.default_rng(0).normal(size=100))
+    for _ in range(50):
+        unwindowed.update(np.random.default_rng(1).normal(size=100))
+    assert unwindowed.std > 50.0
+
+
+def through_a_checkpoint(state: dict) -> dict:
+    """Saved and loaded as lfd's checkpoints are (tensors only: weights_only=True)."""
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    buffer.seek(0)
+    return torch.load(buffer, weights_only=True)
+
+
+def test_state_round_trip_gives_identical_scores_and_updates():
+    rng = np.random.default_rng(2)
+    term = make_term(seed=3)
+    states = rng.normal(size=(64, STATE_DIM))
+    for chunk in np.split(states, 32):
+        term.observe(rows_at(chunk), np.array([False, True]))
+    term._train(term.states(rows_at(states)), 5)
+    copy = make_term(seed=99)  # another random target: the loaded state must replace it
+    copy.load_state_dict(through_a_checkpoint(term.state_dict()))
+    probe = rows_at(rng.normal(size=(16, STATE_DIM)))
+    np.testing.assert_array_equal(term.score(probe)[0], copy.score(probe)[0])
+    assert term._train(term.states(rows_at(states)), 3) == copy._train(copy.states(rows_at(states)), 3)
+    np.testing.assert_array_equal(term.score(probe)[0], copy.score(probe)[0])
+
+
+def test_goal_envs_bonus_reads_the_state_without_the_goal():
+    term = make_term()
+    x = torch.randn(5, STATE_DIM + 2)  # a policy input: state ++ desired goal
+    rows = {"obs": x, "next_obs": x, "action": torch.zeros(5, 1), "terminated": torch.zeros(5)}
+    other_goal = {**rows, "next_obs": torch.cat([x[:, :STATE_DIM], torch.randn(5, 2)], 1)}
+    np.testing.assert_array_equal(term.score(rows)[0], term.score(other_goal)[0])
+
+
+# --------------------------------------------------------------------------- in real runs
+TINY_DQN = ["algo=dqn", "env=cartpole", "trainer.total_steps=600", "algo.learning_starts=200",
+            "trainer.eval_every=300", "trainer.eval_episodes=2", "trainer.log_every=100", "model=mlp_small"]
+
+
+def test_a_bonus_of_weight_zero_leaves_the_run_identical(lfd, tmp_path):
+    plain = lfd("train", *TINY_DQN, runs_root=tmp_path / "a")
+    zero = lfd("train", *TINY_DQN, "reward.bonus=rnd", "reward.bonus_weight=0", runs_root=tmp_path / "b")
+    assert plain.code == 0 and zero.code == 0, zero.err
+    strip = [{k: v for k, v in row.items() if k not in ("wall_time", "sps")}
+             for row in read_jsonl(plain.run_dir / "metrics.jsonl")]
+    assert strip == [{k: v for k, v in row.items() if k not in ("wall_time", "sps")}
+                     for row in read_jsonl(zero.run_dir / "metrics.jsonl")]
+
+
+def test_off_policy_runs_log_the_intrinsic_term_and_it_changes_what_is_learnt(lfd, tmp_path):
+    plain = lfd("train", *TINY_DQN, runs_root=tmp_path / "a")
+    bonus = lfd("train", *TINY_DQN, "reward.bonus=rnd", "reward.bonus_weight=1", runs_root=tmp_path / "b")
+    assert bonus.code == 0, bonus.err
+    rows = [r for r in read_jsonl(bonus.run_dir / "metrics.jsonl") if "train/reward/intrinsic" in r]
+    assert rows and all(r["train/reward/intrinsic"] > 0 for r in rows)
+    assert all(r["train/reward/total"] > r["train/reward/task"] for r in rows)  # CartPole's task reward is 1
+    assert "train/intrinsic/rnd_loss" in rows[-1]
+    q = [r["train/q"] for r in read_jsonl(plain.run_dir / "metrics.jsonl") if "train/q" in r]
+    q_bonus = [r["train/q"] for r in rows if "train/q" in r]
+    assert q != q_bonus
+
+
+def test_on_policy_resume_restores_the_bonus_state(lfd):
+    args = ["algo=ppo", "env=cartpole", "algo.n_steps=64", "algo.batch_size=32", "algo.epochs=1",
+            "trainer.total_steps=128", "trainer.checkpoint_every=64", "trainer.eval_every=0",
+            "trainer.eval_episodes=1", "reward.bonus=rnd", "model=mlp_small"]
+    first = lfd("train", *args)
+    assert first.code == 0, first.err
+    saved = torch.load(first.run_dir / "checkpoints" / "step_128" / "state.pt", weights_only=True)
+    term = saved["reward"]["terms"]["intrinsic"]
+    assert float(term["moments"]["stats"][0]) == 128  # every collected step extended the normaliser
+    resumed = lfd("train", f"resume={first.run_dir}", "trainer.total_steps=192")
+    assert resumed.code == 0, resumed.err
+    after = torch.load(first.run_dir / "checkpoints" / "step_192" / "state.pt", weights_only=True)
+    assert float(after["reward"]["terms"]["intrinsic"]["moments"]["stats"][0]) == 192  # continued, not restarted
+    # The random target is the run's: a resumed run keeps it (a fresh one would be another net).
+    for name, tensor in term["bonus"]["target"].items():
+        assert torch.equal(tensor, after["reward"]["terms"]["intrinsic"]["bonus"]["target"][name])
+
+
+@pytest.mark.parametrize("args, message", [
+    (["reward.bonus=curiosity"], "unknown reward.bonus 'curiosity'"),
+    (["reward.bonus=rnd", "reward.bonus_weight=-0.5"], "reward.bonus_weight must be >= 0"),
+    (["reward.bonus=rnd", "reward.intrinsic.rnd.predictor_fraction=0"], "predictor_fraction must be > 0"),
+])
+def test_bad_bonus_settings_are_one_line_errors(lfd, args, message):
+    result = lfd("train", "algo=ppo", "env=cartpole", *args)
+    assert result.code != 0
+    assert message in result.err and "Traceback" not in result.err
