@@ -491,7 +491,7 @@ class IntrinsicConfig:
     # this discount; the return runs across episode ends (intrinsic returns are non-episodic)
     gamma: float = 0.99
     normalize: bool = True
-    normalize_window: int = 10_000  # the std is over about this many recent returns (0: all of them)
+    normalize_window: int = 1000  # the std is over about this many recent returns (0: all of them)
     rnd: RNDConfig = field(default_factory=RNDConfig)
     icm: ICMConfig = field(default_factory=ICMConfig)
     disagreement: DisagreementConfig = field(default_factory=DisagreementConfig)

@@ -13,7 +13,9 @@ same time (two processes: this machine's two cores), so a slow spell hits both.
 
 The lfd run lives in bench/work/td3_hopper_peers/lfd-s<seed>/ (checkpointed every 25k steps, so
 `lfd train resume=<run dir>` continues it); SB3 appends each evaluation to
-bench/work/td3_hopper_peers/sb3-s<seed>.jsonl as it goes. `collect=true` writes the result from
+bench/work/td3_hopper_peers/sb3-s<seed>.jsonl as it goes and saves its model and replay buffer
+every 25k steps to sb3-s<seed>-checkpoint/, so rerunning the script continues both sides where a
+session's end stopped them (SB3's exploration-noise RNG restarts from the seed on resume). `collect=true` writes the result from
 whatever those hold (a run the session's end cut short is reported as partial, with its last step).
 Headline: per side, the IQM over seeds of the mean of each seed's last 3 evaluations, with a
 bootstrap 95% interval (lfd.report.stats, the statistics `lfd report` uses).
@@ -35,6 +37,7 @@ from common import ROOT, eval_curve, write_result  # noqa: E402
 EVAL_SEED_OFFSET = 1_000_000  # lfd.loops.base.EVAL_SEED_OFFSET
 WORK = ROOT / "bench" / "work" / "td3_hopper_peers"
 LAST_K = 3
+CHECKPOINT_EVERY = 25_000  # both sides checkpoint this often (lfd: trainer.checkpoint_every)
 LFD = ["algo=td3", "env=hopper", "model=mlp", "algo.learning_starts=10000", "algo.batch_size=256",
        "algo.actor_lr=3e-4", "algo.critic_lr=3e-4", "algo.gamma=0.99", "algo.tau=0.005", "algo.policy_delay=2",
        "algo.target_noise=0.2", "algo.target_noise_clip=0.5", "algo.exploration_noise=0.1",
@@ -50,8 +53,7 @@ def sb3_child(seed: int, steps: int, eval_every: int, episodes: int) -> None:
     from stable_baselines3.common.noise import NormalActionNoise
 
     torch.set_num_threads(1)
-    out = WORK / f"sb3-s{seed}.jsonl"
-    out.write_text("")
+    out, saved = WORK / f"sb3-s{seed}.jsonl", WORK / f"sb3-s{seed}-checkpoint"
     eval_env = gym.make("Hopper-v5")
 
     def evaluate(model) -> float:
@@ -74,18 +76,36 @@ def sb3_child(seed: int, steps: int, eval_every: int, episodes: int) -> None:
 
         def _on_step(self) -> bool:
             if self.num_timesteps % eval_every == 0:
-                row = {"step": self.num_timesteps, "wall_time": time.perf_counter() - self.t0,
+                row = {"step": self.num_timesteps, "wall_time": wall_before + time.perf_counter() - self.t0,
                        "eval/return": evaluate(self.model)}
                 with open(out, "a") as f:
                     f.write(json.dumps(row) + "\n")
+            if self.num_timesteps % CHECKPOINT_EVERY == 0:  # model and replay, so a later session continues
+                saved.mkdir(exist_ok=True)
+                self.model.save(saved / "model.zip")
+                self.model.save_replay_buffer(saved / "replay.pkl")
+                (saved / "step").write_text(str(self.num_timesteps))
             return True
 
     env = gym.make("Hopper-v5")
-    model = TD3("MlpPolicy", env, learning_rate=3e-4, buffer_size=1_000_000, learning_starts=10_000, batch_size=256,
-                tau=0.005, gamma=0.99, train_freq=1, gradient_steps=1, policy_delay=2, target_policy_noise=0.2,
-                target_noise_clip=0.5, action_noise=NormalActionNoise(np.zeros(3), 0.1 * np.ones(3)),
-                policy_kwargs=dict(net_arch=[256, 256]), seed=seed, device="cpu")
-    model.learn(total_timesteps=steps, callback=Evaluator())
+    if (saved / "step").exists():  # continue from the last checkpoint; evaluations after it are redone
+        done_steps = int((saved / "step").read_text())
+        model = TD3.load(saved / "model.zip", env=env, device="cpu")
+        model.load_replay_buffer(saved / "replay.pkl")
+        rows = [json.loads(line) for line in out.read_text().splitlines() if line.strip()] if out.exists() else []
+        rows = [r for r in rows if r["step"] <= done_steps]
+        out.write_text("".join(json.dumps(r) + "\n" for r in rows))
+        wall_before = rows[-1]["wall_time"] if rows else 0.0
+    else:
+        done_steps, wall_before = 0, 0.0
+        out.write_text("")
+        model = TD3("MlpPolicy", env, learning_rate=3e-4, buffer_size=1_000_000, learning_starts=10_000,
+                    batch_size=256, tau=0.005, gamma=0.99, train_freq=1, gradient_steps=1, policy_delay=2,
+                    target_policy_noise=0.2, target_noise_clip=0.5,
+                    action_noise=NormalActionNoise(np.zeros(3), 0.1 * np.ones(3)),
+                    policy_kwargs=dict(net_arch=[256, 256]), seed=seed, device="cpu")
+    if done_steps < steps:
+        model.learn(total_timesteps=steps - done_steps, callback=Evaluator(), reset_num_timesteps=done_steps == 0)
 
 
 def lfd_run_dir(seed: int) -> Path | None:
