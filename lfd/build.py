@@ -105,6 +105,10 @@ def _check_off_policy(cfg, spec: EnvSpec) -> None:
                        f"{cfg.env.id} has no achieved/desired goal: use algo={algo.name.removesuffix('_her')}")
     if isinstance(algo, ActorCriticConfig):
         _check_residual(cfg, spec)
+    if algo.name == "bootstrapped_dqn":
+        from lfd.algos.bootstrapped_dqn import check_config
+
+        check_config(cfg)
 
 
 def _check_residual(cfg, spec: EnvSpec) -> None:

@@ -38,6 +38,13 @@ class EnvConfig:
     # label -> [low, high] (a factor on every element of the field named by the label), or
     # {field: <model field or list>, names: <pattern(s)>, range: [low, high], mode: scale|add|log_uniform}
     dynamics: dict[str, Any] = field(default_factory=dict)
+    # The noisy-TV probe (lfd/envs/noisy_tv.py), on every env lfd builds (training and evaluation):
+    # off (false) | always: noisy_tv_dims channels of uniform noise in [-1, 1] appended to the (flat Box)
+    # observation at every step | action: one extra action switches the TV on for that step (zeros
+    # otherwise): Discrete(n) gets action n, which also repeats the previous env action (0 at an
+    # episode's first step); a Box gets one more dimension, > 0 switches it on. Goal (Dict) envs are refused.
+    noisy_tv: str = "off"
+    noisy_tv_dims: int = 4  # channels the TV appends to the observation
 
 
 # ---------------------------------------------------------------------------------------- model
@@ -186,6 +193,18 @@ class DQNConfig(OffPolicyConfig):
     grad_clip: float = 10.0  # max gradient norm (0: no clipping)
     margin_weight: float = 0.0  # DQfD's lambda2 on the large-margin loss (0: plain DQN)
     l2: float = 0.0  # Adam weight decay (DQfD's lambda3)
+
+
+@dataclass
+class BootstrappedDQNConfig(DQNConfig):
+    """Bootstrapped DQN (Osband et al. 2016): K Q-heads on one torso, each trained on its own bootstrap
+    mask of the replay and sampled once per episode to act (lfd/algos/bootstrapped_dqn.py)."""
+
+    name: str = "bootstrapped_dqn"
+    heads: int = 10  # K: Q-heads on the shared torso, each with its own double-DQN target
+    mask_prob: float = 0.5  # p of each transition's Bernoulli bootstrap mask per head (1.0: every head sees every row)
+    eps_start: float = 0.0  # no epsilon-greedy: sampling a head per episode is the exploration ...
+    eps_end: float = 0.0  # ... (DQN's schedule still applies if these are raised)
 
 
 @dataclass
@@ -643,7 +662,7 @@ class TrainConfig:
 ALGO_SCHEMAS = {"ppo": PPOConfig, "trpo": TRPOConfig, "sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig,
                 "ddpgfd": DDPGfDConfig, "dqn": DQNConfig, "dqfd": DQfDConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
                 "dagger": DAggerConfig, "lqr": LQRConfig, "ilqr": ILQRConfig, "pets": PETSConfig,
-                "mbpo": MBPOConfig}
+                "mbpo": MBPOConfig, "bootstrapped_dqn": BootstrappedDQNConfig}
 
 
 def extra_n_step(algo) -> int:
@@ -681,6 +700,7 @@ RANGES: dict[str, tuple] = {
     "layers": (1, None, False), "weight_decay": (0.0, None, False),
     "real_ratio": (0.0, 1.0, False), "model_train_every": (1, None, False), "rollout_every": (1, None, False),
     "rollout_batch": (1, None, False), "model_retain_epochs": (1, None, False), "epoch_length": (1, None, False),
+    "heads": (1, None, False), "mask_prob": (0.0, 1.0, True), "noisy_tv_dims": (1, None, False),
 }
 
 

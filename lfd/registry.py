@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 from lfd.algos.bc import BC
 from lfd.algos.bc_rnn import BCRNN
+from lfd.algos.bootstrapped_dqn import BootstrappedDQN
 from lfd.algos.ddpg import DDPG
 from lfd.algos.ddpgfd import DDPGfD
 from lfd.algos.dqfd import DQfD
@@ -28,8 +29,8 @@ from lfd.algos.ppo import PPO
 from lfd.algos.sac import SAC
 from lfd.algos.td3 import TD3
 from lfd.algos.trpo import TRPO
-from lfd.config import (BCConfig, BCRNNConfig, DAggerConfig, DDPGConfig, DDPGfDConfig, DQfDConfig, DQNConfig,
-                        ILQRConfig, LQRConfig, MBPOConfig, PETSConfig, PPOConfig, SACConfig, TD3Config, TRPOConfig)
+from lfd.config import (BCConfig, BCRNNConfig, BootstrappedDQNConfig, DAggerConfig, DDPGConfig, DDPGfDConfig,
+                        DQfDConfig, DQNConfig, ILQRConfig, LQRConfig, MBPOConfig, PETSConfig, PPOConfig, SACConfig, TD3Config, TRPOConfig)
 from lfd.errors import one_of
 
 
@@ -64,6 +65,8 @@ ALGORITHMS: dict[str, AlgoEntry] = {
     "ddpgfd": AlgoEntry(DDPGfD, DDPGfDConfig, "off_policy", "continuous"),
     "dqn": AlgoEntry(DQN, DQNConfig, "off_policy", "discrete"),
     "dqfd": AlgoEntry(DQfD, DQfDConfig, "off_policy", "discrete"),
+    # K heads, one sampled per episode (the loop reports episode ends: agent.episodes_ended)
+    "bootstrapped_dqn": AlgoEntry(BootstrappedDQN, BootstrappedDQNConfig, "off_policy", "discrete"),
     "bc": AlgoEntry(BC, BCConfig, "offline", "any"),
     "bc_rnn": AlgoEntry(BCRNN, BCRNNConfig, "offline", "continuous"),
     "dagger": AlgoEntry(BC, DAggerConfig, "dagger", "any"),

@@ -51,6 +51,7 @@ class OffPolicyLoop(EnvLoop):
     # ----------------------------------------------------------------------------------- loop
     def _begin(self) -> None:
         super()._begin()
+        self._episodes_ended(np.ones(self.n, dtype=bool))  # every env starts an episode
         if self.counters.updates == 0 and self.algo.pretrain_updates > 0:
             self._pretrain()
 
@@ -121,8 +122,16 @@ class OffPolicyLoop(EnvLoop):
         elif done.any():
             self._normalize_finished_episodes(done)
         self._track_episodes(reward, done, info)
+        self._episodes_ended(done)
         self.counters.step += self.n
         self.obs = next_obs
+
+    def _episodes_ended(self, done: np.ndarray) -> None:
+        """Tell an agent that keeps per-episode state which envs start a new episode now (bootstrapped
+        DQN draws a head for each): ``agent.episodes_ended(done)``, a (num_envs,) bool array, after
+        the first reset (all True) and after every step. Agents without the method are not told."""
+        if hasattr(self.agent, "episodes_ended"):
+            self.agent.episodes_ended(done)
 
     def _normalize_finished_episodes(self, done: np.ndarray) -> None:
         """Update the normaliser with the stored rows of the episodes that just ended (rows already
