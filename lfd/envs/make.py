@@ -53,8 +53,12 @@ def slug(text: str) -> str:
 
 
 def _make_one(env_id: str, kwargs: dict, max_episode_steps: Optional[int], render_mode=None,
-              randomise: Optional[dict] = None, index: int = 0) -> gym.Env:
+              randomise: Optional[dict] = None, index: int = 0, noisy_tv: Optional[tuple] = None) -> gym.Env:
     env = _make_plain(env_id, kwargs, max_episode_steps, render_mode)
+    if noisy_tv is not None:  # env.noisy_tv's (mode, dims): lfd.envs.noisy_tv, inside the randomisation
+        from lfd.envs.noisy_tv import NoisyTV
+
+        env = NoisyTV(env, *noisy_tv)
     if randomise is not None:  # the randomisation group's wrapper (lfd.envs.randomise), outermost
         from lfd.envs.randomise import RandomisedEnv
 
@@ -122,7 +126,10 @@ def randomise_args(randomisation, env_cfg, active: bool = True, adr=None, log_pa
 
 def make_env(env_cfg, render_mode=None, randomise: Optional[dict] = None) -> gym.Env:
     """A single env (evaluation, video); ``randomise``: :func:`randomise_args`, or None for the plain env."""
-    return _make_one(env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, render_mode, randomise)
+    from lfd.envs.noisy_tv import noisy_tv_args
+
+    return _make_one(env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, render_mode, randomise,
+                     noisy_tv=noisy_tv_args(env_cfg))
 
 
 def make_vec_env(env_cfg, randomise: Optional[dict] = None) -> gym.vector.VectorEnv:
@@ -134,8 +141,10 @@ def make_vec_env(env_cfg, randomise: Optional[dict] = None) -> gym.vector.Vector
     # Fail here, in this process, with a clear message, rather than inside a worker.
     probe = make_env(env_cfg, randomise=None if randomise is None else {**randomise, "log_path": None})
     probe.close()
-    fns = [functools.partial(_make_one, env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, None, randomise, i)
-           for i in range(env_cfg.num_envs)]
+    from lfd.envs.noisy_tv import noisy_tv_args
+
+    fns = [functools.partial(_make_one, env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, None, randomise, i,
+                             noisy_tv_args(env_cfg)) for i in range(env_cfg.num_envs)]
     kwargs = {"autoreset_mode": AutoresetMode.SAME_STEP}
     if env_cfg.vector_mode == "sync":
         return gym.vector.SyncVectorEnv(fns, **kwargs)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lfd.envs.noisy_tv import tv_on_this_step
 from lfd.errors import LfdError
 from lfd.loops.guard import check_metrics, check_state
 from lfd.runs.evaluate import evaluate
@@ -87,6 +88,7 @@ class EnvLoop:
         self.adr = None  # randomisation=adr's ranges (lfd.envs.randomise.adr), shared with the envs
         self.unstable_episodes = 0  # episodes a randomised sample made numerically unstable
         self.ep_return, self.ep_length = np.zeros(self.n), np.zeros(self.n, dtype=np.int64)
+        self.tv_on_steps = self.tv_steps = 0  # env.noisy_tv: steps with the TV on, of all steps, since the last log
 
     # ------------------------------------------------------------------------ checkpoint state
     def state_dict(self) -> dict:
@@ -179,6 +181,9 @@ class EnvLoop:
         """Add one step of env rewards (the task's, before any reward mix) to the running episodes."""
         self.ep_return += reward
         self.ep_length += 1
+        tv_on = tv_on_this_step(info, done)
+        if tv_on is not None:
+            self.tv_on_steps, self.tv_steps = self.tv_on_steps + int(tv_on.sum()), self.tv_steps + len(tv_on)
         for i in np.flatnonzero(done):
             self.episode_stats.returns.append(float(self.ep_return[i]))
             self.episode_stats.lengths.append(int(self.ep_length[i]))
@@ -202,6 +207,9 @@ class EnvLoop:
             metrics.update(self.adr.metrics())
         if self.unstable_episodes:
             metrics["train/unstable_episodes"] = self.unstable_episodes
+        if self.tv_steps:
+            metrics["train/tv_on_fraction"] = self.tv_on_steps / self.tv_steps
+            self.tv_on_steps = self.tv_steps = 0
         self.logger.log(self.counters.step, self.counters.wall_time, metrics)
         self.display.update(self.counters.step, sps=sps)
 
