@@ -466,15 +466,19 @@ class CountConfig:
 
 @dataclass
 class EpisodicConfig:
-    """Episodic curiosity through reachability (Savinov et al. 2018)."""
+    """Episodic curiosity through reachability (Savinov et al. 2018): novelty against an episodic
+    memory of embeddings, judged by a comparator trained to tell reachable pairs of observations."""
 
-    embedding: int = 32  # width of the embedding the comparator reads
-    hidden: list[int] = field(default_factory=lambda: [64, 64])
-    reachable_steps: int = 5  # k: pairs at most k steps apart are labelled reachable
+    embedding: int = 32  # width of the embedding E(s) the comparator reads
+    hidden: list[int] = field(default_factory=lambda: [64, 64])  # hidden layers of E and of the comparator C
+    reachable_steps: int = 5  # k: pairs at most k steps apart in an episode are labelled reachable
     negative_gap: int = 25  # pairs at least this many steps apart are labelled unreachable (the paper's gamma k)
-    memory: int = 200  # embeddings kept per episode (a random one is replaced when full)
-    novelty_threshold: float = 0.5  # an observation this novel (1 - similarity) or more is added to memory
-    similarity_percentile: float = 90.0  # the aggregate of comparator scores over the memory
+    memory: int = 200  # embeddings kept per env and episode (a random one is replaced when full)
+    novelty_threshold: float = 0.5  # an observation at least this novel (1 - similarity) is added to memory
+    similarity_percentile: float = 90.0  # similarity = this percentile of C(e, m) over the memory's m (the paper's 90)
+    # Recent steps kept per env to draw the comparator's training pairs from (a ring, with episode
+    # ids), which also holds each step's collection-time bonus: at least the rollout (algo.n_steps)
+    trajectory_steps: int = 2048
 
 
 @dataclass
@@ -757,6 +761,8 @@ RANGES: dict[str, tuple] = {
     "layers": (1, None, False), "weight_decay": (0.0, None, False),
     "bonus_weight": (0.0, None, False), "predictor_fraction": (0.0, 1.0, True), "obs_clip": (0.0, None, True),
     "forward_weight": (0.0, 1.0, False), "bits": (1, None, False), "reachable_steps": (1, None, False),
+    "negative_gap": (1, None, False), "novelty_threshold": (0.0, 1.0, False), "similarity_percentile": (0.0, 100.0, False),
+    "trajectory_steps": (1, None, False),
     "memory": (1, None, False), "normalize_window": (0, None, False), "embedding": (1, None, False), "features": (1, None, False),
     "real_ratio": (0.0, 1.0, False), "model_train_every": (1, None, False), "rollout_every": (1, None, False),
     "rollout_batch": (1, None, False), "model_retain_epochs": (1, None, False), "epoch_length": (1, None, False),

@@ -10,11 +10,12 @@ a bonus to the reward mix, which logs it as ``reward/intrinsic``.
 
 from __future__ import annotations
 
-from lfd.errors import one_of
+from lfd.errors import LfdError, one_of
+from lfd.rewards.intrinsic.episodic import EpisodicCuriosity
 from lfd.rewards.intrinsic.rnd import RND
 from lfd.rewards.intrinsic.term import IntrinsicTerm
 
-BONUSES: dict[str, type] = {"rnd": RND}
+BONUSES: dict[str, type] = {"rnd": RND, "episodic": EpisodicCuriosity}
 
 
 def check_bonus_config(cfg) -> None:
@@ -22,6 +23,20 @@ def check_bonus_config(cfg) -> None:
     rcfg = cfg.reward
     if rcfg.bonus != "none" and rcfg.bonus not in BONUSES:
         raise one_of("reward.bonus", rcfg.bonus, ("none", *BONUSES))
+    if rcfg.bonus == "episodic":
+        from lfd.registry import lookup
+
+        ecfg = rcfg.intrinsic.episodic
+        if lookup(cfg.algo.name).loop != "on_policy":
+            raise LfdError(f"reward.bonus=episodic needs an on-policy algorithm (ppo, trpo, gail, ...), not "
+                           f"algo={cfg.algo.name}: its bonus depends on the episodic memory at the visit, and "
+                           "replayed transitions are scored later")
+        if ecfg.negative_gap <= ecfg.reachable_steps:
+            raise LfdError(f"reward.intrinsic.episodic.negative_gap ({ecfg.negative_gap}) must be greater than "
+                           f"reachable_steps ({ecfg.reachable_steps})")
+        if ecfg.trajectory_steps < cfg.algo.n_steps:
+            raise LfdError(f"reward.intrinsic.episodic.trajectory_steps ({ecfg.trajectory_steps}) must be at least "
+                           f"algo.n_steps ({cfg.algo.n_steps}): the ring holds the rollout's collection-time bonuses")
 
 
 def build_intrinsic(cfg, spec, device) -> IntrinsicTerm | None:
