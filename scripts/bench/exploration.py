@@ -16,7 +16,7 @@ Suites (one benchmark each; the result file is exploration_<suite>):
 - gail_mountain_car: GAIL (PPO) from `demos` scripted trajectories, with and without a bonus;
   score scaled as (return - random) / (expert - random) with the dataset's expert return and a
   uniform-random policy's -200. Target >= 0.9 scaled (today 0.00).
-- noisy_tv: MountainCar-v0 with DQN and `env.noisy_tv=action`: the extra action turns on a channel of
+- noisy_tv: MountainCar-v0 with PPO (every bonus, episodic included, runs on-policy) and `env.noisy_tv=action`: the extra action turns on a channel of
   pure noise. Reports the fraction of steps the TV was on and the task return, per bonus: a
   prediction-error bonus should be drawn to the noise; RND and episodic less so.
 
@@ -45,7 +45,7 @@ SUITES = {
     "mountain_car_continuous": ("mountain_car_continuous", ["sac"], ["none", "rnd", "icm", "disagreement"],
                                 50_000, 90.0),
     "gail_mountain_car": ("mountain_car", ["gail"], ["none", "rnd", "count"], 100_000, None),
-    "noisy_tv": ("mountain_car", ["dqn"], ["none", "rnd", "icm", "count", "episodic"], 50_000, -110.0),
+    "noisy_tv": ("mountain_car", ["ppo"], ["none", "rnd", "icm", "count", "episodic"], 100_000, -110.0),
 }
 RANDOM_RETURN = {"mountain_car": -200.0}
 
