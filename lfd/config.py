@@ -444,14 +444,16 @@ class ICMConfig:
     hidden: list[int] = field(default_factory=lambda: [64, 64])  # feature net, inverse and forward models
     features: int = 32  # width of the feature space phi(s)
     forward_weight: float = 0.2  # beta of (1 - beta) L_inverse + beta L_forward (the paper's 0.2)
+    obs_clip: float = 5.0  # whitened states are clipped to [-obs_clip, obs_clip]
 
 
 @dataclass
 class DisagreementConfig:
     """Self-supervised exploration via disagreement (Pathak et al. 2019): variance across forward models."""
 
-    members: int = 5  # forward models in the ensemble
-    hidden: list[int] = field(default_factory=lambda: [64, 64])
+    members: int = 5  # forward models in the ensemble (at least 2: the bonus is their variance)
+    hidden: list[int] = field(default_factory=lambda: [64, 64])  # each member's hidden layers
+    obs_clip: float = 5.0  # whitened states are clipped to [-obs_clip, obs_clip]
 
 
 @dataclass
@@ -462,6 +464,10 @@ class CountConfig:
     encoder: str = "raw"  # raw: g(s) = the whitened state | autoencoder: g(s) = a learned latent code
     latent: int = 16  # width of the autoencoder's latent (encoder=autoencoder)
     hidden: list[int] = field(default_factory=lambda: [64])  # autoencoder's hidden layers
+    # The whitening of states is fitted on the first `warmup` observed states and then frozen, so a
+    # state keeps its hash; counts made before the freeze are dropped then. 0: no whitening (raw states)
+    warmup: int = 1000
+    obs_clip: float = 5.0  # whitened states are clipped to [-obs_clip, obs_clip]
 
 
 @dataclass
@@ -757,7 +763,8 @@ RANGES: dict[str, tuple] = {
     "layers": (1, None, False), "weight_decay": (0.0, None, False),
     "bonus_weight": (0.0, None, False), "predictor_fraction": (0.0, 1.0, True), "obs_clip": (0.0, None, True),
     "forward_weight": (0.0, 1.0, False), "bits": (1, None, False), "reachable_steps": (1, None, False),
-    "memory": (1, None, False), "normalize_window": (0, None, False), "embedding": (1, None, False), "features": (1, None, False),
+    "memory": (1, None, False), "warmup": (0, None, False), "latent": (1, None, False),
+    "normalize_window": (0, None, False), "embedding": (1, None, False), "features": (1, None, False),
     "real_ratio": (0.0, 1.0, False), "model_train_every": (1, None, False), "rollout_every": (1, None, False),
     "rollout_batch": (1, None, False), "model_retain_epochs": (1, None, False), "epoch_length": (1, None, False),
 }

@@ -10,11 +10,14 @@ a bonus to the reward mix, which logs it as ``reward/intrinsic``.
 
 from __future__ import annotations
 
-from lfd.errors import one_of
+from lfd.errors import LfdError, one_of
+from lfd.rewards.intrinsic.count import ENCODERS, SimHashCount
+from lfd.rewards.intrinsic.disagreement import Disagreement
+from lfd.rewards.intrinsic.icm import ICM
 from lfd.rewards.intrinsic.rnd import RND
 from lfd.rewards.intrinsic.term import IntrinsicTerm
 
-BONUSES: dict[str, type] = {"rnd": RND}
+BONUSES: dict[str, type] = {"rnd": RND, "icm": ICM, "disagreement": Disagreement, "count": SimHashCount}
 
 
 def check_bonus_config(cfg) -> None:
@@ -22,6 +25,12 @@ def check_bonus_config(cfg) -> None:
     rcfg = cfg.reward
     if rcfg.bonus != "none" and rcfg.bonus not in BONUSES:
         raise one_of("reward.bonus", rcfg.bonus, ("none", *BONUSES))
+    icfg = rcfg.intrinsic
+    if rcfg.bonus == "count" and icfg.count.encoder not in ENCODERS:
+        raise one_of("reward.intrinsic.count.encoder", icfg.count.encoder, ENCODERS)
+    if rcfg.bonus == "disagreement" and icfg.disagreement.members < 2:
+        raise LfdError(f"reward.intrinsic.disagreement.members must be >= 2 (the bonus is the members' variance), "
+                       f"got {icfg.disagreement.members}")
 
 
 def build_intrinsic(cfg, spec, device) -> IntrinsicTerm | None:
