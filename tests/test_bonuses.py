@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import io
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from gymnasium import spaces
 from omegaconf import OmegaConf
 
-from conftest import read_jsonl
+from conftest import final_eval, read_jsonl
 from lfd.config import IntrinsicConfig
 from lfd.rewards.intrinsic import BONUSES
 from lfd.rewards.intrinsic.term import IntrinsicTerm
@@ -151,11 +153,13 @@ def test_counts_freeze_their_whitening_after_the_warmup_and_drop_the_earlier_cou
 
 
 def run_without_timing(run_dir) -> list[dict]:
-    return [{k: v for k, v in e.items() if k not in ("wall_time", "sps")} for e in read_jsonl(run_dir / "metrics.jsonl")]
+    events = read_jsonl(run_dir / "metrics.jsonl")
+    return [{k: v for k, v in e.items() if k not in ("wall_time", "sps")} for e in events]
 
 
 def test_a_bonus_of_weight_zero_changes_nothing_and_a_weighted_one_is_logged(lfd, tmp_path):
-    common = ("train", "algo=dqn", "env=cartpole", "preset=smoke", "trainer.total_steps=200", "trainer.eval_every=0")
+    common = ("train", "algo=dqn", "env=cartpole", "preset=smoke", "trainer.total_steps=200",
+              "trainer.eval_every=0")
     plain = lfd(*common, runs_root=tmp_path / "plain")
     zero = lfd(*common, "reward.bonus=icm", "reward.bonus_weight=0", runs_root=tmp_path / "zero")
     assert plain.code == 0 and zero.code == 0, zero.err
@@ -183,14 +187,56 @@ def test_resume_continues_the_counts_exactly(lfd):
     assert int(state["reward"]["terms"]["intrinsic"]["bonus"]["counts"].sum()) == state["counters"]["step"]
 
 
-@pytest.mark.parametrize("override, message", [
-    ("reward.bonus=curiosity", "unknown reward.bonus 'curiosity'; valid: count, disagreement, icm, none, rnd"),
-    ("reward.bonus_weight=-1", "reward.bonus_weight must be >= 0, got -1"),
-    ("reward.intrinsic.count.encoder=pixels", "unknown reward.intrinsic.count.encoder 'pixels'; valid: autoencoder, raw"),
-    ("reward.intrinsic.disagreement.members=1", "reward.intrinsic.disagreement.members must be >= 2"),
+@pytest.mark.parametrize("overrides, message", [
+    (["reward.bonus=curiosity"], "unknown reward.bonus 'curiosity'; valid: count, disagreement, icm, none, rnd"),
+    (["reward.bonus=rnd", "reward.bonus_weight=-1"], "reward.bonus_weight must be >= 0, got -1"),
+    (["reward.bonus=count", "reward.intrinsic.count.encoder=pixels"],
+     "unknown reward.intrinsic.count.encoder 'pixels'; valid: autoencoder, raw"),
+    (["reward.bonus=disagreement", "reward.intrinsic.disagreement.members=1"],
+     "reward.intrinsic.disagreement.members must be >= 2"),
 ])
-def test_bad_bonus_settings_are_one_line_errors(lfd, override, message):
-    extra = ["reward.bonus=count"] if "count." in override else ["reward.bonus=disagreement"] if "members" in override else []
-    result = lfd("train", "algo=dqn", "env=cartpole", "preset=smoke", *extra, override)
+def test_bad_bonus_settings_are_one_line_errors(lfd, overrides, message):
+    result = lfd("train", "algo=dqn", "env=cartpole", "preset=smoke", *overrides)
     assert result.code == 2 and message in result.err, result.err
     assert len(result.err.strip().splitlines()) == 1, result.err
+
+
+class Chain(gym.Env):
+    """A chain of n states, one-hot observed: start at the left end, step left or right; reward 1 and
+    the end of the episode only at the right end. Episodes last 2n steps: a random walk gets there
+    in about 1 episode of 400 (n = 20)."""
+
+    def __init__(self, n: int = 20, render_mode=None):
+        self.n, self.position = n, 0
+        self.observation_space = spaces.Box(0.0, 1.0, (n,), np.float32)
+        self.action_space = spaces.Discrete(2)
+
+    def _obs(self):
+        return np.eye(self.n, dtype=np.float32)[self.position]
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.position = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        self.position = min(self.n - 1, self.position + 1) if action == 1 else max(0, self.position - 1)
+        done = self.position == self.n - 1
+        return self._obs(), float(done), done, False, {}
+
+
+def test_counts_solve_a_sparse_chain_that_epsilon_greedy_does_not(lfd, tmp_path):
+    """DQN, 3000 steps on the 20-state chain: seeds 0, 1, 2 all reach the end greedily with
+    reward.bonus=count (weight 0.1) and none without (measured; seed 0 here)."""
+    if "LfdTestChain-v0" not in gym.registry:
+        gym.register("LfdTestChain-v0", entry_point=Chain, max_episode_steps=40)
+    common = ("train", "algo=dqn", "env=gym", "env.id=LfdTestChain-v0", "trainer.total_steps=3000",
+              "trainer.eval_every=0", "trainer.eval_episodes=1", "trainer.log_every=1000", "trainer.checkpoint_every=0",
+              "algo.learning_starts=200", "algo.exploration_steps=1500", "algo.target_update_every=100",
+              "algo.batch_size=64")
+    plain = lfd(*common, runs_root=tmp_path / "plain")
+    counts = lfd(*common, "reward.bonus=count", "reward.intrinsic.count.warmup=0", runs_root=tmp_path / "count")
+    assert plain.code == 0 and counts.code == 0, counts.err
+    assert final_eval(plain.run_dir)["return_mean"] == 0.0
+    assert final_eval(counts.run_dir)["return_mean"] == 1.0
+    assert final_eval(counts.run_dir)["length_mean"] == 19  # straight there

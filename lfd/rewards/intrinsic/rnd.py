@@ -16,7 +16,6 @@ are not. Normalising the bonus by its return's std is done by :class:`IntrinsicT
 from __future__ import annotations
 
 import torch
-from torch import nn
 
 from lfd.models.mlp import mlp
 from lfd.models.normalizer import RunningNormalizer
