@@ -461,7 +461,7 @@ class CountConfig:
     """SimHash counts (Tang et al. 2017): bonus 1 / sqrt(n(phi(s)))."""
 
     bits: int = 32  # k: sign bits of the random projection phi(s) = sgn(A g(s))
-    encoder: str = "raw"  # raw: g(s) = the whitened state | autoencoder: g(s) = a learned latent code
+    encoder: str = "raw"  # raw: g(s) = the whitened state | autoencoder: g(s) = an autoencoder's rounded sigmoid latent
     latent: int = 16  # width of the autoencoder's latent (encoder=autoencoder)
     hidden: list[int] = field(default_factory=lambda: [64])  # autoencoder's hidden layers
     # The whitening of states is fitted on the first `warmup` observed states and then frozen, so a
