@@ -188,7 +188,7 @@ def test_resume_continues_the_counts_exactly(lfd):
 
 
 @pytest.mark.parametrize("overrides, message", [
-    (["reward.bonus=curiosity"], "unknown reward.bonus 'curiosity'; valid: count, disagreement, icm, none, rnd"),
+    (["reward.bonus=curiosity"], "unknown reward.bonus 'curiosity'; valid: count, disagreement, episodic, icm, none, rnd"),
     (["reward.bonus=rnd", "reward.bonus_weight=-1"], "reward.bonus_weight must be >= 0, got -1"),
     (["reward.bonus=count", "reward.intrinsic.count.encoder=pixels"],
      "unknown reward.intrinsic.count.encoder 'pixels'; valid: autoencoder, raw"),
