@@ -145,11 +145,11 @@ def test_counts_freeze_their_whitening_after_the_warmup_and_drop_the_earlier_cou
     bonus.observe(transitions(torch.randn(4, STATE, generator=g), g), None)  # the 64th: frozen, counted afresh
     assert bonus.frozen and sum(bonus.counts.values()) == 4
     mean = bonus.whiten.mean.copy()
-    same = transitions(torch.ones(4, STATE) * 0.3, g)
+    same = transitions(torch.ones(1, STATE) * 3.0, g)  # one state, far from the random ones' cells
     for _ in range(9):
         bonus.observe(same, None)
     np.testing.assert_array_equal(bonus.whiten.mean, mean)
-    assert bonus.reward(same).tolist() == pytest.approx([1 / 3] * 4)  # seen 9 times: 1 / sqrt(9)
+    assert bonus.reward(same).tolist() == pytest.approx([1 / 3])  # seen 9 times: 1 / sqrt(9)
 
 
 def run_without_timing(run_dir) -> list[dict]:

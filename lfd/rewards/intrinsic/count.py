@@ -5,7 +5,7 @@ Study of Count-Based Exploration for Deep Reinforcement Learning".
 
 States are hashed to k bits by a fixed Gaussian projection A (k x D, entries N(0, 1)) and counted:
 
-    phi(s) = sgn(A g(s)) in {-1, 1}^k,    n(phi) += 1 for every new next state,
+    phi(s) = sgn(A [g(s), 1]) in {-1, 1}^k,    n(phi) += 1 for every new next state,
     r_int(s') = 1 / sqrt(n(phi(s')))      (n at least 1: a state never seen scores 1)
 
 g(s) (``encoder``):
@@ -21,8 +21,9 @@ g(s) (``encoder``):
   little. The code changes while the autoencoder trains, and so do the hashes: counts follow the
   current code (the paper accepts the same drift).
 
-k (``bits``) sets the granularity: more bits, finer cells. A SimHash cell of the raw encoder is a
-cone from the origin (x and 2x share a hash), i.e. from the whitening's mean. Counts are a dict
+k (``bits``) sets the granularity: more bits, finer cells. The constant 1 appended to g(s) gives
+each hyperplane a random offset: with sgn(A g(s)) alone (the paper's form, meant for high-dimensional
+inputs) a cell is a cone from the origin, so x and 2x share a hash, and a 2-D state has only 2k cells. Counts are a dict
 keyed by the packed bits; checkpoints hold them as a (cells, ceil(k / 8)) uint8 tensor of keys and
 an int64 tensor of counts, so resuming counts exactly.
 """
@@ -49,7 +50,10 @@ class SimHashCount:
         code_dim = cfg.latent if self.autoencoder else state_dim
         with torch.random.fork_rng(devices=[]):  # the bonus's own initialisation; the run's RNG is untouched
             torch.manual_seed(seed + 29)
-            self.projection = torch.randn(code_dim, cfg.bits).to(device)  # A^T: codes (B, D) @ A^T -> (B, k)
+            # A^T: [codes, 1] (B, D + 1) @ A^T -> (B, k). The column for the constant 1 offsets each
+            # hyperplane from the origin: without it a cell is a cone (x and 2x share a hash), which on
+            # a 2-D state such as MountainCar's leaves only 2k angular sectors and no notion of distance.
+            self.projection = torch.randn(code_dim + 1, cfg.bits).to(device)
             if self.autoencoder:
                 hidden = list(cfg.hidden)
                 self.encoder = mlp(state_dim, hidden, cfg.latent, "relu").to(device)
@@ -70,6 +74,7 @@ class SimHashCount:
         code = self.whiten(states.float())
         if self.autoencoder:
             code = torch.round(torch.sigmoid(self.encoder(code)))
+        code = torch.cat([code, torch.ones_like(code[:, :1])], 1)
         bits = (code @ self.projection > 0).cpu().numpy()
         return [row.tobytes() for row in np.packbits(bits, axis=1)]
 

@@ -23,10 +23,11 @@ from lfd.models.normalizer import RunningNormalizer
 
 class RND:
     def __init__(self, cfg, icfg, state_dim: int, action_dim: int, discrete: bool, device, seed: int):
-        torch.manual_seed(seed + 11)  # the random target is part of the run's seed
         self.cfg, self.device = cfg, device
-        self.target = mlp(state_dim, list(cfg.hidden), cfg.embedding, "relu").to(device).requires_grad_(False)
-        self.predictor = mlp(state_dim, list(cfg.hidden), cfg.embedding, "relu").to(device)
+        with torch.random.fork_rng(devices=[]):  # the random target is the run seed's; the run's RNG is untouched
+            torch.manual_seed(seed + 11)
+            self.target = mlp(state_dim, list(cfg.hidden), cfg.embedding, "relu").to(device).requires_grad_(False)
+            self.predictor = mlp(state_dim, list(cfg.hidden), cfg.embedding, "relu").to(device)
         self.optimizer = torch.optim.Adam(self.predictor.parameters(), lr=icfg.lr)
         self.whiten = RunningNormalizer(state_dim, clip=cfg.obs_clip, eps=1e-4, device=device)
         self.generator = torch.Generator().manual_seed(seed + 13)
