@@ -19,6 +19,18 @@ from omegaconf import MISSING
 
 # ----------------------------------------------------------------------------------------- env
 @dataclass
+class PixelsConfig:
+    """What env.obs=pixels renders (lfd/envs/pixels.py): MuJoCo's offscreen renderer, needs MUJOCO_GL=egl|osmesa."""
+
+    width: int = 84  # frame width in pixels
+    height: int = 84  # frame height in pixels
+    camera: Optional[str] = None  # a camera name of the model; null: the env's default (free) camera
+    frame_stack: int = 3  # frames stacked along the channel axis: obs (C * frame_stack, H, W), uint8
+    grayscale: bool = False  # one luminance channel per frame instead of RGB
+    proprio: bool = False  # also give the state vector to the networks: not supported yet (info["state"] holds it)
+
+
+@dataclass
 class EnvConfig:
     name: str = MISSING  # short name used in run directories, e.g. fetch_reach
     id: str = MISSING  # gymnasium id, e.g. FetchReach-v4; any registered id works via env.id=...
@@ -45,14 +57,23 @@ class EnvConfig:
     # episode's first step); a Box gets one more dimension, > 0 switches it on. Goal (Dict) envs are refused.
     noisy_tv: str = "off"
     noisy_tv_dims: int = 4  # channels the TV appends to the observation
+    # What the networks observe: state (the env's own vector) | pixels (rendered frames, uint8 (C * k, H, W),
+    # env.pixels.*; non-goal MuJoCo envs with algo=sac|td3 and model=cnn for now; the state stays in info["state"])
+    obs: str = "state"
+    pixels: PixelsConfig = field(default_factory=PixelsConfig)  # env.obs=pixels: the renderer's settings
 
 
 # ---------------------------------------------------------------------------------------- model
 @dataclass
 class ModelConfig:
-    name: str = "mlp"
-    hidden: list[int] = field(default_factory=lambda: [256, 256])  # hidden layer widths
+    name: str = "mlp"  # mlp (vector observations) | cnn (env.obs=pixels: a conv encoder, then MLP heads)
+    hidden: list[int] = field(default_factory=lambda: [256, 256])  # hidden layer widths (model=cnn: of the heads)
     activation: str = "relu"  # relu | tanh | elu | gelu
+    # model=cnn only (SAC-AE / DrQ's encoder): conv_layers 3x3 convolutions of conv_channels each, the first
+    # with stride 2, the rest stride 1, ReLU; then Linear to encoder_features, LayerNorm, tanh. Pixels /255.
+    conv_layers: int = 4
+    conv_channels: int = 32
+    encoder_features: int = 50  # the features actor and critic heads read (one encoder, trained by the critic)
 
 
 # --------------------------------------------------------------------------------------- replay
@@ -793,6 +814,8 @@ RANGES: dict[str, tuple] = {
     "real_ratio": (0.0, 1.0, False), "model_train_every": (1, None, False), "rollout_every": (1, None, False),
     "rollout_batch": (1, None, False), "model_retain_epochs": (1, None, False), "epoch_length": (1, None, False),
     "heads": (1, None, False), "mask_prob": (0.0, 1.0, True), "noisy_tv_dims": (1, None, False),
+    "width": (1, None, False), "height": (1, None, False), "frame_stack": (1, None, False),
+    "conv_layers": (1, None, False), "conv_channels": (1, None, False), "encoder_features": (1, None, False),
 }
 
 

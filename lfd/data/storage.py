@@ -49,19 +49,28 @@ class ReplayStorage:
     ``terminated``; goal envs add ``desired_goal`` and ``next_achieved_goal``. ``ep_start`` and
     ``ep_end`` hold each transition's episode bounds as unwrapped row counters (``ep_end`` is -1
     while the episode is still running).
+
+    ``obs_dtype`` is what ``obs`` and ``next_obs`` are stored as: float32 for state vectors, uint8 for
+    pixel frames (``env.obs=pixels``), which :func:`to_batch` turns into float32 only for the sampled
+    rows. Memory: 84x84 frames stacked 3 (9 x 84 x 84 uint8) are 63,504 bytes per observation, so
+    obs + next_obs cost 12.7 GB per 100k transitions (50.8 GB as float32); storing each frame once
+    and sharing it between the stacks of obs and next_obs (not done: episode ends, the ring's
+    wrap-around and n-step views need care) would be about 2.1 GB (one 3 x 84 x 84 frame per transition).
     """
 
-    def __init__(self, capacity: int, num_envs: int, obs_shape: tuple, act_dim: int, goal_dim: int = 0):
+    def __init__(self, capacity: int, num_envs: int, obs_shape: tuple, act_dim: int, goal_dim: int = 0,
+                 obs_dtype=np.float32):
         if capacity < num_envs:
             raise LfdError(f"algo.replay.capacity ({capacity}) must be at least env.num_envs ({num_envs})")
         self.rows = capacity // num_envs
         self.num_envs = num_envs
         self.goal_dim = goal_dim
         shape = (self.rows, num_envs)
+        self.obs_dtype = np.dtype(obs_dtype)
         # np.zeros maps pages lazily: a large capacity costs memory only as it fills.
         self.fields: dict[str, np.ndarray] = {
-            "obs": np.zeros(shape + tuple(obs_shape), np.float32),
-            "next_obs": np.zeros(shape + tuple(obs_shape), np.float32),
+            "obs": np.zeros(shape + tuple(obs_shape), self.obs_dtype),
+            "next_obs": np.zeros(shape + tuple(obs_shape), self.obs_dtype),
             "action": np.zeros(shape + (act_dim,), np.float32),
             "reward": np.zeros(shape, np.float32),
             "terminated": np.zeros(shape, np.float32),
@@ -130,6 +139,10 @@ class ReplayStorage:
         if int(state["rows"]) != self.rows or state["obs"].shape[1:] != self.fields["obs"].shape[1:]:
             raise LfdError("the checkpoint's replay buffer has another shape than this run's "
                            "(capacity, num_envs or observation size changed)")
+        saved_dtype = np.dtype(str(state["obs"].dtype).removeprefix("torch."))
+        if saved_dtype != self.obs_dtype:
+            raise LfdError(f"the checkpoint's replay buffer stores observations as {saved_dtype}, this run as "
+                           f"{self.obs_dtype} (env.obs changed)")
         filled = state["obs"].shape[0]
         for key, value in self.fields.items():
             value[:filled] = state[key].numpy()
@@ -152,7 +165,11 @@ def to_batch(storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, goal: O
     def t(x):
         return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(device)
 
-    return Batch(obs=t(obs), action=t(f["action"][pos, envs]), reward=t(reward), next_obs=t(next_obs),
+    if storage.obs_dtype == np.uint8:  # pixels: uint8 rows go to the device, float32 only there
+        obs_t, next_obs_t = (torch.from_numpy(np.ascontiguousarray(x)).to(device).float() for x in (obs, next_obs))
+    else:
+        obs_t, next_obs_t = t(obs), t(next_obs)
+    return Batch(obs=obs_t, action=t(f["action"][pos, envs]), reward=t(reward), next_obs=next_obs_t,
                  terminated=t(f["terminated"][pos, envs]), index=np.stack([rows, envs]))
 
 

@@ -53,8 +53,18 @@ def slug(text: str) -> str:
 
 
 def _make_one(env_id: str, kwargs: dict, max_episode_steps: Optional[int], render_mode=None,
-              randomise: Optional[dict] = None, index: int = 0, noisy_tv: Optional[tuple] = None) -> gym.Env:
-    env = _make_plain(env_id, kwargs, max_episode_steps, render_mode)
+              randomise: Optional[dict] = None, index: int = 0, noisy_tv: Optional[tuple] = None,
+              pixels: Optional[dict] = None) -> gym.Env:
+    if pixels is not None:  # env.obs=pixels (lfd.envs.pixels): rendered frames, innermost
+        from lfd.envs.pixels import PixelObservation, check_pixels_env, render_kwargs
+
+        register_robotics()
+        check_pixels_env(env_id)
+        extra = render_kwargs(pixels)
+        kwargs = {**kwargs, **{k: v for k, v in extra.items() if k != "render_mode"}}
+        env = PixelObservation(_make_plain(env_id, kwargs, max_episode_steps, extra["render_mode"]), **pixels)
+    else:
+        env = _make_plain(env_id, kwargs, max_episode_steps, render_mode)
     if noisy_tv is not None:  # env.noisy_tv's (mode, dims): lfd.envs.noisy_tv, inside the randomisation
         from lfd.envs.noisy_tv import NoisyTV
 
@@ -114,6 +124,11 @@ def is_goal_space(space: gym.Space) -> bool:
             and all(isinstance(space.spaces.get(k), gym.spaces.Box) for k in GOAL_KEYS))
 
 
+def is_pixel_space(space: gym.Space) -> bool:
+    """Image observations: a uint8 Box of rank 3 (channels first, as env.obs=pixels makes them)."""
+    return isinstance(space, gym.spaces.Box) and space.dtype == np.uint8 and len(space.shape) == 3
+
+
 def randomise_args(randomisation, env_cfg, active: bool = True, adr=None, log_path=None) -> Optional[dict]:
     """The RandomisedEnv arguments for a randomisation config, or None when it changes nothing."""
     from lfd.envs.randomise import dynamics_params, is_active
@@ -127,9 +142,10 @@ def randomise_args(randomisation, env_cfg, active: bool = True, adr=None, log_pa
 def make_env(env_cfg, render_mode=None, randomise: Optional[dict] = None) -> gym.Env:
     """A single env (evaluation, video); ``randomise``: :func:`randomise_args`, or None for the plain env."""
     from lfd.envs.noisy_tv import noisy_tv_args
+    from lfd.envs.pixels import pixels_args
 
     return _make_one(env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, render_mode, randomise,
-                     noisy_tv=noisy_tv_args(env_cfg))
+                     noisy_tv=noisy_tv_args(env_cfg), pixels=pixels_args(env_cfg))
 
 
 def make_vec_env(env_cfg, randomise: Optional[dict] = None) -> gym.vector.VectorEnv:
@@ -142,9 +158,10 @@ def make_vec_env(env_cfg, randomise: Optional[dict] = None) -> gym.vector.Vector
     probe = make_env(env_cfg, randomise=None if randomise is None else {**randomise, "log_path": None})
     probe.close()
     from lfd.envs.noisy_tv import noisy_tv_args
+    from lfd.envs.pixels import pixels_args
 
     fns = [functools.partial(_make_one, env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, None, randomise, i,
-                             noisy_tv_args(env_cfg)) for i in range(env_cfg.num_envs)]
+                             noisy_tv_args(env_cfg), pixels_args(env_cfg)) for i in range(env_cfg.num_envs)]
     kwargs = {"autoreset_mode": AutoresetMode.SAME_STEP}
     if env_cfg.vector_mode == "sync":
         return gym.vector.SyncVectorEnv(fns, **kwargs)
@@ -163,8 +180,11 @@ class EnvSpec:
     action_high: np.ndarray
     discrete: bool
     goal: bool  # a goal dict with compute_reward: HER can relabel it
-    obs_shape: tuple  # the raw observation (the 'observation' entry for goal envs)
+    obs_shape: tuple  # the raw observation (the 'observation' entry for goal envs); pixels: (C, H, W)
     goal_dim: int
+    # image observations (env.obs=pixels: a uint8 (C, H, W) Box): replay keeps them uint8, networks need
+    # model=cnn, and obs_dim (C * H * W) is not an MLP's input size
+    pixels: bool = False
 
     @staticmethod
     def of(env: gym.Env | gym.vector.VectorEnv) -> "EnvSpec":
@@ -185,8 +205,14 @@ class EnvSpec:
             low, high = act_space.low.astype(np.float64), act_space.high.astype(np.float64)
         else:
             raise LfdError(f"unsupported action space {act_space}")
+        pixels = is_pixel_space(obs_space)
         return EnvSpec(int(np.prod(obs_shape)) + goal_dim, act_dim, low, high, discrete, goal,
-                       tuple(obs_shape), goal_dim)
+                       tuple(obs_shape), goal_dim, pixels)
+
+    @property
+    def obs_dtype(self) -> type:
+        """What replay stores observations as: uint8 frames for pixels, float32 otherwise."""
+        return np.uint8 if self.pixels else np.float32
 
     @property
     def stored_act_dim(self) -> int:

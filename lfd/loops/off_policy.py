@@ -152,6 +152,8 @@ class OffPolicyLoop(EnvLoop):
         if self.spec.goal:
             row.update(obs=obs["observation"], next_obs=next_obs["observation"],
                        desired_goal=obs["desired_goal"], next_achieved_goal=next_obs["achieved_goal"])
+        elif self.spec.pixels:  # uint8 frames (C, H, W), kept as they are
+            row.update(obs=obs, next_obs=next_obs)
         else:
             row.update(obs=np.reshape(obs, (self.n, -1)), next_obs=np.reshape(next_obs, (self.n, -1)))
         return row
