@@ -46,9 +46,41 @@ def uses_demos(cfg) -> str | None:
     return None
 
 
+PIXEL_ALGOS = ("sac", "td3")  # env.obs=pixels with model=cnn, for now
+
+
+def check_pixels(cfg, spec: EnvSpec) -> None:
+    """model=cnn needs image observations and they need model=cnn; what pixels do not work with yet."""
+    if cfg.model.name == "cnn" and not spec.pixels:
+        raise LfdError(f"model=cnn reads images; env {cfg.env.name} ({cfg.env.id}) observes a vector of shape "
+                       f"{spec.obs_shape}: use model=mlp, or env.obs=pixels on a MuJoCo env")
+    if not spec.pixels:
+        return
+    if cfg.model.name != "cnn":
+        raise LfdError(f"env.obs=pixels gives images of shape {spec.obs_shape}; model={cfg.model.name} is a fully "
+                       "connected network for vectors: use model=cnn")
+    algo = cfg.algo
+    if algo.name not in PIXEL_ALGOS:
+        raise LfdError(f"env.obs=pixels is supported with algo={'|'.join(PIXEL_ALGOS)} for now, not "
+                       f"algo={algo.name}")
+    unsupported = [
+        (cfg.env.normalize_obs, "env.normalize_obs=true (frames are scaled by 1/255): use env.normalize_obs=false"),
+        (bool(cfg.demos.dataset) or uses_demos(cfg) is not None, "demonstrations (they record states): drop demos="),
+        (cfg.reward.name != "task" or cfg.reward.bonus != "none", "learned rewards and bonuses: use reward=task"),
+        (cfg.randomisation.name != "none", "randomisation: use randomisation=none"),
+        (getattr(algo, "residual", "none") != "none", "a residual policy's base: use algo.residual=none"),
+        (algo.replay.n_step > 1, "n-step returns: use algo.replay.n_step=1"),
+        (algo.replay.sampler not in ("uniform", "per"), f"algo.replay.sampler={algo.replay.sampler}: use uniform"),
+    ]
+    for bad, what in unsupported:
+        if bad:
+            raise LfdError(f"env.obs=pixels does not support {what} (not yet)")
+
+
 def check_compatible(cfg, spec: EnvSpec) -> None:
     """Errors for combinations that cannot work, before any env step or network is built (once per run)."""
     entry = lookup(cfg.algo.name)
+    check_pixels(cfg, spec)
     if entry.loop == "mbpo" and cfg.reward.name != "task":  # said before the reward's own demands (demos=)
         raise LfdError(f"algo mbpo learns the task's reward with its model; reward={cfg.reward.name} is not "
                        "supported yet (use reward=task)")
@@ -247,6 +279,8 @@ def build_agent(cfg, spec: EnvSpec, device: torch.device, env=None, base_state: 
     normalizer = RunningNormalizer(spec.obs_dim, clip=cfg.env.normalize_clip,
                                    enabled=cfg.env.normalize_obs, device=device)
     extra = {"discrete": spec.discrete} if entry.actions == "any" else {}  # BC: Gaussian or categorical
+    if spec.pixels and cfg.model.name == "cnn":  # a conv encoder in front of the heads (check_pixels)
+        extra["obs_shape"] = tuple(spec.obs_shape)
     agent = entry.agent(cfg.algo, cfg.model, spec.obs_dim, spec.act_dim, normalizer, device, **extra)
     if getattr(cfg.algo, "residual", "none") != "none":
         agent = ResidualAgent(agent, build_base(cfg, spec, device, base_state), cfg.algo.residual_burn_in)

@@ -196,3 +196,49 @@ def bc_term(batch, policy_action: torch.Tensor, q_demo: torch.Tensor, q_policy: 
     mask = demo * passes
     loss = (mask * (policy_action - batch.action).pow(2).sum(-1)).sum() / n_demo
     return loss, {"bc_loss": loss.detach(), "q_filter_pass": (mask.sum() / n_demo).detach()}
+
+
+# -- pixel observations (model=cnn): one encoder, trained by the critic (SAC-AE, DrQ)
+def build_encoder(agent, model_cfg, obs_shape: tuple | None, device: torch.device) -> int | None:
+    """``agent.encoder`` (a :class:`lfd.models.cnn.PixelEncoder` for ``obs_shape``, or None for vector
+    observations); returns the width the actor and critic heads read (None: keep obs_dim)."""
+    agent.encoder = agent.encoder_target = None
+    if obs_shape is None:
+        return None
+    from lfd.models.cnn import PixelEncoder
+
+    agent.encoder = PixelEncoder(obs_shape, model_cfg.conv_layers, model_cfg.conv_channels,
+                                 model_cfg.encoder_features).to(device)
+    return agent.encoder.features
+
+
+def attach_encoder(agent, cfg) -> None:
+    """Give the encoder to the critic: its parameters join the critic's optimiser (only the critic's
+    loss trains it; the actor reads detached features) and a target copy sits beside the target critic."""
+    if agent.encoder is None:
+        return
+    agent.encoder_target = copy.deepcopy(agent.encoder).requires_grad_(False)
+    agent.critic_params = list(agent.critic.parameters()) + list(agent.encoder.parameters())
+    agent.critic_opt = adam(agent.critic_params, cfg.critic_lr)
+
+
+def encode_batch(agent, batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Pixel batches' features: (critic's s, with the encoder's graph; the actor's s, detached;
+    the actor's s' (online encoder, no graph); the target critic's s' (target encoder))."""
+    obs_critic = agent.encoder(batch.obs)
+    with torch.no_grad():
+        next_actor = agent.encoder(batch.next_obs)
+        next_target = agent.encoder_target(batch.next_obs)
+    return obs_critic, obs_critic.detach(), next_actor, next_target
+
+
+def encoder_state(agent) -> dict:
+    if agent.encoder is None:
+        return {}
+    return {"encoder": agent.encoder.state_dict(), "encoder_target": agent.encoder_target.state_dict()}
+
+
+def load_encoder_state(agent, state: dict) -> None:
+    if agent.encoder is not None:
+        agent.encoder.load_state_dict(state["encoder"])
+        agent.encoder_target.load_state_dict(state["encoder_target"])

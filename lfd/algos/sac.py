@@ -14,6 +14,13 @@ sample and b the batch's base action; log pi stays the density of tanh(u) in its
 so target_entropy = -dim(A) asks the residual for the relative spread a plain SAC policy has (its
 exploration shrinks with algo.residual_scale), and the clip at the bounds is not in log pi. The
 algo.residual_l2 penalty is on the mean residual scale tanh(mu(s)), so it leaves the spread to alpha.
+
+Pixel observations (model=cnn, ``obs_shape`` given): one conv encoder f (lfd/models/cnn.py) in front of
+both, as in SAC-AE (Yarats et al. 2019) and DrQ (Kostrikov et al. 2020). The critic reads f(s) and its
+loss trains f with the critic's optimiser; the actor reads f(s) detached, so L_pi and L_alpha never
+reach f; the target critic reads its own target encoder f' (Polyak-averaged with the critic's tau),
+and a' is drawn from pi(.|f(s')). (DrQ ties only the conv layers and gives the actor its own linear
+head; here the whole encoder, Linear + LayerNorm included, is the critic's.)
 """
 
 from __future__ import annotations
@@ -22,29 +29,39 @@ import math
 
 import torch
 
-from lfd.algos.common import (TanhGaussianActor, actor_step, adam, build_actor_critic, plus_base, polyak_update,
+from lfd.algos.common import (TanhGaussianActor, actor_step, adam, attach_encoder, build_actor_critic, build_encoder,
+                               encode_batch, encoder_state, load_encoder_state, plus_base, polyak_update,
                                residual_actor_options, step_on, td_target, uses_bc, weighted_td_loss)
 from lfd.data.storage import Batch
 
 
 class SAC:
-    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
+    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
+                 obs_shape: tuple | None = None):
         self.cfg, self.normalizer, self.device = cfg, normalizer, device
+        obs_dim = build_encoder(self, model_cfg, obs_shape, device) or obs_dim  # pixels: the heads read features
         actor = TanhGaussianActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation,
                                   **residual_actor_options(cfg))
         build_actor_critic(self, actor, 2, obs_dim, act_dim, model_cfg, cfg, device, actor_target=False)
+        attach_encoder(self, cfg)
         self.log_alpha = torch.tensor(math.log(cfg.init_alpha), device=device, requires_grad=True)
         self.target_entropy = float(-act_dim if cfg.target_entropy is None else cfg.target_entropy)
         self.alpha_opt = adam([self.log_alpha], cfg.alpha_lr)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False, base: torch.Tensor | None = None) -> torch.Tensor:
-        return plus_base(self.actor(self.normalizer(obs), deterministic)[0], base)
+        x = self.normalizer(obs) if self.encoder is None else self.encoder(obs)
+        return plus_base(self.actor(x, deterministic)[0], base)
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
         n = batch.obs.shape[0]
-        both = self.normalizer(torch.cat([batch.obs, batch.next_obs]))
-        obs, next_obs = both[:n], both[n:]
+        if self.encoder is None:
+            both = self.normalizer(torch.cat([batch.obs, batch.next_obs]))
+            obs, next_obs = both[:n], both[n:]
+            critic_obs, target_next_obs = obs, next_obs
+        else:  # pixels: the critic's features keep the encoder's graph, the actor's are detached
+            critic_obs, obs, next_actor_obs, target_next_obs = encode_batch(self, batch)
+            both = torch.cat([obs, next_actor_obs])
         alpha = self.log_alpha.detach().exp()
         # One actor pass over s and s' (as SB3, the policy's actions are drawn before the critic
         # step): a~ for the actor loss keeps its graph, a' for the target is detached.
@@ -53,9 +70,9 @@ class SAC:
         with torch.no_grad():
             next_action = plus_base(actions[n:].detach(), batch.next_base_action)
             next_log_prob = log_probs[n:].detach()
-            next_q = self.critic_target(next_obs, next_action).min(0).values - alpha * next_log_prob
+            next_q = self.critic_target(target_next_obs, next_action).min(0).values - alpha * next_log_prob
             target = td_target(batch, self.cfg.gamma, next_q)
-        q = self.critic(obs, batch.action)
+        q = self.critic(critic_obs, batch.action)
         critic_loss, self.td_error = weighted_td_loss(q, target, batch)
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
@@ -77,6 +94,8 @@ class SAC:
             step_on(alpha_loss, [self.log_alpha], self.alpha_opt)
             metrics["alpha_loss"] = alpha_loss.detach()
         polyak_update(self.critic_target, self.critic, self.cfg.tau)
+        if self.encoder is not None:
+            polyak_update(self.encoder_target, self.encoder, self.cfg.tau)
         return metrics
 
     @torch.no_grad()
@@ -88,7 +107,7 @@ class SAC:
         return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
                 "critic_target": self.critic_target.state_dict(), "log_alpha": self.log_alpha.detach(),
                 "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-                "alpha_opt": self.alpha_opt.state_dict()}
+                "alpha_opt": self.alpha_opt.state_dict(), **encoder_state(self)}
 
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])
@@ -99,3 +118,4 @@ class SAC:
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.alpha_opt.load_state_dict(state["alpha_opt"])
+        load_encoder_state(self, state)

@@ -10,6 +10,10 @@ Three changes to DDPG: twin critics with the minimum in the target, target polic
 
 As a residual policy (lfd/algos/residual.py) mu(s) is clip(b(s) + mu_r(s)) with the base action b
 of the batch (``batch.base_action``, ``batch.next_base_action``); the smoothing noise is on the total.
+
+Pixel observations (model=cnn, ``obs_shape`` given): one conv encoder f (lfd/models/cnn.py), trained by
+L_Q only (the critic's optimiser); mu reads f(s) detached, so L_mu never reaches f; the target actor
+and target critic read the target encoder's f'(s'), Polyak-averaged with the targets (SAC-AE, DrQ).
 """
 
 from __future__ import annotations
@@ -17,7 +21,8 @@ from __future__ import annotations
 
 import torch
 
-from lfd.algos.common import (DeterministicActor, actor_step, build_actor_critic, noisy_action, plus_base,
+from lfd.algos.common import (DeterministicActor, actor_step, attach_encoder, build_actor_critic, build_encoder,
+                               encode_batch, encoder_state, load_encoder_state, noisy_action, plus_base,
                                polyak_update, residual_actor_options, step_on, td_target, weighted_td_loss)
 from lfd.data.storage import Batch
 
@@ -25,15 +30,19 @@ from lfd.data.storage import Batch
 class TD3:
     n_critics = 2
 
-    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device):
+    def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
+                 obs_shape: tuple | None = None):
         self.cfg, self.normalizer, self.device = cfg, normalizer, device
+        obs_dim = build_encoder(self, model_cfg, obs_shape, device) or obs_dim  # pixels: the heads read features
         actor = DeterministicActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation,
                                    **residual_actor_options(cfg))
         build_actor_critic(self, actor, self.n_critics, obs_dim, act_dim, model_cfg, cfg, device, actor_target=True)
+        attach_encoder(self, cfg)
         self.updates = 0
 
     def act(self, obs: torch.Tensor, deterministic: bool = False, base: torch.Tensor | None = None) -> torch.Tensor:
-        return noisy_action(self.actor, self.normalizer(obs), self.cfg.exploration_noise, deterministic, base)
+        x = self.normalizer(obs) if self.encoder is None else self.encoder(obs)
+        return noisy_action(self.actor, x, self.cfg.exploration_noise, deterministic, base)
 
     def target_action(self, next_obs: torch.Tensor, next_base: torch.Tensor | None = None) -> torch.Tensor:
         action = plus_base(self.actor_target(next_obs), next_base)
@@ -42,11 +51,15 @@ class TD3:
         return (action + noise).clamp(-1.0, 1.0)
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
-        obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
+        if self.encoder is None:
+            obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
+            critic_obs = obs
+        else:  # pixels: the critic's features keep the encoder's graph, the actor's are detached
+            critic_obs, obs, _, next_obs = encode_batch(self, batch)
         with torch.no_grad():
             next_q = self.critic_target(next_obs, self.target_action(next_obs, batch.next_base_action)).min(0).values
             target = td_target(batch, self.cfg.gamma, next_q)
-        q = self.critic(obs, batch.action)
+        q = self.critic(critic_obs, batch.action)
         critic_loss, self.td_error = weighted_td_loss(q, target, batch)
         step_on(critic_loss, self.critic_params, self.critic_opt)
         metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean()}
@@ -60,6 +73,8 @@ class TD3:
                        residual if batch.base_action is not None else None)
             polyak_update(self.critic_target, self.critic, self.cfg.tau)
             polyak_update(self.actor_target, self.actor, self.cfg.tau)
+            if self.encoder is not None:
+                polyak_update(self.encoder_target, self.encoder, self.cfg.tau)
         return metrics
 
     @torch.no_grad()
@@ -71,9 +86,10 @@ class TD3:
         return {"actor": self.actor.state_dict(), "actor_target": self.actor_target.state_dict(),
                 "critic": self.critic.state_dict(), "critic_target": self.critic_target.state_dict(),
                 "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-                "updates": torch.tensor(self.updates)}
+                "updates": torch.tensor(self.updates), **encoder_state(self)}
 
     def load_state_dict(self, state: dict) -> None:
         for name in ("actor", "actor_target", "critic", "critic_target", "actor_opt", "critic_opt"):
             getattr(self, name).load_state_dict(state[name])
         self.updates = int(state["updates"])
+        load_encoder_state(self, state)

@@ -1,0 +1,44 @@
+"""The conv encoder for pixel observations (model=cnn, env.obs=pixels).
+
+SAC-AE's and DrQ's encoder (Yarats et al. 2019, "Improving Sample Efficiency in Model-Free RL from
+Images"; Kostrikov, Yarats, Fergus 2020, "Image Augmentation Is All You Need"): pixels / 255, then
+``conv_layers`` 3x3 convolutions of ``conv_channels`` each (the first with stride 2, the others
+stride 1, ReLU after each), flattened, a Linear layer to ``encoder_features``, LayerNorm and tanh.
+At 84x84 the convolutions leave 32 x 35 x 35; at 32x32, 32 x 9 x 9.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from lfd.errors import LfdError
+
+
+def conv_output_size(size: int, layers: int) -> int:
+    """Height (or width) after a stride-2 3x3 convolution and ``layers - 1`` stride-1 ones (no padding)."""
+    return (size - 3) // 2 + 1 - 2 * (layers - 1)
+
+
+class PixelEncoder(nn.Module):
+    """uint8-valued frames (B, C, H, W) as floats -> features (B, encoder_features) in [-1, 1]."""
+
+    def __init__(self, obs_shape: tuple, layers: int = 4, channels: int = 32, features: int = 50):
+        super().__init__()
+        if len(obs_shape) != 3:
+            raise LfdError(f"model=cnn reads images (C, H, W); this env's observation has shape {tuple(obs_shape)}")
+        c, h, w = (int(x) for x in obs_shape)
+        oh, ow = conv_output_size(h, layers), conv_output_size(w, layers)
+        if oh < 1 or ow < 1:
+            smallest = 2 * (2 * (layers - 1) + 1) + 1
+            raise LfdError(f"model=cnn: {w}x{h} frames are too small for {layers} 3x3 convolutions (stride 2, then 1): "
+                           f"env.pixels.width and height must be >= {smallest}")
+        convs: list[nn.Module] = [nn.Conv2d(c, channels, 3, stride=2), nn.ReLU()]
+        for _ in range(layers - 1):
+            convs += [nn.Conv2d(channels, channels, 3, stride=1), nn.ReLU()]
+        self.convs = nn.Sequential(*convs)
+        self.head = nn.Sequential(nn.Linear(channels * oh * ow, features), nn.LayerNorm(features), nn.Tanh())
+        self.features = features
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.head(self.convs(obs / 255.0).flatten(1))
