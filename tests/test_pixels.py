@@ -1,0 +1,234 @@
+"""Pixel observations (env.obs=pixels, model=cnn): frames, stacking, uint8 replay, the encoder's gradients,
+a tiny SAC run, and the one-line refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from lfd.algos.common import encode_batch
+from lfd.config import ModelConfig, SACConfig, TD3Config
+from lfd.data.storage import ReplayStorage, to_batch
+from lfd.envs.make import EnvSpec, make_env, make_vec_env
+from lfd.envs.pixels import PixelObservation
+from lfd.errors import LfdError
+from lfd.models.normalizer import RunningNormalizer
+
+SMALL = {"width": 32, "height": 32, "camera": None, "frame_stack": 3, "grayscale": False, "proprio": False}
+TINY_RUN = ["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.width=32",
+            "env.pixels.height=32", "trainer.total_steps=300", "algo.learning_starts=100"]
+FAST = ["model.hidden=[64,64]", "algo.batch_size=32", "trainer.eval_episodes=1"]  # keeps the run ~5 s on a CPU
+
+
+def env_cfg(env_id="InvertedPendulum-v5", num_envs=1, **pixels):
+    return OmegaConf.create({"id": env_id, "kwargs": {}, "max_episode_steps": None, "num_envs": num_envs,
+                             "vector_mode": "sync", "obs": "pixels", "pixels": {**SMALL, **pixels}})
+
+
+@pytest.fixture
+def pixel_env():
+    env = make_env(env_cfg())
+    yield env
+    env.close()
+
+
+def test_observations_are_stacked_uint8_frames_channels_first_with_the_state_in_info(pixel_env):
+    assert pixel_env.observation_space.shape == (9, 32, 32) and pixel_env.observation_space.dtype == np.uint8
+    obs, info = pixel_env.reset(seed=0)
+    assert obs.shape == (9, 32, 32) and obs.dtype == np.uint8 and obs.max() > 0
+    assert info["state"].shape == (4,)  # InvertedPendulum's qpos, qvel
+    spec = EnvSpec.of(pixel_env)
+    assert spec.pixels and spec.obs_shape == (9, 32, 32) and spec.obs_dtype == np.uint8
+    gray = make_env(env_cfg(grayscale=True, frame_stack=4))
+    try:
+        assert gray.reset(seed=0)[0].shape == (4, 32, 32)
+    finally:
+        gray.close()
+
+
+def test_reset_fills_the_stack_with_the_first_frame_and_steps_shift_it(pixel_env):
+    obs, _ = pixel_env.reset(seed=0)
+    np.testing.assert_array_equal(obs[0:3], obs[3:6])
+    np.testing.assert_array_equal(obs[3:6], obs[6:9])
+    frames = [obs]
+    for _ in range(3):
+        frames.append(pixel_env.step(np.array([3.0]))[0])  # push hard: the pole moves in the frame
+    np.testing.assert_array_equal(frames[1][0:3], frames[0][6:9])  # oldest first: the stack shifts by one frame
+    np.testing.assert_array_equal(frames[2][3:6], frames[1][6:9])
+    assert not np.array_equal(frames[3][6:9], frames[0][6:9])
+    again, _ = pixel_env.reset(seed=1)  # a new episode: every slot holds its first frame again
+    np.testing.assert_array_equal(again[0:3], again[6:9])
+
+
+def test_a_vector_env_autoresets_into_a_stack_of_the_reset_frame():
+    envs = make_vec_env(env_cfg(num_envs=2))
+    try:
+        obs, info = envs.reset(seed=0)
+        assert obs.shape == (2, 9, 32, 32) and obs.dtype == np.uint8 and info["state"].shape == (2, 4)
+        for _ in range(200):  # full pushes topple the pole within a few dozen steps
+            obs, _, terminated, truncated, info = envs.step(np.full((2, 1), 3.0))
+            if terminated.any():
+                break
+        i = int(np.flatnonzero(terminated)[0])
+        np.testing.assert_array_equal(obs[i, 0:3], obs[i, 6:9])  # same-step autoreset: the new episode's stack
+        assert info["final_obs"][i].shape == (9, 32, 32)
+    finally:
+        envs.close()
+
+
+def test_replay_stores_uint8_and_batches_are_float32():
+    storage = ReplayStorage(100, 2, (9, 32, 32), 1, obs_dtype=np.uint8)
+    frame_bytes = 9 * 32 * 32
+    assert storage.fields["obs"].dtype == np.uint8 and storage.fields["obs"].nbytes == 50 * 2 * frame_bytes
+    assert storage.fields["next_obs"].nbytes == 50 * 2 * frame_bytes
+    rng = np.random.default_rng(0)
+    rows = []
+    for _ in range(5):
+        row = {"obs": rng.integers(0, 256, (2, 9, 32, 32), dtype=np.uint8),
+               "next_obs": rng.integers(0, 256, (2, 9, 32, 32), dtype=np.uint8),
+               "action": rng.uniform(-1, 1, (2, 1)), "reward": np.ones(2), "terminated": np.zeros(2)}
+        storage.add(row, np.zeros(2, bool))
+        rows.append(row)
+    batch = to_batch(storage, np.array([0, 3, 4]), np.array([1, 0, 1]), None, None, torch.device("cpu"))
+    assert batch.obs.dtype == torch.float32 and batch.obs.shape == (3, 9, 32, 32)
+    np.testing.assert_array_equal(batch.obs[1].numpy(), rows[3]["obs"][0].astype(np.float32))
+    np.testing.assert_array_equal(batch.next_obs[2].numpy(), rows[4]["next_obs"][1].astype(np.float32))
+
+    state = storage.state_dict()  # a checkpoint round trip keeps uint8
+    assert state["obs"].dtype == torch.uint8 and state["next_obs"].dtype == torch.uint8
+    restored = ReplayStorage(100, 2, (9, 32, 32), 1, obs_dtype=np.uint8)
+    restored.load_state_dict(state)
+    assert restored.fields["obs"].dtype == np.uint8 and restored.rows_written == 5
+    np.testing.assert_array_equal(restored.fields["obs"][:5], storage.fields["obs"][:5])
+    np.testing.assert_array_equal(restored.fields["next_obs"][:5], storage.fields["next_obs"][:5])
+    with pytest.raises(LfdError, match="uint8"):
+        ReplayStorage(100, 2, (9, 32, 32), 1).load_state_dict(state)  # a float32 replay refuses it
+
+
+def _agent(cls, cfg, shape=(9, 32, 32)):
+    model = ModelConfig(name="cnn", hidden=[32, 32])
+    return cls(cfg, model, int(np.prod(shape)), 1, RunningNormalizer(1, enabled=False), torch.device("cpu"),
+               obs_shape=shape)
+
+
+def _pixel_batch(n=8, shape=(9, 32, 32)):
+    storage = ReplayStorage(n, 1, shape, 1, obs_dtype=np.uint8)
+    rng = np.random.default_rng(0)
+    for _ in range(n):
+        storage.add({"obs": rng.integers(0, 256, (1, *shape), dtype=np.uint8),
+                     "next_obs": rng.integers(0, 256, (1, *shape), dtype=np.uint8),
+                     "action": rng.uniform(-1, 1, (1, 1)), "reward": rng.normal(size=1), "terminated": np.zeros(1)},
+                    np.zeros(1, bool))
+    return to_batch(storage, np.arange(n), np.zeros(n, np.int64), None, None, torch.device("cpu"))
+
+
+@pytest.mark.parametrize("cls, cfg", [("sac", SACConfig), ("td3", TD3Config)])
+def test_the_encoder_learns_from_the_critic_loss_and_not_from_the_actor_loss(cls, cfg):
+    from lfd.algos.sac import SAC
+    from lfd.algos.td3 import TD3
+
+    cls = {"sac": SAC, "td3": TD3}[cls]
+    torch.manual_seed(0)
+    batch = _pixel_batch()
+    agent = _agent(cls, cfg(batch_size=8, policy_delay=1) if cfg is TD3Config else cfg(batch_size=8))
+    encoder_ids = {id(p) for p in agent.encoder.parameters()}
+    assert encoder_ids <= {id(p) for p in agent.critic_params}  # the critic's optimiser steps the encoder
+    assert not encoder_ids & {id(p) for p in agent.actor_params}  # the actor's never does
+
+    # The actor's features are detached: its loss has no path to the encoder at all.
+    _, actor_obs, _, _ = encode_batch(agent, batch)
+    assert not actor_obs.requires_grad
+    action = agent.actor(actor_obs)[0] if cls is SAC else agent.actor(actor_obs)
+    actor_loss = -agent.critic(actor_obs, action).min(0).values.mean()
+    grads = torch.autograd.grad(actor_loss, list(agent.encoder.parameters()), allow_unused=True)
+    assert all(g is None for g in grads)
+    critic_obs, _, _, _ = encode_batch(agent, batch)
+    critic_loss = (agent.critic(critic_obs, batch.action) - batch.reward).pow(2).mean()
+    grads = torch.autograd.grad(critic_loss, list(agent.encoder.parameters()))
+    assert all(g is not None for g in grads) and sum(g.abs().sum() for g in grads) > 0
+
+    # Whole updates: with the critic's step size 0 the encoder does not move; with the actor's 0 it does.
+    def moved(actor_lr, critic_lr):
+        a = _agent(cls, cfg(batch_size=8, actor_lr=actor_lr, critic_lr=critic_lr,
+                            **({"policy_delay": 1} if cfg is TD3Config else {})))
+        before = [p.detach().clone() for p in a.encoder.parameters()]
+        a.update(batch)
+        return any(not torch.equal(b, p) for b, p in zip(before, a.encoder.parameters()))
+
+    assert not moved(actor_lr=1e-2, critic_lr=0.0)
+    assert moved(actor_lr=0.0, critic_lr=1e-2)
+
+
+def test_the_target_encoder_follows_slowly_and_the_agent_state_round_trips():
+    from lfd.algos.sac import SAC
+
+    torch.manual_seed(0)
+    agent = _agent(SAC, SACConfig(batch_size=8, tau=0.5))
+    agent.update(_pixel_batch())
+    online = torch.cat([p.flatten() for p in agent.encoder.parameters()])
+    target = torch.cat([p.flatten() for p in agent.encoder_target.parameters()])
+    assert not torch.equal(online, target)
+    state = agent.state_dict()
+    assert "encoder" in state and "encoder_target" in state
+    other = _agent(SAC, SACConfig(batch_size=8))
+    other.load_state_dict(state)
+    obs = _pixel_batch().obs[:2]
+    torch.testing.assert_close(other.act(obs, deterministic=True), agent.act(obs, deterministic=True))
+
+
+def test_a_tiny_sac_run_from_pixels_trains_evaluates_and_checkpoints_a_uint8_replay(lfd):
+    result = lfd("train", *TINY_RUN, *FAST)
+    assert result.code == 0, result.err
+    replay = torch.load(result.run_dir / "checkpoints" / "step_300" / "replay.pt")
+    assert replay["obs"].dtype == torch.uint8 and tuple(replay["obs"].shape[2:]) == (9, 32, 32)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.camera=nope"],
+     "env.pixels.camera=nope: InvertedPendulum-v5's model has no such camera; its cameras: none"),
+    (["algo=dqn", "env=cartpole", "model=cnn"], "model=cnn reads images; env cartpole"),
+    (["algo=sac", "env=inverted_pendulum", "env.obs=pixels"], "model=mlp is a fully connected network for "
+                                                               "vectors: use model=cnn"),
+    (["algo=sac_her", "env=fetch_reach", "env.obs=pixels", "model=cnn"],
+     "env.obs=pixels on a goal env (FetchReach-v4) is not supported yet"),
+    (["algo=dqn", "env=cartpole", "env.obs=pixels", "model=cnn"], "CartPole-v1 (CartPoleEnv) is not one"),
+    (["algo=ppo", "env=inverted_pendulum", "env.obs=pixels", "model=cnn"], "algo=sac|td3 for now"),
+    (["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.width=8"],
+     "must be >= 15"),
+    (["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.proprio=true"],
+     "proprio=true (the state vector beside the frames) is not supported yet"),
+    (["algo=sac", "env=inverted_pendulum", "env.obs=video"], "unknown env.obs 'video'; valid: pixels, state"),
+])
+def test_bad_pixel_settings_are_one_line_errors(lfd, overrides, message):
+    result = lfd("train", *overrides)
+    assert result.code != 0
+    lines = [line for line in result.err.splitlines() if line.strip()]
+    assert len(lines) == 1 and message in lines[0], result.err
+    assert not result.run_dirs
+
+
+def test_a_camera_the_model_has_renders_and_one_it_lacks_lists_them():
+    env = make_env(env_cfg("Hopper-v5", camera="track"))
+    try:
+        assert env.reset(seed=0)[0].shape == (9, 32, 32)
+    finally:
+        env.close()
+    with pytest.raises(LfdError, match="its cameras: track"):
+        make_env(env_cfg("Hopper-v5", camera="side"))
+
+
+def test_a_renderer_that_cannot_start_names_egl_and_osmesa(monkeypatch, pixel_env):
+    wrapper = pixel_env
+    while not isinstance(wrapper, PixelObservation):
+        wrapper = wrapper.env
+
+    def broken():
+        raise RuntimeError("Cannot initialize a EGL device display")
+
+    monkeypatch.setattr(wrapper.env, "render", broken)
+    with pytest.raises(LfdError) as info:
+        pixel_env.reset(seed=0)
+    text = str(info.value)
+    assert "MUJOCO_GL=egl" in text and "MUJOCO_GL=osmesa" in text and "\n" not in text
