@@ -11,6 +11,7 @@ from lfd.config import (ActorCriticConfig, BCRNNConfig, EnsembleDynamicsConfig, 
 from lfd.envs.experts import has_continuous_scripted_expert
 from lfd.envs.make import EnvSpec
 from lfd.errors import LfdError, one_of
+from lfd.models.cnn import AUGMENTATIONS
 from lfd.models.normalizer import RunningNormalizer
 from lfd.registry import ALGORITHMS, ENV_LOOPS, lookup
 from lfd.rewards import check_reward_config
@@ -54,6 +55,12 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
     if cfg.model.name == "cnn" and not spec.pixels:
         raise LfdError(f"model=cnn reads images; env {cfg.env.name} ({cfg.env.id}) observes a vector of shape "
                        f"{spec.obs_shape}: use model=mlp, or env.obs=pixels on a MuJoCo env")
+    augment = getattr(cfg.algo, "augment", "none")
+    if augment not in AUGMENTATIONS:
+        raise one_of("algo.augment", augment, AUGMENTATIONS)
+    if augment != "none" and not spec.pixels:
+        raise LfdError(f"algo.augment={augment} shifts image observations; env {cfg.env.name} observes a vector: "
+                       "use algo.augment=none, or env.obs=pixels model=cnn")
     if not spec.pixels:
         return
     if cfg.model.name != "cnn":

@@ -138,6 +138,9 @@ class ActorCriticConfig(OffPolicyConfig):
     # weight of the mean squared residual (in [-1, 1] action units) in the actor loss: the residual moves only
     # where the critic's gain outweighs it (the HER baselines' action_l2, 1.0, which Silver et al. kept)
     residual_l2: float = 1.0
+    # env.obs=pixels (sac, td3): none | shift (DrQ, Kostrikov et al. 2020: every sampled obs and next_obs padded
+    # by 4 pixels, border repeated, and randomly cropped back, independently per row; one draw, K = M = 1)
+    augment: str = "none"
 
 
 @dataclass

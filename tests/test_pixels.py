@@ -232,3 +232,32 @@ def test_a_renderer_that_cannot_start_names_egl_and_osmesa(monkeypatch, pixel_en
         pixel_env.reset(seed=0)
     text = str(info.value)
     assert "MUJOCO_GL=egl" in text and "MUJOCO_GL=osmesa" in text and "\n" not in text
+
+
+def test_random_shift_pads_with_the_border_and_crops_back_at_a_random_offset():
+    from lfd.models.cnn import random_shift
+
+    torch.manual_seed(0)
+    x = torch.arange(2 * 6 * 16 * 16, dtype=torch.float32).reshape(2, 6, 16, 16)
+    out = random_shift(x, pad=4)
+    assert out.shape == x.shape
+    padded = torch.nn.functional.pad(x, (4, 4, 4, 4), mode="replicate")
+    for i in range(2):  # each row is one crop of its padded frames, the same offset for every channel
+        offsets = [(dy, dx) for dy in range(9) for dx in range(9)
+                   if torch.equal(out[i], padded[i, :, dy:dy + 16, dx:dx + 16])]
+        assert len(offsets) == 1
+    shifts = {tuple(random_shift(x[:1], 4)[0, 0, 8, 8:10].tolist()) for _ in range(30)}
+    assert len(shifts) > 1  # offsets vary from draw to draw
+
+
+def test_augment_shift_updates_a_pixel_agent_and_is_refused_on_vector_observations(lfd):
+    from lfd.algos.sac import SAC
+
+    torch.manual_seed(0)
+    agent = _agent(SAC, SACConfig(batch_size=8, augment="shift"))
+    metrics = agent.update(_pixel_batch())
+    assert torch.isfinite(metrics["critic_loss"])
+    result = lfd("train", "algo=sac", "env=pendulum", "algo.augment=shift")
+    assert result.code != 0 and "algo.augment=shift shifts image observations" in result.err
+    result = lfd("train", *TINY_RUN, *FAST, "algo.augment=crop")
+    assert result.code != 0 and "unknown algo.augment 'crop'; valid: none, shift" in result.err

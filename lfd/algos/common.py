@@ -224,11 +224,17 @@ def attach_encoder(agent, cfg) -> None:
 
 def encode_batch(agent, batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Pixel batches' features: (critic's s, with the encoder's graph; the actor's s, detached;
-    the actor's s' (online encoder, no graph); the target critic's s' (target encoder))."""
-    obs_critic = agent.encoder(batch.obs)
+    the actor's s' (online encoder, no graph); the target critic's s' (target encoder)). With
+    ``algo.augment=shift`` s and s' are randomly shifted first (DrQ), the same s for critic and actor."""
+    obs, next_obs = batch.obs, batch.next_obs
+    if getattr(agent.cfg, "augment", "none") == "shift":  # DrQ: a fresh random shift of s and of s'
+        from lfd.models.cnn import random_shift
+
+        obs, next_obs = random_shift(obs), random_shift(next_obs)
+    obs_critic = agent.encoder(obs)
     with torch.no_grad():
-        next_actor = agent.encoder(batch.next_obs)
-        next_target = agent.encoder_target(batch.next_obs)
+        next_actor = agent.encoder(next_obs)
+        next_target = agent.encoder_target(next_obs)
     return obs_critic, obs_critic.detach(), next_actor, next_target
 
 

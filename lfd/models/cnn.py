@@ -42,3 +42,21 @@ class PixelEncoder(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.head(self.convs(obs / 255.0).flatten(1))
+
+
+AUGMENTATIONS = ("none", "shift")  # algo.augment
+
+
+def random_shift(obs: torch.Tensor, pad: int = 4) -> torch.Tensor:
+    """DrQ's image augmentation (Kostrikov, Yarats, Fergus 2020): pad each frame by ``pad`` pixels,
+    repeating the border (replicate), and crop it back to (H, W) at a random integer offset in
+    [0, 2 pad] per sample (the same offset for every channel, so a stack shifts as one). (B, C, H, W)."""
+    n, c, h, w = obs.shape
+    padded = torch.nn.functional.pad(obs, (pad, pad, pad, pad), mode="replicate")
+    dy = torch.randint(0, 2 * pad + 1, (n, 1), device=obs.device)
+    dx = torch.randint(0, 2 * pad + 1, (n, 1), device=obs.device)
+    rows = (torch.arange(h, device=obs.device)[None] + dy)[:, None, :, None]  # (n, 1, h, 1)
+    cols = (torch.arange(w, device=obs.device)[None] + dx)[:, None, None, :]  # (n, 1, 1, w)
+    batch = torch.arange(n, device=obs.device)[:, None, None, None]
+    channel = torch.arange(c, device=obs.device)[None, :, None, None]
+    return padded[batch, channel, rows, cols]
