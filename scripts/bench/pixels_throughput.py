@@ -1,0 +1,95 @@
+"""Issue 17's first measurement: what pixels cost against state on InvertedPendulum-v5.
+
+    MUJOCO_GL=egl python scripts/bench/pixels_throughput.py [steps=3000] [render_steps=2000] [size=84] [device=cpu]
+
+Two numbers, each for env.obs=pixels and env.obs=state, and their ratio (pixels / state):
+
+1. rendering: env steps/s of one env stepped with random actions (no learning), i.e. frames/s of
+   MuJoCo's offscreen renderer at ``size`` x ``size`` with 3 stacked frames, against plain stepping;
+2. training: the median env steps/s `lfd train algo=sac` logs after learning starts (1 torch thread,
+   only the final evaluation, no checkpoints), model=cnn on pixels and model=mlp on state, with
+   ``algo.learning_starts=500`` and ``steps`` env steps each.
+
+Run it on a quiet machine: the result records the load average before and after (a busy core
+halves the numbers). Results go to bench/results/pixels_throughput-*.json.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import ROOT, train_sps, write_result  # noqa: E402
+
+ENV = "inverted_pendulum"
+
+
+def render_rate(obs: str, steps: int, size: int) -> float:
+    """Env steps/s of one env under random actions (pixels: each step renders a frame)."""
+    from omegaconf import OmegaConf
+
+    from lfd.envs.make import make_env
+
+    cfg = OmegaConf.create({"id": "InvertedPendulum-v5", "kwargs": {}, "max_episode_steps": None, "obs": obs,
+                            "pixels": {"width": size, "height": size, "camera": None, "frame_stack": 3,
+                                       "grayscale": False, "proprio": False}})
+    env = make_env(cfg)
+    try:
+        env.reset(seed=0)
+        env.action_space.seed(0)
+        start = time.perf_counter()
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            if terminated or truncated:
+                env.reset()
+        return steps / (time.perf_counter() - start)
+    finally:
+        env.close()
+
+
+def train_rate(obs: str, steps: int, size: int, device: str, runs_root: Path) -> float:
+    model = ["model=cnn", f"env.pixels.width={size}", f"env.pixels.height={size}"] if obs == "pixels" else ["model=mlp"]
+    cmd = [sys.executable, "-m", "cli.main", "train", "algo=sac", f"env={ENV}", f"env.obs={obs}", *model,
+           f"trainer.total_steps={steps}", "algo.learning_starts=500", "trainer.eval_every=0",
+           "trainer.eval_episodes=1", "trainer.checkpoint_every=0", "trainer.save_replay=false",
+           "trainer.log_every=500", "threads=1", f"device={device}", f"runs_root={runs_root}", "logger.live=plain",
+           "logger.tensorboard=false"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "WANDB_MODE": "disabled",
+           "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr[-1500:]}")
+    (run_dir,) = re.findall(r"\] - run (\S+): eval return", proc.stdout + proc.stderr)[-1:]
+    return train_sps(Path(run_dir))
+
+
+def main(argv: list[str]) -> None:
+    args = dict(a.split("=", 1) for a in argv)
+    steps, render_steps = int(args.get("steps", 3000)), int(args.get("render_steps", 2000))
+    size, device = int(args.get("size", 84)), args.get("device", "cpu")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    load_before = os.getloadavg()
+    runs_root = ROOT / "bench" / "work" / "pixels_throughput"
+    result: dict = {"env": ENV, "size": size, "frame_stack": 3, "device": device, "steps": steps,
+                    "render_steps": render_steps}
+    for kind, measure in (("render", lambda obs: render_rate(obs, render_steps, size)),
+                          ("train", lambda obs: train_rate(obs, steps, size, device, runs_root))):
+        rates = {obs: measure(obs) for obs in ("state", "pixels")}
+        ratio = rates["pixels"] / rates["state"]
+        result[kind] = {"state_sps": round(rates["state"], 1), "pixels_sps": round(rates["pixels"], 1),
+                        "pixels_over_state": round(ratio, 3)}
+        label = "frames/s (env steps/s, no learning)" if kind == "render" else "training env steps/s (SAC)"
+        print(f"{kind}: {label}: state {rates['state']:.0f}, pixels {rates['pixels']:.0f}, "
+              f"pixels / state {ratio:.3f}", flush=True)
+    result["load_average_before"] = [round(x, 2) for x in load_before]
+    result["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    write_result("pixels_throughput", result)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
