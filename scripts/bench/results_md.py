@@ -45,6 +45,13 @@ REFERENCES = {
                         "predicts the real system better than either alone",
     "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe",
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
+    "exploration_mountain_car": "RL Zoo's tuned DQN reaches -100.8 at 120k steps; issue 16 found plain DQN here never "
+                                "within 10% of the scripted expert in 50k",
+    "exploration_mountain_car_continuous": "RL Zoo's SAC needs gSDE and tuned noise for 94.7 at 50k; issue 16's "
+                                           "target: >= 90 within 50k with a bonus and default noise",
+    "exploration_gail_mountain_car": "issue 16: GAIL from 4 demos scored 0.00 scaled; target >= 0.9 with a bonus",
+    "exploration_noisy_tv": "Burda et al. (2018), Savinov et al. (2018): prediction-error curiosity is drawn to a "
+                            "noisy TV; RND and episodic curiosity less so",
     "ilqr_lqr": "anassinator/ilqr's pendulum example: 166 iterations, cost 1632 -> 706, final angle 0.043 rad "
                 "(dt 0.02, N 300, torque squashed to [-1, 1], its own cost: only iterations and angle compare)",
 }
@@ -223,6 +230,20 @@ def section_pets(d: dict) -> list[str]:
     return out
 
 
+def section_exploration(d: dict) -> list[str]:
+    """One row per (algo, variant) of an exploration suite (scripts/bench/exploration.py)."""
+    out = ["| algo | variant | return, IQM [95% CI] (mean of last 3 evals) | at step | first eval at target, per seed "
+           "| scaled IQM | TV on (last quarter), per seed |", "|---|---|---|---|---|---|---|"]
+    for algo, variants in d["results"].items():
+        for name, row in variants.items():
+            h = row["headline"]
+            tv = row.get("tv_on_fraction")
+            out.append(f"| {algo} | {name} | {iqm_cell(h)} | {h['final_step']} | "
+                       f"{list(row.get('first_step_at_target', {}).values()) or '-'} | {fmt(row.get('scaled_iqm'))} | "
+                       f"{[fmt(v, 2) for v in tv.values()] if tv else '-'} |")
+    return out
+
+
 def section_residual_physics(d: dict) -> list[str]:
     a = d["args"]
     ks = sorted(next(iter(d["table"].values())), key=int)
@@ -243,7 +264,9 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "pets": section_pets, "rl_demos_fetch_dr": section_variants,
-            "residual_physics": section_residual_physics}
+            "residual_physics": section_residual_physics,
+            **{f"exploration_{suite}": section_exploration
+               for suite in ("mountain_car", "mountain_car_continuous", "gail_mountain_car", "noisy_tv")}}
 
 
 def render(found: dict[str, list[Path]]) -> str:
