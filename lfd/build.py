@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from lfd.algos.residual import PolicyBase, ResidualAgent, ScriptedBase, saved_base
-from lfd.config import (ActorCriticConfig, BCRNNConfig, EnsembleDynamicsConfig, OffPolicyConfig, OnPolicyConfig,
+from lfd.config import (ActorCriticConfig, BCRNNConfig, HBCConfig, EnsembleDynamicsConfig, OffPolicyConfig, OnPolicyConfig,
                         PETSConfig, as_dict, from_saved)
 from lfd.envs.experts import has_continuous_scripted_expert
 from lfd.envs.make import EnvSpec
@@ -194,7 +194,7 @@ def check_base_fits(meta: dict, spec: EnvSpec, ckpt) -> None:
                        "continuous ones")
     # A recurrent policy acts on its observation history, which replay batches do not carry.
     algo = meta["config"].get("algo", {}).get("name", "?")
-    if algo in ALGORITHMS and issubclass(ALGORITHMS[algo].schema, BCRNNConfig):
+    if algo in ALGORITHMS and issubclass(ALGORITHMS[algo].schema, (BCRNNConfig, HBCConfig)):
         raise LfdError(f"algo.residual_path: {ckpt} is a recurrent policy ({algo}); a residual's base must act "
                        "on one observation (bc, dagger or an RL run)")
     trained = (meta.get("obs_dim"), meta.get("act_dim"))

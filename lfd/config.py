@@ -428,6 +428,23 @@ class BCRNNConfig(BCConfig):
 
 
 @dataclass
+class HBCConfig(BCConfig):
+    """Hierarchical BC (robomimic's HBC, Mandlekar et al. 2020): a cVAE proposes a subgoal (the
+    observation ``subgoal_horizon`` steps ahead) every ``subgoal_horizon`` steps; a goal-conditioned
+    BC policy (model.hidden, algo.policy as for bc) acts towards it. Both train together on the demos;
+    early stopping watches the low level's held-out action error given the true future observation."""
+
+    name: str = "hbc"
+    subgoal_horizon: int = 10  # k: subgoals are s_{t+k} (clipped at the episode's end); a new one every k steps
+    latent: int = 16  # z's size in the cVAE q(z | s_t, s_{t+k}), p(s_{t+k} | s_t, z); its prior is N(0, I)
+    kl_weight: float = 0.1  # beta in  loss = ||s_{t+k} - decode(s_t, z)||^2 + beta * KL(q || N(0, I))
+    vae_hidden: list[int] = field(default_factory=lambda: [256, 256])  # hidden widths of the encoder and decoder
+    # Acting: mean decodes z = 0 (the prior's mean) when acting deterministically (evaluation) and samples
+    # z ~ N(0, I) otherwise | sample: always samples z (plain HBC: one sample, no value function to pick)
+    subgoal: str = "mean"
+
+
+@dataclass
 class DAggerConfig(BCConfig):
     """DAgger: ``initial_updates`` on the first data, then rounds of rolling out, labelling and
     ``updates_per_iteration`` updates until trainer.total_steps updates are spent."""
@@ -771,6 +788,7 @@ class TrainConfig:
 
 ALGO_SCHEMAS = {"ppo": PPOConfig, "trpo": TRPOConfig, "sac": SACConfig, "td3": TD3Config, "ddpg": DDPGConfig,
                 "ddpgfd": DDPGfDConfig, "dqn": DQNConfig, "dqfd": DQfDConfig, "bc": BCConfig, "bc_rnn": BCRNNConfig,
+                "hbc": HBCConfig,
                 "dagger": DAggerConfig, "lqr": LQRConfig, "ilqr": ILQRConfig, "pets": PETSConfig,
                 "mbpo": MBPOConfig, "bootstrapped_dqn": BootstrappedDQNConfig}
 
@@ -818,6 +836,7 @@ RANGES: dict[str, tuple] = {
     "rollout_batch": (1, None, False), "model_retain_epochs": (1, None, False), "epoch_length": (1, None, False),
     "heads": (1, None, False), "mask_prob": (0.0, 1.0, True), "noisy_tv_dims": (1, None, False),
     "width": (1, None, False), "height": (1, None, False), "frame_stack": (1, None, False),
+    "subgoal_horizon": (1, None, False), "kl_weight": (0.0, None, False),
     "conv_layers": (1, None, False), "conv_channels": (1, None, False), "encoder_features": (1, None, False),
 }
 

@@ -22,6 +22,7 @@ from lfd.algos.ddpg import DDPG
 from lfd.algos.ddpgfd import DDPGfD
 from lfd.algos.dqfd import DQfD
 from lfd.algos.dqn import DQN
+from lfd.algos.hbc import HBC
 from lfd.algos.ilqr import ILQR
 from lfd.algos.lqr import LQR
 from lfd.algos.pets import PETS
@@ -30,7 +31,7 @@ from lfd.algos.sac import SAC
 from lfd.algos.td3 import TD3
 from lfd.algos.trpo import TRPO
 from lfd.config import (BCConfig, BCRNNConfig, BootstrappedDQNConfig, DAggerConfig, DDPGConfig, DDPGfDConfig,
-                        DQfDConfig, DQNConfig, ILQRConfig, LQRConfig, MBPOConfig, PETSConfig, PPOConfig, SACConfig, TD3Config, TRPOConfig)
+                        DQfDConfig, DQNConfig, HBCConfig, ILQRConfig, LQRConfig, MBPOConfig, PETSConfig, PPOConfig, SACConfig, TD3Config, TRPOConfig)
 from lfd.errors import one_of
 
 
@@ -69,6 +70,8 @@ ALGORITHMS: dict[str, AlgoEntry] = {
     "bootstrapped_dqn": AlgoEntry(BootstrappedDQN, BootstrappedDQNConfig, "off_policy", "discrete"),
     "bc": AlgoEntry(BC, BCConfig, "offline", "any"),
     "bc_rnn": AlgoEntry(BCRNN, BCRNNConfig, "offline", "continuous"),
+    # a cVAE subgoal proposer over a goal-conditioned BC policy (lfd/algos/hbc.py)
+    "hbc": AlgoEntry(HBC, HBCConfig, "offline", "continuous"),
     "dagger": AlgoEntry(BC, DAggerConfig, "dagger", "any"),
     "lqr": AlgoEntry(LQR, LQRConfig, "planning", "continuous"),  # known dynamics: dynamics=true
     "ilqr": AlgoEntry(ILQR, ILQRConfig, "planning", "continuous"),

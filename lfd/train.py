@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 
 from lfd.algos.residual import saved_base
 from lfd.build import build_agent, build_policy, check_compatible, resolve_device, uses_demos
-from lfd.config import BCRNNConfig, as_dict, from_saved, typed
+from lfd.config import BCRNNConfig, HBCConfig, as_dict, from_saved, typed
 from lfd.data.demos import load_demos
 from lfd.data.samplers import build_sampler
 from lfd.data.storage import ReplayStorage
@@ -244,10 +244,11 @@ def _imitation_parts(run, agent, policy, normalizer, eval_env, rng, logger) -> d
 
 def build_offline(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
                   adr=None):
-    """BC and BC-RNN from demos, with whole episodes held out for early stopping."""
+    """BC, BC-RNN and HBC from demos, with whole episodes held out for early stopping."""
     demos = build_demos(cfg, eval_env, normalizer)
     window = cfg.algo.window if isinstance(cfg.algo, BCRNNConfig) else 1
-    train_data, holdout = split_episodes(demos, spec, cfg.algo.holdout_fraction, rng, window)
+    horizon = cfg.algo.subgoal_horizon if isinstance(cfg.algo, HBCConfig) else None  # hbc: future observations
+    train_data, holdout = split_episodes(demos, spec, cfg.algo.holdout_fraction, rng, window, horizon)
     return OfflineBCLoop(cfg, train_data=train_data, holdout=holdout,
                          **_imitation_parts(run, agent, policy, normalizer, eval_env, rng, logger))
 

@@ -2,7 +2,9 @@
 
 Observations are policy inputs (goal envs: observation ++ desired goal); actions are in the
 networks' [-1, 1] units, or (N, 1) float indices for discrete actions. With ``window > 1`` a sample is the last ``window`` observations of its
-episode, padded at the start by repeating the first observation.
+episode, padded at the start by repeating the first observation. :class:`SubgoalData` (algo=hbc)
+adds each step's future observations: the subgoal ``horizon`` steps ahead and a goal j <= horizon
+steps ahead, both clipped at the episode's last stored observation.
 """
 
 from __future__ import annotations
@@ -17,6 +19,12 @@ import torch
 class BCBatch:
     obs: torch.Tensor  # (B, obs_dim), or (B, window, obs_dim) for recurrent policies
     action: torch.Tensor  # (B, act_dim) in [-1, 1], or (B, 1) float indices for discrete actions
+
+
+@dataclass
+class HBCBatch(BCBatch):
+    subgoal: torch.Tensor  # (B, obs_dim): the observation `horizon` steps ahead (the cVAE's target)
+    goal: torch.Tensor  # (B, obs_dim): the observation j in [1, horizon] steps ahead (the low level's goal)
 
 
 class SupervisedData:
@@ -59,8 +67,43 @@ class SupervisedData:
         return self.batch(np.arange(len(self.obs)), device)
 
 
-def split_episodes(demos, spec, holdout_fraction: float, rng: np.random.Generator, window: int):
-    """Train and held-out sets by whole episodes (steps of one episode are strongly correlated)."""
+class SubgoalData(SupervisedData):
+    """Steps with their future observations (HBC): ``subgoal`` is s_{t+k} (k = ``horizon``), ``goal``
+    s_{t+j} with j drawn uniformly from 1..k per sample (the distances the low level meets while it
+    heads to a subgoal proposed k steps apart); both stop at the episode's last stored observation.
+    ``all()`` (the held-out check) uses j = k, so it is deterministic."""
+
+    def __init__(self, obs: np.ndarray, actions: np.ndarray, episode_starts: np.ndarray, horizon: int):
+        super().__init__(obs, actions, episode_starts)
+        self.horizon = horizon
+        bounds = list(episode_starts) + [len(self.obs)]
+        ends = np.zeros(len(self.obs), dtype=np.int64)
+        for s, e in zip(bounds[:-1], bounds[1:]):
+            ends[s:e] = e - 1
+        self.ends = ends
+
+    def extend(self, obs: np.ndarray, actions: np.ndarray) -> None:
+        raise NotImplementedError("SubgoalData holds a fixed dataset")
+
+    def batch(self, index: np.ndarray, device="cpu", ahead: np.ndarray | None = None) -> HBCBatch:
+        ahead = np.full(len(index), self.horizon) if ahead is None else ahead
+        far = np.minimum(index + self.horizon, self.ends[index])
+        near = np.minimum(index + ahead, self.ends[index])
+
+        def t(x):
+            return torch.from_numpy(x).to(device)
+
+        return HBCBatch(t(self.obs[index]), t(self.actions[index]), t(self.obs[far]), t(self.obs[near]))
+
+    def sample(self, rng: np.random.Generator, batch_size: int, device="cpu") -> HBCBatch:
+        index = rng.integers(0, len(self.obs), size=batch_size)
+        return self.batch(index, device, rng.integers(1, self.horizon + 1, size=batch_size))
+
+
+def split_episodes(demos, spec, holdout_fraction: float, rng: np.random.Generator, window: int,
+                   horizon: int | None = None):
+    """Train and held-out sets by whole episodes (steps of one episode are strongly correlated);
+    with ``horizon``, :class:`SubgoalData` (algo=hbc) instead of windows."""
     slices = demos.episode_slices()
     n_hold = int(round(holdout_fraction * len(slices)))
     if holdout_fraction > 0 and len(slices) >= 2:
@@ -75,6 +118,8 @@ def split_episodes(demos, spec, holdout_fraction: float, rng: np.random.Generato
         obs = np.concatenate([demos.obs[slices[i]] for i in ids])
         act = np.concatenate([demos.actions[slices[i]] for i in ids])
         starts = np.cumsum([0] + [slices[i].stop - slices[i].start for i in ids[:-1]])
+        if horizon is not None:
+            return SubgoalData(obs, spec.to_stored_action(act), starts, horizon)
         return SupervisedData(obs, spec.to_stored_action(act), starts, window)
 
     return take(train), take(hold)
