@@ -118,6 +118,10 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
     if entry.loop == "offline" and not cfg.demos.dataset:
         raise LfdError(f"algo {cfg.algo.name} learns from demonstrations: give demos=<dataset id> "
                        "(make one with `lfd demos collect`)")
+    if isinstance(cfg.algo, HBCConfig):
+        from lfd.algos.hbc import check_config
+
+        check_config(cfg.algo)
     if isinstance(cfg.algo, OffPolicyConfig):
         _check_off_policy(cfg, spec)
     if isinstance(cfg.algo, OnPolicyConfig) and cfg.algo.bc_warmstart_updates > 0 and not cfg.demos.dataset:

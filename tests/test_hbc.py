@@ -26,7 +26,7 @@ def test_subgoals_look_k_ahead_and_stop_at_the_episode_end():
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    """20 scripted pick-and-place demos (4 held out) and an HBC agent trained on the other 16."""
+    """16 scripted pick-and-place demos (4 held out) and an HBC agent trained on the other 12."""
     import gymnasium as gym
 
     from cli.main import main
@@ -37,7 +37,7 @@ def trained(tmp_path_factory):
     from lfd.models.normalizer import RunningNormalizer
 
     root = tmp_path_factory.mktemp("minari")
-    assert main(["demos", "collect", f"env={ENV}", "episodes=20", f"root={root}"]) == 0
+    assert main(["demos", "collect", f"env={ENV}", "episodes=16", f"root={root}"]) == 0
     register_robotics()
     env = gym.make("FetchPickAndPlace-v4")
     spec = EnvSpec.of(env)
@@ -49,9 +49,9 @@ def trained(tmp_path_factory):
     normalizer.update(demos.obs)
     agent = HBC(cfg, ModelConfig(hidden=[128, 128]), spec.obs_dim, spec.act_dim, normalizer, torch.device("cpu"))
     rng = np.random.default_rng(0)
-    train, hold = split_episodes(demos, spec, 0.2, rng, 1, cfg.subgoal_horizon)
-    assert hold.num_episodes == 4 and train.num_episodes == 16
-    for _ in range(1500):
+    train, hold = split_episodes(demos, spec, 0.25, rng, 1, cfg.subgoal_horizon)
+    assert hold.num_episodes == 4 and train.num_episodes == 12
+    for _ in range(1000):
         agent.update(train.sample(rng, 128))
     return agent, train, hold
 
@@ -115,16 +115,16 @@ def test_hbc_trains_checkpoints_and_evaluates_through_the_cli(lfd):
     assert lfd("eval", str(run), "episodes=1").code == 0
 
 
-@pytest.mark.parametrize("overrides, message", [
-    (["algo.subgoal_horizon=0"], "algo.subgoal_horizon must be >= 1, got 0"),
-    (["algo.kl_weight=-1"], "algo.kl_weight must be >= 0"),
-    (["algo.subgoal=best"], "unknown algo.subgoal 'best'; valid: mean, sample"),
-    (["algo.vae_hidden=[]"], "algo.vae_hidden must be a non-empty list"),
-    (["env=cartpole"], "algo hbc needs continuous actions"),
+@pytest.mark.parametrize("env, override, message", [
+    (ENV, "algo.subgoal_horizon=0", "algo.subgoal_horizon must be >= 1, got 0"),
+    (ENV, "algo.kl_weight=-1", "algo.kl_weight must be >= 0"),
+    (ENV, "algo.subgoal=best", "unknown algo.subgoal 'best'; valid: mean, sample"),
+    (ENV, "algo.vae_hidden=[]", "algo.vae_hidden must be a non-empty list"),
+    ("cartpole", "seed=0", "algo hbc needs continuous actions"),
 ])
-def test_bad_hbc_settings_are_one_line_errors(lfd, overrides, message):
-    env = [] if overrides[0].startswith("env=") else [f"env={ENV}"]
-    result = lfd("train", "algo=hbc", *env, *overrides)
+def test_bad_hbc_settings_are_one_line_errors(lfd, env, override, message):
+    """Refused before any demos are read (the dataset named here does not exist)."""
+    result = lfd("train", "algo=hbc", f"env={env}", f"demos={env}/absent-v0", override)
     assert result.code == 2
     assert message in result.err and "Traceback" not in result.err
     assert len([line for line in result.err.splitlines() if line.startswith("error:")]) == 1

@@ -34,6 +34,15 @@ from lfd.models.mlp import mlp
 SUBGOAL_MODES = ("mean", "sample")
 
 
+def check_config(algo) -> None:
+    """hbc's own settings (called from lfd.build.check_compatible, before demos are read, and again
+    when the agent is built)."""
+    if algo.subgoal not in SUBGOAL_MODES:
+        raise one_of("algo.subgoal", algo.subgoal, SUBGOAL_MODES)
+    if not algo.vae_hidden or any(int(h) < 1 for h in algo.vae_hidden):
+        raise LfdError(f"algo.vae_hidden must be a non-empty list of widths >= 1, got {list(algo.vae_hidden)}")
+
+
 class SubgoalVAE(nn.Module):
     """q(z | s, s_k) and p(s_k | s, z); s, s_k normalised observations."""
 
@@ -76,10 +85,7 @@ class HBC(BC):
                  discrete: bool = False):
         if discrete:
             raise LfdError("hbc supports continuous actions only; use algo=bc for discrete ones")
-        if cfg.subgoal not in SUBGOAL_MODES:
-            raise one_of("algo.subgoal", cfg.subgoal, SUBGOAL_MODES)
-        if not cfg.vae_hidden or any(int(h) < 1 for h in cfg.vae_hidden):
-            raise LfdError(f"algo.vae_hidden must be a non-empty list of widths >= 1, got {list(cfg.vae_hidden)}")
+        check_config(cfg)
         super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device)
         self.subgoal: torch.Tensor | None = None  # the current subgoal (normalised units)
         self.steps_left = 0  # steps until the next subgoal
