@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from lfd.algos.residual import PolicyBase, ResidualAgent, ScriptedBase, saved_base
-from lfd.config import (ActorCriticConfig, BCRNNConfig, EnsembleDynamicsConfig, OffPolicyConfig, OnPolicyConfig,
+from lfd.config import (ActorCriticConfig, BCRNNConfig, HBCConfig, EnsembleDynamicsConfig, OffPolicyConfig, OnPolicyConfig,
                         PETSConfig, as_dict, from_saved)
 from lfd.envs.experts import has_continuous_scripted_expert
 from lfd.envs.make import EnvSpec
@@ -118,6 +118,10 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
     if entry.loop == "offline" and not cfg.demos.dataset:
         raise LfdError(f"algo {cfg.algo.name} learns from demonstrations: give demos=<dataset id> "
                        "(make one with `lfd demos collect`)")
+    if isinstance(cfg.algo, HBCConfig):
+        from lfd.algos.hbc import check_config
+
+        check_config(cfg.algo)
     if isinstance(cfg.algo, OffPolicyConfig):
         _check_off_policy(cfg, spec)
     if isinstance(cfg.algo, OnPolicyConfig) and cfg.algo.bc_warmstart_updates > 0 and not cfg.demos.dataset:
@@ -194,7 +198,7 @@ def check_base_fits(meta: dict, spec: EnvSpec, ckpt) -> None:
                        "continuous ones")
     # A recurrent policy acts on its observation history, which replay batches do not carry.
     algo = meta["config"].get("algo", {}).get("name", "?")
-    if algo in ALGORITHMS and issubclass(ALGORITHMS[algo].schema, BCRNNConfig):
+    if algo in ALGORITHMS and issubclass(ALGORITHMS[algo].schema, (BCRNNConfig, HBCConfig)):
         raise LfdError(f"algo.residual_path: {ckpt} is a recurrent policy ({algo}); a residual's base must act "
                        "on one observation (bc, dagger or an RL run)")
     trained = (meta.get("obs_dim"), meta.get("act_dim"))
