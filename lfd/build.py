@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from lfd.algos.common import aux_target
 from lfd.algos.residual import PolicyBase, ResidualAgent, ScriptedBase, saved_base
 from lfd.config import (ActorCriticConfig, BCRNNConfig, EnsembleDynamicsConfig, OffPolicyConfig, OnPolicyConfig,
                         PETSConfig, as_dict, from_saved)
@@ -61,6 +62,7 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
     if augment != "none" and not spec.pixels:
         raise LfdError(f"algo.augment={augment} shifts image observations; env {cfg.env.name} observes a vector: "
                        "use algo.augment=none, or env.obs=pixels model=cnn")
+    check_asymmetric(cfg, spec)
     if not spec.pixels:
         return
     if cfg.model.name != "cnn":
@@ -82,6 +84,24 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
     for bad, what in unsupported:
         if bad:
             raise LfdError(f"env.obs=pixels does not support {what} (not yet)")
+
+
+def check_asymmetric(cfg, spec: EnvSpec) -> None:
+    """algo.asymmetric (Pinto et al. 2018) needs frames for the actor and a state for the critic; algo.aux needs both."""
+    algo = cfg.algo
+    asymmetric, aux = bool(getattr(algo, "asymmetric", False)), aux_target(algo)
+    if aux != "none" and not (asymmetric and spec.pixels):
+        raise LfdError(f"algo.aux={aux} predicts the state from the actor's image features, which only the asymmetric "
+                       "actor-critic has: use it with algo.asymmetric=true env.obs=pixels model=cnn, or algo.aux=null")
+    if not asymmetric:
+        return
+    if not spec.pixels:
+        raise LfdError(f"algo.asymmetric=true: an asymmetric critic needs image observations for the actor "
+                       f"(env.obs=pixels model=cnn) and a state for the critic; env {cfg.env.name} observes a vector "
+                       "(an MLP actor and critic both read it already): use algo.asymmetric=false, or env.obs=pixels")
+    if spec.state_dim == 0:
+        raise LfdError(f"algo.asymmetric=true: env {cfg.env.name} ({cfg.env.id}) puts no state vector in its info "
+                       "(info['state']) for the critic to read: use algo.asymmetric=false")
 
 
 def check_compatible(cfg, spec: EnvSpec) -> None:
@@ -288,6 +308,8 @@ def build_agent(cfg, spec: EnvSpec, device: torch.device, env=None, base_state: 
     extra = {"discrete": spec.discrete} if entry.actions == "any" else {}  # BC: Gaussian or categorical
     if spec.pixels and cfg.model.name == "cnn":  # a conv encoder in front of the heads (check_pixels)
         extra["obs_shape"] = tuple(spec.obs_shape)
+        if getattr(cfg.algo, "asymmetric", False):  # the critics read the state vector (check_asymmetric)
+            extra["state_dim"] = spec.state_dim
     agent = entry.agent(cfg.algo, cfg.model, spec.obs_dim, spec.act_dim, normalizer, device, **extra)
     if getattr(cfg.algo, "residual", "none") != "none":
         agent = ResidualAgent(agent, build_base(cfg, spec, device, base_state), cfg.algo.residual_burn_in)

@@ -141,6 +141,16 @@ class ActorCriticConfig(OffPolicyConfig):
     # env.obs=pixels (sac, td3): none | shift (DrQ, Kostrikov et al. 2020: every sampled obs and next_obs padded
     # by 4 pixels, border repeated, and randomly cropped back, independently per row; one draw, K = M = 1)
     augment: str = "none"
+    # The asymmetric actor-critic (Pinto et al. 2018), env.obs=pixels model=cnn (sac, td3): the critics and target
+    # critics read the env's state vector (info["state"], kept in replay as state/next_state beside the frames)
+    # through an MLP, no encoder; the actor reads the frames through model=cnn's encoder, which the actor's loss
+    # (and algo.aux's) then trains, since the critic no longer reads it (so DrQ-style sharing is not possible)
+    asymmetric: bool = False
+    # An auxiliary loss on the actor's image features (Pinto et al. predict object and goal positions), with
+    # asymmetric=true: null | none (off) | state (an MLP head predicts the full state vector, mean squared error;
+    # it trains the encoder too, in the actor's step: TD3's every policy_delay updates). Logged as train/aux_loss
+    aux: Optional[str] = None
+    aux_weight: float = 1.0  # the aux loss's weight in the actor's step (>= 0)
 
 
 @dataclass
@@ -819,6 +829,7 @@ RANGES: dict[str, tuple] = {
     "heads": (1, None, False), "mask_prob": (0.0, 1.0, True), "noisy_tv_dims": (1, None, False),
     "width": (1, None, False), "height": (1, None, False), "frame_stack": (1, None, False),
     "conv_layers": (1, None, False), "conv_channels": (1, None, False), "encoder_features": (1, None, False),
+    "aux_weight": (0.0, None, False),
 }
 
 

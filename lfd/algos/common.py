@@ -80,14 +80,15 @@ def residual_actor_options(cfg) -> dict:
 
 
 def build_actor_critic(agent, actor: nn.Module, n_critics: int, obs_dim: int, act_dim: int, model_cfg, cfg,
-                       device: torch.device, actor_target: bool) -> None:
+                       device: torch.device, actor_target: bool, critic_obs_dim: int | None = None) -> None:
     """Give ``agent`` (TD3, DDPG, SAC) its actor (and target), ``n_critics`` critics in one ensemble
     with a target, their Adam optimisers and parameter lists. The actor is built before the critic,
-    so a seed gives the same initial weights as it always did."""
+    so a seed gives the same initial weights as it always did. ``critic_obs_dim``: what the critics
+    read when it is not the actor's input (an asymmetric critic's state vector)."""
     agent.actor = actor.to(device)
     if actor_target:
         agent.actor_target = copy.deepcopy(agent.actor).requires_grad_(False)
-    agent.critic = QEnsemble(n_critics, obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation).to(device)
+    agent.critic = QEnsemble(n_critics, critic_obs_dim or obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation).to(device)
     agent.critic_target = copy.deepcopy(agent.critic).requires_grad_(False)
     agent.actor_opt = adam(agent.actor.parameters(), cfg.actor_lr)
     agent.critic_opt = adam(agent.critic.parameters(), cfg.critic_lr)
@@ -202,7 +203,8 @@ def bc_term(batch, policy_action: torch.Tensor, q_demo: torch.Tensor, q_policy: 
 def build_encoder(agent, model_cfg, obs_shape: tuple | None, device: torch.device) -> int | None:
     """``agent.encoder`` (a :class:`lfd.models.cnn.PixelEncoder` for ``obs_shape``, or None for vector
     observations); returns the width the actor and critic heads read (None: keep obs_dim)."""
-    agent.encoder = agent.encoder_target = None
+    agent.encoder = agent.encoder_target = agent.aux_head = None
+    agent.asymmetric = False
     if obs_shape is None:
         return None
     from lfd.models.cnn import PixelEncoder
@@ -212,10 +214,27 @@ def build_encoder(agent, model_cfg, obs_shape: tuple | None, device: torch.devic
     return agent.encoder.features
 
 
-def attach_encoder(agent, cfg) -> None:
+def attach_encoder(agent, cfg, state_dim: int | None = None, model_cfg=None, target: bool = True) -> None:
     """Give the encoder to the critic: its parameters join the critic's optimiser (only the critic's
-    loss trains it; the actor reads detached features) and a target copy sits beside the target critic."""
+    loss trains it; the actor reads detached features) and a target copy sits beside the target critic.
+
+    With ``state_dim`` (algo.asymmetric: the critics read the state, not the encoder) it goes to the
+    actor instead: its parameters, and those of algo.aux's head (an MLP of ``model.hidden`` from the
+    features to the state), join the actor's optimiser, so the actor's loss and the aux loss train
+    it; a target copy only where a target actor reads s' (``target``: TD3)."""
     if agent.encoder is None:
+        return
+    if state_dim is not None:
+        agent.asymmetric = True
+        if aux_target(cfg) == "state":
+            device = next(agent.encoder.parameters()).device
+            agent.aux_head = mlp(agent.encoder.features, list(model_cfg.hidden), state_dim,
+                                 model_cfg.activation).to(device)
+        if target:
+            agent.encoder_target = copy.deepcopy(agent.encoder).requires_grad_(False)
+        agent.actor_params = (list(agent.actor.parameters()) + list(agent.encoder.parameters())
+                              + (list(agent.aux_head.parameters()) if agent.aux_head is not None else []))
+        agent.actor_opt = adam(agent.actor_params, cfg.actor_lr)
         return
     agent.encoder_target = copy.deepcopy(agent.encoder).requires_grad_(False)
     agent.critic_params = list(agent.critic.parameters()) + list(agent.encoder.parameters())
@@ -226,11 +245,7 @@ def encode_batch(agent, batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor
     """Pixel batches' features: (critic's s, with the encoder's graph; the actor's s, detached;
     the actor's s' (online encoder, no graph); the target critic's s' (target encoder)). With
     ``algo.augment=shift`` s and s' are randomly shifted first (DrQ), the same s for critic and actor."""
-    obs, next_obs = batch.obs, batch.next_obs
-    if getattr(agent.cfg, "augment", "none") == "shift":  # DrQ: a fresh random shift of s and of s'
-        from lfd.models.cnn import random_shift
-
-        obs, next_obs = random_shift(obs), random_shift(next_obs)
+    obs, next_obs = augmented_frames(agent, batch)
     obs_critic = agent.encoder(obs)
     with torch.no_grad():
         next_actor = agent.encoder(next_obs)
@@ -238,13 +253,75 @@ def encode_batch(agent, batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor
     return obs_critic, obs_critic.detach(), next_actor, next_target
 
 
+def augmented_frames(agent, batch) -> tuple[torch.Tensor, torch.Tensor]:
+    """The batch's obs and next_obs frames, randomly shifted with ``algo.augment=shift`` (DrQ)."""
+    obs, next_obs = batch.obs, batch.next_obs
+    if getattr(agent.cfg, "augment", "none") == "shift":  # DrQ: a fresh random shift of s and of s'
+        from lfd.models.cnn import random_shift
+
+        obs, next_obs = random_shift(obs), random_shift(next_obs)
+    return obs, next_obs
+
+
+# -- the asymmetric actor-critic (algo.asymmetric, Pinto et al. 2018): the critics read the state,
+# the actor the frames through the encoder, which the actor's loss (and algo.aux's) trains
+AUX_TARGETS = ("none", "state")  # algo.aux (null is none)
+
+
+def aux_target(cfg) -> str:
+    """``algo.aux`` checked: none (also null) or state."""
+    from lfd.errors import one_of
+
+    aux = str(getattr(cfg, "aux", None) or "none").strip().lower()
+    if aux not in AUX_TARGETS:
+        raise one_of("algo.aux", aux, AUX_TARGETS)
+    return aux
+
+
+def asymmetric_inputs(agent, batch, next_target: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    """(the actor's features of s, with the encoder's graph; its features of s', no graph: the target
+    encoder's with ``next_target`` (TD3's target actor), else the online encoder's (SAC's a'))."""
+    batch_states(batch)
+    obs, next_obs = augmented_frames(agent, batch)
+    with torch.no_grad():
+        next_features = (agent.encoder_target if next_target else agent.encoder)(next_obs)
+    return agent.encoder(obs), next_features
+
+
+def batch_states(batch) -> tuple[torch.Tensor, torch.Tensor]:
+    """The batch's state and next_state, what an asymmetric critic reads (one line if replay kept none)."""
+    if batch.state is None or batch.next_state is None:
+        from lfd.errors import LfdError
+
+        raise LfdError("algo.asymmetric=true: the batch has no state/next_state (replay was built without them)")
+    return batch.state, batch.next_state
+
+
+def plus_aux_loss(agent, actor_loss: torch.Tensor, features: torch.Tensor, batch, metrics: dict) -> torch.Tensor:
+    """The actor's loss plus ``algo.aux_weight`` times the aux head's mean squared error in predicting the
+    state from the actor's features (algo.aux=state), logged as aux_loss; the loss itself without a head."""
+    if agent.aux_head is None:
+        return actor_loss
+    aux = (agent.aux_head(features) - batch.state).pow(2).mean()
+    metrics["aux_loss"] = aux.detach()
+    return actor_loss + agent.cfg.aux_weight * aux
+
+
 def encoder_state(agent) -> dict:
     if agent.encoder is None:
         return {}
-    return {"encoder": agent.encoder.state_dict(), "encoder_target": agent.encoder_target.state_dict()}
+    state = {"encoder": agent.encoder.state_dict()}
+    if agent.encoder_target is not None:
+        state["encoder_target"] = agent.encoder_target.state_dict()
+    if agent.aux_head is not None:
+        state["aux_head"] = agent.aux_head.state_dict()
+    return state
 
 
 def load_encoder_state(agent, state: dict) -> None:
     if agent.encoder is not None:
         agent.encoder.load_state_dict(state["encoder"])
-        agent.encoder_target.load_state_dict(state["encoder_target"])
+        if agent.encoder_target is not None:
+            agent.encoder_target.load_state_dict(state["encoder_target"])
+        if agent.aux_head is not None:
+            agent.aux_head.load_state_dict(state["aux_head"])

@@ -21,6 +21,12 @@ loss trains f with the critic's optimiser; the actor reads f(s) detached, so L_p
 reach f; the target critic reads its own target encoder f' (Polyak-averaged with the critic's tau),
 and a' is drawn from pi(.|f(s')). (DrQ ties only the conv layers and gives the actor its own linear
 head; here the whole encoder, Linear + LayerNorm included, is the critic's.)
+
+The asymmetric actor-critic (algo.asymmetric, ``state_dim`` given; Pinto et al. 2018): the critics and
+target critics read the env's state x (batch.state, batch.next_state) through their MLPs, no encoder;
+the actor reads f(s). With no critic reading f, the actor's loss trains it (f joins the actor's
+optimiser; no target encoder: a' is drawn from pi(.|f(s'))), plus algo.aux_weight times algo.aux's
+loss ||g(f(s)) - x||^2 (an MLP head g predicting the state), so DrQ-style sharing is not possible.
 """
 
 from __future__ import annotations
@@ -30,20 +36,22 @@ import math
 import torch
 
 from lfd.algos.common import (TanhGaussianActor, actor_step, adam, attach_encoder, build_actor_critic, build_encoder,
-                               encode_batch, encoder_state, load_encoder_state, plus_base, polyak_update,
+                               asymmetric_inputs, encode_batch, encoder_state, load_encoder_state, plus_aux_loss,
+                               plus_base, polyak_update,
                                residual_actor_options, step_on, td_target, uses_bc, weighted_td_loss)
 from lfd.data.storage import Batch
 
 
 class SAC:
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
-                 obs_shape: tuple | None = None):
+                 obs_shape: tuple | None = None, state_dim: int | None = None):
         self.cfg, self.normalizer, self.device = cfg, normalizer, device
         obs_dim = build_encoder(self, model_cfg, obs_shape, device) or obs_dim  # pixels: the heads read features
         actor = TanhGaussianActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation,
                                   **residual_actor_options(cfg))
-        build_actor_critic(self, actor, 2, obs_dim, act_dim, model_cfg, cfg, device, actor_target=False)
-        attach_encoder(self, cfg)
+        build_actor_critic(self, actor, 2, obs_dim, act_dim, model_cfg, cfg, device, actor_target=False,
+                           critic_obs_dim=state_dim)  # asymmetric: the critics read the state vector
+        attach_encoder(self, cfg, state_dim, model_cfg, target=False)
         self.log_alpha = torch.tensor(math.log(cfg.init_alpha), device=device, requires_grad=True)
         self.target_entropy = float(-act_dim if cfg.target_entropy is None else cfg.target_entropy)
         self.alpha_opt = adam([self.log_alpha], cfg.alpha_lr)
@@ -59,6 +67,10 @@ class SAC:
             both = self.normalizer(torch.cat([batch.obs, batch.next_obs]))
             obs, next_obs = both[:n], both[n:]
             critic_obs, target_next_obs = obs, next_obs
+        elif self.asymmetric:  # the critics read the state; the actor's features keep the encoder's graph
+            critic_obs, target_next_obs = batch.state, batch.next_state
+            obs, next_actor_obs = asymmetric_inputs(self, batch, next_target=False)
+            both = torch.cat([obs, next_actor_obs])
         else:  # pixels: the critic's features keep the encoder's graph, the actor's are detached
             critic_obs, obs, next_actor_obs, target_next_obs = encode_batch(self, batch)
             both = torch.cat([obs, next_actor_obs])
@@ -77,10 +89,11 @@ class SAC:
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
         # The actor loss sees the critic after its step.
-        q_policy = self.critic(obs, action).min(0).values
+        q_policy = self.critic(critic_obs if self.asymmetric else obs, action).min(0).values
         actor_loss = (alpha * log_prob - q_policy).mean()
         metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean(),
                    "entropy": -log_prob.detach().mean(), "alpha": alpha}
+        actor_loss = plus_aux_loss(self, actor_loss, obs, batch, metrics)  # algo.aux (asymmetric only)
         mean_action = q_mean = mean_residual = None
         if uses_bc(self, batch) or batch.base_action is not None:
             mean_residual = self.actor(obs, deterministic=True)[0]  # (a residual policy's L2 is on its mean)
@@ -94,7 +107,7 @@ class SAC:
             step_on(alpha_loss, [self.log_alpha], self.alpha_opt)
             metrics["alpha_loss"] = alpha_loss.detach()
         polyak_update(self.critic_target, self.critic, self.cfg.tau)
-        if self.encoder is not None:
+        if self.encoder_target is not None:
             polyak_update(self.encoder_target, self.encoder, self.cfg.tau)
         return metrics
 

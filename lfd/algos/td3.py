@@ -14,6 +14,12 @@ of the batch (``batch.base_action``, ``batch.next_base_action``); the smoothing 
 Pixel observations (model=cnn, ``obs_shape`` given): one conv encoder f (lfd/models/cnn.py), trained by
 L_Q only (the critic's optimiser); mu reads f(s) detached, so L_mu never reaches f; the target actor
 and target critic read the target encoder's f'(s'), Polyak-averaged with the targets (SAC-AE, DrQ).
+
+The asymmetric actor-critic (algo.asymmetric, ``state_dim`` given; Pinto et al. 2018): the critics and
+target critics read the env's state x (batch.state, batch.next_state) through their MLPs, no encoder;
+mu reads f(s) and the target actor f'(s'). With no critic reading f, L_mu trains it (f joins the actor's
+optimiser, every policy_delay updates), plus algo.aux_weight times algo.aux's ||g(f(s)) - x||^2 (an MLP
+head g predicting the state); DrQ-style sharing is not possible.
 """
 
 from __future__ import annotations
@@ -22,8 +28,8 @@ from __future__ import annotations
 import torch
 
 from lfd.algos.common import (DeterministicActor, actor_step, attach_encoder, build_actor_critic, build_encoder,
-                               encode_batch, encoder_state, load_encoder_state, noisy_action, plus_base,
-                               polyak_update, residual_actor_options, step_on, td_target, weighted_td_loss)
+                               augmented_frames, batch_states, encode_batch, encoder_state, load_encoder_state,
+                               noisy_action, plus_aux_loss, plus_base, polyak_update, residual_actor_options, step_on, td_target, weighted_td_loss)
 from lfd.data.storage import Batch
 
 
@@ -31,13 +37,14 @@ class TD3:
     n_critics = 2
 
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
-                 obs_shape: tuple | None = None):
+                 obs_shape: tuple | None = None, state_dim: int | None = None):
         self.cfg, self.normalizer, self.device = cfg, normalizer, device
         obs_dim = build_encoder(self, model_cfg, obs_shape, device) or obs_dim  # pixels: the heads read features
         actor = DeterministicActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation,
                                    **residual_actor_options(cfg))
-        build_actor_critic(self, actor, self.n_critics, obs_dim, act_dim, model_cfg, cfg, device, actor_target=True)
-        attach_encoder(self, cfg)
+        build_actor_critic(self, actor, self.n_critics, obs_dim, act_dim, model_cfg, cfg, device, actor_target=True,
+                           critic_obs_dim=state_dim)  # asymmetric: the critics read the state vector
+        attach_encoder(self, cfg, state_dim, model_cfg)
         self.updates = 0
 
     def act(self, obs: torch.Tensor, deterministic: bool = False, base: torch.Tensor | None = None) -> torch.Tensor:
@@ -53,11 +60,17 @@ class TD3:
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
         if self.encoder is None:
             obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
-            critic_obs = obs
+            critic_obs, next_critic_obs = obs, next_obs
+        elif self.asymmetric:  # the critics read the state; mu's features of s are made at its step
+            (critic_obs, next_critic_obs), (frames, next_frames) = batch_states(batch), augmented_frames(self, batch)
+            with torch.no_grad():
+                next_obs = self.encoder_target(next_frames)  # the target actor's f'(s')
         else:  # pixels: the critic's features keep the encoder's graph, the actor's are detached
             critic_obs, obs, _, next_obs = encode_batch(self, batch)
+            next_critic_obs = next_obs
         with torch.no_grad():
-            next_q = self.critic_target(next_obs, self.target_action(next_obs, batch.next_base_action)).min(0).values
+            next_action = self.target_action(next_obs, batch.next_base_action)
+            next_q = self.critic_target(next_critic_obs, next_action).min(0).values
             target = td_target(batch, self.cfg.gamma, next_q)
         q = self.critic(critic_obs, batch.action)
         critic_loss, self.td_error = weighted_td_loss(q, target, batch)
@@ -66,14 +79,17 @@ class TD3:
 
         self.updates += 1
         if self.updates % self.cfg.policy_delay == 0:
+            if self.asymmetric:  # f(s) with the encoder's graph: L_mu (and the aux loss) train it
+                obs = self.encoder(frames)
             residual = self.actor(obs)  # the action itself, without a base
             policy_action = plus_base(residual, batch.base_action)
-            q_policy = self.critic(obs, policy_action)[0]
-            actor_step(self, -q_policy.mean(), batch, obs, policy_action, q_policy, metrics,
+            q_policy = self.critic(critic_obs if self.asymmetric else obs, policy_action)[0]
+            actor_loss = plus_aux_loss(self, -q_policy.mean(), obs, batch, metrics)  # algo.aux (asymmetric only)
+            actor_step(self, actor_loss, batch, obs, policy_action, q_policy, metrics,
                        residual if batch.base_action is not None else None)
             polyak_update(self.critic_target, self.critic, self.cfg.tau)
             polyak_update(self.actor_target, self.actor, self.cfg.tau)
-            if self.encoder is not None:
+            if self.encoder_target is not None:
                 polyak_update(self.encoder_target, self.encoder, self.cfg.tau)
         return metrics
 

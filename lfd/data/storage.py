@@ -40,6 +40,10 @@ class Batch:
     base_action: Optional[torch.Tensor] = None
     next_base_action: Optional[torch.Tensor] = None
     n_next_base_action: Optional[torch.Tensor] = None
+    # The env's state vector at obs and next_obs (env.obs=pixels with algo.asymmetric: what the critics read;
+    # next_state is the final state where an episode ended); None where replay keeps no state.
+    state: Optional[torch.Tensor] = None
+    next_state: Optional[torch.Tensor] = None
 
 
 class ReplayStorage:
@@ -56,10 +60,14 @@ class ReplayStorage:
     obs + next_obs cost 12.7 GB per 100k transitions (50.8 GB as float32); storing each frame once
     and sharing it between the stacks of obs and next_obs (not done: episode ends, the ring's
     wrap-around and n-step views need care) would be about 2.1 GB (one 3 x 84 x 84 frame per transition).
+
+    ``state_dim`` > 0 adds float32 ``state`` and ``next_state`` fields: the env's state vector beside
+    pixel frames, for an asymmetric critic (``algo.asymmetric``); ``next_state`` is the state of
+    ``next_obs``, the final one where an episode ended (not the autoreset's).
     """
 
     def __init__(self, capacity: int, num_envs: int, obs_shape: tuple, act_dim: int, goal_dim: int = 0,
-                 obs_dtype=np.float32):
+                 obs_dtype=np.float32, state_dim: int = 0):
         if capacity < num_envs:
             raise LfdError(f"algo.replay.capacity ({capacity}) must be at least env.num_envs ({num_envs})")
         self.rows = capacity // num_envs
@@ -78,6 +86,9 @@ class ReplayStorage:
         if goal_dim:
             self.fields["desired_goal"] = np.zeros(shape + (goal_dim,), np.float32)
             self.fields["next_achieved_goal"] = np.zeros(shape + (goal_dim,), np.float32)
+        if state_dim:
+            self.fields["state"] = np.zeros(shape + (state_dim,), np.float32)
+            self.fields["next_state"] = np.zeros(shape + (state_dim,), np.float32)
         self.ep_start = np.zeros(shape, np.int64)
         self.ep_end = np.full(shape, -1, np.int64)
         self.current_start = np.zeros(num_envs, np.int64)
@@ -143,6 +154,10 @@ class ReplayStorage:
         if saved_dtype != self.obs_dtype:
             raise LfdError(f"the checkpoint's replay buffer stores observations as {saved_dtype}, this run as "
                            f"{self.obs_dtype} (env.obs changed)")
+        missing = [key for key in self.fields if key not in state]
+        if missing:
+            raise LfdError(f"the checkpoint's replay buffer has no {', '.join(missing)} (this run stores them: "
+                           "algo.asymmetric or the env changed)")
         filled = state["obs"].shape[0]
         for key, value in self.fields.items():
             value[:filled] = state[key].numpy()
@@ -169,8 +184,9 @@ def to_batch(storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, goal: O
         obs_t, next_obs_t = (torch.from_numpy(np.ascontiguousarray(x)).to(device).float() for x in (obs, next_obs))
     else:
         obs_t, next_obs_t = t(obs), t(next_obs)
+    states = {k: t(f[k][pos, envs]) for k in ("state", "next_state") if k in f}  # algo.asymmetric's critic input
     return Batch(obs=obs_t, action=t(f["action"][pos, envs]), reward=t(reward), next_obs=next_obs_t,
-                 terminated=t(f["terminated"][pos, envs]), index=np.stack([rows, envs]))
+                 terminated=t(f["terminated"][pos, envs]), index=np.stack([rows, envs]), **states)
 
 
 def concat_batches(parts: list[Batch]) -> Batch:

@@ -170,6 +170,15 @@ def make_vec_env(env_cfg, randomise: Optional[dict] = None) -> gym.vector.Vector
     raise LfdError(f"unknown env.vector_mode '{env_cfg.vector_mode}'; valid: async, sync")
 
 
+def state_dim_of(env) -> int:
+    """The size of the state vector a pixel env puts in info["state"] (its ``state_space``), 0 if it has none."""
+    try:
+        space = env.get_wrapper_attr("state_space") if hasattr(env, "get_wrapper_attr") else None
+    except AttributeError:
+        space = None
+    return int(np.prod(space.shape)) if isinstance(space, gym.spaces.Box) else 0
+
+
 @dataclass(frozen=True)
 class EnvSpec:
     """The sizes an algorithm needs, read off the env at run time (never written in YAML)."""
@@ -185,6 +194,9 @@ class EnvSpec:
     # image observations (env.obs=pixels: a uint8 (C, H, W) Box): replay keeps them uint8, networks need
     # model=cnn, and obs_dim (C * H * W) is not an MLP's input size
     pixels: bool = False
+    # the env's state vector beside the frames (env.obs=pixels: PixelObservation's state_space, info["state"]):
+    # what an asymmetric critic reads (algo.asymmetric); 0 where there is none
+    state_dim: int = 0
 
     @staticmethod
     def of(env: gym.Env | gym.vector.VectorEnv) -> "EnvSpec":
@@ -207,7 +219,7 @@ class EnvSpec:
             raise LfdError(f"unsupported action space {act_space}")
         pixels = is_pixel_space(obs_space)
         return EnvSpec(int(np.prod(obs_shape)) + goal_dim, act_dim, low, high, discrete, goal,
-                       tuple(obs_shape), goal_dim, pixels)
+                       tuple(obs_shape), goal_dim, pixels, state_dim_of(env) if pixels else 0)
 
     @property
     def obs_dtype(self) -> type:

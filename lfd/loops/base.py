@@ -124,7 +124,7 @@ class EnvLoop:
     # ----------------------------------------------------------------------------------- loop
     def _begin(self) -> None:
         """Reset the envs (a resumed run starts new episodes with seeds it has not used before)."""
-        self.obs, _ = self.envs.reset(seed=self.cfg.seed + self.counters.step)
+        self.obs, self.reset_info = self.envs.reset(seed=self.cfg.seed + self.counters.step)
 
     def _iteration(self) -> None:
         raise NotImplementedError
@@ -269,3 +269,22 @@ def final_observations(next_obs, info: dict, done: np.ndarray):
     for i in np.flatnonzero(done):
         out[i] = info["final_obs"][i]
     return out
+
+
+def info_states(info: dict, n: int) -> np.ndarray:
+    """The state vectors a pixel env puts in ``info["state"]`` (env.obs=pixels), (n, state_dim) float32;
+    after a same-step autoreset, a finished env's entry is its new episode's first state."""
+    if "state" not in info:
+        raise LfdError("algo.asymmetric=true: the env's info has no 'state' (the state vector env.obs=pixels "
+                       "puts there), so the asymmetric critic has nothing to read: use algo.asymmetric=false")
+    return np.array(info["state"], dtype=np.float32).reshape(n, -1)
+
+
+def final_states(info: dict, done: np.ndarray) -> np.ndarray:
+    """:func:`info_states` with the final state where an episode ended: same-step autoreset merges the
+    reset's info (its state) into ``info`` and keeps the last step's info in ``info['final_info']``,
+    as :func:`final_observations` does for ``final_obs``."""
+    states = info_states(info, len(done))
+    for i in np.flatnonzero(done):
+        states[i] = info["final_info"]["state"][i]
+    return states

@@ -15,7 +15,7 @@ import torch
 
 from lfd.envs.make import policy_input
 from lfd.errors import LfdError
-from lfd.loops.base import EnvLoop, final_observations, unstable_envs
+from lfd.loops.base import EnvLoop, final_observations, final_states, info_states, unstable_envs
 from lfd.loops.guard import check_actions, check_state
 
 
@@ -32,6 +32,9 @@ class OffPolicyLoop(EnvLoop):
         self.relabel_for_normalizer = her if (cfg.env.normalize_relabelled_goals and normalizer.enabled
                                               and hasattr(her, "relabelled_inputs")) else None
         self.overlap = hasattr(envs, "step_async")  # AsyncVectorEnv: simulate while updating
+        # algo.asymmetric: replay keeps info["state"] beside the frames (state, next_state) for the critics
+        self.keeps_state = "state" in storage.fields
+        self.state = None
 
     # ------------------------------------------------------------------------ checkpoint state
     def load_state_dict(self, state: dict, replay: dict | None) -> None:
@@ -51,6 +54,8 @@ class OffPolicyLoop(EnvLoop):
     # ----------------------------------------------------------------------------------- loop
     def _begin(self) -> None:
         super()._begin()
+        if self.keeps_state:
+            self.state = info_states(self.reset_info, self.n)
         self._episodes_ended(np.ones(self.n, dtype=bool))  # every env starts an episode
         if self.counters.updates == 0 and self.algo.pretrain_updates > 0:
             self._pretrain()
@@ -114,7 +119,10 @@ class OffPolicyLoop(EnvLoop):
             for i in np.flatnonzero(done):
                 self.storage._end_episode(i)
         else:
-            self.storage.add(self._transition(obs, unit_action, reward, final_obs, terminated), done)
+            row = self._transition(obs, unit_action, reward, final_obs, terminated)
+            if self.keeps_state:  # the final state where an episode ended, as final_obs
+                row.update(state=self.state, next_state=final_states(info, done))
+            self.storage.add(row, done)
             if self.reward is not None:  # counts, memories and statistics of exploration bonuses
                 self.reward.observe(policy_input(obs), unit_action, policy_input(final_obs), terminated, done)
         if self.demo_resets is not None:
@@ -127,6 +135,8 @@ class OffPolicyLoop(EnvLoop):
         self._episodes_ended(done)
         self.counters.step += self.n
         self.obs = next_obs
+        if self.keeps_state:  # a finished env's entry is its new episode's first state
+            self.state = info_states(info, self.n)
 
     def _episodes_ended(self, done: np.ndarray) -> None:
         """Tell an agent that keeps per-episode state which envs start a new episode now (bootstrapped
