@@ -206,7 +206,7 @@ def test_the_agent_state_round_trips_with_the_aux_head():
 def test_a_tiny_asymmetric_sac_run_trains_logs_the_aux_loss_and_evaluates(lfd):
     import json
 
-    result = lfd("train", *TINY_RUN, "trainer.log_every=100")
+    result = lfd("train", *TINY_RUN, "trainer.log_every=100", "env.max_episode_steps=50")
     assert result.code == 0, result.err
     replay = torch.load(result.run_dir / "checkpoints" / "step_300" / "replay.pt")
     assert tuple(replay["state"].shape[2:]) == (STATE,) and replay["obs"].dtype == torch.uint8
