@@ -166,13 +166,7 @@ class BootstrappedDQN(DQN):
         masks = bootstrap_masks(self.mask_seed, index[0], index[1], self.heads, self.cfg.mask_prob)
         return torch.as_tensor(masks, device=batch.obs.device)
 
-    def bootstrap(self, next_obs: torch.Tensor) -> torch.Tensor:
-        """Per head: max_a Q'_k(s', a), or Q'_k(s', argmax_a Q_k(s', a)) for double DQN: (B, K)."""
-        with torch.no_grad():
-            target_q = self.q_target(next_obs)
-            if self.cfg.double:
-                return target_q.gather(-1, self.q(next_obs).argmax(-1, keepdim=True)).squeeze(-1)
-            return target_q.max(-1).values
+    # bootstrap(next_obs) is DQN's: on (B, K, n) Q-values it gives each head's target, (B, K).
 
     def masked_loss(self, batch: Batch, q_all: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, dict]:
         """sum_k L_k for (B, K, n) Q-values and (B, K) masks (see the module's docstring)."""
