@@ -5,6 +5,7 @@
     python scripts/bench/exploration.py suite=mountain_car_continuous [variants=none,rnd,icm,disagreement] ...
     python scripts/bench/exploration.py suite=gail_mountain_car [variants=none,rnd,count] [demos=4] ...
     python scripts/bench/exploration.py suite=noisy_tv [variants=none,rnd,icm,count,episodic] ...
+    python scripts/bench/exploration.py suite=fetch_push [variants=none,disagreement] [steps=30000] ...
 
 Suites (one benchmark each; the result file is exploration_<suite>):
 - mountain_car: MountainCar-v0 with DQN and PPO. Variants: `none` (the algorithm alone), a bonus
@@ -16,6 +17,8 @@ Suites (one benchmark each; the result file is exploration_<suite>):
 - gail_mountain_car: GAIL (PPO) from `demos` scripted trajectories, with and without a bonus;
   score scaled as (return - random) / (expert - random) with the dataset's expert return and a
   uniform-random policy's -200. Target >= 0.9 scaled (today 0.00).
+- fetch_push: FetchPush-v4 without demos, TD3+HER with and without a bonus: eval success (20
+  episodes) at equal env steps; the bonus reads the observation, not the goal.
 - noisy_tv: MountainCar-v0 with PPO (every bonus, episodic included, runs on-policy) and `env.noisy_tv=action`: the extra action turns on a channel of
   pure noise. Reports the fraction of steps the TV was on and the task return, per bonus: a
   prediction-error bonus should be drawn to the noise; RND and episodic less so.
@@ -46,7 +49,9 @@ SUITES = {
                                 50_000, 90.0),
     "gail_mountain_car": ("mountain_car", ["gail"], ["none", "rnd", "count"], 100_000, None),
     "noisy_tv": ("mountain_car", ["ppo"], ["none", "rnd", "icm", "count", "episodic"], 100_000, -110.0),
+    "fetch_push": ("fetch_push", ["td3_her"], ["none", "disagreement"], 30_000, 0.5),
 }
+METRIC = {"fetch_push": "eval/success"}  # the others: eval/return
 RANDOM_RETURN = {"mountain_car": -200.0}
 
 
@@ -102,9 +107,11 @@ def main() -> None:
                 key = f"{algo}/{variant}/s{seed}"
                 if key in given:
                     continue
-                jobs[key] = [*overrides, f"env={env}", f"seed={seed}", "model=mlp_small", *extra,
+                episodes = 20 if suite in METRIC else 10  # success rates: 20 episodes (issue 12's protocol)
+                model = [] if suite == "fetch_push" else ["model=mlp_small"]  # Fetch keeps its HER-sized nets
+                jobs[key] = [*overrides, f"env={env}", f"seed={seed}", *model, *extra,
                              f"trainer.total_steps={steps}", f"trainer.eval_every={steps // 10}",
-                             "trainer.eval_episodes=10", f"trainer.checkpoint_every={steps // 4}"]
+                             f"trainer.eval_episodes={episodes}", f"trainer.checkpoint_every={steps // 4}"]
     done = {**{k: Path(v) for k, v in given.items()}, **run_jobs(jobs, work / time.strftime("%Y%m%d-%H%M%S"), environ)}
 
     results: dict = {}
@@ -113,8 +120,9 @@ def main() -> None:
             runs = {k.rsplit("/", 1)[1]: r for k, r in sorted(done.items()) if k.rsplit("/", 1)[0] == f"{algo}/{variant}"}
             if not runs:
                 continue
-            curves = {seed: eval_curve(r) for seed, r in runs.items()}
-            row = {"headline": seed_report(list(runs.values())), "curves": curves}
+            metric = METRIC.get(suite, "eval/return")
+            curves = {seed: eval_curve(r, metric) for seed, r in runs.items()}
+            row = {"headline": seed_report(list(runs.values()), metric=metric), "curves": curves}
             line = f"{algo:6s} {variant:13s} {fmt_row(row['headline'])}"
             if target is not None:
                 row["first_step_at_target"] = {s: next((st for st, _, v in c if v >= target), None)

@@ -50,6 +50,8 @@ REFERENCES = {
     "exploration_mountain_car_continuous": "RL Zoo's SAC needs gSDE and tuned noise for 94.7 at 50k; issue 16's "
                                            "target: >= 90 within 50k with a bonus and default noise",
     "exploration_gail_mountain_car": "issue 16: GAIL from 4 demos scored 0.00 scaled; target >= 0.9 with a bonus",
+    "exploration_fetch_push": "issue 16: TD3+HER vs TD3+HER+bonus without demos, success at equal steps (the HER "
+                              "paper's FetchPush curves use 2 CPUs x 50 episodes per epoch for hundreds of epochs)",
     "exploration_noisy_tv": "Burda et al. (2018), Savinov et al. (2018): prediction-error curiosity is drawn to a "
                             "noisy TV; RND and episodic curiosity less so",
     "ilqr_lqr": "anassinator/ilqr's pendulum example: 166 iterations, cost 1632 -> 706, final angle 0.043 rad "
@@ -232,7 +234,7 @@ def section_pets(d: dict) -> list[str]:
 
 def section_exploration(d: dict) -> list[str]:
     """One row per (algo, variant) of an exploration suite (scripts/bench/exploration.py)."""
-    out = ["| algo | variant | return, IQM [95% CI] (mean of last 3 evals) | at step | first eval at target, per seed "
+    out = ["| algo | variant | eval return (Fetch: success), IQM [95% CI] (mean of last 3 evals) | at step | first eval at target, per seed "
            "| scaled IQM | TV on (last quarter), per seed |", "|---|---|---|---|---|---|---|"]
     for algo, variants in d["results"].items():
         for name, row in variants.items():
@@ -266,7 +268,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "pets": section_pets, "rl_demos_fetch_dr": section_variants,
             "residual_physics": section_residual_physics,
             **{f"exploration_{suite}": section_exploration
-               for suite in ("mountain_car", "mountain_car_continuous", "gail_mountain_car", "noisy_tv")}}
+               for suite in ("mountain_car", "mountain_car_continuous", "gail_mountain_car", "noisy_tv", "fetch_push")}}
 
 
 def render(found: dict[str, list[Path]]) -> str:
