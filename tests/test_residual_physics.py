@@ -12,7 +12,7 @@ import torch
 
 from lfd.config import ResidualDynamicsConfig
 from lfd.dynamics import build_dynamics
-from lfd.dynamics.mujoco_sim import MujocoDynamics
+from lfd.dynamics.mujoco_sim import MujocoDynamics, random_segments
 
 ENV_ID = "InvertedPendulum-v5"
 SEGMENT = 5  # steps per collected segment: held-out k-step errors run along them
@@ -31,20 +31,9 @@ def residual_model(env, **overrides):
 
 
 def collect_segments(env, segments: int, seed: int):
-    """Random-action segments of SEGMENT steps from reset states, stepping the unwrapped env (a pole past
-    0.2 rad is still physics to predict): states (S, SEGMENT + 1, 4), actions (S, SEGMENT, 1)."""
-    rng = np.random.default_rng(seed)
-    states, actions = [], []
-    for i in range(segments):
-        env.reset(seed=seed * 10_000 + i)
-        data = env.unwrapped.data
-        path, us = [np.concatenate([data.qpos, data.qvel])], rng.uniform(-3, 3, (SEGMENT, 1))
-        for u in us:
-            env.unwrapped.step(u)
-            path.append(np.concatenate([data.qpos, data.qvel]))
-        states.append(path)
-        actions.append(us)
-    return np.array(states), np.array(actions)
+    """Random-action segments of SEGMENT steps from reset states (lfd.dynamics.mujoco_sim.random_segments):
+    states (S, SEGMENT + 1, 4), actions (S, SEGMENT, 1)."""
+    return random_segments(env, segments, SEGMENT, seed, first_reset_seed=seed * 10_000)
 
 
 def transitions(states, actions):

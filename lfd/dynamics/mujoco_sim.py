@@ -140,3 +140,24 @@ class MujocoDynamics(Dynamics):
         dq = np.zeros(nv)
         self._mj.mj_differentiatePos(self.model, dq, 1.0, ref[:nq], x[:nq])  # quaternions on their manifold
         return np.concatenate([dq, x[nq:] - ref[nq:]])
+
+
+def random_segments(env, segments: int, length: int, seed: int, first_reset_seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Held-out data for judging a model of ``env``: ``segments`` runs of ``length`` uniform random
+    actions, each from the reset state of seed ``first_reset_seed + i``, stepping the unwrapped env
+    (no time limit or termination: a fallen pole is still physics to predict). Returns states
+    (S, length + 1, nq + nv) as [qpos, qvel] and actions (S, length, m)."""
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    states, actions = [], []
+    for i in range(segments):
+        env.reset(seed=first_reset_seed + i)
+        data = env.unwrapped.data
+        us = rng.uniform(low, high, (length, len(low)))
+        path = [np.concatenate([data.qpos, data.qvel])]
+        for u in us:
+            env.unwrapped.step(u)
+            path.append(np.concatenate([data.qpos, data.qvel]))
+        states.append(path)
+        actions.append(us)
+    return np.array(states), np.array(actions)

@@ -31,6 +31,7 @@ from common import write_result  # noqa: E402
 
 from lfd.config import EnsembleDynamicsConfig, MLPDynamicsConfig, ResidualDynamicsConfig  # noqa: E402
 from lfd.dynamics import build_dynamics  # noqa: E402
+from lfd.dynamics.mujoco_sim import random_segments  # noqa: E402
 
 DEFAULTS = {"env": "InvertedPendulum-v5", "mass": "1.5", "train_segments": "40", "test_segments": "40",
             "segment": "25", "seeds": "0,1,2", "ks": "1,5,20"}
@@ -45,20 +46,7 @@ def make_env(env_id: str, mass: float):
 
 def collect(env, segments: int, length: int, seed: int):
     """states (S, length + 1, n), actions (S, length, m) of random-action segments from reset states."""
-    rng = np.random.default_rng(seed)
-    low, high = env.action_space.low, env.action_space.high
-    states, actions = [], []
-    for i in range(segments):
-        env.reset(seed=seed * 100_000 + i)
-        data = env.unwrapped.data
-        us = rng.uniform(low, high, (length, len(low)))
-        path = [np.concatenate([data.qpos, data.qvel])]
-        for u in us:
-            env.unwrapped.step(u)
-            path.append(np.concatenate([data.qpos, data.qvel]))
-        states.append(path)
-        actions.append(us)
-    return np.array(states), np.array(actions)
+    return random_segments(env, segments, length, seed, first_reset_seed=seed * 100_000)
 
 
 def k_step_mse(predict, states, actions, k: int) -> float:
