@@ -17,14 +17,12 @@ halves the numbers). Results go to bench/results/pixels_throughput-*.json.
 from __future__ import annotations
 
 import os
-import re
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, train_sps, write_result  # noqa: E402
+from common import ROOT, run_lfd, train_sps, write_result  # noqa: E402
 
 ENV = "inverted_pendulum"
 
@@ -54,18 +52,12 @@ def render_rate(obs: str, steps: int, size: int) -> float:
 
 def train_rate(obs: str, steps: int, size: int, device: str, runs_root: Path) -> float:
     model = ["model=cnn", f"env.pixels.width={size}", f"env.pixels.height={size}"] if obs == "pixels" else ["model=mlp"]
-    cmd = [sys.executable, "-m", "cli.main", "train", "algo=sac", f"env={ENV}", f"env.obs={obs}", *model,
-           f"trainer.total_steps={steps}", "algo.learning_starts=500", "trainer.eval_every=0",
-           "trainer.eval_episodes=1", "trainer.checkpoint_every=0", "trainer.save_replay=false",
-           "trainer.log_every=500", "threads=1", f"device={device}", f"runs_root={runs_root}", "logger.live=plain",
-           "logger.tensorboard=false"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "WANDB_MODE": "disabled",
-           "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr[-1500:]}")
-    (run_dir,) = re.findall(r"\] - run (\S+): eval return", proc.stdout + proc.stderr)[-1:]
-    return train_sps(Path(run_dir))
+    run_dir = run_lfd(["algo=sac", f"env={ENV}", f"env.obs={obs}", *model, f"trainer.total_steps={steps}",
+                       "algo.learning_starts=500", "trainer.eval_every=0", "trainer.eval_episodes=1",
+                       "trainer.checkpoint_every=0", "trainer.save_replay=false", "trainer.log_every=500",
+                       "threads=1", f"device={device}"], runs_root,
+                      {"WANDB_MODE": "disabled", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+    return train_sps(run_dir)
 
 
 def main(argv: list[str]) -> None:
