@@ -13,7 +13,8 @@ from omegaconf import OmegaConf
 
 from lfd.config import IntrinsicConfig, RNDConfig
 from lfd.rewards.intrinsic.rnd import RND
-from lfd.rewards.intrinsic.term import IntrinsicTerm, RunningMoments
+from lfd.rewards.intrinsic.term import IntrinsicTerm
+from lfd.rewards.mix import RunningScale
 
 STATE_DIM = 3
 
@@ -79,12 +80,12 @@ def test_normalisation_keeps_the_bonus_scale_bounded_whatever_the_raw_scale():
 
 
 def test_the_normalising_window_forgets_an_untrained_start():
-    moments = RunningMoments(window=100)
+    moments = RunningScale(window=100)
     moments.update(np.full(100, 1000.0) * np.random.default_rng(0).normal(size=100))
     for _ in range(50):
         moments.update(np.random.default_rng(1).normal(size=100))
     assert moments.std < 5.0  # the 1000-sized start has faded; without a window it would stay ~ 140
-    unwindowed = RunningMoments()
+    unwindowed = RunningScale()
     unwindowed.update(np.full(100, 1000.0) * np.random.default_rng(0).normal(size=100))
     for _ in range(50):
         unwindowed.update(np.random.default_rng(1).normal(size=100))

@@ -20,12 +20,18 @@ from lfd.rewards.adversarial.term import batch_rows
 
 
 class RunningScale:
-    """Running variance of a scalar stream (Chan's update); ``scale(x) = x / std``."""
+    """Running mean and variance of a scalar stream (Chan's parallel update); ``scale(x) = x / std``.
 
-    def __init__(self):
+    With ``window`` > 0 the count stops growing at ``window`` samples, so older samples fade
+    geometrically: an exploration bonus's first, untrained errors must not set its scale for good
+    (lfd.rewards.intrinsic.term). 0 keeps the whole stream (the reward mix's per-term scales)."""
+
+    def __init__(self, window: int = 0):
         self.count, self.mean, self.var = 0.0, 0.0, 1.0
+        self.window = window
 
     def update(self, x: np.ndarray) -> None:
+        x = np.asarray(x).ravel()
         n = x.size
         if n == 0:
             return
@@ -33,10 +39,14 @@ class RunningScale:
         delta = float(x.mean()) - self.mean
         self.mean += delta * n / total
         self.var = (self.var * self.count + float(x.var()) * n + delta**2 * self.count * n / total) / total
-        self.count = total
+        self.count = min(total, self.window) if self.window else total
 
     def scale(self, x):
         return x / max(np.sqrt(self.var), 1e-8)
+
+    @property
+    def std(self) -> float:
+        return float(np.sqrt(max(self.var, 1e-8)))
 
     def state_dict(self) -> dict:
         return {"stats": torch.tensor([self.count, self.mean, self.var], dtype=torch.float64)}

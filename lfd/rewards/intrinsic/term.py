@@ -23,36 +23,7 @@ import numpy as np
 import torch
 
 from lfd.rewards.adversarial.term import batch_rows
-
-
-class RunningMoments:
-    """Running mean and variance of a scalar stream (Chan's parallel update), over about the last
-    ``window`` samples: the count stops growing there, so older samples fade geometrically. Without
-    the window, the large errors of a bonus's first, untrained steps would set the scale for good."""
-
-    def __init__(self, window: int = 0):
-        self.count, self.mean, self.var = 0.0, 0.0, 1.0
-        self.window = window  # 0: the whole stream
-
-    def update(self, x: np.ndarray) -> None:
-        x = np.asarray(x, dtype=np.float64).ravel()
-        if x.size == 0:
-            return
-        total = self.count + x.size
-        delta = float(x.mean()) - self.mean
-        self.mean += delta * x.size / total
-        self.var = (self.var * self.count + float(x.var()) * x.size + delta**2 * self.count * x.size / total) / total
-        self.count = min(total, self.window) if self.window else total
-
-    @property
-    def std(self) -> float:
-        return float(np.sqrt(max(self.var, 1e-8)))
-
-    def state_dict(self) -> dict:
-        return {"stats": torch.tensor([self.count, self.mean, self.var], dtype=torch.float64)}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.count, self.mean, self.var = (float(v) for v in state["stats"])
+from lfd.rewards.mix import RunningScale
 
 
 class IntrinsicTerm:
@@ -62,7 +33,7 @@ class IntrinsicTerm:
         self.bonus, self.icfg, self.device, self.state_dim = bonus, icfg, device, state_dim
         self.generator = torch.Generator().manual_seed(seed + 7)  # minibatch draws, apart from the agent's
         self.discounted = np.zeros(num_envs, np.float64)  # per-env running intrinsic return
-        self.return_moments = RunningMoments(icfg.normalize_window)
+        self.return_moments = RunningScale(icfg.normalize_window)
         self.last_update_step = 0
 
     def states(self, rows: dict) -> dict:
