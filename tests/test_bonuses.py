@@ -226,11 +226,14 @@ class Chain(gym.Env):
 
 
 def test_counts_solve_a_sparse_chain_that_epsilon_greedy_does_not(lfd, tmp_path):
-    """DQN, 3000 steps on the 20-state chain: seeds 0, 1, 2 all reach the end greedily with
-    reward.bonus=count (weight 0.1) and none without (measured; seed 0 here)."""
+    """DQN, 5000 steps on the 20-state chain: seeds 0, 1, 2 all reach the end greedily with
+    reward.bonus=count (weight 0.1); without it seeds 0 and 1 do not and seed 2 does (measured on an
+    AMD EPYC machine; seed 0 here). At 3000 steps counts passed on another machine and failed on that
+    one: float differences across CPUs move a greedy policy that has only just formed, so the budget
+    leaves a margin."""
     if "LfdTestChain-v0" not in gym.registry:
         gym.register("LfdTestChain-v0", entry_point=Chain, max_episode_steps=40)
-    common = ("train", "algo=dqn", "env=gym", "env.id=LfdTestChain-v0", "trainer.total_steps=3000",
+    common = ("train", "algo=dqn", "env=gym", "env.id=LfdTestChain-v0", "trainer.total_steps=5000",
               "trainer.eval_every=0", "trainer.eval_episodes=1", "trainer.log_every=1000", "trainer.checkpoint_every=0",
               "algo.learning_starts=200", "algo.exploration_steps=1500", "algo.target_update_every=100",
               "algo.batch_size=64")

@@ -83,13 +83,19 @@ class SimHashCount:
         n = np.array([self.counts.get(h, 0) for h in self.hashes(rows["next_obs"])], dtype=np.float32)
         return torch.as_tensor(1.0 / np.sqrt(np.maximum(n, 1.0)), device=rows["next_obs"].device)
 
-    def observe(self, rows: dict, done) -> None:
+    def observe(self, rows: dict, done) -> torch.Tensor:
+        """Count the step's reached states; return their bonuses from the updated counts (what
+        :meth:`reward` would give now, without hashing them a second time)."""
         if not self.frozen:
             self.whiten.update(rows["next_obs"].cpu().numpy())
             if self.frozen:  # the statistics are final from here on: so are the hashes
                 self.counts.clear()
-        for h in self.hashes(rows["next_obs"]):
+        hashes = self.hashes(rows["next_obs"])
+        for h in hashes:
             self.counts[h] = self.counts.get(h, 0) + 1
+        # read after all increments: two envs reaching one cell in a step both see its count of 2, as reward() would
+        n = np.array([self.counts[h] for h in hashes], dtype=np.float32)
+        return torch.as_tensor(1.0 / np.sqrt(np.maximum(n, 1.0)), device=rows["next_obs"].device)
 
     def update(self, rows: dict) -> dict:
         metrics = {"count_cells": float(len(self.counts))}

@@ -113,10 +113,10 @@ class EpisodicCuriosity:
 
     # ---------------------------------------------------------------------- the interface
     @torch.no_grad()
-    def observe(self, rows: dict, done) -> None:
+    def observe(self, rows: dict, done) -> torch.Tensor:
         """One env step (rows in env order): seed empty memories with the step's first observation,
         score the reached one against the memory, remember it if novel, store step and bonus in the
-        ring, and empty the memories of envs whose episode ended."""
+        ring, and empty the memories of envs whose episode ended; return the step's bonuses."""
         obs, next_obs = rows["obs"], rows["next_obs"]
         if self.num_envs == 0:
             self._allocate(next_obs.shape[0])
@@ -140,6 +140,7 @@ class EpisodicCuriosity:
         ended = torch.as_tensor(done, dtype=torch.bool).to(self.device)
         self.memory_count[ended] = 0
         self.episode[ended] += 1
+        return bonus  # the step's bonuses, as reward() reads them back from the ring
 
     @torch.no_grad()
     def reward(self, rows: dict) -> torch.Tensor:

@@ -6,7 +6,9 @@ A bonus is a small object with
   ``rows["action"]`` and ``rows["next_obs"]`` (the state part only: goals are not novelty);
 - ``update(rows) -> metrics``: one training step on a minibatch of rows;
 - optionally ``observe(rows, done)``: called on every env step's new transitions (counts, memories,
-  running statistics); ``state_dict`` / ``load_state_dict`` for checkpoints.
+  running statistics); it may return those rows' raw bonuses as it scored them (a count bonus has
+  just hashed them), which saves scoring them again for the normaliser;
+- ``state_dict`` / ``load_state_dict`` for checkpoints.
 
 :class:`IntrinsicTerm` plugs it into :class:`lfd.rewards.mix.RewardMix` like the adversarial term:
 on-policy it trains on each rollout and scores it; off-policy it trains on replay every
@@ -54,10 +56,9 @@ class IntrinsicTerm:
     def observe(self, rows: dict, done: np.ndarray) -> None:
         """Every env step: let the bonus see its new transitions, and extend the discounted return."""
         rows = self.states(rows)
-        if hasattr(self.bonus, "observe"):
-            self.bonus.observe(rows, done)
+        scored = self.bonus.observe(rows, done) if hasattr(self.bonus, "observe") else None
         if self.icfg.normalize:
-            raw = self.bonus.reward(rows).cpu().numpy().astype(np.float64)
+            raw = (self.bonus.reward(rows) if scored is None else scored).cpu().numpy().astype(np.float64)
             self.discounted = self.discounted * self.icfg.gamma + raw
             self.return_moments.update(self.discounted)
 
