@@ -233,10 +233,10 @@ def _check_planner(cfg) -> None:
     (Whether lfd knows the env's dynamics, and the setpoint's size, are checked as the planner is built.)"""
     name, learned = cfg.algo.name, isinstance(cfg.algo, PETSConfig)
     if cfg.dynamics.name == "none":
-        model = "dynamics=ensemble|mlp|residual (learned)" if learned else "dynamics=true (the env's own)"
+        model = "dynamics=ensemble|mlp|residual|gn (learned)" if learned else "dynamics=true (the env's own)"
         raise LfdError(f"algo {name} plans with a model of the dynamics: {model}")
-    if learned and cfg.dynamics.name not in ("ensemble", "mlp", "residual"):
-        raise LfdError(f"algo {name} learns its model: dynamics=ensemble|mlp|residual, not "
+    if learned and cfg.dynamics.name not in ("ensemble", "mlp", "residual", "gn"):
+        raise LfdError(f"algo {name} learns its model: dynamics=ensemble|mlp|residual|gn, not "
                        f"dynamics={cfg.dynamics.name}")
     if not learned and cfg.dynamics.name != "true":
         raise LfdError(f"algo {name} plans on known dynamics (dynamics=true); dynamics={cfg.dynamics.name} is "

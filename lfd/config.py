@@ -686,7 +686,8 @@ class DynamicsConfig:
     """The `dynamics` group: the model a planner predicts the next state with. none for every
     model-free algorithm; true (algo=lqr|ilqr): the env's own dynamics, known exactly (the MuJoCo
     simulator; Pendulum-v1's equations); ensemble | mlp (algo=pets): learned from the run's
-    transitions; residual (algo=pets): the nominal simulator plus a learned correction. (gn is to come.)"""
+    transitions; residual (algo=pets): the nominal simulator plus a learned correction; gn (algo=pets):
+    a graph network over the MuJoCo model's bodies and joints."""
 
     name: str = "none"  # none | true (`dynamics=true`)
 
@@ -745,8 +746,26 @@ class ResidualDynamicsConfig(LearnedDynamicsConfig):
     fd_centered: bool = True  # centred differences: twice the steps of one-sided ones, error O(eps^2)
 
 
+@dataclass
+class GNDynamicsConfig(LearnedDynamicsConfig):
+    """A graph network as a learnable physics engine (Sanchez-Gonzalez et al. 2018; lfd/dynamics/graph.py):
+    bodies are nodes, joints edges, built from the env's MjModel; predicts each joint's change."""
+
+    name: str = "gn"
+    hidden: int = 128  # units per hidden layer of every MLP (encoders, GN blocks, decoders)
+    layers: int = 2  # hidden layers per MLP, SiLU
+    latent: int = 64  # size of each node's, edge's and the global's latent vector
+    message_steps: int = 2  # GN blocks (message-passing steps) between encoder and decoder
+    # Gaussian noise on the input state while training, times each coordinate's spread in the data
+    # (the target is then the true next state from the noisy one): robustness to rollout drift
+    noise_std: float = 0.01
+    batch_size: int = 128  # rows (graphs) per gradient step
+    epochs: int = 100  # passes over the training split at most per fit
+    patience: int = 10  # a fit stops after this many epochs without a better held-out MSE
+
+
 DYNAMICS_SCHEMAS = {"none": DynamicsConfig, "true": TrueDynamicsConfig, "ensemble": EnsembleDynamicsConfig,
-                    "mlp": MLPDynamicsConfig, "residual": ResidualDynamicsConfig}
+                    "mlp": MLPDynamicsConfig, "residual": ResidualDynamicsConfig, "gn": GNDynamicsConfig}
 
 
 # ------------------------------------------------------------------------------ logger / trainer

@@ -92,7 +92,7 @@ class PETS(Planner):
 
     def __init__(self, cfg, dynamics):
         if not getattr(dynamics, "learned", False):
-            raise LfdError("algo=pets plans on a model it learns: dynamics=ensemble|mlp|residual")
+            raise LfdError("algo=pets plans on a model it learns: dynamics=ensemble|mlp|residual|gn")
         super().__init__(cfg, dynamics)
         low = torch.as_tensor(dynamics.action_low, dtype=torch.float32)
         high = torch.as_tensor(dynamics.action_high, dtype=torch.float32)

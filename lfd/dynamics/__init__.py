@@ -3,7 +3,7 @@
 ``dynamics=true`` is the environment's own dynamics, known exactly: the MuJoCo simulator for
 gymnasium's MuJoCo envs (:mod:`lfd.dynamics.mujoco_sim`) and the equations of Pendulum-v1
 (:mod:`lfd.dynamics.pendulum`). Learned models (``ensemble``, ``mlp``: :mod:`lfd.dynamics.learned`;
-``gn`` is to come) are :class:`~lfd.dynamics.base.Dynamics` whose ``read_state`` takes the
+``gn``: :mod:`lfd.dynamics.graph`, a graph network over a MuJoCo model's bodies and joints) are :class:`~lfd.dynamics.base.Dynamics` whose ``read_state`` takes the
 observation, built here by name, and trained by algo=pets on the transitions the planning loop
 collects (lfd/loops/planning.py). ``residual`` (:mod:`lfd.dynamics.residual`) is both: the nominal
 simulator plus a correction learned the same way.
@@ -14,7 +14,7 @@ from __future__ import annotations
 from lfd.dynamics.base import Dynamics
 from lfd.errors import LfdError, one_of
 
-DYNAMICS = ("none", "true", "ensemble", "mlp", "residual")  # the options of conf/dynamics/
+DYNAMICS = ("none", "true", "ensemble", "mlp", "residual", "gn")  # the options of conf/dynamics/
 LEARNED = ("ensemble", "mlp")
 
 
@@ -30,6 +30,10 @@ def build_dynamics(dynamics_cfg, env) -> Dynamics:
         from lfd.dynamics.residual import ResidualPhysicsDynamics
 
         return ResidualPhysicsDynamics(dynamics_cfg, env)
+    if dynamics_cfg.name == "gn":
+        from lfd.dynamics.graph import GraphNetworkDynamics
+
+        return GraphNetworkDynamics(dynamics_cfg, env)
     if dynamics_cfg.name == "none":
         raise LfdError("a planner needs a model of the dynamics: dynamics=true (the env's own)")
     raise one_of("dynamics", dynamics_cfg.name, DYNAMICS)
