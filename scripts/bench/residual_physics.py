@@ -49,8 +49,9 @@ def collect(env, segments: int, length: int, seed: int):
     return random_segments(env, segments, length, seed, first_reset_seed=seed * 100_000)
 
 
-def k_step_mse(predict, states, actions, k: int) -> float:
-    """Open-loop MSE after k steps from every window start of every held-out segment."""
+def k_step_mse(predict, states, actions, k: int, scale: np.ndarray | None = None) -> float:
+    """Open-loop MSE after k steps from every window start of every held-out segment (each state
+    dimension's error divided by ``scale``, e.g. its spread in the training data, when given)."""
     length = actions.shape[1]
     starts = [(s, t) for s in range(len(states)) for t in range(length - k + 1)]
     seg, t0 = np.array([s for s, _ in starts]), np.array([t for _, t in starts])
@@ -58,7 +59,8 @@ def k_step_mse(predict, states, actions, k: int) -> float:
     for j in range(k):
         x = predict(x, actions[seg, t0 + j])
         x = np.nan_to_num(x, nan=1e6, posinf=1e6, neginf=-1e6)
-    return float(((x - states[seg, t0 + k]) ** 2).mean())
+    error = x - states[seg, t0 + k]
+    return float(((error if scale is None else error / scale) ** 2).mean())
 
 
 def learned_predictor(model):

@@ -43,6 +43,8 @@ REFERENCES = {
             "(InvertedPendulum 1000 within 2k steps, Pendulum >= -200 within 5k)",
     "residual_physics": "Ajay et al. (2018), Zeng et al. (2019): a learned residual on an analytical simulator "
                         "predicts the real system better than either alone",
+    "dynamics_kstep": "Sanchez-Gonzalez et al. (2018): the GN beats an MLP on multi-step prediction of their "
+                      "MuJoCo systems and generalises to unseen body parameters it is given as inputs",
     "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe",
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
     "exploration_mountain_car": "RL Zoo's tuned DQN reaches -100.8 at 120k steps; issue 16 found plain DQN here never "
@@ -257,6 +259,25 @@ def section_residual_physics(d: dict) -> list[str]:
     return out
 
 
+def section_dynamics_kstep(d: dict) -> list[str]:
+    a = d["args"]
+    out = [f"Held-out open-loop k-step MSE on (qpos, qvel), each dimension over its training variance, mean "
+           f"[min, max] over seeds {a['seeds']}; every model fitted on the env as shipped ({a['train_segments']} "
+           f"random-action segments of {a['segment']} steps), tested on it and on a copy with body masses "
+           f"x{a['mass']} (gn: given the new masses; gn-nominal-masses: given the old ones):"]
+    for env_id, rows in d["table"].items():
+        ks = sorted(rows["gn"]["nominal"], key=int)
+        columns = [(test, k) for test in ("nominal", "heavy") for k in ks]
+        out += ["", f"{env_id}:", "", "| model | " + " | ".join(
+            f"{'nominal' if test == 'nominal' else 'x' + a['mass']} k={k}" for test, k in columns) + " |",
+            "|---|" + "---|" * len(columns)]
+        for model, row in rows.items():
+            out.append(f"| {model} | " + " | ".join(
+                f"{fmt(row[test][k]['mean'])} [{fmt(row[test][k]['min'])}, {fmt(row[test][k]['max'])}]"
+                if test in row else "-" for test, k in columns) + " |")
+    return out
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
@@ -266,7 +287,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "pets": section_pets, "rl_demos_fetch_dr": section_variants,
-            "residual_physics": section_residual_physics,
+            "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
             **{f"exploration_{suite}": section_exploration
                for suite in ("mountain_car", "mountain_car_continuous", "gail_mountain_car", "noisy_tv", "fetch_push")}}
 
