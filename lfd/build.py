@@ -252,12 +252,12 @@ def _check_planner(cfg) -> None:
 
 def _check_pets(cfg) -> None:
     """Sizes that cannot work together, said before anything is built."""
+    from lfd.algos.shooting import check_planner_config
+
     algo, model = cfg.algo, cfg.dynamics
     if isinstance(model, EnsembleDynamicsConfig) and model.elites > model.members:
         raise LfdError(f"dynamics.elites ({model.elites}) must be <= dynamics.members ({model.members})")
-    if algo.planner != "random" and algo.population < algo.elites:
-        raise LfdError(f"algo.population ({algo.population}) must be >= algo.elites ({algo.elites}): "
-                       f"{algo.planner} refits to the best algo.elites of them")
+    check_planner_config(algo)
     if cfg.demos.dataset:
         raise LfdError("algo=pets does not read demonstrations yet (demos= would seed its data): drop demos=")
 

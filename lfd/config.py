@@ -359,7 +359,8 @@ class PETSConfig:
 
     name: str = "pets"
     # The sequence optimiser (lfd/algos/shooting.py): random (random shooting) | cem (as PETS) |
-    # icem (Pinneri et al. 2020: coloured noise, kept elites, a shrinking population)
+    # icem (Pinneri et al. 2020: coloured noise, kept elites, a shrinking population) |
+    # mppi (Williams et al. 2017: every sample weighted by exp((R - max R) / temperature))
     planner: str = "cem"
     horizon: int = 25  # env steps each plan looks ahead (PETS' cartpole: 25)
     population: int = 200  # candidate sequences per iteration (PETS: 400-500; fewer keep a CPU under ~1 s/step)
@@ -369,6 +370,11 @@ class PETSConfig:
     beta: float = 2.0  # icem: the noise's power spectrum is 1/f^beta (0 white; iCEM's 2-2.5 brown-ish)
     keep_fraction: float = 0.3  # icem: this fraction of the elites joins the next iteration's samples
     population_decay: float = 1.25  # icem: iteration i samples max(population / decay^i, 2 elites)
+    # mppi: the weights' temperature, in units of a plan's return (lower: closer to the best sample alone)
+    temperature: float = 1.0
+    noise_std: float = 0.3  # mppi: the perturbations' std, a fraction of the action's half-range (fixed)
+    # mppi: each sampled sequence low-passed, a_t <- (1 - s) a_t + s a_{t-1} (0: off; mbrl-lib's 1 - beta)
+    smoothing: float = 0.0
     particles: int = 20  # samples of the model's randomness per candidate (PETS: 20; dynamics=mlp: use 1)
     # What the plan maximises. auto: the env's reward where lfd computes it from (s, a, s') -- Pendulum-v1:
     # -(angle^2 + 0.1 theta_dot^2 + 0.001 u^2) at s; InvertedPendulum-v4/v5: +1 for every step whose s'
@@ -848,7 +854,7 @@ RANGES: dict[str, tuple] = {
     "width": (1, None, False), "height": (1, None, False), "frame_stack": (1, None, False),
     "subgoal_horizon": (1, None, False), "kl_weight": (0.0, None, False),
     "conv_layers": (1, None, False), "conv_channels": (1, None, False), "encoder_features": (1, None, False),
-    "aux_weight": (0.0, None, False),
+    "aux_weight": (0.0, None, False), "temperature": (0.0, None, True), "smoothing": (0.0, 1.0, False),
 }
 
 

@@ -231,7 +231,7 @@ def test_pets_checkpoint_resume_and_eval_round_trip(lfd, tmp_path):
     (["algo=pets", "env=pendulum", "algo.population=10", "algo.elites=20"], "algo.population (10) must be >="),
     (["algo=pets", "env=pendulum", "dynamics=true"], "algo pets learns its model: dynamics=ensemble|mlp"),
     (["algo=ilqr", "env=pendulum", "dynamics=ensemble"], "algo ilqr plans on known dynamics"),
-    (["algo=pets", "env=pendulum", "algo.planner=mppi"], "algo.planner"),
+    (["algo=pets", "env=pendulum", "algo.planner=mpc"], "algo.planner"),
     (["algo=pets", "env=mountain_car_continuous", "algo.reward=known"], "algo.reward=known: lfd cannot compute"),
 ])
 def test_bad_pets_input_is_one_line_and_leaves_no_run_dir(lfd, args, message):

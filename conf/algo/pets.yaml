@@ -1,6 +1,6 @@
 # @package _global_
 # PETS (Chua et al. 2018): MPC on a learned probabilistic ensemble (dynamics=ensemble, or the
-# deterministic baseline dynamics=mlp). Every env step algo.planner (cem | icem | random) searches
+# deterministic baseline dynamics=mlp). Every env step algo.planner (cem | icem | mppi | random) searches
 # algo.horizon-step action sequences on the model, algo.particles particles per candidate, and takes
 # the first action; the first algo.random_steps act at random and the model is refitted on all data
 # every algo.train_every steps. The plan's reward (algo.reward=auto): Pendulum-v1's and

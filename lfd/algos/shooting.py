@@ -17,6 +17,13 @@ metrics of the search.
   shrinks by ``population_decay`` each iteration, a ``keep_fraction`` of the elites carried into the
   next iteration (and, shifted one step, into the next env step's first), the mean itself added to the
   last iteration's samples, and the best sequence ever seen as the plan.
+- ``mppi``: model-predictive path integral control (Williams, Aldrich & Theodorou 2017, "Information
+  Theoretic MPC for Model-Based Reinforcement Learning"), in the form mbrl-lib gives PETS: ``population``
+  Gaussian perturbations (std ``noise_std`` times the action half-range) around the warm-started mean,
+  each candidate weighted by exp((R - max R) / ``temperature``), the mean replaced by the weighted
+  average of the sequences, for ``iterations`` rounds; the noise std stays fixed (MPPI adapts only the
+  mean). ``smoothing`` > 0 low-passes each sampled sequence, a_t <- (1 - s)(mean_t + eps_t) +
+  s (mean_{t-1} + eps_{t-1}) (the first step against the last action taken), as mbrl-lib's beta does.
 """
 
 from __future__ import annotations
@@ -27,7 +34,7 @@ import torch
 
 from lfd.errors import LfdError, one_of
 
-PLANNERS = ("random", "cem", "icem")
+PLANNERS = ("random", "cem", "icem", "mppi")
 
 
 def coloured_noise(beta: float, shape: tuple, generator: torch.Generator | None = None) -> torch.Tensor:
@@ -143,9 +150,55 @@ class ICEM(Shooting):
         return self.clip(torch.cat([self.kept[:, 1:], tail[:, None]], 1))
 
 
-def build_shooting(cfg, low, high, generator=None) -> Shooting:
+class MPPI(Shooting):
+    def __init__(self, cfg, low, high, generator=None):
+        super().__init__(cfg, low, high, generator)
+        self.std = cfg.noise_std * (high - low) / 2.0  # noise_std is in units of the action's half-range
+        self.previous: torch.Tensor | None = None  # the last action taken (what smoothing starts from)
+
+    def reset(self) -> None:
+        self.previous = None
+
+    def optimise(self, objective, mean):
+        cfg = self.cfg
+        best_return = -math.inf
+        for _ in range(cfg.iterations):
+            plans = mean + self.std * torch.randn(cfg.population, *mean.shape, generator=self.generator)
+            if cfg.smoothing > 0:
+                plans = self._smooth(plans)
+            plans = self.clip(plans)
+            returns = objective(plans)
+            best_return = max(best_return, float(returns.max()))
+            # -inf (a diverged candidate) weighs 0; all -inf: every candidate counts the same
+            returns = torch.where(torch.isnan(returns), -math.inf, returns)
+            top = returns.max()
+            shifted = returns - top if torch.isfinite(top) else torch.zeros_like(returns)
+            weights = torch.softmax(shifted / cfg.temperature, 0)
+            mean = torch.einsum("c,ctm->tm", weights, plans)  # a convex combination: inside the bounds
+        self.previous = mean[0].clone()
+        return mean, {"plan_return": best_return}
+
+    def _smooth(self, plans: torch.Tensor) -> torch.Tensor:
+        s = self.cfg.smoothing
+        before = torch.cat([(plans[:, :1] if self.previous is None else self.previous.expand_as(plans[:, :1])),
+                            plans[:, :-1]], 1)
+        return (1 - s) * plans + s * before
+
+
+def check_planner_config(cfg) -> None:
+    """The planner's own keys, said as one line before anything is built (build.py calls it too)."""
     if cfg.planner not in PLANNERS:
         raise one_of("algo.planner", cfg.planner, PLANNERS)
-    if cfg.planner != "random" and cfg.population < cfg.elites:
-        raise LfdError(f"algo.population ({cfg.population}) must be >= algo.elites ({cfg.elites})")
-    return {"random": RandomShooting, "cem": CEM, "icem": ICEM}[cfg.planner](cfg, low, high, generator)
+    if cfg.planner in ("cem", "icem") and cfg.population < cfg.elites:
+        raise LfdError(f"algo.population ({cfg.population}) must be >= algo.elites ({cfg.elites}): "
+                       f"{cfg.planner} refits to the best algo.elites of them")
+    if cfg.planner == "mppi":
+        if cfg.temperature <= 0 or cfg.noise_std <= 0:
+            raise LfdError(f"algo.temperature ({cfg.temperature}) and algo.noise_std ({cfg.noise_std}) must be > 0")
+        if not 0.0 <= cfg.smoothing < 1.0:
+            raise LfdError(f"algo.smoothing must be in [0, 1), got {cfg.smoothing}")
+
+
+def build_shooting(cfg, low, high, generator=None) -> Shooting:
+    check_planner_config(cfg)
+    return {"random": RandomShooting, "cem": CEM, "icem": ICEM, "mppi": MPPI}[cfg.planner](cfg, low, high, generator)
