@@ -243,6 +243,9 @@ def _check_planner(cfg) -> None:
                        "learned, for algo=pets")
     if learned:
         _check_pets(cfg)
+    elif cfg.demos.dataset:
+        raise LfdError(f"algo {name} plans on known dynamics and learns nothing from data: drop demos= "
+                       "(demos seed a learned model's data: algo=pets|mbpo)")
     if cfg.reward.name != "task":
         raise LfdError(f"algo {name} minimises its own cost (algo.cost); reward={cfg.reward.name} needs an "
                        "algorithm that learns from rewards")
@@ -258,8 +261,6 @@ def _check_pets(cfg) -> None:
     if isinstance(model, EnsembleDynamicsConfig) and model.elites > model.members:
         raise LfdError(f"dynamics.elites ({model.elites}) must be <= dynamics.members ({model.members})")
     check_planner_config(algo)
-    if cfg.demos.dataset:
-        raise LfdError("algo=pets does not read demonstrations yet (demos= would seed its data): drop demos=")
 
 
 def _check_mbpo(cfg, spec: EnvSpec) -> None:
@@ -278,8 +279,10 @@ def _check_mbpo(cfg, spec: EnvSpec) -> None:
     if algo.replay.sampler != "uniform" or algo.replay.n_step != 1:
         raise LfdError("algo mbpo mixes uniform 1-step batches of D_env and D_model: algo.replay.sampler=uniform, "
                        "algo.replay.n_step=1")
-    if cfg.demos.dataset or algo.demo_share > 0 or algo.bc_weight > 0 or algo.residual != "none":
-        raise LfdError("algo mbpo does not use demonstrations or a residual base yet: drop demos= and those keys")
+    if algo.demo_share > 0 or algo.bc_weight > 0 or algo.residual != "none":
+        # (demos= alone seeds D_env: lfd/train.py's build_mbpo)
+        raise LfdError("algo mbpo does not mix demos into SAC's batches or use a residual base yet: "
+                       "drop algo.demo_share, algo.bc_weight and algo.residual (demos= alone seeds D_env)")
     check_schedule(algo.rollout_length)
     if algo.termination not in TERMINATION_MODES:
         raise one_of("algo.termination", algo.termination, TERMINATION_MODES)

@@ -281,6 +281,11 @@ def build_planning(cfg, run, eval_env, spec, agent, policy, normalizer, rng, log
 
     envs = build_envs(cfg, closers, run, adr)
     log.info("%s (dynamics=%s)", agent.describe(), cfg.dynamics.name)
+    if cfg.demos.dataset and not resumed and getattr(agent, "learns", False):  # a resumed run's data holds them
+        demos = load_demos(cfg.demos.dataset, eval_env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
+        agent.record(demos.obs, demos.actions, demos.rewards, demos.next_obs)
+        log.info("pets: its data starts with %d transitions of %d demo episodes (%s); the first model fit uses them",
+                 len(demos), demos.num_episodes, demos.dataset_id)
 
     def make_actor(env):  # a learned model is one, shared: fitted on every env's transitions
         model = agent.dynamics if agent.dynamics.learned else build_dynamics(cfg.dynamics, env)
@@ -300,6 +305,13 @@ def build_mbpo(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger,
 
     envs = build_envs(cfg, closers, run, adr)
     storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.stored_act_dim)
+    if cfg.demos.dataset and not resumed:  # D_env starts with the demos (a resumed run's replay holds them)
+        demos = build_demos(cfg, eval_env, normalizer)
+        seeded = storage.prefill({"obs": demos.obs, "action": spec.to_stored_action(demos.actions),
+                                  "reward": demos.rewards, "next_obs": demos.next_obs,
+                                  "terminated": demos.terminations})
+        log.info("mbpo: D_env starts with %d transitions of %d demo episodes (%s); the first model fit uses them",
+                 seeded, demos.num_episodes, demos.dataset_id)
     real = build_sampler(cfg.algo, storage, None, spec, eval_env, rng, device, cfg.trainer.total_steps)
     model_buffer = ModelBuffer(model_buffer_capacity(cfg.algo), spec.obs_dim, spec.stored_act_dim)
     sampler = MixedSampler(real, model_buffer, cfg.algo.real_ratio, rng, device)

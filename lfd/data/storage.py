@@ -117,6 +117,27 @@ class ReplayStorage:
         self.ep_end[np.arange(start, self.rows_written) % self.rows, env] = self.rows_written
         self.current_start[env] = self.rows_written
 
+    def prefill(self, rows: dict) -> int:
+        """Write transitions that came before the run (demos seeding D_env), flat (N, ...) per field, as
+        closed blocks: env column e gets the e-th of ``num_envs`` equal contiguous parts (a remainder
+        of fewer than ``num_envs`` rows is dropped). Returns the rows written, N rounded down.
+        Only for an empty storage; the block's bounds are one episode per column (1-step uniform
+        sampling, MBPO's, reads no episode bounds)."""
+        if self.rows_written:
+            raise LfdError("prefill writes into an empty replay buffer only")
+        per_env = len(rows["obs"]) // self.num_envs
+        if per_env > self.rows:
+            raise LfdError(f"{per_env * self.num_envs} demo transitions do not fit algo.replay.capacity "
+                           f"({self.rows * self.num_envs}): raise it or use fewer demos.episodes")
+        for key, value in rows.items():
+            block = np.asarray(value)[:per_env * self.num_envs]
+            self.fields[key][:per_env] = block.reshape(self.num_envs, per_env, *block.shape[1:]).swapaxes(0, 1)
+        self.ep_start[:per_env] = 0
+        self.ep_end[:per_env] = per_env
+        self.rows_written = per_env
+        self.current_start[:] = per_env
+        return per_env * self.num_envs
+
     def close_episodes(self) -> None:
         """End every running episode at the newest row (used on resume: env state is not saved)."""
         for env in range(self.num_envs):
