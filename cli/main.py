@@ -25,6 +25,9 @@ commands:
                                a grid over 1-2 parameters (a label of env.dynamics, a model field such
                                as body_mass, a constant such as force_mag), or Packer et al. 2018's
                                Default/Random/Extreme rows: robustness[_packer].json, .md, .png
+  dynamics eval <run_dir|checkpoint> [horizon=1,5,20 episodes=5 seed=S actions=policy|random out=DIR]
+                               a pets/mbpo run's learned model on held-out episodes: open-loop k-step
+                               MSE (raw and per-dimension normalised) beside "no motion" (s_t+k = s_t)
   demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
   demos info <dataset_id> [root=DIR]
   demos validate <dataset_id> env=<env> [episodes=5|N|all root=DIR]
@@ -85,11 +88,13 @@ def main(argv: list[str] | None = None) -> int:
             return eval_command(args)
         if command == "demos":
             return demos_command(args)
+        if command == "dynamics":
+            return dynamics_command(args)
         if command == "report":
             return report_command(args)
         if command == "sweep":
             return sweep_command(args)
-        return fail(f"unknown command '{command}'; valid: train, eval, demos, report, sweep (lfd --help)")
+        return fail(f"unknown command '{command}'; valid: train, eval, dynamics, demos, report, sweep (lfd --help)")
     except LfdError as exc:
         return fail(str(exc), exit_code(exc))
     except KeyboardInterrupt:
@@ -478,6 +483,43 @@ def eval_command(args: list[str]) -> int:
     # a new file per evaluation (earlier ones are kept); soft_wrap keeps each path on one line
     console.print(f"wrote {result['eval_json']}" + (f" and {result['video']}" if "video" in result else ""),
                   soft_wrap=True, markup=False, highlight=False)
+    return 0
+
+
+def dynamics_command(args: list[str]) -> int:
+    from lfd.errors import LfdError
+
+    if not args or any(a in ("-h", "--help") for a in args):
+        print(USAGE)
+        return 0
+    if args[0] != "eval":
+        raise LfdError(f"unknown dynamics command '{args[0]}'; valid: eval (lfd dynamics eval <run_dir> horizon=1,5,20)")
+    from rich.console import Console
+    from rich.table import Table
+
+    from lfd.dynamics_eval import evaluate_dynamics, parse_args
+
+    result = evaluate_dynamics(parse_args(args[1:]), progress=lambda line: print(line, file=sys.stderr, flush=True))
+    table = Table(title=f"lfd dynamics eval: {result['algo']}'s {result['dynamics']} model of {result['env_id']} "
+                        f"(step {result['step']}), {result['transitions']} held-out transitions, "
+                        f"{result['actions']} actions")
+    for column in ("k", "windows", "model MSE (normalised)", "no motion (normalised)", "model MSE (raw)",
+                   "no motion (raw)"):
+        table.add_column(column, justify="right")
+    for k, row in result["horizons"].items():
+        if not row["windows"]:
+            table.add_row(k, "0", "-", "-", "-", "-")
+            continue
+        model, still = row["model"], row["no_motion"]
+        table.add_row(k, str(row["windows"]), f"{model['normalised']:.4g}", f"{still['normalised']:.4g}",
+                      f"{model['raw']:.4g}", f"{still['raw']:.4g}")
+    console = Console()
+    console.print(table)
+    short = [k for k, row in result["horizons"].items() if not row["windows"]]
+    if short:
+        console.print(f"note: no held-out episode had {', '.join(short)} steps after any state (raise episodes=)",
+                      soft_wrap=True, markup=False, highlight=False)
+    console.print(f"wrote {result['json']}", soft_wrap=True, markup=False, highlight=False)
     return 0
 
 
