@@ -145,6 +145,59 @@ def raw_env_rate(env_id: str, steps: int = 3000) -> float:
     return steps / elapsed
 
 
+def first_at_target(run_dir: Path, target: float, key: str = "eval/return"):
+    """The first evaluated step whose value reached ``target`` (None: never)."""
+    reached = [step for step, _, value in eval_curve(run_dir, key) if value >= target]
+    return reached[0] if reached else None
+
+
+def last_metric(run_dir: Path, key: str):
+    return next((m[key] for m in reversed(metrics(run_dir)) if key in m), None)
+
+
+def compare_at_equal_steps(name: str, args: dict, variants: dict, budgets: dict, targets: dict, seeds: list[int],
+                           shared, extras: dict | None = None) -> dict:
+    """A model-based algo (or several variants of one) against SAC at equal env steps: the loop
+    scripts/bench/pets.py and mbpo.py share.
+
+    ``variants``: label -> ``overrides(env, steps)`` (e.g. {"pets_cem": ..., "sac": ...}); ``shared``:
+    ``overrides(env, steps, seed)`` every variant gets (the env, the schedule, the seed); ``budgets``:
+    env -> env steps; ``targets``: env -> the return to reach; ``extras``: label -> ``extra(run_dirs) ->
+    (dict, text)`` of per-algo additions to its entry and its printed line. Jobs run through
+    :func:`run_jobs` (``args['parallel']`` at a time); each (env, label) gets lfd report's row over the
+    seeds (last evaluation), each seed's final return, curve, first step at the target and wall
+    seconds. Written with :func:`write_result` under ``name``; returned too."""
+    extras = extras or {}
+    jobs = {f"{label}/{env}/s{seed}": make(env, steps) + shared(env, steps, seed)
+            for env, steps in budgets.items() for seed in seeds for label, make in variants.items()}
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix=f"lfd-bench-{name}-") as work:
+        runs = run_jobs(jobs, Path(work), parallel=int(args.get("parallel", 2)))
+        result = {"args": args, "envs": {}}
+        for env, steps in budgets.items():
+            target = targets[env]
+            result["envs"][env] = {"steps": steps, "target": target}
+            for label in variants:
+                dirs = [runs[k] for k in (f"{label}/{env}/s{s}" for s in seeds) if k in runs]
+                if not dirs:
+                    continue
+                finals = [eval_curve(d)[-1][2] for d in dirs]
+                entry = {"report": seed_report(dirs, last=1), "final_returns": finals,
+                         "curves": [[(s, v) for s, _, v in eval_curve(d)] for d in dirs],
+                         "first_step_at_target": [first_at_target(d, target) for d in dirs],
+                         "wall_s": [round(metrics(d)[-1]["wall_time"], 1) for d in dirs]}
+                extra, text = extras[label](dirs) if label in extras else ({}, "")
+                entry.update(extra)
+                result["envs"][env][label] = entry
+                shown = ", ".join(f"{v:.1f}" for v in finals)
+                curves = "; ".join(" ".join(f"{s}:{v:.0f}" for s, v in c) for c in entry["curves"])
+                print(f"{env} {label} at {steps} steps: final eval returns [{shown}] (target {target:g}; first reached "
+                      f"at {entry['first_step_at_target']}); curves {curves}; wall {entry['wall_s']} s{text}", flush=True)
+    write_result(name, result)
+    return result
+
+
 def metrics(run_dir: Path) -> list[dict]:
     return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
 

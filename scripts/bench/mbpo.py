@@ -1,31 +1,31 @@
 """MBPO (algo=mbpo, dynamics=ensemble) against lfd's SAC at equal env steps.
 
-    python scripts/bench/mbpo.py [seeds=0,1,2] [envs=inverted_pendulum] [ip_steps=5000] [hopper_steps=20000]
-        [evals=4] [eval_episodes=5] [updates_per_step=5] [sac_updates_per_step=same]
-        [batch_size=256] [real_ratio=0.05] [rollout_batch=400]
-        [k_max=15] [hidden=200] [layers=3] [parallel=2]
+    python scripts/bench/mbpo.py [seeds=0,1,2] [envs=inverted_pendulum,hopper] [ip_steps=5000]
+        [hopper_steps=20000] [evals=4] [eval_episodes=5] [updates_per_step=5] [sac_updates_per_step=same]
+        [batch_size=256] [real_ratio=0.05] [rollout_batch=400] [k_max=15] [hidden=200] [layers=3] [parallel=2]
 
-- InvertedPendulum-v5 (default): the target is return 1000 (the time limit, always upright);
-  rollouts stop at its known termination (|angle| > 0.2); k = 1 (the paper's schedule for it).
-- Hopper-v5 (``envs=inverted_pendulum,hopper``): the target is 3000; k grows linearly from 1 at 20% of
-  the budget to ``k_max`` at the end (the paper: 1 to 15 over 20k-100k steps).
+- InvertedPendulum-v5: the target is return 1000 (the time limit, always upright); rollouts stop at
+  its known termination (|angle| > 0.2); k = 1 (the paper's schedule for it).
+- Hopper-v5: the target is 3000; k grows linearly from 1 at 20% of the budget to ``k_max`` at the
+  end (the paper: 1 to 15 over 20k-100k steps). The long part of the default run (20k steps of MBPO
+  at 5 updates per step, on a CPU: hours); ``envs=inverted_pendulum`` leaves it out, and
+  ``hopper_steps=`` sets how far the budget allows.
 
 Both algorithms get the same env steps, the same SAC settings (batch size, learning_starts, and
 updates_per_step unless ``sac_updates_per_step`` is given) and the same evaluation steps; MBPO differs
 only by its model and the batch mix.
-Reported per env and algorithm: lfd report's row over the seeds (IQM of each seed's last evaluation),
-each seed's final evaluation, the first step a seed reached the target, wall seconds per run, and
-MBPO's last held-out model MSE.
+Reported per env and algorithm (scripts/bench/common.py's compare_at_equal_steps): lfd report's row
+over the seeds (IQM of each seed's last evaluation), each seed's final evaluation and curve, the first
+step a seed reached the target, wall seconds per run, and MBPO's last held-out model MSE.
 """
 
 from __future__ import annotations
 
 import sys
-import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import eval_curve, metrics, run_jobs, seed_report, write_result  # noqa: E402
+from common import compare_at_equal_steps, last_metric  # noqa: E402
 
 TARGETS = {"inverted_pendulum": 1000.0, "hopper": 3000.0}
 
@@ -57,53 +57,26 @@ def schedule(steps: int, args: dict) -> list[str]:
             f"trainer.eval_episodes={args['eval_episodes']}", f"trainer.checkpoint_every={steps}"]
 
 
-def first_at_target(run_dir: Path, target: float):
-    reached = [step for step, _, value in eval_curve(run_dir) if value >= target]
-    return reached[0] if reached else None
-
-
-def last_metric(run_dir: Path, key: str):
-    return next((m[key] for m in reversed(metrics(run_dir)) if key in m), None)
+def mbpo_extra(dirs: list[Path]):
+    mse = [last_metric(d, "train/model_val_mse") for d in dirs]
+    return {"model_val_mse": mse}, f"; model val MSE {mse}"
 
 
 def main() -> None:
-    args = {"seeds": "0,1,2", "envs": "inverted_pendulum", "ip_steps": "5000", "hopper_steps": "20000", "evals": "4",
-            "eval_episodes": "5", "updates_per_step": "5", "sac_updates_per_step": "same", "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "400", "k_max": "15",
-            "hidden": "200", "layers": "3", "parallel": "2"}
+    args = {"seeds": "0,1,2", "envs": "inverted_pendulum,hopper", "ip_steps": "5000", "hopper_steps": "20000",
+            "evals": "4", "eval_episodes": "5", "updates_per_step": "5", "sac_updates_per_step": "same",
+            "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "400", "k_max": "15", "hidden": "200",
+            "layers": "3", "parallel": "2"}
     args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
     seeds = [int(s) for s in args["seeds"].split(",")]
     steps_of = {"inverted_pendulum": int(args["ip_steps"]), "hopper": int(args["hopper_steps"])}
     budgets = {env: steps_of[env] for env in args["envs"].split(",")}
-    jobs = {}
-    for env, steps in budgets.items():
-        for seed in seeds:
-            common = [*shared_overrides(env, steps, args), *schedule(steps, args), f"seed={seed}"]
-            jobs[f"mbpo/{env}/s{seed}"] = mbpo_overrides(env, steps, args) + updates("mbpo", args) + common
-            jobs[f"sac/{env}/s{seed}"] = ["algo=sac"] + updates("sac", args) + common
-    with tempfile.TemporaryDirectory(prefix="lfd-bench-mbpo-") as work:
-        runs = run_jobs(jobs, Path(work), parallel=int(args["parallel"]))
-        result = {"args": args, "envs": {}}
-        for env, steps in budgets.items():
-            target = TARGETS[env]
-            result["envs"][env] = {"steps": steps, "target": target}
-            for algo in ("mbpo", "sac"):
-                dirs = [runs[k] for k in (f"{algo}/{env}/s{s}" for s in seeds) if k in runs]
-                if not dirs:
-                    continue
-                finals = [eval_curve(d)[-1][2] for d in dirs]
-                entry = {"report": seed_report(dirs, last=1), "final_returns": finals,
-                         "curves": [[(s, v) for s, _, v in eval_curve(d)] for d in dirs],
-                         "first_step_at_target": [first_at_target(d, target) for d in dirs],
-                         "wall_s": [round(metrics(d)[-1]["wall_time"], 1) for d in dirs]}
-                if algo == "mbpo":
-                    entry["model_val_mse"] = [last_metric(d, "train/model_val_mse") for d in dirs]
-                result["envs"][env][algo] = entry
-                shown = ", ".join(f"{v:.1f}" for v in finals)
-                curves = "; ".join(" ".join(f"{s}:{v:.0f}" for s, v in c) for c in entry["curves"])
-                print(f"{env} {algo} at {steps} steps: final eval returns [{shown}] (target {target:g}; first reached "
-                      f"at {entry['first_step_at_target']}); curves {curves}; wall {entry['wall_s']} s"
-                      + (f"; model val MSE {entry['model_val_mse']}" if algo == "mbpo" else ""), flush=True)
-    write_result("mbpo", result)
+    variants = {"mbpo": lambda env, steps: mbpo_overrides(env, steps, args) + updates("mbpo", args),
+                "sac": lambda env, steps: ["algo=sac"] + updates("sac", args)}
+    compare_at_equal_steps("mbpo", args, variants, budgets, TARGETS, seeds,
+                           lambda env, steps, seed: [*shared_overrides(env, steps, args), *schedule(steps, args),
+                                                     f"seed={seed}"],
+                           {"mbpo": mbpo_extra})
 
 
 if __name__ == "__main__":

@@ -224,9 +224,8 @@ def section_pets(d: dict) -> list[str]:
     out = ["| env | steps | algo | final return (IQM over seeds) | first step at target | plan ms/step |",
            "|---|---|---|---|---|---|"]
     for env, e in d["envs"].items():
-        for algo in ("pets", "sac"):
-            r = e.get(algo)
-            if r:
+        for algo, r in e.items():  # pets (older files) or pets_<planner> per planner, and sac
+            if isinstance(r, dict) and "report" in r:
                 out.append(f"| {env} (target {fmt(e['target'])}) | {e['steps']} | {algo} | {fmt(r['report']['iqm'])} | "
                            f"{r.get('first_step_at_target')} | {r.get('plan_ms_per_step', '-')} |")
     return out
