@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from lfd.algos.common import aux_target
+from lfd.algos.common import aux_range, aux_target
 from lfd.algos.residual import PolicyBase, ResidualAgent, ScriptedBase, saved_base
 from lfd.config import (ActorCriticConfig, BCRNNConfig, HBCConfig, EnsembleDynamicsConfig, OffPolicyConfig, OnPolicyConfig,
                         PETSConfig, as_dict, from_saved)
@@ -48,7 +48,7 @@ def uses_demos(cfg) -> str | None:
     return None
 
 
-PIXEL_ALGOS = ("sac", "td3")  # env.obs=pixels with model=cnn, for now
+PIXEL_ALGOS = ("sac", "td3", "sac_her", "td3_her")  # env.obs=pixels with model=cnn, for now
 
 
 def check_pixels(cfg, spec: EnvSpec) -> None:
@@ -72,14 +72,17 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
     if algo.name not in PIXEL_ALGOS:
         raise LfdError(f"env.obs=pixels is supported with algo={'|'.join(PIXEL_ALGOS)} for now, not "
                        f"algo={algo.name}")
+    # env.normalize_obs normalises the vectors beside the frames (goal, proprio) and an asymmetric critic's
+    # state; frames are only scaled by 1/255 (lfd.models.cnn)
+    samplers = ("uniform", "per", "her") if spec.goal else ("uniform", "per")
     unsupported = [
-        (cfg.env.normalize_obs, "env.normalize_obs=true (frames are scaled by 1/255): use env.normalize_obs=false"),
         (bool(cfg.demos.dataset) or uses_demos(cfg) is not None, "demonstrations (they record states): drop demos="),
         (cfg.reward.name != "task" or cfg.reward.bonus != "none", "learned rewards and bonuses: use reward=task"),
         (cfg.randomisation.name != "none", "randomisation: use randomisation=none"),
         (getattr(algo, "residual", "none") != "none", "a residual policy's base: use algo.residual=none"),
         (algo.replay.n_step > 1, "n-step returns: use algo.replay.n_step=1"),
-        (algo.replay.sampler not in ("uniform", "per"), f"algo.replay.sampler={algo.replay.sampler}: use uniform"),
+        (algo.replay.sampler not in samplers, f"algo.replay.sampler={algo.replay.sampler}: use "
+                                                  f"{'|'.join(samplers)}"),
     ]
     for bad, what in unsupported:
         if bad:
@@ -102,6 +105,7 @@ def check_asymmetric(cfg, spec: EnvSpec) -> None:
     if spec.state_dim == 0:
         raise LfdError(f"algo.asymmetric=true: env {cfg.env.name} ({cfg.env.id}) puts no state vector in its info "
                        "(info['state']) for the critic to read: use algo.asymmetric=false")
+    aux_range(algo, spec.goal, spec.state_dim)  # a Fetch field the state has (one line if not)
 
 
 def check_compatible(cfg, spec: EnvSpec) -> None:
@@ -307,13 +311,17 @@ def build_agent(cfg, spec: EnvSpec, device: torch.device, env=None, base_state: 
             raise LfdError(f"algo {cfg.algo.name} plans on a model of an env: build it with the env")
         normalizer = RunningNormalizer(spec.obs_dim, enabled=False, device=device)
         return entry.agent(cfg.algo, build_dynamics(cfg.dynamics, env)), normalizer
-    normalizer = RunningNormalizer(spec.obs_dim, clip=cfg.env.normalize_clip,
+    # pixels: the normaliser sees the vectors beside the frames (proprio, goal), never the frames
+    normalizer = RunningNormalizer(spec.normalized_dim, clip=cfg.env.normalize_clip,
                                    enabled=cfg.env.normalize_obs, device=device)
     extra = {"discrete": spec.discrete} if entry.actions == "any" else {}  # BC: Gaussian or categorical
     if spec.pixels and cfg.model.name == "cnn":  # a conv encoder in front of the heads (check_pixels)
         extra["obs_shape"] = tuple(spec.obs_shape)
+        if spec.vector_dim:  # proprio and the desired goal, beside the image features
+            extra["vector_dim"] = spec.vector_dim
         if getattr(cfg.algo, "asymmetric", False):  # the critics read the state vector (check_asymmetric)
-            extra["state_dim"] = spec.state_dim
+            extra.update(state_dim=spec.state_dim, goal_dim=spec.goal_dim,
+                         aux_range=aux_range(cfg.algo, spec.goal, spec.state_dim))
     agent = entry.agent(cfg.algo, cfg.model, spec.obs_dim, spec.act_dim, normalizer, device, **extra)
     if getattr(cfg.algo, "residual", "none") != "none":
         agent = ResidualAgent(agent, build_base(cfg, spec, device, base_state), cfg.algo.residual_burn_in)

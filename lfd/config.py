@@ -24,10 +24,13 @@ class PixelsConfig:
 
     width: int = 84  # frame width in pixels
     height: int = 84  # frame height in pixels
-    camera: Optional[str] = None  # a camera name of the model; null: the env's default (free) camera
+    # a camera name of the model; null: the env's default (free) camera, or Fetch's external_camera_0
+    camera: Optional[str] = None
     frame_stack: int = 3  # frames stacked along the channel axis: obs (C * frame_stack, H, W), uint8
     grayscale: bool = False  # one luminance channel per frame instead of RGB
-    proprio: bool = False  # also give the state vector to the networks: not supported yet (info["state"] holds it)
+    # a proprioceptive vector beside the frames, for actor and critic: qvel on MuJoCo envs, the gripper's
+    # entries of Fetch's observation (grip_pos, gripper_state, grip_velp, gripper_vel); obs {observation, proprio}
+    proprio: bool = False
 
 
 @dataclass
@@ -58,7 +61,9 @@ class EnvConfig:
     noisy_tv: str = "off"
     noisy_tv_dims: int = 4  # channels the TV appends to the observation
     # What the networks observe: state (the env's own vector) | pixels (rendered frames, uint8 (C * k, H, W),
-    # env.pixels.*; non-goal MuJoCo envs with algo=sac|td3 and model=cnn for now; the state stays in info["state"])
+    # env.pixels.*; MuJoCo envs and Fetch (frames as the goal dict's observation, goals kept as vectors) with
+    # algo=sac|td3|sac_her|td3_her and model=cnn for now; the state stays in info["state"]). With pixels,
+    # normalize_obs normalises the vectors beside the frames (goal, proprio) and the asymmetric critic's state
     obs: str = "state"
     pixels: PixelsConfig = field(default_factory=PixelsConfig)  # env.obs=pixels: the renderer's settings
 
@@ -148,7 +153,8 @@ class ActorCriticConfig(OffPolicyConfig):
     asymmetric: bool = False
     # An auxiliary loss on the actor's image features (Pinto et al. predict object and goal positions), with
     # asymmetric=true: null | none (off) | state (an MLP head predicts the full state vector, mean squared error;
-    # it trains the encoder too, in the actor's step: TD3's every policy_delay updates). Logged as train/aux_loss
+    # it trains the encoder too, in the actor's step: TD3's every policy_delay updates) | grip_pos | object_pos
+    # (Fetch: the gripper's or the object's position, at their offsets in its observation). Logged as train/aux_loss
     aux: Optional[str] = None
     aux_weight: float = 1.0  # the aux loss's weight in the actor's step (>= 0)
 

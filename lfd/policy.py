@@ -28,7 +28,8 @@ class Policy:
 
     def act(self, obs, deterministic: bool = True) -> np.ndarray:
         x = policy_input(obs)
-        single = x.ndim == (len(self.spec.obs_shape) if self.spec.pixels else 1)  # pixels: (C, H, W) is one
+        # frames alone (C, H, W) are one observation; frames with vectors beside them are flattened (lfd.envs.make)
+        single = x.ndim == (len(self.spec.obs_shape) if self.spec.pixels and not self.spec.vector_dim else 1)
         x = torch.as_tensor(x[None] if single else x, device=self.device)
         action = self.agent.act(x, deterministic).cpu().numpy()
         action = self.spec.to_env_action(action[0] if single else action)

@@ -209,7 +209,8 @@ def build_off_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, l
     demos = build_demos(cfg, eval_env, normalizer)
     storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.stored_act_dim,
                             spec.goal_dim, obs_dtype=spec.obs_dtype,
-                            state_dim=spec.state_dim if getattr(cfg.algo, "asymmetric", False) else 0)
+                            state_dim=spec.state_dim if getattr(cfg.algo, "asymmetric", False) else 0,
+                            proprio_dim=spec.proprio_dim)
     sampler = build_sampler(cfg.algo, storage, demos, spec, eval_env, rng, device, cfg.trainer.total_steps)
     loop = OffPolicyLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage, sampler, rng, logger,
                          None, build_demo_resets(cfg, demos, rng), build_reward(cfg, spec, demos, device))

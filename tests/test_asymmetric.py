@@ -231,7 +231,7 @@ def test_a_tiny_asymmetric_sac_run_trains_logs_the_aux_loss_and_evaluates(lfd):
      "algo.aux=state predicts the state from the actor's image features"),
     (["algo=td3", "env=pendulum", "algo.aux=state"], "use it with algo.asymmetric=true env.obs=pixels"),
     (["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "algo.asymmetric=true", "algo.aux=goal"],
-     "unknown algo.aux 'goal'; valid: none, state"),
+     "unknown algo.aux 'goal'; valid: grip_pos, none, object_pos, state"),
     (["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "algo.asymmetric=true",
       "algo.aux=state", "algo.aux_weight=-1"], "aux_weight"),
 ])

@@ -191,14 +191,13 @@ def test_a_tiny_sac_run_from_pixels_trains_evaluates_and_checkpoints_a_uint8_rep
     (["algo=dqn", "env=cartpole", "model=cnn"], "model=cnn reads images; env cartpole"),
     (["algo=sac", "env=inverted_pendulum", "env.obs=pixels"], "model=mlp is a fully connected network for "
                                                                "vectors: use model=cnn"),
-    (["algo=sac_her", "env=fetch_reach", "env.obs=pixels", "model=cnn"],
-     "env.obs=pixels on a goal env (FetchReach-v4) is not supported yet"),
+    (["algo=sac_her", "env=gym", "env.id=PointMaze_UMaze-v3", "env.obs=pixels", "model=cnn"],
+     "robot envs (Fetch); PointMaze_UMaze-v3 (PointMazeEnv) is not one, which is not supported yet"),
+    (["algo=ddpg_her", "env=fetch_reach", "env.obs=pixels", "model=cnn"], "algo=sac|td3|sac_her|td3_her for now"),
     (["algo=dqn", "env=cartpole", "env.obs=pixels", "model=cnn"], "CartPole-v1 (CartPoleEnv) is not one"),
-    (["algo=ppo", "env=inverted_pendulum", "env.obs=pixels", "model=cnn"], "algo=sac|td3 for now"),
+    (["algo=ppo", "env=inverted_pendulum", "env.obs=pixels", "model=cnn"], "algo=sac|td3|sac_her|td3_her for now"),
     (["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.width=8"],
      "must be >= 15"),
-    (["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.proprio=true"],
-     "proprio=true (the state vector beside the frames) is not supported yet"),
     (["algo=sac", "env=inverted_pendulum", "env.obs=video"], "unknown env.obs 'video'; valid: pixels, state"),
 ])
 def test_bad_pixel_settings_are_one_line_errors(lfd, overrides, message):

@@ -199,37 +199,51 @@ def bc_term(batch, policy_action: torch.Tensor, q_demo: torch.Tensor, q_policy: 
     return loss, {"bc_loss": loss.detach(), "q_filter_pass": (mask.sum() / n_demo).detach()}
 
 
-# -- pixel observations (model=cnn): one encoder, trained by the critic (SAC-AE, DrQ)
-def build_encoder(agent, model_cfg, obs_shape: tuple | None, device: torch.device) -> int | None:
+# -- pixel observations (model=cnn): one encoder, trained by the critic (SAC-AE, DrQ). The policy input is
+# the frames (B, C, H, W), or [frames flattened, proprio, desired goal] (lfd.envs.make.policy_input) when
+# vectors sit beside them: the heads then read [f(frames), normalised vectors], the goal-conditioned pixel
+# agents' way of giving the goal (beside the image features, not drawn into the image).
+def build_encoder(agent, model_cfg, obs_shape: tuple | None, device: torch.device, vector_dim: int = 0) -> int | None:
     """``agent.encoder`` (a :class:`lfd.models.cnn.PixelEncoder` for ``obs_shape``, or None for vector
-    observations); returns the width the actor and critic heads read (None: keep obs_dim)."""
-    agent.encoder = agent.encoder_target = agent.aux_head = None
-    agent.asymmetric = False
+    observations); returns the width the actor and critic heads read (None: keep obs_dim): the encoder's
+    features plus ``vector_dim``, the vectors beside the frames (proprio, goal)."""
+    agent.encoder = agent.encoder_target = agent.aux_head = agent.state_normalizer = None
+    agent.asymmetric, agent.vector_dim, agent.goal_dim, agent.aux_range = False, int(vector_dim), 0, None
     if obs_shape is None:
         return None
     from lfd.models.cnn import PixelEncoder
 
+    agent.obs_shape = tuple(int(x) for x in obs_shape)
     agent.encoder = PixelEncoder(obs_shape, model_cfg.conv_layers, model_cfg.conv_channels,
                                  model_cfg.encoder_features).to(device)
-    return agent.encoder.features
+    return agent.encoder.features + agent.vector_dim
 
 
-def attach_encoder(agent, cfg, state_dim: int | None = None, model_cfg=None, target: bool = True) -> None:
+def attach_encoder(agent, cfg, state_dim: int | None = None, model_cfg=None, target: bool = True, goal_dim: int = 0,
+                   aux_range: tuple[int, int] | None = None) -> None:
     """Give the encoder to the critic: its parameters join the critic's optimiser (only the critic's
     loss trains it; the actor reads detached features) and a target copy sits beside the target critic.
 
     With ``state_dim`` (algo.asymmetric: the critics read the state, not the encoder) it goes to the
     actor instead: its parameters, and those of algo.aux's head (an MLP of ``model.hidden`` from the
-    features to the state), join the actor's optimiser, so the actor's loss and the aux loss train
-    it; a target copy only where a target actor reads s' (``target``: TD3)."""
+    features to the state's ``aux_range`` entries, all of it by default), join the actor's optimiser, so the
+    actor's loss and the aux loss train it; a target copy only where a target actor reads s' (``target``: TD3).
+    The critics read the state through a running normaliser of its own (on with env.normalize_obs, as
+    the input normaliser; the loop updates it with every state the envs visit), then, on goal envs, the
+    last ``goal_dim`` entries of the (normalised) vectors: the desired goal, relabelled or not."""
     if agent.encoder is None:
         return
     if state_dim is not None:
-        agent.asymmetric = True
-        if aux_target(cfg) == "state":
-            device = next(agent.encoder.parameters()).device
-            agent.aux_head = mlp(agent.encoder.features, list(model_cfg.hidden), state_dim,
-                                 model_cfg.activation).to(device)
+        from lfd.models.normalizer import RunningNormalizer
+
+        agent.asymmetric, agent.goal_dim = True, int(goal_dim)
+        device = next(agent.encoder.parameters()).device
+        agent.state_normalizer = RunningNormalizer(state_dim, clip=agent.normalizer.clip,
+                                                   enabled=agent.normalizer.enabled, device=device)
+        if aux_target(cfg) != "none":
+            agent.aux_range = tuple(aux_range) if aux_range is not None else (0, state_dim)
+            agent.aux_head = mlp(agent.encoder.features, list(model_cfg.hidden),
+                                 agent.aux_range[1] - agent.aux_range[0], model_cfg.activation).to(device)
         if target:
             agent.encoder_target = copy.deepcopy(agent.encoder).requires_grad_(False)
         agent.actor_params = (list(agent.actor.parameters()) + list(agent.encoder.parameters())
@@ -241,35 +255,57 @@ def attach_encoder(agent, cfg, state_dim: int | None = None, model_cfg=None, tar
     agent.critic_opt = adam(agent.critic_params, cfg.critic_lr)
 
 
+def split_input(agent, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """A pixel policy input as (frames (B, C, H, W), the normalised vectors beside them or None)."""
+    if x.dim() == 4:
+        return x, None
+    size = math.prod(agent.obs_shape)
+    frames = x[:, :size].reshape(x.shape[0], *agent.obs_shape)
+    return frames, (agent.normalizer(x[:, size:]) if agent.vector_dim else None)
+
+
+def join(features: torch.Tensor, vector: torch.Tensor | None) -> torch.Tensor:
+    """What the heads read: the image features, with the vectors (proprio, goal) beside them."""
+    return features if vector is None else torch.cat([features, vector], dim=-1)
+
+
+def pixel_input(agent, x: torch.Tensor, encoder=None) -> torch.Tensor:
+    """The heads' input for a pixel policy input ``x`` through ``encoder`` (the online one by default)."""
+    frames, vector = split_input(agent, x)
+    return join((encoder or agent.encoder)(frames), vector)
+
+
+def split_batch(agent, batch):
+    """((frames, vectors) of s, (frames, vectors) of s'), the frames randomly shifted with
+    ``algo.augment=shift`` (DrQ: a fresh shift of s and of s'), the vectors normalised."""
+    (frames, vector), (next_frames, next_vector) = split_input(agent, batch.obs), split_input(agent, batch.next_obs)
+    if getattr(agent.cfg, "augment", "none") == "shift":
+        from lfd.models.cnn import random_shift
+
+        frames, next_frames = random_shift(frames), random_shift(next_frames)
+    return (frames, vector), (next_frames, next_vector)
+
+
 def encode_batch(agent, batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Pixel batches' features: (critic's s, with the encoder's graph; the actor's s, detached;
     the actor's s' (online encoder, no graph); the target critic's s' (target encoder)). With
-    ``algo.augment=shift`` s and s' are randomly shifted first (DrQ), the same s for critic and actor."""
-    obs, next_obs = augmented_frames(agent, batch)
-    obs_critic = agent.encoder(obs)
+    ``algo.augment=shift`` s and s' are randomly shifted first (DrQ), the same s for critic and actor.
+    The vectors beside the frames (proprio, goal) join each, normalised."""
+    (frames, vector), (next_frames, next_vector) = split_batch(agent, batch)
+    obs_critic = join(agent.encoder(frames), vector)
     with torch.no_grad():
-        next_actor = agent.encoder(next_obs)
-        next_target = agent.encoder_target(next_obs)
+        next_actor = join(agent.encoder(next_frames), next_vector)
+        next_target = join(agent.encoder_target(next_frames), next_vector)
     return obs_critic, obs_critic.detach(), next_actor, next_target
-
-
-def augmented_frames(agent, batch) -> tuple[torch.Tensor, torch.Tensor]:
-    """The batch's obs and next_obs frames, randomly shifted with ``algo.augment=shift`` (DrQ)."""
-    obs, next_obs = batch.obs, batch.next_obs
-    if getattr(agent.cfg, "augment", "none") == "shift":  # DrQ: a fresh random shift of s and of s'
-        from lfd.models.cnn import random_shift
-
-        obs, next_obs = random_shift(obs), random_shift(next_obs)
-    return obs, next_obs
 
 
 # -- the asymmetric actor-critic (algo.asymmetric, Pinto et al. 2018): the critics read the state,
 # the actor the frames through the encoder, which the actor's loss (and algo.aux's) trains
-AUX_TARGETS = ("none", "state")  # algo.aux (null is none)
+AUX_TARGETS = ("none", "state", "grip_pos", "object_pos")  # algo.aux (null is none)
 
 
 def aux_target(cfg) -> str:
-    """``algo.aux`` checked: none (also null) or state."""
+    """``algo.aux`` checked: none (also null), state, or a Fetch state field (grip_pos, object_pos)."""
     from lfd.errors import one_of
 
     aux = str(getattr(cfg, "aux", None) or "none").strip().lower()
@@ -278,14 +314,42 @@ def aux_target(cfg) -> str:
     return aux
 
 
-def asymmetric_inputs(agent, batch, next_target: bool) -> tuple[torch.Tensor, torch.Tensor]:
+def aux_range(cfg, goal: bool, state_dim: int) -> tuple[int, int] | None:
+    """The entries of the state algo.aux's head predicts: all of it (state), or a Fetch field of its
+    observation at its known offset (grip_pos; object_pos where there is an object); None for none."""
+    from lfd.errors import LfdError
+    from lfd.rewards.adversarial.inputs import FETCH_OBJECT_FIELDS, FETCH_REACH_FIELDS
+
+    aux = aux_target(cfg)
+    if aux == "none":
+        return None
+    if aux == "state":
+        return (0, state_dim)
+    fields = {10: FETCH_REACH_FIELDS, 25: FETCH_OBJECT_FIELDS}.get(state_dim, {}) if goal else {}
+    if aux not in fields:
+        known = ", ".join(k for k in ("grip_pos", "object_pos") if k in fields) or "none"
+        raise LfdError(f"algo.aux={aux} predicts a field of Fetch's observation (grip_pos; object_pos on Push, "
+                       f"PickAndPlace, Slide); this env's state ({state_dim} numbers) has {known}: use algo.aux=state")
+    return fields[aux]
+
+
+def critic_state(agent, state: torch.Tensor, vector: torch.Tensor | None) -> torch.Tensor:
+    """The asymmetric critics' input: the normalised state and, on goal envs, the desired goal beside it
+    (the last ``goal_dim`` entries of the normalised vectors)."""
+    x = agent.state_normalizer(state)
+    return x if not agent.goal_dim else torch.cat([x, vector[:, -agent.goal_dim:]], dim=-1)
+
+
+def asymmetric_inputs(agent, batch, next_target: bool) -> tuple[torch.Tensor, ...]:
     """(the actor's features of s, with the encoder's graph; its features of s', no graph: the target
-    encoder's with ``next_target`` (TD3's target actor), else the online encoder's (SAC's a'))."""
-    batch_states(batch)
-    obs, next_obs = augmented_frames(agent, batch)
+    encoder's with ``next_target`` (TD3's target actor), else the online encoder's (SAC's a'); the
+    critics' inputs at s and s': :func:`critic_state`)."""
+    state, next_state = batch_states(batch)
+    (frames, vector), (next_frames, next_vector) = split_batch(agent, batch)
     with torch.no_grad():
-        next_features = (agent.encoder_target if next_target else agent.encoder)(next_obs)
-    return agent.encoder(obs), next_features
+        next_features = join((agent.encoder_target if next_target else agent.encoder)(next_frames), next_vector)
+    return (join(agent.encoder(frames), vector), next_features, critic_state(agent, state, vector),
+            critic_state(agent, next_state, next_vector))
 
 
 def batch_states(batch) -> tuple[torch.Tensor, torch.Tensor]:
@@ -299,10 +363,12 @@ def batch_states(batch) -> tuple[torch.Tensor, torch.Tensor]:
 
 def plus_aux_loss(agent, actor_loss: torch.Tensor, features: torch.Tensor, batch, metrics: dict) -> torch.Tensor:
     """The actor's loss plus ``algo.aux_weight`` times the aux head's mean squared error in predicting the
-    state from the actor's features (algo.aux=state), logged as aux_loss; the loss itself without a head."""
+    state's ``aux_range`` entries (raw, as the env gives them) from the actor's image features (those of
+    the encoder alone, not the vectors beside them), logged as aux_loss; the loss itself without a head."""
     if agent.aux_head is None:
         return actor_loss
-    aux = (agent.aux_head(features) - batch.state).pow(2).mean()
+    lo, hi = agent.aux_range
+    aux = (agent.aux_head(features[:, :agent.encoder.features]) - batch.state[:, lo:hi]).pow(2).mean()
     metrics["aux_loss"] = aux.detach()
     return actor_loss + agent.cfg.aux_weight * aux
 
@@ -315,6 +381,8 @@ def encoder_state(agent) -> dict:
         state["encoder_target"] = agent.encoder_target.state_dict()
     if agent.aux_head is not None:
         state["aux_head"] = agent.aux_head.state_dict()
+    if agent.state_normalizer is not None:
+        state["state_normalizer"] = agent.state_normalizer.state_dict()
     return state
 
 
@@ -325,3 +393,5 @@ def load_encoder_state(agent, state: dict) -> None:
             agent.encoder_target.load_state_dict(state["encoder_target"])
         if agent.aux_head is not None:
             agent.aux_head.load_state_dict(state["aux_head"])
+        if agent.state_normalizer is not None and "state_normalizer" in state:  # (older runs kept none)
+            agent.state_normalizer.load_state_dict(state["state_normalizer"])

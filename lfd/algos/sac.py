@@ -26,7 +26,13 @@ The asymmetric actor-critic (algo.asymmetric, ``state_dim`` given; Pinto et al. 
 target critics read the env's state x (batch.state, batch.next_state) through their MLPs, no encoder;
 the actor reads f(s). With no critic reading f, the actor's loss trains it (f joins the actor's
 optimiser; no target encoder: a' is drawn from pi(.|f(s'))), plus algo.aux_weight times algo.aux's
-loss ||g(f(s)) - x||^2 (an MLP head g predicting the state), so DrQ-style sharing is not possible.
+loss ||g(f(s)) - x||^2 (an MLP head g predicting the state, or a field of it: algo.aux), so DrQ-style
+sharing is not possible. The critics' state is normalised by a running normaliser of its own.
+
+Goal envs and proprio from pixels (``vector_dim`` > 0): the policy input is [frames, proprio, desired goal];
+every head reads [f(frames), the normalised vectors], the critic's and actor's alike (the vectors carry no
+encoder graph), so HER's relabelled goal reaches both beside the image features. The asymmetric critics
+read [normalised state, the normalised desired goal] (``goal_dim``), no frames.
 """
 
 from __future__ import annotations
@@ -36,29 +42,31 @@ import math
 import torch
 
 from lfd.algos.common import (TanhGaussianActor, actor_step, adam, attach_encoder, build_actor_critic, build_encoder,
-                               asymmetric_inputs, encode_batch, encoder_state, load_encoder_state, plus_aux_loss,
-                               plus_base, polyak_update,
+                               asymmetric_inputs, encode_batch, encoder_state, load_encoder_state, pixel_input,
+                               plus_aux_loss, plus_base, polyak_update,
                                residual_actor_options, step_on, td_target, uses_bc, weighted_td_loss)
 from lfd.data.storage import Batch
 
 
 class SAC:
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
-                 obs_shape: tuple | None = None, state_dim: int | None = None):
+                 obs_shape: tuple | None = None, state_dim: int | None = None, vector_dim: int = 0,
+                 goal_dim: int = 0, aux_range: tuple[int, int] | None = None):
         self.cfg, self.normalizer, self.device = cfg, normalizer, device
-        obs_dim = build_encoder(self, model_cfg, obs_shape, device) or obs_dim  # pixels: the heads read features
+        # pixels: the heads read the encoder's features and the vectors beside the frames (vector_dim)
+        obs_dim = build_encoder(self, model_cfg, obs_shape, device, vector_dim) or obs_dim
         actor = TanhGaussianActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation,
                                   **residual_actor_options(cfg))
-        build_actor_critic(self, actor, 2, obs_dim, act_dim, model_cfg, cfg, device, actor_target=False,
-                           critic_obs_dim=state_dim)  # asymmetric: the critics read the state vector
-        attach_encoder(self, cfg, state_dim, model_cfg, target=False)
+        build_actor_critic(self, actor, 2, obs_dim, act_dim, model_cfg, cfg, device, actor_target=False,  # asymmetric:
+                           critic_obs_dim=None if state_dim is None else state_dim + goal_dim)  # state (+ goal)
+        attach_encoder(self, cfg, state_dim, model_cfg, target=False, goal_dim=goal_dim, aux_range=aux_range)
         self.log_alpha = torch.tensor(math.log(cfg.init_alpha), device=device, requires_grad=True)
         self.target_entropy = float(-act_dim if cfg.target_entropy is None else cfg.target_entropy)
         self.alpha_opt = adam([self.log_alpha], cfg.alpha_lr)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False, base: torch.Tensor | None = None) -> torch.Tensor:
-        x = self.normalizer(obs) if self.encoder is None else self.encoder(obs)
+        x = self.normalizer(obs) if self.encoder is None else pixel_input(self, obs)
         return plus_base(self.actor(x, deterministic)[0], base)
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
@@ -68,8 +76,7 @@ class SAC:
             obs, next_obs = both[:n], both[n:]
             critic_obs, target_next_obs = obs, next_obs
         elif self.asymmetric:  # the critics read the state; the actor's features keep the encoder's graph
-            critic_obs, target_next_obs = batch.state, batch.next_state
-            obs, next_actor_obs = asymmetric_inputs(self, batch, next_target=False)
+            obs, next_actor_obs, critic_obs, target_next_obs = asymmetric_inputs(self, batch, next_target=False)
             both = torch.cat([obs, next_actor_obs])
         else:  # pixels: the critic's features keep the encoder's graph, the actor's are detached
             critic_obs, obs, next_actor_obs, target_next_obs = encode_batch(self, batch)

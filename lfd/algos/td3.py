@@ -19,7 +19,12 @@ The asymmetric actor-critic (algo.asymmetric, ``state_dim`` given; Pinto et al. 
 target critics read the env's state x (batch.state, batch.next_state) through their MLPs, no encoder;
 mu reads f(s) and the target actor f'(s'). With no critic reading f, L_mu trains it (f joins the actor's
 optimiser, every policy_delay updates), plus algo.aux_weight times algo.aux's ||g(f(s)) - x||^2 (an MLP
-head g predicting the state); DrQ-style sharing is not possible.
+head g predicting the state, or a field of it: algo.aux); DrQ-style sharing is not possible. The critics'
+state is normalised by a running normaliser of its own.
+
+Goal envs and proprio from pixels (``vector_dim`` > 0): the policy input is [frames, proprio, desired goal];
+every head reads [f(frames), the normalised vectors]; the asymmetric critics read [normalised state, the
+normalised desired goal] (``goal_dim``), no frames.
 """
 
 from __future__ import annotations
@@ -28,8 +33,9 @@ from __future__ import annotations
 import torch
 
 from lfd.algos.common import (DeterministicActor, actor_step, attach_encoder, build_actor_critic, build_encoder,
-                               augmented_frames, batch_states, encode_batch, encoder_state, load_encoder_state,
-                               noisy_action, plus_aux_loss, plus_base, polyak_update, residual_actor_options, step_on, td_target, weighted_td_loss)
+                               batch_states, critic_state, encode_batch, encoder_state, join, load_encoder_state,
+                               noisy_action, pixel_input, plus_aux_loss, plus_base, polyak_update,
+                               residual_actor_options, split_batch, step_on, td_target, weighted_td_loss)
 from lfd.data.storage import Batch
 
 
@@ -37,18 +43,20 @@ class TD3:
     n_critics = 2
 
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
-                 obs_shape: tuple | None = None, state_dim: int | None = None):
+                 obs_shape: tuple | None = None, state_dim: int | None = None, vector_dim: int = 0,
+                 goal_dim: int = 0, aux_range: tuple[int, int] | None = None):
         self.cfg, self.normalizer, self.device = cfg, normalizer, device
-        obs_dim = build_encoder(self, model_cfg, obs_shape, device) or obs_dim  # pixels: the heads read features
+        # pixels: the heads read the encoder's features and the vectors beside the frames (vector_dim)
+        obs_dim = build_encoder(self, model_cfg, obs_shape, device, vector_dim) or obs_dim
         actor = DeterministicActor(obs_dim, act_dim, list(model_cfg.hidden), model_cfg.activation,
                                    **residual_actor_options(cfg))
         build_actor_critic(self, actor, self.n_critics, obs_dim, act_dim, model_cfg, cfg, device, actor_target=True,
-                           critic_obs_dim=state_dim)  # asymmetric: the critics read the state vector
-        attach_encoder(self, cfg, state_dim, model_cfg)
+                           critic_obs_dim=None if state_dim is None else state_dim + goal_dim)  # asymmetric
+        attach_encoder(self, cfg, state_dim, model_cfg, goal_dim=goal_dim, aux_range=aux_range)
         self.updates = 0
 
     def act(self, obs: torch.Tensor, deterministic: bool = False, base: torch.Tensor | None = None) -> torch.Tensor:
-        x = self.normalizer(obs) if self.encoder is None else self.encoder(obs)
+        x = self.normalizer(obs) if self.encoder is None else pixel_input(self, obs)
         return noisy_action(self.actor, x, self.cfg.exploration_noise, deterministic, base)
 
     def target_action(self, next_obs: torch.Tensor, next_base: torch.Tensor | None = None) -> torch.Tensor:
@@ -62,9 +70,11 @@ class TD3:
             obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
             critic_obs, next_critic_obs = obs, next_obs
         elif self.asymmetric:  # the critics read the state; mu's features of s are made at its step
-            (critic_obs, next_critic_obs), (frames, next_frames) = batch_states(batch), augmented_frames(self, batch)
+            state, next_state = batch_states(batch)
+            (frames, vector), (next_frames, next_vector) = split_batch(self, batch)
+            critic_obs, next_critic_obs = critic_state(self, state, vector), critic_state(self, next_state, next_vector)
             with torch.no_grad():
-                next_obs = self.encoder_target(next_frames)  # the target actor's f'(s')
+                next_obs = join(self.encoder_target(next_frames), next_vector)  # the target actor's f'(s')
         else:  # pixels: the critic's features keep the encoder's graph, the actor's are detached
             critic_obs, obs, _, next_obs = encode_batch(self, batch)
             next_critic_obs = next_obs
@@ -80,7 +90,7 @@ class TD3:
         self.updates += 1
         if self.updates % self.cfg.policy_delay == 0:
             if self.asymmetric:  # f(s) with the encoder's graph: L_mu (and the aux loss) train it
-                obs = self.encoder(frames)
+                obs = join(self.encoder(frames), vector)
             residual = self.actor(obs)  # the action itself, without a base
             policy_action = plus_base(residual, batch.base_action)
             q_policy = self.critic(critic_obs if self.asymmetric else obs, policy_action)[0]

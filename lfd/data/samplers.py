@@ -84,15 +84,20 @@ class HerSampler:
         return to_batch(s, rows, envs, goal, reward, self.device)
 
     def relabelled_inputs(self, rows: np.ndarray, envs: np.ndarray) -> np.ndarray:
-        """Policy inputs (observation ++ goal) of stored rows, goals relabelled as :meth:`sample` would.
+        """Policy inputs (observation ++ goal; pixels: proprio ++ goal, the normaliser's part) of stored rows,
+        goals relabelled as :meth:`sample` would.
 
         For the input normaliser: the HER baselines (Andrychowicz et al. 2017; Plappert et al. 2018)
         update the goal statistics with each finished episode's transitions after relabelling, so
         the critic's inputs (mostly achieved goals, a share k/(k+1)) are what gets normalised.
         """
         goal, _ = self.relabelled_goals(rows, envs)
-        obs = self.storage.fields["obs"][rows % self.storage.rows, envs].reshape(len(rows), -1)
-        return np.concatenate([obs, goal], axis=1).astype(np.float32)
+        f, pos = self.storage.fields, rows % self.storage.rows
+        # pixels: the normaliser tracks the vectors beside the frames (proprio, goal), never the frames
+        parts = [] if self.storage.obs_dtype == np.uint8 else [f["obs"][pos, envs].reshape(len(rows), -1)]
+        if "proprio" in f:
+            parts.append(f["proprio"][pos, envs])
+        return np.concatenate([*parts, goal], axis=1).astype(np.float32)
 
 
 def check_reward_ignores_info(env) -> None:

@@ -64,10 +64,13 @@ class ReplayStorage:
     ``state_dim`` > 0 adds float32 ``state`` and ``next_state`` fields: the env's state vector beside
     pixel frames, for an asymmetric critic (``algo.asymmetric``); ``next_state`` is the state of
     ``next_obs``, the final one where an episode ended (not the autoreset's).
+
+    ``proprio_dim`` > 0 adds float32 ``proprio`` and ``next_proprio`` (env.pixels.proprio=true: the vector
+    beside the frames), which batches put between the frames and the goal.
     """
 
     def __init__(self, capacity: int, num_envs: int, obs_shape: tuple, act_dim: int, goal_dim: int = 0,
-                 obs_dtype=np.float32, state_dim: int = 0):
+                 obs_dtype=np.float32, state_dim: int = 0, proprio_dim: int = 0):
         if capacity < num_envs:
             raise LfdError(f"algo.replay.capacity ({capacity}) must be at least env.num_envs ({num_envs})")
         self.rows = capacity // num_envs
@@ -75,10 +78,17 @@ class ReplayStorage:
         self.goal_dim = goal_dim
         shape = (self.rows, num_envs)
         self.obs_dtype = np.dtype(obs_dtype)
-        # np.zeros maps pages lazily: a large capacity costs memory only as it fills.
+        # np.zeros maps pages lazily: a large capacity costs memory only as it fills, where the OS lets a
+        # process reserve it (frames at a large capacity can exceed what it lets reserve: one line then)
+        try:
+            obs_fields = {key: np.zeros(shape + tuple(obs_shape), self.obs_dtype) for key in ("obs", "next_obs")}
+        except MemoryError:
+            need = 2 * self.rows * num_envs * int(np.prod(obs_shape)) * self.obs_dtype.itemsize / 2**30
+            raise LfdError(f"replay: obs and next_obs at algo.replay.capacity={capacity} need {need:.1f} GiB, more "
+                           "than this machine lets the process reserve: lower algo.replay.capacity (or, for pixels, "
+                           "env.pixels.width/height/frame_stack)") from None
         self.fields: dict[str, np.ndarray] = {
-            "obs": np.zeros(shape + tuple(obs_shape), self.obs_dtype),
-            "next_obs": np.zeros(shape + tuple(obs_shape), self.obs_dtype),
+            **obs_fields,
             "action": np.zeros(shape + (act_dim,), np.float32),
             "reward": np.zeros(shape, np.float32),
             "terminated": np.zeros(shape, np.float32),
@@ -89,6 +99,9 @@ class ReplayStorage:
         if state_dim:
             self.fields["state"] = np.zeros(shape + (state_dim,), np.float32)
             self.fields["next_state"] = np.zeros(shape + (state_dim,), np.float32)
+        if proprio_dim:
+            self.fields["proprio"] = np.zeros(shape + (proprio_dim,), np.float32)
+            self.fields["next_proprio"] = np.zeros(shape + (proprio_dim,), np.float32)
         self.ep_start = np.zeros(shape, np.int64)
         self.ep_end = np.full(shape, -1, np.int64)
         self.current_start = np.zeros(num_envs, np.int64)
@@ -157,7 +170,7 @@ class ReplayStorage:
         missing = [key for key in self.fields if key not in state]
         if missing:
             raise LfdError(f"the checkpoint's replay buffer has no {', '.join(missing)} (this run stores them: "
-                           "algo.asymmetric or the env changed)")
+                           "algo.asymmetric, env.pixels.proprio or the env changed)")
         filled = state["obs"].shape[0]
         for key, value in self.fields.items():
             value[:filled] = state[key].numpy()
@@ -168,21 +181,30 @@ class ReplayStorage:
 
 
 def to_batch(storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, goal: Optional[np.ndarray],
-              reward: Optional[np.ndarray], device: torch.device) -> Batch:
+             reward: Optional[np.ndarray], device: torch.device) -> Batch:
+    """Policy inputs of the rows: obs ++ goal; pixel frames flattened first where vectors (proprio, the goal)
+    follow them, or kept (B, C, H, W) where none do (``lfd.envs.make.EnvSpec.image_size``)."""
     f, pos = storage.fields, rows % storage.rows
     obs, next_obs = f["obs"][pos, envs], f["next_obs"][pos, envs]
-    if goal is not None:
-        obs = np.concatenate([obs.reshape(len(pos), -1), goal], axis=1)
-        next_obs = np.concatenate([next_obs.reshape(len(pos), -1), goal], axis=1)
     if reward is None:
         reward = f["reward"][pos, envs]
 
     def t(x):
         return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(device)
 
+    vectors = [[f["proprio"][pos, envs]], [f["next_proprio"][pos, envs]]] if "proprio" in f else [[], []]
+    if goal is not None:
+        vectors[0].append(goal)
+        vectors[1].append(goal)
     if storage.obs_dtype == np.uint8:  # pixels: uint8 rows go to the device, float32 only there
         obs_t, next_obs_t = (torch.from_numpy(np.ascontiguousarray(x)).to(device).float() for x in (obs, next_obs))
+        if vectors[0]:  # the vectors beside the frames, joined on the device
+            obs_t, next_obs_t = (torch.cat([x.flatten(1), t(np.concatenate(v, axis=1))], dim=1)
+                                 for x, v in zip((obs_t, next_obs_t), vectors))
     else:
+        if vectors[0]:
+            obs, next_obs = (np.concatenate([x.reshape(len(pos), -1), *v], axis=1)
+                             for x, v in zip((obs, next_obs), vectors))
         obs_t, next_obs_t = t(obs), t(next_obs)
     states = {k: t(f[k][pos, envs]) for k in ("state", "next_state") if k in f}  # algo.asymmetric's critic input
     return Batch(obs=obs_t, action=t(f["action"][pos, envs]), reward=t(reward), next_obs=next_obs_t,

@@ -60,7 +60,7 @@ def _make_one(env_id: str, kwargs: dict, max_episode_steps: Optional[int], rende
 
         register_robotics()
         check_pixels_env(env_id)
-        extra = render_kwargs(pixels)
+        extra = render_kwargs(pixels, env_id)
         kwargs = {**kwargs, **{k: v for k, v in extra.items() if k != "render_mode"}}
         env = PixelObservation(_make_plain(env_id, kwargs, max_episode_steps, extra["render_mode"]), **pixels)
     else:
@@ -197,15 +197,22 @@ class EnvSpec:
     # the env's state vector beside the frames (env.obs=pixels: PixelObservation's state_space, info["state"]):
     # what an asymmetric critic reads (algo.asymmetric); 0 where there is none
     state_dim: int = 0
+    # env.pixels.proprio=true: the proprioceptive vector's size (the observation dict's 'proprio'), else 0
+    proprio_dim: int = 0
 
     @staticmethod
     def of(env: gym.Env | gym.vector.VectorEnv) -> "EnvSpec":
         obs_space = getattr(env, "single_observation_space", env.observation_space)
         act_space = getattr(env, "single_action_space", env.action_space)
         goal = is_goal_space(obs_space)
+        # a dict with 'observation': a goal env, or pixels with proprio ({observation: frames, proprio})
+        keyed = isinstance(obs_space, gym.spaces.Dict) and "observation" in obs_space.spaces
+        proprio_dim = int(np.prod(obs_space["proprio"].shape)) if keyed and "proprio" in obs_space.spaces else 0
         if goal:
             obs_shape = obs_space["observation"].shape
             goal_dim = int(np.prod(obs_space["desired_goal"].shape))
+        elif keyed:
+            obs_shape, goal_dim = obs_space["observation"].shape, 0
         else:
             obs_shape = obs_space.shape if obs_space.shape else (1,)
             goal_dim = 0
@@ -217,9 +224,33 @@ class EnvSpec:
             low, high = act_space.low.astype(np.float64), act_space.high.astype(np.float64)
         else:
             raise LfdError(f"unsupported action space {act_space}")
-        pixels = is_pixel_space(obs_space)
-        return EnvSpec(int(np.prod(obs_shape)) + goal_dim, act_dim, low, high, discrete, goal,
-                       tuple(obs_shape), goal_dim, pixels, state_dim_of(env) if pixels else 0)
+        pixels = is_pixel_space(obs_space["observation"] if keyed else obs_space)
+        return EnvSpec(int(np.prod(obs_shape)) + proprio_dim + goal_dim, act_dim, low, high, discrete, goal,
+                       tuple(obs_shape), goal_dim, pixels, state_dim_of(env) if pixels else 0, proprio_dim)
+
+    # -- pixels: the policy input is [frames, flattened (C * H * W); proprio; desired goal], or the frames
+    # (C, H, W) alone where nothing sits beside them. The vectors are what the normaliser sees, never frames.
+    @property
+    def image_size(self) -> int:
+        """The frames' share of the policy input (C * H * W), 0 for vector observations."""
+        return int(np.prod(self.obs_shape)) if self.pixels else 0
+
+    @property
+    def vector_dim(self) -> int:
+        """What sits beside the frames in a pixel policy input (proprio, then the desired goal)."""
+        return self.proprio_dim + self.goal_dim
+
+    @property
+    def normalized_dim(self) -> int:
+        """The width of what the input normaliser sees: the vectors beside the frames, or the whole input."""
+        return self.vector_dim if self.pixels else self.obs_dim
+
+    def normalizer_input(self, x: np.ndarray) -> np.ndarray:
+        """The part of policy inputs ``x`` (n, ...) the normaliser tracks: all of it, or the vectors beside frames."""
+        if not self.pixels:
+            return x
+        x = np.asarray(x)
+        return x.reshape(len(x), -1)[:, self.image_size:]
 
     @property
     def obs_dtype(self) -> type:
@@ -248,9 +279,14 @@ class EnvSpec:
 
 
 def policy_input(obs: Any) -> np.ndarray:
-    """The networks' input: the observation, with the desired goal appended for goal envs."""
+    """The networks' input: the observation, with the desired goal appended for goal envs. Pixel dicts
+    (env.obs=pixels on goal envs, or with proprio): the frames flattened, then proprio, then the goal."""
     if isinstance(obs, dict):
-        return np.concatenate([obs["observation"], obs["desired_goal"]], axis=-1).astype(np.float32)
+        observation = np.asarray(obs["observation"])
+        if observation.dtype == np.uint8:  # frames (.., C, H, W): flattened, the vectors follow
+            observation = observation.reshape(*observation.shape[:-3], -1)
+        parts = [observation] + [np.asarray(obs[k]) for k in ("proprio", "desired_goal") if k in obs]
+        return np.concatenate(parts, axis=-1).astype(np.float32)
     return np.asarray(obs, dtype=np.float32)
 
 

@@ -127,10 +127,13 @@ class OffPolicyLoop(EnvLoop):
                 self.reward.observe(policy_input(obs), unit_action, policy_input(final_obs), terminated, done)
         if self.demo_resets is not None:
             next_obs = self.demo_resets.apply(self.envs, next_obs, done)
-        if self.relabel_for_normalizer is None:
-            self.normalizer.update(policy_input(obs))
+        if self.relabel_for_normalizer is None:  # (pixels: the vectors beside the frames, never the frames)
+            self.normalizer.update(self.spec.normalizer_input(policy_input(obs)))
         elif done.any():
             self._normalize_finished_episodes(done)
+        state_normalizer = getattr(self.agent, "state_normalizer", None)
+        if self.keeps_state and state_normalizer is not None:  # the asymmetric critic's state, every visited one
+            state_normalizer.update(self.state)
         self._track_episodes(reward, done, info)
         self._episodes_ended(done)
         self.counters.step += self.n
@@ -159,9 +162,12 @@ class OffPolicyLoop(EnvLoop):
 
     def _transition(self, obs, action, reward, next_obs, terminated) -> dict:
         row = {"action": action, "reward": reward, "terminated": terminated}
-        if self.spec.goal:
-            row.update(obs=obs["observation"], next_obs=next_obs["observation"],
-                       desired_goal=obs["desired_goal"], next_achieved_goal=next_obs["achieved_goal"])
+        if isinstance(obs, dict):  # goal envs, and pixels with proprio: each part of the dict in its own field
+            row.update(obs=obs["observation"], next_obs=next_obs["observation"])
+            if self.spec.goal:
+                row.update(desired_goal=obs["desired_goal"], next_achieved_goal=next_obs["achieved_goal"])
+            if self.spec.proprio_dim:
+                row.update(proprio=obs["proprio"], next_proprio=next_obs["proprio"])
         elif self.spec.pixels:  # uint8 frames (C, H, W), kept as they are
             row.update(obs=obs, next_obs=next_obs)
         else:

@@ -26,7 +26,7 @@ class RunningNormalizer:
         self._refresh()
 
     def update(self, x: np.ndarray) -> None:
-        if not self.enabled:
+        if not self.enabled or self.mean.shape[0] == 0:  # width 0: pixels with nothing beside the frames
             return
         x = np.asarray(x, dtype=np.float64).reshape(-1, self.mean.shape[0])
         n = x.shape[0]
