@@ -1,0 +1,92 @@
+"""Issue 17: FetchReach-v4 from pixels. SAC+HER on frames (+ DrQ's shift) and the asymmetric SAC+HER (critics
+on the state, actor on frames) against SAC+HER on the state: eval success against env steps, over seeds.
+
+    MUJOCO_GL=egl python scripts/bench/pixels_fetch_reach.py [steps=20000] [seeds=0,1,2] [size=84]
+        [device=cpu|cuda] [variants=state,pixels,asymmetric] [eval_every=1000] [eval_episodes=20]
+        [learning_starts=1000] [hidden=1024,1024] [conv_layers=4] [conv_channels=32]
+
+Variants (every one algo=sac_her with lfd's FetchReach recipe: gamma 0.95, lr 1e-3, future k=4, goals
+normalised from relabelled episodes):
+
+- ``state``: model=mlp_small on the state vector (the headline run: success 1.0 in about 5,000 steps);
+- ``pixels``: env.obs=pixels (``size`` x ``size``, 3 stacked RGB frames from Fetch's external_camera_0,
+  the goal marker hidden, the desired goal as a vector beside the image features), model=cnn and
+  algo.augment=shift (DrQ);
+- ``asymmetric``: as ``pixels``, with algo.asymmetric=true: the critics read the normalised state and goal,
+  the actor the frames and goal (its loss trains the encoder).
+
+The pixel runs use model=cnn's encoder (``conv_layers`` x ``conv_channels``) and heads of ``hidden``
+(DrQ: 1024, 1024); replay holds every step (algo.replay.capacity=steps). Each job runs on 1 torch
+thread; on a GPU machine give device=cuda (rendering stays on the CPU/EGL). A seed's score is the mean
+of its last 3 evaluations; the headline is the IQM over seeds (lfd report). Results go to
+bench/results/pixels_fetch_reach-*.json.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import eval_curve, fmt_row, run_jobs, seed_report, train_sps, write_result  # noqa: E402
+
+VARIANTS = ("state", "pixels", "asymmetric")
+
+
+def overrides(variant: str, args: dict) -> list[str]:
+    steps = int(args["steps"])
+    common = ["algo=sac_her", "env=fetch_reach", f"trainer.total_steps={steps}",
+              f"trainer.eval_every={args['eval_every']}", f"trainer.log_every={args['eval_every']}",
+              f"trainer.eval_episodes={args['eval_episodes']}", f"trainer.checkpoint_every={steps}",
+              "trainer.save_replay=false", f"algo.learning_starts={args['learning_starts']}", "threads=1",
+              f"device={args['device']}"]
+    if variant == "state":
+        return [*common, "model=mlp_small"]
+    size = int(args["size"])
+    pixels = [*common, "env.obs=pixels", "model=cnn", f"env.pixels.width={size}", f"env.pixels.height={size}",
+              f"model.hidden=[{args['hidden']}]", f"model.conv_layers={args['conv_layers']}",
+              f"model.conv_channels={args['conv_channels']}", f"algo.replay.capacity={steps}", "algo.augment=shift"]
+    return pixels + (["algo.asymmetric=true"] if variant == "asymmetric" else [])
+
+
+def main(argv: list[str]) -> None:
+    args = {"steps": "20000", "seeds": "0,1,2", "size": "84", "device": "cpu", "variants": ",".join(VARIANTS),
+            "eval_every": "1000", "eval_episodes": "20", "learning_starts": "1000", "hidden": "1024,1024",
+            "conv_layers": "4", "conv_channels": "32", **dict(a.split("=", 1) for a in argv)}
+    seeds = [int(s) for s in args["seeds"].split(",")]
+    variants = args["variants"].split(",")
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        raise SystemExit(f"variants: unknown {unknown}; valid: {', '.join(VARIANTS)}")
+    environ = {"WANDB_MODE": "disabled", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    jobs = {f"{v}/s{seed}": [*overrides(v, args), f"seed={seed}"] for v in variants for seed in seeds}
+    headline, runs = {}, {}
+    with tempfile.TemporaryDirectory() as tmp:
+        done = run_jobs(jobs, Path(tmp), environ)
+        for variant in variants:
+            group = {k: p for k, p in done.items() if k.startswith(f"{variant}/")}
+            if not group:
+                print(f"{variant}: every job failed", flush=True)
+                continue
+            headline[variant] = seed_report(list(group.values()), "eval/success")
+            headline[variant].pop("per_run")
+            for key, run in group.items():
+                curve = eval_curve(run, "eval/success")
+                first = next((step for step, _, s in curve if s >= 0.95), None)
+                try:  # the median of the log lines' rates after learning starts (none in a tiny smoke run)
+                    sps = round(train_sps(run), 2)
+                except ValueError:
+                    sps = None
+                runs[key] = {"overrides": jobs[key], "curve": curve, "first_step_at_0.95": first,
+                             "final_success": curve[-1][2], "wall_time_s": curve[-1][1], "train_sps_median": sps}
+                print(f"{key}: success " + " ".join(f"{s}:{v:.2f}" for s, _, v in curve)
+                      + f" | first >= 0.95 at {first} | {sps} env steps/s", flush=True)
+            print(f"{variant}: final eval success {fmt_row(headline[variant])}", flush=True)
+    write_result("pixels_fetch_reach", {"benchmark": "pixels_fetch_reach", "args": args, "seeds": seeds,
+                                        "variants": variants, "headline": headline, "runs": runs})
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
