@@ -307,3 +307,35 @@ def test_proprio_on_a_robot_env_other_than_fetch_is_one_line():
     with pytest.raises(LfdError, match="knows the gripper's entries of Fetch observations") as info:
         make_env(env_cfg("HandReach-v3", proprio=True))
     assert "\n" not in str(info.value)
+
+
+def test_proprio_without_goals_joins_the_frames_in_batches_and_the_agent_reads_it():
+    from lfd.algos.td3 import TD3
+    from lfd.data.samplers import UniformSampler
+
+    shape, proprio = (3, 16, 16), 6
+    storage = ReplayStorage(8, 1, shape, 1, obs_dtype=np.uint8, proprio_dim=proprio)
+    rng = np.random.default_rng(0)
+    for _ in range(8):
+        storage.add({"obs": rng.integers(0, 256, (1, *shape), dtype=np.uint8),
+                     "next_obs": rng.integers(0, 256, (1, *shape), dtype=np.uint8),
+                     "proprio": rng.normal(size=(1, proprio)), "next_proprio": rng.normal(size=(1, proprio)),
+                     "action": rng.uniform(-1, 1, (1, 1)), "reward": rng.normal(size=1), "terminated": np.zeros(1)},
+                    np.zeros(1, bool))
+    batch = UniformSampler(storage, np.random.default_rng(0)).sample(5)
+    rows, _ = batch.index
+    assert batch.obs.shape == (5, 3 * 16 * 16 + proprio)
+    np.testing.assert_array_equal(batch.obs[:, -proprio:].numpy(), storage.fields["proprio"][rows % 8, 0])
+    torch.manual_seed(0)
+    normalizer = RunningNormalizer(proprio)
+    normalizer.update(storage.fields["proprio"].reshape(-1, proprio))
+    agent = TD3(TD3Config(batch_size=5, policy_delay=1), ModelConfig(name="cnn", hidden=[16, 16], conv_layers=2,
+                                                                      conv_channels=8),
+                3 * 16 * 16 + proprio, 1, normalizer, torch.device("cpu"), obs_shape=shape, vector_dim=proprio)
+    frames, vector = split_input(agent, batch.obs)
+    np.testing.assert_array_equal(frames.numpy(), storage.fields["obs"][rows % 8, 0].astype(np.float32))
+    torch.testing.assert_close(vector, normalizer(batch.obs[:, -proprio:]))
+    assert pixel_input(agent, batch.obs).shape == (5, agent.encoder.features + proprio)
+    obs = {"observation": storage.fields["obs"][0], "proprio": storage.fields["proprio"][0]}  # (1, ...) each
+    assert agent.act(torch.as_tensor(policy_input(obs))).shape == (1, 1)
+    assert all(torch.isfinite(v) for v in agent.update(batch).values())
