@@ -81,8 +81,8 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
         (cfg.randomisation.name != "none", "randomisation: use randomisation=none"),
         (getattr(algo, "residual", "none") != "none", "a residual policy's base: use algo.residual=none"),
         (algo.replay.n_step > 1, "n-step returns: use algo.replay.n_step=1"),
-        (algo.replay.sampler not in samplers, f"algo.replay.sampler={algo.replay.sampler}: use "
-                                                  f"{'|'.join(samplers)}"),
+        (algo.replay.sampler not in samplers,
+         f"algo.replay.sampler={algo.replay.sampler}: use {'|'.join(samplers)}"),
     ]
     for bad, what in unsupported:
         if bad:
