@@ -75,7 +75,8 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
     unsupported = [
         (cfg.env.normalize_obs, "env.normalize_obs=true (frames are scaled by 1/255): use env.normalize_obs=false"),
         (bool(cfg.demos.dataset) or uses_demos(cfg) is not None, "demonstrations (they record states): drop demos="),
-        (cfg.reward.name != "task" or cfg.reward.bonus != "none", "learned rewards and bonuses: use reward=task"),
+        (cfg.reward.name not in ("task", "video") or cfg.reward.bonus != "none",
+         "learned rewards and bonuses: use reward=task (or reward=video)"),
         (cfg.randomisation.name != "none", "randomisation: use randomisation=none"),
         (getattr(algo, "residual", "none") != "none", "a residual policy's base: use algo.residual=none"),
         (algo.replay.n_step > 1, "n-step returns: use algo.replay.n_step=1"),

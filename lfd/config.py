@@ -399,6 +399,15 @@ class ExpertConfig:
 
 
 @dataclass
+class FramesConfig:
+    """The frames `lfd demos collect video=true` renders beside the states (lfd/envs/frames.py)."""
+
+    width: int = 64  # frame width in pixels
+    height: int = 64  # frame height in pixels
+    camera: Optional[str] = None  # a camera name of a gymnasium MuJoCo model; null: the env's default view
+
+
+@dataclass
 class CollectConfig:
     env: EnvConfig = MISSING
     expert: ExpertConfig = MISSING
@@ -411,6 +420,10 @@ class CollectConfig:
     # Collect under domain randomisation (randomisation=dynamics ...): each step records the episode's
     # parameters with its simulator state, so demo-state resets and `lfd demos validate` restore both
     randomisation: Any = field(default_factory=lambda: RandomisationConfig())
+    # Record the rendered frame of every observation (uint8, in each episode's infos["frames"]): a demo
+    # video for reward=video (frames.* set its size and camera)
+    video: bool = False
+    frames: FramesConfig = field(default_factory=FramesConfig)
 
 
 @dataclass
@@ -583,7 +596,7 @@ class IntrinsicConfig:
 class RewardConfig:
     """reward=task: the environment's own reward, unchanged."""
 
-    name: str = "task"  # task | imitation | mix | learned
+    name: str = "task"  # task | imitation | mix | learned | video
     # An exploration bonus added to any reward form: r = ... + bonus_weight * r_intrinsic (lfd/rewards/intrinsic)
     bonus: str = "none"  # none | rnd | icm | disagreement | count | episodic
     bonus_weight: float = 0.1  # beta, the weight of the (normalised) intrinsic term
@@ -615,8 +628,52 @@ class LearnedRewardConfig(RewardConfig):
     path: Optional[str] = None  # a finished gail/airl/gcl run directory (or one of its checkpoints)
 
 
+@dataclass
+class VideoEmbeddingConfig:
+    """reward=video's frame embedding phi, trained by temporal distance classification before RL starts."""
+
+    dim: int = 32  # embedding size
+    channels: int = 32  # width of phi's three convolutions
+    steps: int = 500  # Adam steps of TDC on the demo video
+    lr: float = 1e-3
+    batch_size: int = 64  # frame pairs per step
+    # lower edges of the temporal-distance bins: [0], [1], [2], [3-4], [5-20], [21-200] (Aytar et al. 2018)
+    bins: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 5, 21, 201])
+
+
+@dataclass
+class VideoCheckpointConfig:
+    """reward.form=checkpoint: rewards for reaching the demo's checkpoints in order (Aytar et al. 2018)."""
+
+    every: int = 5  # a checkpoint every N demo frames (the paper: 16, on longer videos); the last frame is one
+    alpha: float = 0.9  # reached: cos(phi(o_t), phi(checkpoint)) > alpha
+    skip: int = 1  # the next checkpoint or up to this many after it may be the one reached
+    reward: float = 0.5  # paid once per checkpoint per episode
+
+
+@dataclass
+class VideoRewardConfig(RewardConfig):
+    """reward=video: imitation from a single demo video (frames only), r = lam r_video + (1 - lam) r_task."""
+
+    name: str = "video"
+    video: Optional[str] = None  # a dataset id with frames (`lfd demos collect video=true`) or a .npy/.npz/.mp4 file
+    episode: int = 0  # which episode of a dataset is the video
+    root: Optional[str] = None  # Minari's data root for a dataset id (null: $MINARI_DATASETS_PATH or ~/.minari/datasets)
+    form: str = "checkpoint"  # checkpoint (Aytar et al.) | dense: -|phi(o_t) - phi(o_demo_t)| / 2, time-aligned
+    lam: float = 1.0  # weight of the video term: 1 alone, 0.5 mixed with the task reward, 0 the task reward exactly
+    normalize: bool = False  # divide each term by its running std before they are summed
+    # The agent's frames when the policy observes states: rendered beside them at this size (null: the
+    # video's); with env.obs=pixels they are the observation's newest frame (env.pixels.*)
+    width: Optional[int] = None
+    height: Optional[int] = None
+    camera: Optional[str] = None  # a camera of a gymnasium MuJoCo model for the agent's frames (null: default view)
+    resize: bool = False  # resize the video to the agent's frame size where they differ (false: an error)
+    embedding: VideoEmbeddingConfig = field(default_factory=VideoEmbeddingConfig)
+    checkpoint: VideoCheckpointConfig = field(default_factory=VideoCheckpointConfig)
+
+
 REWARD_SCHEMAS = {"task": RewardConfig, "imitation": ImitationRewardConfig, "mix": MixRewardConfig,
-                  "learned": LearnedRewardConfig}
+                  "learned": LearnedRewardConfig, "video": VideoRewardConfig}
 
 
 @dataclass
@@ -849,6 +906,8 @@ RANGES: dict[str, tuple] = {
     "subgoal_horizon": (1, None, False), "kl_weight": (0.0, None, False),
     "conv_layers": (1, None, False), "conv_channels": (1, None, False), "encoder_features": (1, None, False),
     "aux_weight": (0.0, None, False),
+    "dim": (1, None, False), "channels": (1, None, False), "steps": (0, None, False), "every": (1, None, False),
+    "skip": (0, None, False), "episode": (0, None, False),
 }
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from lfd.data.collect import collect
 from lfd.data.minari_io import (check_dataset_id, check_spaces, dataset_exists, dataset_info, minari_root,
                                 open_dataset, read_episodes, write_dataset)
+from lfd.envs.frames import frame_args
 from lfd.envs.sim_state import has_states, restore_sim_state
 from lfd.policy import make_expert
 from lfd.envs.make import make_env, randomise_args
@@ -18,7 +19,9 @@ from lfd.errors import LfdError
 
 def collect_command(cfg, progress=None) -> dict:
     """Roll out the expert, keep (successful) episodes, write the dataset; returns a summary."""
-    env = make_env(cfg.env, randomise=randomise_args(cfg.randomisation, cfg.env))
+    video = getattr(cfg, "video", False)
+    frames = frame_args(cfg.frames.width, cfg.frames.height, cfg.frames.camera) if video else None
+    env = make_env(cfg.env, randomise=randomise_args(cfg.randomisation, cfg.env), frames=frames)
     expert = make_expert(cfg.expert.name, env, cfg.env.id, cfg.expert.path, cfg.expert.noise, cfg.seed)
     dataset_id = cfg.dataset or f"{cfg.env.name}/{cfg.expert.name}-v0"
     check_dataset_id(dataset_id)  # before rolling anything out
@@ -27,11 +30,12 @@ def collect_command(cfg, progress=None) -> dict:
         raise LfdError(f"dataset {dataset_id} already exists under {root}; pick another id "
                        "(dataset=<namespace>/<name>-v<N>) or delete it")
     buffers, stats = collect(env, expert.act, cfg.episodes, cfg.seed,
-                             cfg.success_only, cfg.max_attempts, progress)
+                             cfg.success_only, cfg.max_attempts, progress, frames=video)
     expert_success = float(np.mean(stats.successes)) if stats.successes else None
     description = json.dumps({"made_by": "lfd demos collect", "expert": dataclasses.asdict(cfg.expert),
                               "env": cfg.env.id, "success_only": cfg.success_only, "attempts": stats.attempts,
-                              "success_rate": expert_success, "sim_states": bool(buffers[0].infos),
+                              "success_rate": expert_success, "sim_states": has_states(buffers[0].infos),
+                              "frames": None if frames is None else {**frames, "shape": [frames["height"], frames["width"], 3]},
                               "kept_success_rate": 1.0 if cfg.success_only and stats.successes else expert_success,
                               "randomisation": randomisation_record(cfg)})
     path = write_dataset(dataset_id, buffers, env, root, f"lfd-{cfg.expert.name}", description)

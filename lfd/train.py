@@ -197,34 +197,41 @@ def training_randomise(cfg, run, adr=None):
     return randomise_args(cfg.randomisation, cfg.env, adr=adr, log_path=run.path / "randomisation.jsonl")
 
 
-def build_envs(cfg, closers, run=None, adr=None):
-    envs = make_vec_env(cfg.env, training_randomise(cfg, run, adr) if run is not None else None)
+def build_envs(cfg, closers, run=None, adr=None, reward=None):
+    """The training envs; they render a frame beside the state where the reward reads one (reward=video)."""
+    from lfd.rewards.video import render_args
+
+    envs = make_vec_env(cfg.env, training_randomise(cfg, run, adr) if run is not None else None,
+                        frames=render_args(cfg, reward))
     closers.append(envs.close)
     return envs
 
 
 def build_off_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
                      adr=None):
-    envs = build_envs(cfg, closers, run, adr)
     demos = build_demos(cfg, eval_env, normalizer)
+    reward = build_reward(cfg, spec, demos, device)
+    envs = build_envs(cfg, closers, run, adr, reward)
     storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.stored_act_dim,
                             spec.goal_dim, obs_dtype=spec.obs_dtype,
-                            state_dim=spec.state_dim if getattr(cfg.algo, "asymmetric", False) else 0)
+                            state_dim=spec.state_dim if getattr(cfg.algo, "asymmetric", False) else 0,
+                            scalars=reward.collected_fields if reward is not None else ())
     sampler = build_sampler(cfg.algo, storage, demos, spec, eval_env, rng, device, cfg.trainer.total_steps)
     loop = OffPolicyLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage, sampler, rng, logger,
-                         None, build_demo_resets(cfg, demos, rng), build_reward(cfg, spec, demos, device))
+                         None, build_demo_resets(cfg, demos, rng), reward)
     loop.adr = adr
     return loop
 
 
 def build_on_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
                     adr=None):
-    envs = build_envs(cfg, closers, run, adr)
     demos = build_demos(cfg, eval_env, normalizer)
+    reward = build_reward(cfg, spec, demos, device)
+    envs = build_envs(cfg, closers, run, adr, reward)
     if cfg.algo.bc_warmstart_updates > 0 and not resumed:
         bc_warmstart(cfg, agent, spec, demos, device)
     loop = OnPolicyLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, None,
-                        build_demo_resets(cfg, demos, rng), build_reward(cfg, spec, demos, device))
+                        build_demo_resets(cfg, demos, rng), reward)
     loop.adr = adr
     return loop
 

@@ -1,7 +1,10 @@
 """Demo collection: roll out an expert through the episode runner and keep Minari episode buffers.
 
 Each step's ``infos`` carry the simulator state of the observation it belongs to
-(:mod:`lfd.envs.sim_state`), so a trainer can reset the simulator to any demonstrated state.
+(:mod:`lfd.envs.sim_state`), so a trainer can reset the simulator to any demonstrated state. With
+``video=true`` they also carry ``frames``: the rendered frame of every observation, uint8
+``(T + 1, H, W, 3)`` (Minari stores infos as plain HDF5 datasets: uint8 stays uint8, no float copy),
+which ``reward=video`` reads (:mod:`lfd.data.video`).
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ import numpy as np
 from lfd.envs.episode import run_episode
 from lfd.errors import LfdError
 
+FRAMES_KEY = "frames"  # the episode infos' key of its rendered frames (video=true)
+
 
 @dataclass
 class CollectStats:
@@ -28,7 +33,8 @@ class CollectStats:
 
 
 def collect(env: gym.Env, act: Callable, episodes: int, seed: int, success_only: bool,
-            max_attempts: Optional[int] = None, progress: Optional[Callable[[CollectStats], None]] = None):
+            max_attempts: Optional[int] = None, progress: Optional[Callable[[CollectStats], None]] = None,
+            frames: bool = False):
     """Minari episode buffers from ``act``; episodes that fail are dropped when ``success_only``."""
     from minari.data_collector.episode_buffer import EpisodeBuffer
 
@@ -40,17 +46,20 @@ def collect(env: gym.Env, act: Callable, episodes: int, seed: int, success_only:
             raise LfdError(f"only {len(buffers)} of {episodes} episodes succeeded in {stats.attempts} attempts; "
                            "the expert is too weak for this env (or use success_only=false)")
         ep_seed = seed + stats.attempts
-        episode = run_episode(env, act, ep_seed, record_states=True)
+        episode = run_episode(env, act, ep_seed, record_states=True, record_frames=frames)
         success = episode.success
         stats.attempts += 1
         if success is not None:
             stats.successes.append(success)
         if success_only and success is not None and success < 1.0:
             continue
+        infos = episode.state_arrays()
+        if frames:
+            infos[FRAMES_KEY] = np.stack(episode.obs_frames).astype(np.uint8)
         buffers.append(EpisodeBuffer(id=len(buffers), seed=ep_seed, observations=episode.observation_arrays(),
                                      actions=np.stack(episode.actions), rewards=episode.rewards,
                                      terminations=episode.terminations, truncations=episode.truncations,
-                                     infos=episode.state_arrays()))
+                                     infos=infos))
         stats.episodes += 1
         stats.steps += episode.length
         stats.returns.append(episode.total_reward)

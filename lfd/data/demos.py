@@ -12,6 +12,7 @@ from typing import Optional
 import gymnasium as gym
 import numpy as np
 
+from lfd.data.collect import FRAMES_KEY
 from lfd.data.minari_io import check_spaces, minari_root, open_dataset
 from lfd.envs.make import is_goal_space, policy_input
 from lfd.envs.sim_state import has_states
@@ -91,8 +92,8 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
         if goal:
             raw.append(ep.observations)
             ach.append(np.asarray(ep.observations["achieved_goal"][1:], dtype=np.float32))
-        if has_states(ep.infos):
-            states.append(ep.infos)
+        if has_states(ep.infos):  # (a demo video's frames are not simulator state)
+            states.append({k: v for k, v in ep.infos.items() if k != FRAMES_KEY})
     cat = lambda items: {k: np.concatenate([i[k] for i in items]) for k in items[0]} if items else None  # noqa: E731
     return Demos(dataset_id, ids, np.concatenate(obs).astype(np.float32), np.concatenate(acts),
                  np.concatenate(rews), np.concatenate(nxt).astype(np.float32), np.concatenate(terms),

@@ -160,11 +160,13 @@ def _lfd_description(meta: dict) -> dict:
 def dataset_info(dataset_id: str, root: Optional[str] = None) -> dict:
     root_path = minari_root(root)
     dataset = open_dataset(dataset_id, root_path)
-    returns, lengths = [], []
+    returns, lengths, frames = [], [], None
     try:
         for ep in dataset.iterate_episodes():
             returns.append(float(np.sum(ep.rewards)))
             lengths.append(len(ep.actions))
+            if frames is None and ep.infos and "frames" in ep.infos:  # a demo video (collect video=true)
+                frames = ep.infos["frames"]
     except Exception as exc:
         raise LfdError(f"dataset {dataset_id} is corrupt or unreadable ({exc.__class__.__name__})") from None
     meta_path = root_path / dataset_id / "data" / "metadata.json"
@@ -179,4 +181,6 @@ def dataset_info(dataset_id: str, root: Optional[str] = None) -> dict:
             "length_mean": float(np.mean(lengths)), "success_rate_of_kept": lfd_meta.get("kept_success_rate"),
             "expert_success_rate": lfd_meta.get("success_rate"), "env_id": dataset.spec.env_spec.id if dataset.spec.env_spec else None,
             "observation_space": str(dataset.observation_space), "action_space": str(dataset.action_space),
-            "algorithm": meta.get("algorithm_name"), "has_sim_states": lfd_meta.get("sim_states")}
+            "algorithm": meta.get("algorithm_name"), "has_sim_states": lfd_meta.get("sim_states"),
+            # per episode (T + 1, H, W, 3) uint8, one frame per observation; None: no frames (reward=video needs them)
+            "frames": None if frames is None else f"(T+1, {', '.join(map(str, frames.shape[1:]))}) {frames.dtype}"}

@@ -44,12 +44,18 @@ class Rollout:
         self.terminated = np.zeros(shape, np.float32)
         self.done = np.zeros(shape, np.float32)  # terminated or truncated: the episode ends here
         self.reward: Optional[np.ndarray] = None  # what the policy learns from; set after collection
+        # reward values fixed as each step was collected (reward=video's), name -> (T, num_envs)
+        self.collected: dict[str, np.ndarray] = {}
         self.t = 0
 
-    def add(self, obs, action, log_prob, value, reward, next_obs, terminated, done) -> None:
+    def add(self, obs, action, log_prob, value, reward, next_obs, terminated, done, collected=None) -> None:
         t = self.t
         self.obs[t], self.action[t], self.log_prob[t], self.value[t] = obs, action, log_prob, value
         self.task_reward[t], self.next_obs[t], self.terminated[t], self.done[t] = reward, next_obs, terminated, done
+        for name, values in (collected or {}).items():
+            if name not in self.collected:
+                self.collected[name] = np.zeros(self.task_reward.shape, np.float32)
+            self.collected[name][t] = values
         self.t += 1
 
     def flat(self, name: str) -> np.ndarray:

@@ -44,6 +44,9 @@ class Batch:
     # next_state is the final state where an episode ended); None where replay keeps no state.
     state: Optional[torch.Tensor] = None
     next_state: Optional[torch.Tensor] = None
+    # A reward term's value fixed when the transition was collected (reward=video: it depends on the
+    # episode's progress); None where replay keeps none
+    collected_reward: Optional[torch.Tensor] = None
 
 
 class ReplayStorage:
@@ -64,10 +67,13 @@ class ReplayStorage:
     ``state_dim`` > 0 adds float32 ``state`` and ``next_state`` fields: the env's state vector beside
     pixel frames, for an asymmetric critic (``algo.asymmetric``); ``next_state`` is the state of
     ``next_obs``, the final one where an episode ended (not the autoreset's).
+
+    ``scalars`` names extra float32 per-transition fields (``collected_reward``: reward=video's value,
+    fixed when the transition was collected).
     """
 
     def __init__(self, capacity: int, num_envs: int, obs_shape: tuple, act_dim: int, goal_dim: int = 0,
-                 obs_dtype=np.float32, state_dim: int = 0):
+                 obs_dtype=np.float32, state_dim: int = 0, scalars: tuple = ()):
         if capacity < num_envs:
             raise LfdError(f"algo.replay.capacity ({capacity}) must be at least env.num_envs ({num_envs})")
         self.rows = capacity // num_envs
@@ -89,6 +95,8 @@ class ReplayStorage:
         if state_dim:
             self.fields["state"] = np.zeros(shape + (state_dim,), np.float32)
             self.fields["next_state"] = np.zeros(shape + (state_dim,), np.float32)
+        for name in scalars:
+            self.fields[name] = np.zeros(shape, np.float32)
         self.ep_start = np.zeros(shape, np.int64)
         self.ep_end = np.full(shape, -1, np.int64)
         self.current_start = np.zeros(num_envs, np.int64)
@@ -184,7 +192,8 @@ def to_batch(storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, goal: O
         obs_t, next_obs_t = (torch.from_numpy(np.ascontiguousarray(x)).to(device).float() for x in (obs, next_obs))
     else:
         obs_t, next_obs_t = t(obs), t(next_obs)
-    states = {k: t(f[k][pos, envs]) for k in ("state", "next_state") if k in f}  # algo.asymmetric's critic input
+    # algo.asymmetric's critic input, and reward=video's value fixed at collection
+    states = {k: t(f[k][pos, envs]) for k in ("state", "next_state", "collected_reward") if k in f}
     return Batch(obs=obs_t, action=t(f["action"][pos, envs]), reward=t(reward), next_obs=next_obs_t,
                  terminated=t(f["terminated"][pos, envs]), index=np.stack([rows, envs]), **states)
 

@@ -24,6 +24,8 @@ class Episode:
     truncations: list = field(default_factory=list)
     states: Optional[list] = None  # T + 1 simulator states (record_states=True), None entries where unknown
     frames: list = field(default_factory=list)  # one rendered frame per step (render=...)
+    # T + 1 frames of the observations (record_frames=True: info["frame"] of a lfd.envs.frames.RenderFrame env)
+    obs_frames: list = field(default_factory=list)
     last_info: dict = field(default_factory=dict)
 
     @property
@@ -53,13 +55,16 @@ class Episode:
 
 
 def run_episode(env: gym.Env, act: Callable, seed: int, reset: Optional[Callable] = None,
-                record_states: bool = False, render: Optional[Callable] = None) -> Episode:
+                record_states: bool = False, render: Optional[Callable] = None, record_frames: bool = False) -> Episode:
     """One episode from ``env.reset(seed=seed)``; ``reset()`` (if given) runs first, e.g. to clear a
-    recurrent policy's history; ``render(env)`` (if given) is called after each step."""
-    obs, _ = env.reset(seed=seed)
+    recurrent policy's history; ``render(env)`` (if given) is called after each step; ``record_frames``
+    keeps the frame a RenderFrame env puts in the info of the reset and of every step."""
+    obs, info = env.reset(seed=seed)
     if reset is not None:
         reset()
     episode = Episode([obs], states=[sim_state(env)] if record_states else None)
+    if record_frames:
+        episode.obs_frames.append(info["frame"])
     done = False
     while not done:
         action = act(obs)
@@ -73,6 +78,8 @@ def run_episode(env: gym.Env, act: Callable, seed: int, reset: Optional[Callable
             episode.states.append(sim_state(env))
         if render is not None:
             episode.frames.append(render(env))
+        if record_frames:
+            episode.obs_frames.append(info["frame"])
         episode.last_info = info
         done = terminated or truncated
     return episode

@@ -54,8 +54,14 @@ def slug(text: str) -> str:
 
 def _make_one(env_id: str, kwargs: dict, max_episode_steps: Optional[int], render_mode=None,
               randomise: Optional[dict] = None, index: int = 0, noisy_tv: Optional[tuple] = None,
-              pixels: Optional[dict] = None) -> gym.Env:
-    if pixels is not None:  # env.obs=pixels (lfd.envs.pixels): rendered frames, innermost
+              pixels: Optional[dict] = None, frames: Optional[dict] = None) -> gym.Env:
+    if frames is not None and pixels is None:  # a rendered frame in info beside the state (lfd.envs.frames)
+        from lfd.envs.frames import RenderFrame, frame_render_kwargs
+
+        register_robotics()
+        kwargs = {**kwargs, **frame_render_kwargs(env_id, frames)}
+        env = RenderFrame(_make_plain(env_id, kwargs, max_episode_steps, "rgb_array"), **frames)
+    elif pixels is not None:  # env.obs=pixels (lfd.envs.pixels): rendered frames, innermost
         from lfd.envs.pixels import PixelObservation, check_pixels_env, render_kwargs
 
         register_robotics()
@@ -139,29 +145,30 @@ def randomise_args(randomisation, env_cfg, active: bool = True, adr=None, log_pa
             "log_path": log_path}
 
 
-def make_env(env_cfg, render_mode=None, randomise: Optional[dict] = None) -> gym.Env:
-    """A single env (evaluation, video); ``randomise``: :func:`randomise_args`, or None for the plain env."""
+def make_env(env_cfg, render_mode=None, randomise: Optional[dict] = None, frames: Optional[dict] = None) -> gym.Env:
+    """A single env (evaluation, video); ``randomise``: :func:`randomise_args`, or None for the plain env;
+    ``frames``: :func:`lfd.envs.frames.frame_args`, a rendered frame in ``info["frame"]`` (state observations)."""
     from lfd.envs.noisy_tv import noisy_tv_args
     from lfd.envs.pixels import pixels_args
 
     return _make_one(env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, render_mode, randomise,
-                     noisy_tv=noisy_tv_args(env_cfg), pixels=pixels_args(env_cfg))
+                     noisy_tv=noisy_tv_args(env_cfg), pixels=pixels_args(env_cfg), frames=frames)
 
 
-def make_vec_env(env_cfg, randomise: Optional[dict] = None) -> gym.vector.VectorEnv:
+def make_vec_env(env_cfg, randomise: Optional[dict] = None, frames: Optional[dict] = None) -> gym.vector.VectorEnv:
     """``env.num_envs`` copies with same-step autoreset; async runs one process per copy."""
     if env_cfg.num_envs < 1:
         raise LfdError(f"env.num_envs must be >= 1, got {env_cfg.num_envs}")
     if randomise is not None and randomise["adr"] is not None and env_cfg.vector_mode != "sync":
         raise LfdError("randomisation=adr needs env.vector_mode=sync (the envs share one set of ADR ranges)")
     # Fail here, in this process, with a clear message, rather than inside a worker.
-    probe = make_env(env_cfg, randomise=None if randomise is None else {**randomise, "log_path": None})
+    probe = make_env(env_cfg, randomise=None if randomise is None else {**randomise, "log_path": None}, frames=frames)
     probe.close()
     from lfd.envs.noisy_tv import noisy_tv_args
     from lfd.envs.pixels import pixels_args
 
     fns = [functools.partial(_make_one, env_cfg.id, dict(env_cfg.kwargs), env_cfg.max_episode_steps, None, randomise, i,
-                             noisy_tv_args(env_cfg), pixels_args(env_cfg)) for i in range(env_cfg.num_envs)]
+                             noisy_tv_args(env_cfg), pixels_args(env_cfg), frames) for i in range(env_cfg.num_envs)]
     kwargs = {"autoreset_mode": AutoresetMode.SAME_STEP}
     if env_cfg.vector_mode == "sync":
         return gym.vector.SyncVectorEnv(fns, **kwargs)

@@ -122,6 +122,8 @@ class OffPolicyLoop(EnvLoop):
             row = self._transition(obs, unit_action, reward, final_obs, terminated)
             if self.keeps_state:  # the final state where an episode ended, as final_obs
                 row.update(state=self.state, next_state=final_states(info, done))
+            if self.reward is not None:  # values fixed now (reward=video's, by the episode's progress)
+                row.update(self.reward.collect(final_obs, info, done))
             self.storage.add(row, done)
             if self.reward is not None:  # counts, memories and statistics of exploration bonuses
                 self.reward.observe(policy_input(obs), unit_action, policy_input(final_obs), terminated, done)

@@ -50,8 +50,11 @@ class OnPolicyLoop(EnvLoop):
             # An unstable randomised sample: the wrapper ended the episode with reward 0 and the last
             # finite observation (a rollout has fixed size, so the step stays in it, truncated).
             self.unstable_episodes += int(unstable_envs(info, self.n).sum())
-            final = policy_input(final_observations(next_obs, info, done))
-            rollout.add(x, action, log_prob, value, reward, final, terminated, done)
+            raw_final = final_observations(next_obs, info, done)
+            final = policy_input(raw_final)
+            # values fixed now (reward=video's, by the episode's progress)
+            collected = self.reward.collect(raw_final, info, done) if self.reward is not None else None
+            rollout.add(x, action, log_prob, value, reward, final, terminated, done, collected)
             if self.reward is not None:  # counts, memories and statistics of exploration bonuses
                 self.reward.observe(x, action, final, terminated, done)
             if self.demo_resets is not None:

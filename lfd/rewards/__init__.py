@@ -3,7 +3,8 @@
 ``task`` is the env's reward untouched (no RewardMix at all); ``imitation`` (lam = 1) and ``mix``
 (lam in [0, 1]) add an adversary trained against the demos while the policy learns (GAIL's, AIRL's
 or GCL's, as ``algo.adversary`` says); ``learned`` freezes the reward of a finished run and
-retrains a fresh policy on it. Any of them can add an exploration bonus (``reward.bonus``,
+retrains a fresh policy on it; ``video`` imitates one demo video, frames only (:mod:`lfd.rewards.video`:
+a learned frame embedding and a checkpoint or dense reward, lam-mixed with the task's). Any of them can add an exploration bonus (``reward.bonus``,
 :mod:`lfd.rewards.intrinsic`). The terms are summed in :mod:`lfd.rewards.mix`; the adversaries
 live in :mod:`lfd.rewards.adversarial`.
 """
@@ -12,14 +13,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from lfd.config import ImitationRewardConfig, LearnedRewardConfig, MixRewardConfig
+from lfd.config import ImitationRewardConfig, LearnedRewardConfig, MixRewardConfig, VideoRewardConfig
 from lfd.errors import LfdError, one_of
 from lfd.rewards.adversarial import make_adversary
 from lfd.rewards.adversarial.term import AdversarialTerm
 from lfd.rewards.intrinsic import build_intrinsic, check_bonus_config
 from lfd.rewards.mix import RewardMix
 
-REWARDS = ("task", "imitation", "mix", "learned")
+REWARDS = ("task", "imitation", "mix", "learned", "video")
 
 
 def check_reward_config(cfg) -> None:
@@ -28,6 +29,10 @@ def check_reward_config(cfg) -> None:
     if rcfg.name not in REWARDS:
         raise one_of("reward", rcfg.name, REWARDS)
     check_bonus_config(cfg)
+    if isinstance(rcfg, VideoRewardConfig):
+        from lfd.rewards.video import check_video_config
+
+        check_video_config(cfg)
     if isinstance(rcfg, ImitationRewardConfig) and not cfg.demos.dataset:
         raise LfdError(f"reward={rcfg.name} trains a discriminator against demonstrations: give demos=<dataset id> "
                        "(make one with `lfd demos collect`)")
@@ -50,10 +55,17 @@ def build_reward(cfg, spec, demos, device) -> RewardMix | None:
 
 
 def build_reward_form(cfg, spec, demos, device) -> RewardMix | None:
-    """The reward option's terms (task, imitation, mix, learned), before any exploration bonus."""
+    """The reward option's terms (task, imitation, mix, learned, video), before any exploration bonus."""
     rcfg, gamma = cfg.reward, cfg.algo.gamma
     if isinstance(rcfg, LearnedRewardConfig):
         return load_learned_reward(Path(rcfg.path), cfg, spec, device)
+    if isinstance(rcfg, VideoRewardConfig):
+        if rcfg.lam == 0.0:  # the task reward exactly: no video, no embedding
+            return None
+        from lfd.rewards.video import build_video_term
+
+        term = build_video_term(cfg, spec, device)
+        return RewardMix({"imitation": term}, {"task": 1.0 - rcfg.lam, "imitation": rcfg.lam}, rcfg.normalize, device)
     if not isinstance(rcfg, ImitationRewardConfig):
         return None
     adversary = make_adversary(cfg.algo.adversary, rcfg.discriminator, spec, device, gamma)

@@ -5,7 +5,10 @@ The terms are ``task`` (the env's reward), ``imitation`` (an adversary's reward,
 (Zhu et al. 2018: r = lam r_imitation + (1 - lam) r_task), and ``intrinsic`` (an exploration
 bonus, :class:`lfd.rewards.intrinsic.term.IntrinsicTerm`), weighted ``reward.bonus_weight``. A term
 provides ``score(rows)``, ``train_on_rollout(rows, agent)``, ``maybe_update(step, sample, agent)``,
-``state_dict``, and optionally ``observe(rows, done)`` (every env step's new transitions).
+``state_dict``, and optionally ``observe(rows, done)`` (every env step's new transitions) and
+``collect(next_obs, info, done) -> {field: values}`` with ``collects = (field, ...)``: a reward fixed
+when the transition is collected (reward=video's, which depends on the episode's progress); the
+loops keep it with the transition and hand it back in the rows ``score`` reads.
 A term with weight 0 is not added at all, so lam = 0 and lam = 1 give the pure rewards exactly.
 With ``normalize``, each term is divided by its running standard deviation before the sum (an
 exploration bonus normalises itself, by its discounted return's std).
@@ -103,11 +106,27 @@ class RewardMix:
         for term in watching:
             term.observe(rows, np.asarray(done))
 
+    @property
+    def collected_fields(self) -> tuple:
+        """The per-transition fields the terms' ``collect`` fill (replay and rollouts keep them)."""
+        return tuple(f for t in self.terms.values() for f in getattr(t, "collects", ()))
+
+    def collect(self, next_obs, info: dict, done) -> dict:
+        """Every env step, before the transitions are stored: the values the terms fix now, per env
+        (``next_obs`` raw, the final observation where an episode ended; ``info`` the vector env's)."""
+        out = {}
+        for term in self.terms.values():
+            if hasattr(term, "collect"):
+                out.update(term.collect(next_obs, info, np.asarray(done)))
+        return out
+
     # --------------------------------------------------------------------- on-policy seam
     def on_rollout(self, rollout, agent) -> tuple[np.ndarray, dict]:
         """Train each learning term on this rollout, then score it."""
         rows = {k: torch.as_tensor(rollout.flat(k), device=self.device)
                 for k in ("obs", "action", "next_obs", "terminated")}
+        for name, values in rollout.collected.items():  # fixed at collection (reward=video)
+            rows[name] = torch.as_tensor(values.reshape(-1), device=self.device)
         if any(t.needs_log_prob for t in self.terms.values()):  # sampled by this policy: no need to recompute it
             rows["log_pi"] = torch.as_tensor(rollout.flat("log_prob"), device=self.device)
         metrics = {}

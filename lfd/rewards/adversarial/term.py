@@ -89,5 +89,8 @@ class AdversarialTerm:
 
 
 def batch_rows(batch) -> dict:
-    """A replay batch as the rows dict adversaries read."""
-    return {"obs": batch.obs, "action": batch.action, "next_obs": batch.next_obs, "terminated": batch.terminated}
+    """A replay batch as the rows dict reward terms read (with the reward fixed at collection, where replay keeps one)."""
+    rows = {"obs": batch.obs, "action": batch.action, "next_obs": batch.next_obs, "terminated": batch.terminated}
+    if batch.collected_reward is not None:
+        rows["collected_reward"] = batch.collected_reward
+    return rows
