@@ -633,7 +633,7 @@ class VideoEmbeddingConfig:
     """reward=video's frame embedding phi, trained by temporal distance classification before RL starts."""
 
     dim: int = 32  # embedding size
-    channels: int = 32  # width of phi's three convolutions
+    channels: int = 16  # width of phi's three convolutions
     steps: int = 500  # Adam steps of TDC on the demo video
     lr: float = 1e-3
     batch_size: int = 64  # frame pairs per step

@@ -23,18 +23,25 @@ from lfd.errors import LfdError
 
 
 class FrameEmbedding(nn.Module):
-    """uint8-valued frames (B, C, H, W) -> unit embeddings (B, dim): three stride-2 3x3 convolutions
-    (ReLU), global average pooling, a linear layer. Pooling keeps it small at any frame size."""
+    """uint8-valued frames (B, C, H, W) -> unit embeddings (B, dim): the demo video's mean frame
+    subtracted (a demo's frames share most pixels: what moves is what tells them apart), three
+    stride-2 3x3 convolutions (ReLU), flattened (where things are matters), a linear layer."""
 
-    def __init__(self, channels: int, dim: int = 32, width: int = 32):
+    def __init__(self, frame_shape: tuple, dim: int = 32, width: int = 16):
         super().__init__()
-        self.convs = nn.Sequential(nn.Conv2d(channels, width, 3, stride=2, padding=1), nn.ReLU(),
+        c, h, w = (int(x) for x in frame_shape)
+        self.convs = nn.Sequential(nn.Conv2d(c, width, 3, stride=2, padding=1), nn.ReLU(),
                                    nn.Conv2d(width, width, 3, stride=2, padding=1), nn.ReLU(),
                                    nn.Conv2d(width, width, 3, stride=2, padding=1), nn.ReLU())
-        self.head = nn.Linear(width, dim)
+        out = lambda n: (((n + 1) // 2 + 1) // 2 + 1) // 2  # noqa: E731 (three stride-2, padding-1 convolutions)
+        self.head = nn.Linear(width * out(h) * out(w), dim)
+        self.register_buffer("mean_frame", torch.zeros(c, h, w))
+
+    def set_mean_frame(self, video: torch.Tensor) -> None:
+        self.mean_frame.copy_(video.float().mean(dim=0))
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        x = self.convs(frames.float() / 255.0).mean(dim=(2, 3))
+        x = self.convs((frames.float() - self.mean_frame) / 255.0).flatten(1)
         return F.normalize(self.head(x), dim=-1)
 
 
@@ -78,6 +85,7 @@ def sample_pairs(length: int, edges: list[int], n: int, generator: torch.Generat
 def train_tdc(phi: FrameEmbedding, tau: TDCClassifier, video: torch.Tensor, edges: list[int], steps: int, lr: float,
               batch_size: int, generator: torch.Generator) -> list[float]:
     """``steps`` Adam steps of TDC on ``video`` (T, C, H, W) uint8 on phi's device; the loss of each step."""
+    phi.set_mean_frame(video)
     params = list(phi.parameters()) + list(tau.parameters())
     opt = torch.optim.Adam(params, lr=lr)
     losses = []

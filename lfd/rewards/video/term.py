@@ -59,7 +59,7 @@ class VideoTerm:
         self.edges = check_bins(self.ecfg.bins)
         with torch.random.fork_rng(devices=[]):  # phi's initial weights from the seed, the global stream untouched
             torch.manual_seed(seed + 17)
-            self.phi = FrameEmbedding(self.video.shape[1], self.ecfg.dim, self.ecfg.channels).to(device)
+            self.phi = FrameEmbedding(tuple(self.video.shape[1:]), self.ecfg.dim, self.ecfg.channels).to(device)
             self.tau = TDCClassifier(self.ecfg.dim, len(self.edges) - 1).to(device)
         self.generator = torch.Generator().manual_seed(seed + 17)
         self.ckpt_frames = checkpoint_indices(self.length, self.ccfg.every)
