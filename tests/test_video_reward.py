@@ -196,3 +196,14 @@ def test_resize_fits_the_video_to_the_agents_frames(lfd, reacher_npy):
                  "reward.width=16", "reward.height=16", "reward.resize=true", "trainer.total_steps=150",
                  "algo.learning_starts=100", "algo.batch_size=16", *FAST)
     assert result.code == 0, result.err
+
+
+def test_pixel_observations_give_the_agent_frames_and_a_size_mismatch_is_one_line(lfd, tmp_path):
+    path = tmp_path / "pendulum.npy"
+    np.save(path, random_frames("InvertedPendulum-v5", 20))
+    pixels = ["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.width=32",
+              "env.pixels.height=32", "reward=video", f"reward.video={path}", "algo.batch_size=16"]
+    result = lfd("train", *pixels, "trainer.total_steps=150", "algo.learning_starts=100", *FAST)
+    assert result.code == 0, result.err
+    wrong = lfd("train", *pixels[:4], "env.pixels.width=24", "env.pixels.height=24", *pixels[6:], *FAST)
+    assert wrong.code == 2 and "the agent's 24x24 (env.pixels.width/height)" in wrong.err, wrong.err
