@@ -26,6 +26,7 @@ commands:
                                as body_mass, a constant such as force_mag), or Packer et al. 2018's
                                Default/Random/Extreme rows: robustness[_packer].json, .md, .png
   demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
+                               [video=true frames.width=64 frames.height=64]: a demo video for reward=video
   demos info <dataset_id> [root=DIR]
   demos validate <dataset_id> env=<env> [episodes=5|N|all root=DIR]
   report <dir> [<dir> ...] [metric=eval/return x=step|wall_time out=DIR allow_running=false
