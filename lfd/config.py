@@ -639,6 +639,12 @@ class VideoEmbeddingConfig:
     batch_size: int = 64  # frame pairs per step
     # lower edges of the temporal-distance bins: [0], [1], [2], [3-4], [5-20], [21-200] (Aytar et al. 2018)
     bins: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 5, 21, 201])
+    # Refresh phi during RL: every refresh_every env steps (0: never), refresh_steps more TDC steps on pairs
+    # from the demo video (half of them) and the agent's last agent_episodes finished episodes. Rewards in
+    # replay keep the phi they were collected with; only new transitions see the refreshed one.
+    refresh_every: int = 0
+    refresh_steps: int = 100
+    agent_episodes: int = 8
 
 
 @dataclass
@@ -907,7 +913,8 @@ RANGES: dict[str, tuple] = {
     "conv_layers": (1, None, False), "conv_channels": (1, None, False), "encoder_features": (1, None, False),
     "aux_weight": (0.0, None, False),
     "dim": (1, None, False), "channels": (1, None, False), "steps": (0, None, False), "every": (1, None, False),
-    "skip": (0, None, False), "episode": (0, None, False),
+    "skip": (0, None, False), "episode": (0, None, False), "refresh_every": (0, None, False),
+    "refresh_steps": (1, None, False), "agent_episodes": (1, None, False),
 }
 
 

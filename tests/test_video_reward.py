@@ -132,8 +132,25 @@ def test_tdc_training_lowers_its_loss_on_a_tiny_video():
     assert int((i - j).abs().max()) <= 29 and set(label.tolist()) == {0, 1, 2, 3, 4, 5}
     torch.manual_seed(0)
     phi, tau = FrameEmbedding((3, 16, 16), 16, 8), TDCClassifier(16, 6)
+    phi.set_mean_frame(frames)
     losses = train_tdc(phi, tau, frames, edges, 150, 3e-3, 64, torch.Generator().manual_seed(0))
     assert np.mean(losses[-15:]) < np.mean(losses[:15]) - 0.3
+
+
+def test_a_refresh_trains_phi_on_the_agents_episodes_and_resumes_its_schedule(push_video):
+    dataset_id, root = push_video
+    video = load_video(dataset_id, root)
+    cfg = VideoRewardConfig(video=dataset_id, form="dense")
+    cfg.embedding.steps, cfg.embedding.refresh_every, cfg.embedding.refresh_steps = 20, 30, 10
+    term = VideoTerm(cfg, video, 1, "cpu", seed=0)
+    episode_rewards(term, video[:21])  # 20 steps: one agent episode ends, no refresh is due yet
+    assert term.refreshes == 0 and len(term.agent_videos) == 1
+    before = term.demo_emb.clone()
+    episode_rewards(term, video[:21])  # step 30 passes: a refresh on the demo and the agent's episodes
+    assert term.refreshes == 1 and not torch.allclose(before, term.demo_emb)
+    again = VideoTerm(cfg, video, 1, "cpu", seed=0)
+    again.load_state_dict(term.state_dict())
+    assert again.refreshes == 1 and again.steps_seen == 40 and torch.allclose(again.demo_emb, term.demo_emb)
 
 
 FAST = ["trainer.eval_episodes=1", "trainer.log_every=100", "trainer.eval_every=0", "model.hidden=[32,32]",

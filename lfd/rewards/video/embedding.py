@@ -6,7 +6,8 @@ product phi(v) * phi(w) of two frames of the same video and predicts which bin t
 distance |i - j| falls into (the paper's bins: [0], [1], [2], [3-4], [5-20], [21-200]). Frames close
 in time then embed close together, so the cosine between an agent's frame and a demo frame says
 how far along the demo the agent is. lfd trains phi itself, on the demo video alone, before RL
-starts (no downloaded weights); everything is drawn from the run's seed.
+starts (no downloaded weights), and optionally refreshes it during RL on the demo video and the
+agent's own recent episodes (``reward.embedding.refresh_every``); everything is drawn from the run's seed.
 
 phi's output is unit length (so tau's input is a cosine split over dimensions, and the checkpoint
 reward's cos(phi(o), phi(c)) is a plain dot product).
@@ -82,14 +83,17 @@ def sample_pairs(length: int, edges: list[int], n: int, generator: torch.Generat
     return i, j, torch.tensor(usable)[pick]
 
 
-def train_tdc(phi: FrameEmbedding, tau: TDCClassifier, video: torch.Tensor, edges: list[int], steps: int, lr: float,
-              batch_size: int, generator: torch.Generator) -> list[float]:
-    """``steps`` Adam steps of TDC on ``video`` (T, C, H, W) uint8 on phi's device; the loss of each step."""
-    phi.set_mean_frame(video)
+def train_tdc(phi: FrameEmbedding, tau: TDCClassifier, videos, edges: list[int], steps: int, lr: float,
+              batch_size: int, generator: torch.Generator, weights=None) -> list[float]:
+    """``steps`` Adam steps of TDC; each step's pairs come from one of ``videos`` ((T, C, H, W) uint8 on
+    phi's device, or a list of them: drawn with probabilities ``weights``). The loss of each step."""
+    videos = [videos] if isinstance(videos, torch.Tensor) else list(videos)
+    probs = torch.tensor(weights if weights is not None else [1.0] * len(videos), dtype=torch.float64)
     params = list(phi.parameters()) + list(tau.parameters())
     opt = torch.optim.Adam(params, lr=lr)
     losses = []
     for _ in range(steps):
+        video = videos[int(torch.multinomial(probs, 1, generator=generator))] if len(videos) > 1 else videos[0]
         i, j, label = sample_pairs(video.shape[0], edges, batch_size, generator)
         device = video.device
         logits = tau(phi(video[i.to(device)]), phi(video[j.to(device)]))

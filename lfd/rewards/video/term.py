@@ -14,6 +14,10 @@ checkpoints it has reached, its time step), which replay rows do not carry. So t
 the ``imitation`` term, which weighs it with the task reward (``lam``) like GAIL's. The agent's
 frames are the newest frame of the observation (``env.obs=pixels``) or the frame
 :class:`lfd.envs.frames.RenderFrame` renders beside the state (``info["frame"]``).
+
+phi is trained once, on the demo video, before the first frame is scored; with
+``embedding.refresh_every`` it is trained further every so many env steps on the demo and the
+agent's recent episodes (rewards already in replay keep the phi they were collected with).
 """
 
 from __future__ import annotations
@@ -70,12 +74,18 @@ class VideoTerm:
         self.next_ckpt = np.zeros(num_envs, np.int64)
         self.finished_ckpts: deque = deque(maxlen=100)  # checkpoints reached by the last finished episodes
         self.recent_rewards: deque = deque(maxlen=1000)
+        # reward.embedding.refresh_every: the running episodes' frames, the last finished ones, env steps seen
+        self.refreshing = self.ecfg.refresh_every > 0
+        self.running: list[list] = [[] for _ in range(num_envs)]
+        self.agent_videos: deque = deque(maxlen=self.ecfg.agent_episodes)
+        self.steps_seen, self.refreshes = 0, 0
 
     # ----------------------------------------------------------------------------- embedding
     def ensure_trained(self) -> None:
         """TDC on the demo video, once, before the first frame is scored (a resumed run loads phi instead)."""
         if self.trained:
             return
+        self.phi.set_mean_frame(self.video)  # the demo's: a refresh keeps it (agent frames are scored against it)
         losses = train_tdc(self.phi, self.tau, self.video, self.edges, self.ecfg.steps, self.ecfg.lr,
                            self.ecfg.batch_size, self.generator)
         if losses:
@@ -84,6 +94,29 @@ class VideoTerm:
             log.info("reward=video: TDC embedding trained on %d frames, %d steps: loss %.3f -> %.3f",
                      self.length, len(losses), *self.tdc_loss)
         self._set_trained()
+
+    def refresh(self) -> None:
+        """More TDC steps on the demo video (half the batches) and the agent's recent episodes (the rest)."""
+        videos = [v for v in self.agent_videos if v.shape[0] >= 2]
+        if not videos:
+            return
+        self.phi.train()
+        weights = [0.5] + [0.5 / len(videos)] * len(videos)
+        losses = train_tdc(self.phi, self.tau, [self.video, *videos], self.edges, self.ecfg.refresh_steps,
+                           self.ecfg.lr, self.ecfg.batch_size, self.generator, weights)
+        self.tdc_loss = (self.tdc_loss[0], float(np.mean(losses[-max(1, len(losses) // 10):])))
+        self.refreshes += 1
+        self._set_trained()
+
+    def _remember(self, frames: torch.Tensor, done: np.ndarray) -> None:
+        for i in range(len(frames)):
+            self.running[i].append(frames[i])
+        for i in np.flatnonzero(done):
+            self.agent_videos.append(torch.stack(self.running[i]))
+            self.running[i] = []
+        self.steps_seen += len(frames)
+        if self.steps_seen // self.ecfg.refresh_every > self.refreshes:
+            self.refresh()
 
     def _set_trained(self) -> None:
         self.phi.eval()
@@ -113,7 +146,8 @@ class VideoTerm:
         where an episode ended, starts over."""
         self.ensure_trained()
         done = np.asarray(done, dtype=bool)
-        emb = embed(self.phi, self.agent_frames(next_obs, info, done))
+        frames = self.agent_frames(next_obs, info, done)
+        emb = embed(self.phi, frames)
         self.t += 1
         if self.form == "dense":
             target = self.demo_emb[torch.as_tensor(np.minimum(self.t, self.length - 1), device=self.device)]
@@ -124,6 +158,8 @@ class VideoTerm:
             self.finished_ckpts.append(int(self.next_ckpt[i]))
         self.t[done], self.next_ckpt[done] = 0, 0
         self.recent_rewards.extend(reward.tolist())
+        if self.refreshing:  # after scoring: this step's reward used the phi it was collected with
+            self._remember(frames, done)
         return {FIELD: reward}
 
     def _checkpoint_rewards(self, emb: torch.Tensor) -> np.ndarray:
@@ -148,6 +184,8 @@ class VideoTerm:
                            "batches have none: use algo.demo_share=0)")
         metrics = {"video/reward_mean": float(np.mean(self.recent_rewards)) if self.recent_rewards else 0.0,
                    "video/tdc_loss": self.tdc_loss[1]}
+        if self.refreshing:
+            metrics["video/refreshes"] = float(self.refreshes)
         if self.form == "checkpoint":
             metrics["video/checkpoints"] = float(len(self.ckpt_frames))
             if self.finished_ckpts:
@@ -167,10 +205,14 @@ class VideoTerm:
     def state_dict(self) -> dict:
         self.ensure_trained()
         return {"phi": self.phi.state_dict(), "tau": self.tau.state_dict(),
-                "tdc_loss": torch.tensor(self.tdc_loss, dtype=torch.float64)}
+                "tdc_loss": torch.tensor(self.tdc_loss, dtype=torch.float64), "generator": self.generator.get_state(),
+                "steps_seen": torch.tensor(self.steps_seen), "refreshes": torch.tensor(self.refreshes)}
 
     def load_state_dict(self, state: dict) -> None:
         self.phi.load_state_dict(state["phi"])
         self.tau.load_state_dict(state["tau"])
         self.tdc_loss = tuple(float(x) for x in state["tdc_loss"])
+        self.generator.set_state(state["generator"])
+        # the refresh schedule goes on; the episodes it learns from start over (a resumed run starts new ones)
+        self.steps_seen, self.refreshes = int(state["steps_seen"]), int(state["refreshes"])
         self._set_trained()
