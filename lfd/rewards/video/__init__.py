@@ -22,8 +22,6 @@ def check_video_config(cfg) -> None:
     if not rcfg.video:
         raise LfdError("reward=video imitates a demo video: give reward.video=<dataset id with frames, or a "
                        ".npy/.npz/.mp4 file of (T, H, W, 3) frames> (collect one with `lfd demos collect ... video=true`)")
-    if not 0.0 <= rcfg.lam <= 1.0:
-        raise LfdError(f"reward.lam must be in [0, 1], got {rcfg.lam}")
     if getattr(cfg.algo, "demo_share", 0) > 0 or getattr(cfg.algo, "bc_weight", 0) > 0:
         raise LfdError("reward=video scores transitions by the agent's own frames; demo rows in replay batches have "
                        "none: use algo.demo_share=0 algo.bc_weight=0")
