@@ -224,3 +224,16 @@ def test_pixel_observations_give_the_agent_frames_and_a_size_mismatch_is_one_lin
     assert result.code == 0, result.err
     wrong = lfd("train", *pixels[:4], "env.pixels.width=24", "env.pixels.height=24", *pixels[6:], *FAST)
     assert wrong.code == 2 and "the agent's 24x24 (env.pixels.width/height)" in wrong.err, wrong.err
+
+
+def test_demos_collect_video_on_a_mujoco_env_and_info_shows_the_frames(lfd, tmp_path):
+    collected = lfd("demos", "collect", "env=reacher", "expert=random", "episodes=1", "video=true", "frames.width=16",
+                    "frames.height=16", "dataset=reacher/video-v0")
+    assert collected.code == 0, collected.err
+    info = lfd("demos", "info", "reacher/video-v0")
+    assert info.code == 0 and "(T+1, 16, 16, 3) uint8" in info.out, info.out
+    frames = load_video("reacher/video-v0")
+    assert frames.shape == (51, 16, 16, 3) and frames.std() > 0
+    bad = lfd("demos", "collect", "env=fetch_reach", "episodes=1", "video=true", "frames.camera=head",
+              "dataset=reach/cam-v0")
+    assert bad.code == 2 and "renders from its default view" in bad.err, bad.err
