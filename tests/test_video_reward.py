@@ -237,3 +237,15 @@ def test_demos_collect_video_on_a_mujoco_env_and_info_shows_the_frames(lfd, tmp_
     bad = lfd("demos", "collect", "env=fetch_reach", "episodes=1", "video=true", "frames.camera=head",
               "dataset=reach/cam-v0")
     assert bad.code == 2 and "renders from its default view" in bad.err, bad.err
+
+
+def test_the_embedding_is_deterministic_from_the_seed():
+    video = np.zeros((20, 16, 16, 3), np.uint8)
+    for k in range(20):
+        video[k, 4:8, k // 2:k // 2 + 4] = 200
+    cfg = VideoRewardConfig(video="x")
+    cfg.embedding.steps = 20
+    terms = [VideoTerm(cfg, video, 1, "cpu", seed=s) for s in (0, 0, 1)]
+    for term in terms:
+        term.ensure_trained()
+    assert torch.equal(terms[0].demo_emb, terms[1].demo_emb) and not torch.equal(terms[0].demo_emb, terms[2].demo_emb)
