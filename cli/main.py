@@ -29,6 +29,7 @@ commands:
                                a pets/mbpo run's learned model on held-out episodes: open-loop k-step
                                MSE (raw and per-dimension normalised) beside "no motion" (s_t+k = s_t)
   demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
+                               [video=true frames.width=64 frames.height=64]: a demo video for reward=video
   demos info <dataset_id> [root=DIR]
   demos validate <dataset_id> env=<env> [episodes=5|N|all root=DIR]
   report <dir> [<dir> ...] [metric=eval/return x=step|wall_time out=DIR allow_running=false

@@ -77,7 +77,8 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
     samplers = ("uniform", "per", "her") if spec.goal else ("uniform", "per")
     unsupported = [
         (bool(cfg.demos.dataset) or uses_demos(cfg) is not None, "demonstrations (they record states): drop demos="),
-        (cfg.reward.name != "task" or cfg.reward.bonus != "none", "learned rewards and bonuses: use reward=task"),
+        (cfg.reward.name not in ("task", "video") or cfg.reward.bonus != "none",
+         "learned rewards and bonuses: use reward=task (or reward=video)"),
         (cfg.randomisation.name != "none", "randomisation: use randomisation=none"),
         (getattr(algo, "residual", "none") != "none", "a residual policy's base: use algo.residual=none"),
         (algo.replay.n_step > 1, "n-step returns: use algo.replay.n_step=1"),

@@ -44,6 +44,9 @@ class Batch:
     # next_state is the final state where an episode ended); None where replay keeps no state.
     state: Optional[torch.Tensor] = None
     next_state: Optional[torch.Tensor] = None
+    # A reward term's value fixed when the transition was collected (reward=video: it depends on the
+    # episode's progress); None where replay keeps none
+    collected_reward: Optional[torch.Tensor] = None
 
 
 class ReplayStorage:
@@ -67,10 +70,13 @@ class ReplayStorage:
 
     ``proprio_dim`` > 0 adds float32 ``proprio`` and ``next_proprio`` (env.pixels.proprio=true: the vector
     beside the frames), which batches put between the frames and the goal.
+
+    ``scalars`` names extra float32 per-transition fields (``collected_reward``: reward=video's value,
+    fixed when the transition was collected).
     """
 
     def __init__(self, capacity: int, num_envs: int, obs_shape: tuple, act_dim: int, goal_dim: int = 0,
-                 obs_dtype=np.float32, state_dim: int = 0, proprio_dim: int = 0):
+                 obs_dtype=np.float32, state_dim: int = 0, proprio_dim: int = 0, scalars: tuple = ()):
         if capacity < num_envs:
             raise LfdError(f"algo.replay.capacity ({capacity}) must be at least env.num_envs ({num_envs})")
         self.rows = capacity // num_envs
@@ -102,6 +108,8 @@ class ReplayStorage:
         if proprio_dim:
             self.fields["proprio"] = np.zeros(shape + (proprio_dim,), np.float32)
             self.fields["next_proprio"] = np.zeros(shape + (proprio_dim,), np.float32)
+        for name in scalars:
+            self.fields[name] = np.zeros(shape, np.float32)
         self.ep_start = np.zeros(shape, np.int64)
         self.ep_end = np.full(shape, -1, np.int64)
         self.current_start = np.zeros(num_envs, np.int64)
@@ -227,7 +235,8 @@ def to_batch(storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, goal: O
             obs, next_obs = (np.concatenate([x.reshape(len(pos), -1), *v], axis=1)
                              for x, v in zip((obs, next_obs), vectors))
         obs_t, next_obs_t = t(obs), t(next_obs)
-    states = {k: t(f[k][pos, envs]) for k in ("state", "next_state") if k in f}  # algo.asymmetric's critic input
+    # algo.asymmetric's critic input, and reward=video's value fixed at collection
+    states = {k: t(f[k][pos, envs]) for k in ("state", "next_state", "collected_reward") if k in f}
     return Batch(obs=obs_t, action=t(f["action"][pos, envs]), reward=t(reward), next_obs=next_obs_t,
                  terminated=t(f["terminated"][pos, envs]), index=np.stack([rows, envs]), **states)
 
