@@ -48,7 +48,8 @@ def uses_demos(cfg) -> str | None:
     return None
 
 
-PIXEL_ALGOS = ("sac", "td3", "sac_her", "td3_her")  # env.obs=pixels with model=cnn, for now
+# env.obs=pixels with model=cnn: the conv encoder in front of each of these (others refuse in one line)
+PIXEL_ALGOS = ("sac", "td3", "sac_her", "td3_her", "ppo", "trpo", "dqn", "bootstrapped_dqn", "bc")
 
 
 def check_pixels(cfg, spec: EnvSpec) -> None:
@@ -74,16 +75,21 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
                        f"algo={algo.name}")
     # env.normalize_obs normalises the vectors beside the frames (goal, proprio) and an asymmetric critic's
     # state; frames are only scaled by 1/255 (lfd.models.cnn)
+    offline = lookup(algo.name).loop == "offline"
+    replay = getattr(algo, "replay", None)
     samplers = ("uniform", "per", "her") if spec.goal else ("uniform", "per")
     unsupported = [
-        (bool(cfg.demos.dataset) or uses_demos(cfg) is not None, "demonstrations (they record states): drop demos="),
+        # bc clones pixel demos (datasets collected with env.obs=pixels: lfd.data.demos); nothing else reads them yet
+        (not offline and (bool(cfg.demos.dataset) or uses_demos(cfg) is not None),
+         "demonstrations except for algo=bc (demo replay, BC warm starts and demo resets record states): "
+         "drop demos="),
         (cfg.reward.name not in ("task", "video") or cfg.reward.bonus != "none",
          "learned rewards and bonuses: use reward=task (or reward=video)"),
         (cfg.randomisation.name != "none", "randomisation: use randomisation=none"),
         (getattr(algo, "residual", "none") != "none", "a residual policy's base: use algo.residual=none"),
-        (algo.replay.n_step > 1, "n-step returns: use algo.replay.n_step=1"),
-        (algo.replay.sampler not in samplers,
-         f"algo.replay.sampler={algo.replay.sampler}: use {'|'.join(samplers)}"),
+        (replay is not None and replay.n_step > 1, "n-step returns: use algo.replay.n_step=1"),
+        (replay is not None and replay.sampler not in samplers,
+         f"algo.replay.sampler={getattr(replay, 'sampler', None)}: use {'|'.join(samplers)}"),
     ]
     for bad, what in unsupported:
         if bad:

@@ -6,19 +6,28 @@ Continuous actions are a diagonal Gaussian with a state-independent log std (Sch
 TRPO/PPO parameterisation), sampled unbounded in the networks' [-1, 1] action units; the env
 clips them (lfd.policy) and so do the discriminators. Discrete actions are a categorical over
 logits, stored as the index in a (.., 1) float column like every other lfd replay.
+
+Pixel observations (model=cnn, ``obs_shape`` given): the conv encoder f of lfd/models/cnn.py (DrQ's, as
+for SAC and TD3) in front of the heads, which read [f(frames), the normalised vectors beside them (proprio,
+desired goal)]. PPO shares one f between the policy and value heads, trained by PPO's whole loss (as the
+usual pixel PPO: Mnih et al. 2016's A3C and CleanRL's Atari PPO share the Nature CNN the same way). TRPO
+gives each its own f (``shared_encoder = False``): its natural-gradient step constrains the policy's KL,
+which the value regression would move if it trained the same encoder.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 
 import torch
 from torch import nn
 
-from lfd.algos.common import adam
+from lfd.algos.common import adam, build_encoder, pixel_input
 from lfd.models.mlp import mlp
 
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+VALUE_CHUNK = 1024  # pixels: frames per encoder pass when valuing a whole rollout
 
 
 class GaussianPolicy(nn.Module):
@@ -78,35 +87,67 @@ class CategoricalPolicy(nn.Module):
 
 
 class ActorValue:
-    """A stochastic policy and a state-value network over normalised inputs."""
+    """A stochastic policy and a state-value network over normalised inputs (pixels: over encoder features)."""
+
+    shared_encoder = True  # pixels: one encoder for policy and value (PPO); TRPO gives each its own
 
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
-                 discrete: bool = False):
+                 discrete: bool = False, obs_shape: tuple | None = None, vector_dim: int = 0):
         self.cfg, self.normalizer, self.device, self.discrete = cfg, normalizer, device, discrete
         hidden, act = list(model_cfg.hidden), model_cfg.activation
+        # pixels: the heads read the encoder's features and the vectors beside the frames
+        obs_dim = build_encoder(self, model_cfg, obs_shape, device, vector_dim) or obs_dim
+        self.vf_encoder = None
+        if self.encoder is not None and not self.shared_encoder:
+            self.vf_encoder = copy.deepcopy(self.encoder)
+            for layer in self.vf_encoder.modules():  # its own initial weights, not a copy of the policy's
+                if hasattr(layer, "reset_parameters"):
+                    layer.reset_parameters()
         if discrete:
             self.pi = CategoricalPolicy(obs_dim, act_dim, hidden, act).to(device)
         else:
             self.pi = GaussianPolicy(obs_dim, act_dim, hidden, act, cfg.log_std_init).to(device)
         self.vf = mlp(obs_dim, hidden, 1, act).to(device)
-        self.bc_opt = adam(self.pi.parameters(), cfg.lr)
+        self.bc_opt = adam(self.policy_parameters(), cfg.lr)
+
+    def policy_parameters(self) -> list:
+        """The policy's parameters, its encoder's included (pixels)."""
+        return list(self.pi.parameters()) + (list(self.encoder.parameters()) if self.encoder is not None else [])
+
+    def value_parameters(self) -> list:
+        """The value network's parameters, with its own encoder where it has one (TRPO on pixels)."""
+        own = self.vf_encoder if self.vf_encoder is not None else None
+        return list(self.vf.parameters()) + (list(own.parameters()) if own is not None else [])
+
+    def pi_input(self, obs: torch.Tensor) -> torch.Tensor:
+        """What the policy head reads: the normalised input, or [f(frames), normalised vectors]."""
+        return self.normalizer(obs) if self.encoder is None else pixel_input(self, obs)
+
+    def vf_input(self, obs: torch.Tensor, pi_input: torch.Tensor | None = None) -> torch.Tensor:
+        """What the value head reads; ``pi_input`` is reused where policy and value share it."""
+        if self.vf_encoder is not None:
+            return pixel_input(self, obs, self.vf_encoder)
+        return self.pi_input(obs) if pi_input is None else pi_input
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
-        return self.pi.sample(self.normalizer(obs), deterministic)
+        return self.pi.sample(self.pi_input(obs), deterministic)
 
     @torch.no_grad()
     def explore(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        x = self.normalizer(obs)
+        x = self.pi_input(obs)
         action = self.pi.sample(x, deterministic=False)
-        return action, self.pi.log_prob_of(self.pi.params(x), action), self.vf(x).squeeze(-1)
+        return action, self.pi.log_prob_of(self.pi.params(x), action), self.vf(self.vf_input(obs, x)).squeeze(-1)
 
     @torch.no_grad()
     def value(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.vf(self.normalizer(obs)).squeeze(-1)
+        if self.encoder is None:
+            return self.vf(self.normalizer(obs)).squeeze(-1)
+        # pixels: a whole rollout's frames through the encoder at once would hold every activation
+        return torch.cat([self.vf(self.vf_input(part)).squeeze(-1) for part in obs.split(VALUE_CHUNK)])
 
     def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return self.pi.log_prob_of(self.pi.params(self.normalizer(obs)), action)
+        return self.pi.log_prob_of(self.pi.params(self.pi_input(obs)), action)
 
     def bc_warmstart(self, obs: torch.Tensor, actions: torch.Tensor, updates: int, batch_size: int,
                      generator: torch.Generator) -> dict:
@@ -121,11 +162,20 @@ class ActorValue:
         return {"bc_warmstart_nll": float(loss)}
 
     def _base_state(self) -> dict:
-        return {"pi": self.pi.state_dict(), "vf": self.vf.state_dict()}
+        state = {"pi": self.pi.state_dict(), "vf": self.vf.state_dict()}
+        if self.encoder is not None:
+            state["encoder"] = self.encoder.state_dict()
+        if self.vf_encoder is not None:
+            state["vf_encoder"] = self.vf_encoder.state_dict()
+        return state
 
     def _load_base(self, state: dict) -> None:
         self.pi.load_state_dict(state["pi"])
         self.vf.load_state_dict(state["vf"])
+        if self.encoder is not None:
+            self.encoder.load_state_dict(state["encoder"])
+        if self.vf_encoder is not None:
+            self.vf_encoder.load_state_dict(state["vf_encoder"])
 
 
 def minibatches(n: int, batch_size: int, generator: torch.Generator):

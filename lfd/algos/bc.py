@@ -11,6 +11,12 @@ theta* = argmax sum_i log pi_theta(a_i | s_i). Two policies:
 Continuous actions are in the networks' [-1, 1] units, discrete ones (batch, 1) float indices.
 Acting uses the mean (or the most likely action); ``act(deterministic=False)`` samples.
 ``action_error`` is the held-out criterion: squared error of the mean, or the error rate.
+
+From pixels (env.obs=pixels model=cnn, ``obs_shape`` given): the conv encoder of lfd/models/cnn.py (DrQ's,
+as for the RL algorithms) in front of the head, which reads [f(frames), the normalised vectors beside them],
+trained end to end on the same loss (the usual visuomotor BC, e.g. robomimic's image BC). The demos are
+datasets whose observations are the env's own pixel observations (``lfd demos collect env.obs=pixels``:
+lfd.data.demos says how they are checked against the env).
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lfd.algos.common import adam_w
+from lfd.algos.common import EncodedNet, adam_w, build_encoder, prepare_input
 from lfd.data.supervised import BCBatch
 from lfd.errors import one_of
 from lfd.models.mlp import mlp
@@ -62,11 +68,14 @@ class BC:
     recurrent = False
 
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
-                 discrete: bool = False):
+                 discrete: bool = False, obs_shape: tuple | None = None, vector_dim: int = 0):
         if cfg.policy not in POLICIES:
             raise one_of("algo.policy", cfg.policy, POLICIES)
         self.cfg, self.normalizer, self.device, self.discrete = cfg, normalizer, device, discrete
-        self.policy = self.make_policy(obs_dim, act_dim, model_cfg).to(device)
+        width = build_encoder(self, model_cfg, obs_shape, device, vector_dim) or obs_dim  # pixels: features + vectors
+        self.policy = self.make_policy(width, act_dim, model_cfg).to(device)
+        if self.encoder is not None:  # one module: the encoder trains with the head, and saves with it
+            self.policy = EncodedNet(self.encoder, obs_shape, self.policy)
         self.optimizer = adam_w(self.policy.parameters(), cfg.lr, cfg.weight_decay)
 
     def make_policy(self, obs_dim: int, act_dim: int, model_cfg) -> nn.Module:
@@ -76,7 +85,7 @@ class BC:
         return GaussianHead(obs_dim, act_dim, hidden, act, self.cfg.policy == "gaussian")
 
     def _forward(self, obs: torch.Tensor):
-        return self.policy(self.normalizer(obs))
+        return self.policy(prepare_input(self, obs))
 
     def reset(self) -> None:
         """Called at the start of each episode (recurrent policies clear their history)."""

@@ -109,11 +109,12 @@ def check_config(cfg) -> None:
 
 
 class BootstrappedDQN(DQN):
-    def __init__(self, cfg, model_cfg, obs_dim: int, n_actions: int, normalizer, device: torch.device):
+    def __init__(self, cfg, model_cfg, obs_dim: int, n_actions: int, normalizer, device: torch.device,
+                 obs_shape: tuple | None = None, vector_dim: int = 0):
         self.cfg, self.normalizer, self.device, self.n_actions = cfg, normalizer, device, n_actions
         self.heads = int(cfg.heads)
-        self.q = MultiHeadQNetwork(obs_dim, n_actions, list(model_cfg.hidden), model_cfg.activation, self.heads,
-                                   cfg.dueling).to(device)
+        # pixels: the K heads share the conv encoder as they share the torso (both are the network's body)
+        self.q = self.q_network(model_cfg, obs_dim, n_actions, obs_shape, vector_dim)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.optimizer = torch.optim.Adam(self.q.parameters(), lr=cfg.lr, weight_decay=cfg.l2, fused=True)
         self.acting_steps = 0
@@ -123,6 +124,10 @@ class BootstrappedDQN(DQN):
         self.mask_seed = int(torch.randint(0, 2**62, (1,)).item())
         self.generator = torch.Generator().manual_seed(int(torch.randint(0, 2**62, (1,)).item()))
         self.active = torch.zeros(0, dtype=torch.long)  # the head each training env acts with (its episode's)
+
+    def q_head(self, model_cfg, width: int, n_actions: int) -> nn.Module:
+        return MultiHeadQNetwork(width, n_actions, list(model_cfg.hidden), model_cfg.activation, self.heads,
+                                 self.cfg.dueling)
 
     # ------------------------------------------------------------------------------- acting
     def episodes_ended(self, done) -> None:
@@ -144,7 +149,7 @@ class BootstrappedDQN(DQN):
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
-        q = self.q(self.normalizer(obs))
+        q = self.q(self.prepare(obs))
         if deterministic:
             return self.vote(q).float().unsqueeze(-1)
         if len(self.active) != len(obs):  # no episodes_ended yet (a caller outside the loop): draw heads now
@@ -173,7 +178,7 @@ class BootstrappedDQN(DQN):
         action = batch.action.long().unsqueeze(-2).expand(-1, self.heads, -1)  # (B, K, 1)
         q_taken = q_all.gather(-1, action).squeeze(-1)  # (B, K)
         discount = self.cfg.gamma if batch.discount is None else batch.discount.unsqueeze(-1)
-        next_q = self.bootstrap(self.normalizer(batch.next_obs))
+        next_q = self.bootstrap(self.prepare(batch.next_obs))
         target = batch.reward.unsqueeze(-1) + discount * (1.0 - batch.terminated.unsqueeze(-1)) * next_q
         error = q_taken - target
         per_row = F.smooth_l1_loss(q_taken, target, reduction="none") if self.cfg.huber else error.pow(2)

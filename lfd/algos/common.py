@@ -373,6 +373,36 @@ def plus_aux_loss(agent, actor_loss: torch.Tensor, features: torch.Tensor, batch
     return actor_loss + agent.cfg.aux_weight * aux
 
 
+class EncodedNet(nn.Module):
+    """A head network behind its own conv encoder, as one module (DQN's Q-network: Mnih et al. 2015's
+    convolutions and Q-head train together on the TD loss, and the target network is a copy of both).
+    Input: pixel policy inputs whose vectors are already normalised (:func:`prepare_input`): frames
+    (B, C, H, W), or [frames flattened, vectors] (B, C*H*W + v); the head reads [f(frames), vectors]."""
+
+    def __init__(self, encoder: nn.Module, obs_shape: tuple, head: nn.Module):
+        super().__init__()
+        self.encoder, self.head = encoder, head
+        self.obs_shape = tuple(int(x) for x in obs_shape)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() == 4:
+            return self.head(self.encoder(x))
+        size = math.prod(self.obs_shape)
+        frames = x[:, :size].reshape(x.shape[0], *self.obs_shape)
+        return self.head(torch.cat([self.encoder(frames), x[:, size:]], dim=-1))
+
+
+def prepare_input(agent, x: torch.Tensor) -> torch.Tensor:
+    """A policy input as an :class:`EncodedNet` (or, without an encoder, an MLP) reads it: the normaliser
+    applied to the vectors (all of ``x`` for vector observations; pixels: the part after the frames)."""
+    if agent.encoder is None:
+        return agent.normalizer(x)
+    if x.dim() == 4 or not agent.vector_dim:
+        return x
+    size = math.prod(agent.obs_shape)
+    return torch.cat([x[:, :size], agent.normalizer(x[:, size:])], dim=1)
+
+
 def encoder_state(agent) -> dict:
     if agent.encoder is None:
         return {}

@@ -35,7 +35,7 @@ class DQfD(DQN):
         loss, metrics = super().losses(batch, q_all)
         if batch.n_reward is not None and self.cfg.n_step_weight > 0:
             q_taken = q_all.gather(-1, batch.action.long()).squeeze(-1)
-            n_target = n_step_td_target(batch, self.bootstrap(self.normalizer(batch.n_next_obs)))
+            n_target = n_step_td_target(batch, self.bootstrap(self.prepare(batch.n_next_obs)))
             n_loss = self.td_loss(q_taken, n_target, batch.weight)
             loss = loss + self.cfg.n_step_weight * n_loss
             metrics["n_step_loss"] = n_loss.detach()

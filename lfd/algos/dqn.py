@@ -10,6 +10,11 @@ n-step targets and prioritised replay come from the sampler (batch.discount, bat
 
 Exploration is epsilon-greedy, epsilon falling linearly over ``exploration_steps`` acting steps.
 Actions go in and out as (batch, 1) float tensors holding the index (replay's convention).
+
+Pixel observations (model=cnn, ``obs_shape`` given): the Q-network is the conv encoder of
+lfd/models/cnn.py (DrQ's, as for SAC and TD3) with the Q-head (dueling or not) on its features and the
+normalised vectors beside the frames, one module (lfd.algos.common.EncodedNet) trained by the TD loss, as
+in Mnih et al. (2015); the target network copies encoder and head together. Replay keeps the frames uint8.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lfd.algos.common import td_target
+from lfd.algos.common import EncodedNet, build_encoder, prepare_input, td_target
 from lfd.data.storage import Batch
 from lfd.models.mlp import mlp
 
@@ -47,15 +52,29 @@ class QNetwork(nn.Module):
 
 
 class DQN:
-    def __init__(self, cfg, model_cfg, obs_dim: int, n_actions: int, normalizer, device: torch.device):
+    def __init__(self, cfg, model_cfg, obs_dim: int, n_actions: int, normalizer, device: torch.device,
+                 obs_shape: tuple | None = None, vector_dim: int = 0):
         self.cfg, self.normalizer, self.device, self.n_actions = cfg, normalizer, device, n_actions
-        self.q = QNetwork(obs_dim, n_actions, list(model_cfg.hidden), model_cfg.activation, cfg.dueling).to(device)
+        self.q = self.q_network(model_cfg, obs_dim, n_actions, obs_shape, vector_dim)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.optimizer = torch.optim.Adam(self.q.parameters(), lr=cfg.lr, weight_decay=cfg.l2,
                                           fused=True)
         self.acting_steps = 0
         self.updates = 0
         self.td_error = None
+
+    def q_network(self, model_cfg, obs_dim: int, n_actions: int, obs_shape, vector_dim: int) -> nn.Module:
+        """The Q-network; pixels: behind a conv encoder (EncodedNet), which it owns."""
+        width = build_encoder(self, model_cfg, obs_shape, self.device, vector_dim) or obs_dim
+        head = self.q_head(model_cfg, width, n_actions).to(self.device)
+        return head if self.encoder is None else EncodedNet(self.encoder, obs_shape, head)
+
+    def q_head(self, model_cfg, width: int, n_actions: int) -> nn.Module:
+        return QNetwork(width, n_actions, list(model_cfg.hidden), model_cfg.activation, self.cfg.dueling)
+
+    def prepare(self, obs: torch.Tensor) -> torch.Tensor:
+        """What the Q-networks read: the normalised input (pixels: the frames as they are, vectors normalised)."""
+        return prepare_input(self, obs)
 
     @property
     def epsilon(self) -> float:
@@ -64,7 +83,7 @@ class DQN:
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
-        greedy = self.q(self.normalizer(obs)).argmax(-1)
+        greedy = self.q(self.prepare(obs)).argmax(-1)
         if not deterministic:
             explore = torch.rand(greedy.shape, device=greedy.device) < self.epsilon
             greedy = torch.where(explore, torch.randint_like(greedy, self.n_actions), greedy)
@@ -86,13 +105,13 @@ class DQN:
     def losses(self, batch: Batch, q_all: torch.Tensor) -> tuple[torch.Tensor, dict]:
         """The 1-step TD loss; DQfD adds its terms to this."""
         q_taken = q_all.gather(-1, batch.action.long()).squeeze(-1)
-        target = td_target(batch, self.cfg.gamma, self.bootstrap(self.normalizer(batch.next_obs)))
+        target = td_target(batch, self.cfg.gamma, self.bootstrap(self.prepare(batch.next_obs)))
         self.td_error = (q_taken - target).detach().abs()
         loss = self.td_loss(q_taken, target, batch.weight)
         return loss, {"td_loss": loss.detach(), "q": q_taken.detach().mean()}
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
-        q_all = self.q(self.normalizer(batch.obs))
+        q_all = self.q(self.prepare(batch.obs))
         loss, metrics = self.losses(batch, q_all)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()

@@ -8,6 +8,9 @@ Schulman, Wolski, Dhariwal, Radford, Klimov (2017), "Proximal Policy Optimizatio
 
 ``epochs`` passes over the rollout in minibatches; advantages normalised per minibatch; the
 gradient norm clipped; an optional early stop once the approximate KL passes ``target_kl``.
+
+Pixel observations (model=cnn): one conv encoder shared by policy and value heads (lfd/algos/actor_value.py),
+trained by L; each minibatch's uint8 frames are cast to float only as it is used.
 """
 
 from __future__ import annotations
@@ -20,9 +23,10 @@ from lfd.data.rollout import RolloutBatch
 
 
 class PPO(ActorValue):
-    def __init__(self, cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete=False):
-        super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete)
-        self.params = list(self.pi.parameters()) + list(self.vf.parameters())
+    def __init__(self, cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete=False, obs_shape=None,
+                 vector_dim=0):
+        super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete, obs_shape, vector_dim)
+        self.params = self.policy_parameters() + self.value_parameters()
         self.opt = adam(self.params, cfg.lr)
         self.generator = torch.Generator().manual_seed(0)  # reseeded by the loop from the run's seed
 
@@ -30,11 +34,13 @@ class PPO(ActorValue):
         cfg = self.cfg
         sums: dict[str, float] = {}
         count, stopped = 0, False
-        obs = self.normalizer(data.obs)
+        # vectors: normalised once for the whole rollout; pixels: per minibatch, through the encoder
+        obs = self.normalizer(data.obs) if self.encoder is None else None
         for _ in range(cfg.epochs):
             for idx in minibatches(len(data), cfg.batch_size, self.generator):
                 mb = data.take(idx)
-                dist = self.pi.params(obs[idx])
+                x = obs[idx] if obs is not None else self.pi_input(data.inputs(idx))
+                dist = self.pi.params(x)
                 log_prob = self.pi.log_prob_of(dist, mb.action)
                 log_ratio = log_prob - mb.log_prob
                 ratio = log_ratio.exp()
@@ -42,7 +48,7 @@ class PPO(ActorValue):
                 if cfg.normalize_advantage and len(adv) > 1:
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
                 pg_loss = -torch.min(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv).mean()
-                value_loss = (self.vf(obs[idx]).squeeze(-1) - mb.ret).pow(2).mean()
+                value_loss = (self.vf(x).squeeze(-1) - mb.ret).pow(2).mean()
                 entropy = self.pi.entropy_of(dist).mean()
                 loss = pg_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
                 self.opt.zero_grad(set_to_none=True)

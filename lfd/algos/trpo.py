@@ -10,6 +10,11 @@ mean KL, applied as Hessian-vector products, plus damping); the full step sqrt(2
 is the largest step along x whose quadratic model of the KL, 0.5 s'Fs, equals delta (Schulman et
 al. 2015, Appendix C). It is shrunk geometrically until the KL bound holds and the surrogate
 improves. The value network is fitted separately by Adam regression on the returns.
+
+Pixel observations (model=cnn): the policy and the value network each have their own conv encoder
+(lfd/algos/actor_value.py); the policy's is part of theta, so the trust region, the conjugate gradient
+and the line search cover it, on the whole rollout at once (every frame's activations are held for the
+Fisher-vector products: keep frames small and n_steps * num_envs modest).
 """
 
 from __future__ import annotations
@@ -51,36 +56,48 @@ def full_step(direction: torch.Tensor, f_direction: torch.Tensor, max_kl: float)
     return direction * torch.sqrt(2.0 * max_kl / xfx.clamp(min=1e-12))
 
 
+def flat(grads) -> torch.Tensor:
+    """Gradients as one vector. (parameters_to_vector views each tensor, which a conv weight's gradient,
+    not always contiguous, refuses.)"""
+    return torch.cat([g.reshape(-1) for g in grads])
+
+
 class TRPO(ActorValue):
-    def __init__(self, cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete=False):
-        super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete)
-        self.pi_params = list(self.pi.parameters())
-        self.vf_opt = adam(self.vf.parameters(), cfg.vf_lr)
+    shared_encoder = False  # pixels: the value regression must not move the policy's encoder
+
+    def __init__(self, cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete=False, obs_shape=None,
+                 vector_dim=0):
+        super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete, obs_shape, vector_dim)
+        self.pi_params = self.policy_parameters()
+        self.vf_opt = adam(self.value_parameters(), cfg.vf_lr)
         self.generator = torch.Generator().manual_seed(0)
 
     def update(self, data: RolloutBatch) -> dict:
         cfg = self.cfg
-        obs = self.normalizer(data.obs)
+        pixels = self.encoder is not None
+        obs = data.inputs() if pixels else self.normalizer(data.obs)
+        # the policy's input: fixed for vectors; for pixels recomputed through the encoder, part of theta
+        pi_input = self.pi_input if pixels else (lambda x: x)
         adv = data.advantage
         if cfg.normalize_advantage and len(adv) > 1:
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         with torch.no_grad():
-            old = tuple(t.detach() for t in self.pi.params(obs))
+            old = tuple(t.detach() for t in self.pi.params(pi_input(obs)))
 
         def surrogate() -> torch.Tensor:
-            log_prob = self.pi.log_prob_of(self.pi.params(obs), data.action)
+            log_prob = self.pi.log_prob_of(self.pi.params(pi_input(obs)), data.action)
             return (torch.exp(log_prob - data.log_prob) * adv).mean()
 
         def mean_kl() -> torch.Tensor:
-            return self.pi.kl(old, self.pi.params(obs)).mean()
+            return self.pi.kl(old, self.pi.params(pi_input(obs))).mean()
 
         loss = surrogate()
-        g = parameters_to_vector(torch.autograd.grad(loss, self.pi_params))
-        grad_kl = parameters_to_vector(torch.autograd.grad(mean_kl(), self.pi_params, create_graph=True))
+        g = flat(torch.autograd.grad(loss, self.pi_params))
+        grad_kl = flat(torch.autograd.grad(mean_kl(), self.pi_params, create_graph=True))
 
         def fisher_vector(v: torch.Tensor) -> torch.Tensor:
             hv = torch.autograd.grad(grad_kl @ v, self.pi_params, retain_graph=True)
-            return parameters_to_vector(hv) + cfg.cg_damping * v
+            return flat(hv) + cfg.cg_damping * v
 
         direction = conjugate_gradient(fisher_vector, g, cfg.cg_iters)
         step = full_step(direction, fisher_vector(direction), cfg.max_kl)
@@ -107,16 +124,19 @@ class TRPO(ActorValue):
         value_loss = torch.zeros(())
         for _ in range(cfg.vf_epochs):
             for idx in minibatches(len(data), cfg.batch_size, self.generator):
-                value_loss = (self.vf(obs[idx]).squeeze(-1) - data.ret[idx]).pow(2).mean()
+                x = self.vf_input(obs[idx]) if pixels else obs[idx]
+                value_loss = (self.vf(x).squeeze(-1) - data.ret[idx]).pow(2).mean()
                 self.vf_opt.zero_grad(set_to_none=True)
                 value_loss.backward()
                 self.vf_opt.step()
+        with torch.no_grad():
+            entropy = float(self.pi.entropy_of(self.pi.params(pi_input(obs))).mean())
         metrics = {"surrogate_gain": float(improvement) if accepted else 0.0, "kl": float(kl) if accepted else 0.0,
                    "expected_gain": float(expected.detach()), "full_step_kl_pred": float(kl_pred.detach()),
                    "full_step_kl": full_step_kl if full_step_kl is not None else 0.0,
                    "step_fraction": fraction if accepted else 0.0,
                    "line_search_accepted": float(accepted), "value_loss": float(value_loss.detach()),
-                   "entropy": float(self.pi.entropy_of(self.pi.params(obs)).mean().detach())}
+                   "entropy": entropy}
         if not self.discrete:
             metrics["std"] = float(self.pi.log_std.detach().exp().mean())
         return metrics

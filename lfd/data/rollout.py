@@ -3,6 +3,11 @@
 The loop fills a :class:`Rollout` step by step (arrays shaped (T, num_envs, ...)); the reward
 the policy learns from is set afterwards (the task's, a discriminator's, or a mix), and
 :func:`gae` turns it into advantages and returns. Updates see a flat :class:`RolloutBatch`.
+
+Pixel observations (``frame_shape`` given): ``obs`` and ``next_obs`` keep the frames as uint8
+(T, num_envs, C, H, W), and ``vector``/``next_vector`` the float32 vectors beside them (proprio, desired
+goal; width 0 where there are none), so a rollout of 2048 x 8 stacks of 9 x 84 x 84 frames is 2 x 1.0 GB,
+not 4 x that; the update casts each minibatch to float (:meth:`RolloutBatch.inputs`).
 """
 
 from __future__ import annotations
@@ -24,19 +29,44 @@ class RolloutBatch:
     value: torch.Tensor  # V_old(s)
     advantage: torch.Tensor
     ret: torch.Tensor  # advantage + value: the value network's regression target
+    # pixels: obs holds uint8 frames (N, C, H, W) and this the float vectors beside them (N, v), None: no pixels
+    vector: Optional[torch.Tensor] = None
+
+    FIELDS = ("obs", "action", "log_prob", "value", "advantage", "ret")
 
     def __len__(self) -> int:
         return self.obs.shape[0]
 
     def take(self, idx: torch.Tensor) -> "RolloutBatch":
-        return RolloutBatch(*(getattr(self, f)[idx] for f in ("obs", "action", "log_prob", "value", "advantage", "ret")))
+        return RolloutBatch(*(getattr(self, f)[idx] for f in self.FIELDS),
+                            vector=None if self.vector is None else self.vector[idx])
+
+    def inputs(self, idx: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """The policy inputs of rows ``idx`` (all: None) as float32: the observations, or for pixels the
+        frames (B, C, H, W), flattened with the vectors after them where there are any (lfd.envs.make)."""
+        obs = self.obs if idx is None else self.obs[idx]
+        if self.vector is None:
+            return obs
+        frames = obs.float()
+        if self.vector.shape[-1] == 0:
+            return frames
+        return torch.cat([frames.flatten(1), self.vector if idx is None else self.vector[idx]], dim=1)
 
 
 class Rollout:
-    def __init__(self, steps: int, num_envs: int, obs_dim: int, act_dim: int):
+    def __init__(self, steps: int, num_envs: int, obs_dim: int, act_dim: int, frame_shape: Optional[tuple] = None,
+                 vector_dim: int = 0):
         shape = (steps, num_envs)
-        self.obs = np.zeros(shape + (obs_dim,), np.float32)  # policy inputs
-        self.next_obs = np.zeros(shape + (obs_dim,), np.float32)  # the true next obs, final ones included
+        self.frame_shape = None if frame_shape is None else tuple(int(x) for x in frame_shape)
+        if self.frame_shape is None:
+            self.obs = np.zeros(shape + (obs_dim,), np.float32)  # policy inputs
+            self.next_obs = np.zeros(shape + (obs_dim,), np.float32)  # the true next obs, final ones included
+            self.vector = self.next_vector = None
+        else:  # pixels: uint8 frames, and the vectors beside them
+            self.obs = np.zeros(shape + self.frame_shape, np.uint8)
+            self.next_obs = np.zeros(shape + self.frame_shape, np.uint8)
+            self.vector = np.zeros(shape + (vector_dim,), np.float32)
+            self.next_vector = np.zeros(shape + (vector_dim,), np.float32)
         self.action = np.zeros(shape + (act_dim,), np.float32)  # as sampled (unclipped)
         self.log_prob = np.zeros(shape, np.float32)
         self.value = np.zeros(shape, np.float32)
@@ -50,17 +80,29 @@ class Rollout:
 
     def add(self, obs, action, log_prob, value, reward, next_obs, terminated, done, collected=None) -> None:
         t = self.t
-        self.obs[t], self.action[t], self.log_prob[t], self.value[t] = obs, action, log_prob, value
-        self.task_reward[t], self.next_obs[t], self.terminated[t], self.done[t] = reward, next_obs, terminated, done
+        if self.frame_shape is not None:  # policy inputs (float32, integer-valued frames) back to uint8 + vectors
+            (self.obs[t], self.vector[t]), (self.next_obs[t], self.next_vector[t]) = (
+                self._split(obs), self._split(next_obs))
+        else:
+            self.obs[t], self.next_obs[t] = obs, next_obs
+        self.action[t], self.log_prob[t], self.value[t] = action, log_prob, value
+        self.task_reward[t], self.terminated[t], self.done[t] = reward, terminated, done
         for name, values in (collected or {}).items():
             if name not in self.collected:
                 self.collected[name] = np.zeros(self.task_reward.shape, np.float32)
             self.collected[name][t] = values
         self.t += 1
 
+    def _split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel policy inputs (n, C, H, W) or (n, C*H*W + v) as (uint8 frames, float vectors)."""
+        x = np.asarray(x)
+        n, size = x.shape[0], int(np.prod(self.frame_shape))
+        flat = x.reshape(n, -1)
+        return flat[:, :size].reshape((n,) + self.frame_shape).astype(np.uint8), flat[:, size:]
+
     def flat(self, name: str) -> np.ndarray:
         x = getattr(self, name)
-        return x.reshape((-1,) + x.shape[2:])
+        return x.reshape((x.shape[0] * x.shape[1],) + x.shape[2:])
 
 
 def gae(reward: np.ndarray, value: np.ndarray, next_value: np.ndarray, terminated: np.ndarray, done: np.ndarray,

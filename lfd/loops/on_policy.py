@@ -13,6 +13,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
+from lfd.algos.actor_value import VALUE_CHUNK
 from lfd.data.rollout import Rollout, RolloutBatch, gae
 from lfd.envs.make import policy_input
 from lfd.loops.base import EnvLoop, final_observations, unstable_envs
@@ -28,7 +29,8 @@ class OnPolicyLoop(EnvLoop):
 
     def _iteration(self) -> None:
         agent, spec = self.agent, self.spec
-        rollout = Rollout(self.algo.n_steps, self.n, spec.obs_dim, spec.stored_act_dim)
+        rollout = Rollout(self.algo.n_steps, self.n, spec.obs_dim, spec.stored_act_dim,
+                          spec.obs_shape if spec.pixels else None, spec.vector_dim)
         obs = self.obs
         # Ctrl-C mid-rollout stops within a step instead of finishing n_steps (seconds to minutes).
         # The partial rollout is discarded and the counters go back to where it started, so the
@@ -77,17 +79,24 @@ class OnPolicyLoop(EnvLoop):
         check_metrics(metrics, self.counters.step)
         check_state(self.agent.state_dict(), self.counters.step)
         # After the update, so the rollout's log-probs and values were taken under one set of statistics.
-        self.normalizer.update(rollout.flat("obs"))
+        # (pixels: the vectors beside the frames, never the frames)
+        self.normalizer.update(rollout.flat("vector") if spec.pixels else rollout.flat("obs"))
 
     def _batch(self, rollout: Rollout) -> RolloutBatch:
         device = self.agent.device
-        next_value = self.agent.value(torch.as_tensor(rollout.flat("next_obs"), device=device)).cpu().numpy()
+
+        def t(x):  # (T, n, ...) -> (T * n, ...); the sizes spelt out, as a vector part may be 0 wide
+            return torch.as_tensor(x.reshape((x.shape[0] * x.shape[1],) + x.shape[2:]), device=device)
+
+        if rollout.frame_shape is None:
+            next_value = self.agent.value(t(rollout.next_obs)).cpu().numpy()
+        else:  # pixels: uint8 frames cast to float a chunk at a time (a whole rollout's would be 4x its bytes)
+            frames = RolloutBatch(t(rollout.next_obs), *([None] * 5), vector=t(rollout.next_vector))
+            chunks = torch.arange(len(frames)).split(VALUE_CHUNK)
+            next_value = torch.cat([self.agent.value(frames.inputs(idx)) for idx in chunks]).cpu().numpy()
         next_value = next_value.reshape(rollout.reward.shape)
         adv = gae(rollout.reward.astype(np.float32), rollout.value, next_value, rollout.terminated, rollout.done,
                   self.algo.gamma, self.algo.gae_lambda)
-
-        def t(x):
-            return torch.as_tensor(x.reshape((-1,) + x.shape[2:]), device=device)
-
+        vector = None if rollout.frame_shape is None else t(rollout.vector)  # pixels: uint8 frames in obs
         return RolloutBatch(t(rollout.obs), t(rollout.action), t(rollout.log_prob), t(rollout.value), t(adv),
-                            t(adv + rollout.value))
+                            t(adv + rollout.value), vector=vector)
