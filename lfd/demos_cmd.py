@@ -12,30 +12,44 @@ from lfd.data.minari_io import (check_dataset_id, check_spaces, dataset_exists, 
                                 open_dataset, read_episodes, write_dataset)
 from lfd.envs.frames import frame_args
 from lfd.envs.sim_state import has_states, restore_sim_state
-from lfd.policy import make_expert
+from lfd.data.demos import pixel_camera
+from lfd.envs.experts import NoisyActions
+from lfd.policy import load_policy, make_expert
 from lfd.envs.make import make_env, randomise_args
 from lfd.errors import LfdError
 
 
 def collect_command(cfg, progress=None) -> dict:
     """Roll out the expert, keep (successful) episodes, write the dataset; returns a summary."""
+    from lfd.envs.pixels import pixels_args
+
     video = getattr(cfg, "video", False)
+    pixels = pixels_args(cfg.env)
+    if video and pixels is not None:
+        raise LfdError("video=true records a frame beside each state observation; with env.obs=pixels the "
+                       "observations are the frames already: drop video=true")
     frames = frame_args(cfg.frames.width, cfg.frames.height, cfg.frames.camera) if video else None
     env = make_env(cfg.env, randomise=randomise_args(cfg.randomisation, cfg.env), frames=frames)
-    expert = make_expert(cfg.expert.name, env, cfg.env.id, cfg.expert.path, cfg.expert.noise, cfg.seed)
+    if pixels is not None:
+        expert, act = pixel_expert(cfg, env)
+    else:
+        expert = make_expert(cfg.expert.name, env, cfg.env.id, cfg.expert.path, cfg.expert.noise, cfg.seed)
+        act = expert.act
     dataset_id = cfg.dataset or f"{cfg.env.name}/{cfg.expert.name}-v0"
     check_dataset_id(dataset_id)  # before rolling anything out
     root = minari_root(cfg.root)
     if (root / dataset_id).exists():  # before rolling anything out
         raise LfdError(f"dataset {dataset_id} already exists under {root}; pick another id "
                        "(dataset=<namespace>/<name>-v<N>) or delete it")
-    buffers, stats = collect(env, expert.act, cfg.episodes, cfg.seed,
+    buffers, stats = collect(env, act, cfg.episodes, cfg.seed,
                              cfg.success_only, cfg.max_attempts, progress, frames=video)
     expert_success = float(np.mean(stats.successes)) if stats.successes else None
     description = json.dumps({"made_by": "lfd demos collect", "expert": dataclasses.asdict(cfg.expert),
                               "env": cfg.env.id, "success_only": cfg.success_only, "attempts": stats.attempts,
                               "success_rate": expert_success, "sim_states": has_states(buffers[0].infos),
                               "frames": None if frames is None else {**frames, "shape": [frames["height"], frames["width"], 3]},
+                              # env.obs=pixels: the observations are these frames (BC from pixels checks them)
+                              "pixels": None if pixels is None else {**pixels, "camera": pixel_camera(env)},
                               "kept_success_rate": 1.0 if cfg.success_only and stats.successes else expert_success,
                               "randomisation": randomisation_record(cfg)})
     path = write_dataset(dataset_id, buffers, env, root, f"lfd-{cfg.expert.name}", description)
@@ -45,6 +59,35 @@ def collect_command(cfg, progress=None) -> dict:
             "return_mean": float(np.mean(stats.returns)), "seconds": stats.seconds,
             "steps_per_s": stats.steps / max(stats.seconds, 1e-9),
             "attempted_steps_per_s": stats.steps * stats.attempts / max(stats.episodes, 1) / max(stats.seconds, 1e-9)}
+
+
+def pixel_expert(cfg, env):
+    """The expert for a pixel env (env.obs=pixels) and its ``act(obs)``: scripted experts, and checkpoints trained
+    on states, act on the env's own state observation (PixelObservation.state_observation) while the dataset
+    records the frames; a checkpoint trained on pixels acts on them; a random expert on nothing."""
+    if cfg.expert.name == "checkpoint":
+        if not cfg.expert.path:
+            raise LfdError("expert=checkpoint needs expert.path=<run dir or checkpoint>")
+        policy = load_policy(cfg.expert.path)  # its own env's spaces: states, or pixels
+        if policy.spec.pixels:
+            check_spaces_of(policy, env)
+        elif cfg.env.id != policy.cfg.env.id:
+            raise LfdError(f"expert.path was trained on {policy.cfg.env.id}, not {cfg.env.id}")
+        expert = NoisyActions(policy, env.action_space, cfg.expert.noise, np.random.default_rng(cfg.seed)) \
+            if cfg.expert.noise > 0 else policy
+        if policy.spec.pixels:
+            return expert, expert.act
+    else:
+        expert = make_expert(cfg.expert.name, env, cfg.env.id, cfg.expert.path, cfg.expert.noise, cfg.seed)
+    return expert, lambda obs: expert.act(env.get_wrapper_attr("state_observation"))
+
+
+def check_spaces_of(policy, env) -> None:
+    theirs = policy.meta.get("observation_space")
+    from lfd.envs.make import describe_space
+
+    if theirs is not None and theirs != describe_space(env.observation_space):
+        raise LfdError("expert.path was trained on other pixel observations than this env's env.pixels settings give")
 
 
 def randomisation_record(cfg) -> dict | None:

@@ -169,7 +169,7 @@ def build_demos(cfg, env, normalizer):
     if not cfg.demos.dataset:
         return None
     demos = load_demos(cfg.demos.dataset, env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
-    normalizer.update(demos.obs)
+    normalizer.update(demos.normalizer_rows())  # (pixels: the vectors beside the frames)
     return demos
 
 

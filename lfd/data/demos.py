@@ -2,6 +2,17 @@
 episodes, with episode boundaries and simulator states) and :func:`load_demos`.
 
 Storage is Minari (:mod:`lfd.data.minari_io`); collection is :mod:`lfd.data.collect`.
+
+Pixel demonstrations (BC from pixels, ``env.obs=pixels``): a dataset collected with ``lfd demos collect
+env.obs=pixels ...`` stores the env's own pixel observations, the uint8 frame stacks (and the dict with
+proprio and goals where the env has one), so what BC trains on is exactly what the policy sees when it
+acts: same size, camera, grayscale, frame stack and stacking at resets. (A ``video=true`` dataset's
+``frames`` are single RGB frames rendered beside state observations, from the env's default view, with
+Fetch's goal marker drawn; rebuilding stacks from them would match only some settings, so BC refuses
+them.) The observation space fixes the size, channels and stack; the dataset's description records the
+env.pixels settings it was collected with, and the camera (which no space shows) must match too. Each
+mismatch, and a state-only dataset, is one line. Frames stay uint8 here (:attr:`Demos.obs`), the vectors
+beside them float32 (:attr:`Demos.vectors`).
 """
 
 from __future__ import annotations
@@ -36,6 +47,17 @@ class Demos:
     next_achieved_goal: Optional[np.ndarray] = None  # goal envs: (N, goal_dim), for HER on demos
     raw_obs: Optional[dict] = None  # goal envs: the dict entries, each (N + episodes, ...) incl. final obs
     states: Optional[dict] = None  # simulator states per observation (N + episodes rows)
+    # pixel demos: obs/next_obs are uint8 frames (N, C, H, W); these the vectors beside them (N, v), v may be 0
+    vectors: Optional[np.ndarray] = None
+    next_vectors: Optional[np.ndarray] = None
+
+    @property
+    def pixels(self) -> bool:
+        return self.vectors is not None
+
+    def normalizer_rows(self) -> np.ndarray:
+        """What the input normaliser learns from: the policy inputs, or for pixels the vectors beside the frames."""
+        return self.vectors if self.pixels else self.obs
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -64,6 +86,7 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
     """A reproducible subset of ``episodes`` episodes (chosen by ``seed``), checked against ``env``."""
     root_path = minari_root(root)
     dataset = open_dataset(dataset_id, root_path)
+    check_pixel_demos(dataset, env, dataset_id)
     check_spaces(dataset, env, dataset_id)
     total = dataset.total_episodes
     if episodes is not None and episodes > total:
@@ -77,12 +100,20 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
     except Exception as exc:
         raise LfdError(f"dataset {dataset_id} is corrupt or unreadable ({exc.__class__.__name__})") from None
     goal = is_goal_space(env.observation_space)
+    pixels = pixel_frames_of(env.observation_space) is not None
     obs, nxt, acts, rews, terms, truncs, starts, raw, states, ach = [], [], [], [], [], [], [], [], [], []
+    vectors = []
     n = 0
     for ep in eps:
-        flat = policy_input(ep.observations)
-        obs.append(flat[:-1])
-        nxt.append(flat[1:])
+        if pixels:  # uint8 frames as they are; the vectors beside them (proprio, desired goal) as policy_input orders them
+            frames, vector = split_pixel_observations(ep.observations)
+            obs.append(frames[:-1])
+            nxt.append(frames[1:])
+            vectors.append(vector)
+        else:
+            flat = policy_input(ep.observations)
+            obs.append(flat[:-1])
+            nxt.append(flat[1:])
         acts.append(np.asarray(ep.actions))
         rews.append(np.asarray(ep.rewards, dtype=np.float32))
         terms.append(np.asarray(ep.terminations, dtype=np.float32))
@@ -95,7 +126,75 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
         if has_states(ep.infos):  # (a demo video's frames are not simulator state)
             states.append({k: v for k, v in ep.infos.items() if k != FRAMES_KEY})
     cat = lambda items: {k: np.concatenate([i[k] for i in items]) for k in items[0]} if items else None  # noqa: E731
-    return Demos(dataset_id, ids, np.concatenate(obs).astype(np.float32), np.concatenate(acts),
-                 np.concatenate(rews), np.concatenate(nxt).astype(np.float32), np.concatenate(terms),
+    dtype = np.uint8 if pixels else np.float32
+    return Demos(dataset_id, ids, np.concatenate(obs).astype(dtype), np.concatenate(acts),
+                 np.concatenate(rews), np.concatenate(nxt).astype(dtype), np.concatenate(terms),
                  np.concatenate(truncs), np.asarray(starts), np.concatenate(ach) if ach else None, cat(raw),
-                 cat(states))
+                 cat(states), np.concatenate([v[:-1] for v in vectors]) if pixels else None,
+                 np.concatenate([v[1:] for v in vectors]) if pixels else None)
+
+
+def pixel_frames_of(space: gym.Space) -> Optional[gym.spaces.Box]:
+    """The frames' space of a pixel observation space (env.obs=pixels: the Box, or a dict's ``observation``)."""
+    from lfd.envs.make import is_pixel_space
+
+    if isinstance(space, gym.spaces.Dict):
+        space = space.spaces.get("observation")
+    return space if space is not None and is_pixel_space(space) else None
+
+
+def split_pixel_observations(observations) -> tuple[np.ndarray, np.ndarray]:
+    """An episode's pixel observations as (uint8 frames (T + 1, C, H, W), float32 vectors (T + 1, v)): proprio
+    then the desired goal, in :func:`lfd.envs.make.policy_input`'s order (v = 0 for frames alone)."""
+    if not isinstance(observations, dict):
+        frames = np.asarray(observations, dtype=np.uint8)
+        return frames, np.zeros((len(frames), 0), np.float32)
+    frames = np.asarray(observations["observation"], dtype=np.uint8)
+    parts = [np.asarray(observations[k], dtype=np.float32).reshape(len(frames), -1)
+             for k in ("proprio", "desired_goal") if k in observations]
+    return frames, (np.concatenate(parts, axis=1) if parts else np.zeros((len(frames), 0), np.float32))
+
+
+def _describe_frames(space: gym.spaces.Box) -> str:
+    c, h, w = space.shape
+    return f"{w}x{h} frames, {c} channels (RGB or grayscale x frame_stack)"
+
+
+def check_pixel_demos(dataset, env: gym.Env, dataset_id: str) -> None:
+    """Pixel envs need pixel demos of the same frames, and the other way round (one line each, before the
+    generic space check): a state-only dataset, a video dataset, another size/stack/grayscale, another camera."""
+    from lfd.data.minari_io import _lfd_description
+
+    ours, theirs = pixel_frames_of(env.observation_space), pixel_frames_of(dataset.observation_space)
+    if ours is None and theirs is None:
+        return
+    if ours is None:
+        raise LfdError(f"dataset {dataset_id} records pixel observations ({_describe_frames(theirs)}); this env "
+                       "observes states: train with env.obs=pixels model=cnn and the env.pixels settings it was "
+                       "collected with (lfd demos info shows them)")
+    if theirs is None:
+        has_video = bool(_lfd_description(dataset.storage.metadata).get("frames"))  # collected with video=true
+        video = (" (its video=true frames are rendered beside the states from the env's default view, not the "
+                 "env's pixel observations)") if has_video else ""
+        raise LfdError(f"dataset {dataset_id} records state observations{video}; BC from pixels needs the env's own "
+                       "pixel observations: collect them with `lfd demos collect env.obs=pixels` and the same "
+                       "env.pixels settings")
+    recorded = _lfd_description(dataset.storage.metadata).get("pixels") or {}
+    if ours.shape != theirs.shape:
+        said = ", ".join(f"{k}={recorded[k]}" for k in ("width", "height", "frame_stack", "grayscale")
+                         if k in recorded)
+        raise LfdError(f"dataset {dataset_id} has {_describe_frames(theirs)}{f' ({said})' if said else ''}; "
+                       f"this env's env.pixels settings give {_describe_frames(ours)}: train with the settings "
+                       "the dataset was collected with, or collect it again with these")
+    env_camera = pixel_camera(env)
+    if "camera" in recorded and recorded["camera"] != env_camera:
+        raise LfdError(f"dataset {dataset_id} was rendered from camera {recorded['camera']}; this env renders "
+                       f"from {env_camera}: set env.pixels.camera to the dataset's (lfd demos info shows it)")
+
+
+def pixel_camera(env: gym.Env) -> Optional[str]:
+    """The camera a pixel env renders from, as resolved (Fetch's default is its external camera); None: default."""
+    try:
+        return env.get_wrapper_attr("camera")
+    except AttributeError:
+        return None

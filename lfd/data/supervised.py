@@ -5,6 +5,10 @@ networks' [-1, 1] units, or (N, 1) float indices for discrete actions. With ``wi
 episode, padded at the start by repeating the first observation. :class:`SubgoalData` (algo=hbc)
 adds each step's future observations: the subgoal ``horizon`` steps ahead and a goal j <= horizon
 steps ahead, both clipped at the episode's last stored observation.
+
+Pixel data (``vectors`` given: BC from pixel demos) keeps the frames uint8 (N, C, H, W) and the vectors beside
+them (N, v) float32; a batch casts only its rows to float, as the policy input (frames, or [frames flattened,
+vectors]: lfd.envs.make.policy_input's layout).
 """
 
 from __future__ import annotations
@@ -28,8 +32,10 @@ class HBCBatch(BCBatch):
 
 
 class SupervisedData:
-    def __init__(self, obs: np.ndarray, actions: np.ndarray, episode_starts: np.ndarray, window: int = 1):
-        self.obs = np.asarray(obs, dtype=np.float32)
+    def __init__(self, obs: np.ndarray, actions: np.ndarray, episode_starts: np.ndarray, window: int = 1,
+                 vectors: np.ndarray | None = None):
+        self.vectors = None if vectors is None else np.asarray(vectors, dtype=np.float32)
+        self.obs = np.asarray(obs, dtype=np.uint8 if self.vectors is not None else np.float32)
         self.actions = np.asarray(actions, dtype=np.float32)
         self.window = window
         # For each step, the index of its episode's first step (windows stop there).
@@ -52,6 +58,11 @@ class SupervisedData:
         self.num_episodes += 1
 
     def batch(self, index: np.ndarray, device="cpu") -> BCBatch:
+        if self.vectors is not None:  # pixels: uint8 rows to the device, float there
+            obs = torch.from_numpy(np.ascontiguousarray(self.obs[index])).to(device).float()
+            if self.vectors.shape[1]:
+                obs = torch.cat([obs.flatten(1), torch.from_numpy(self.vectors[index]).to(device)], dim=1)
+            return BCBatch(obs, torch.from_numpy(self.actions[index]).to(device))
         if self.window > 1:
             offsets = np.arange(-self.window + 1, 1)
             rows = np.maximum(index[:, None] + offsets[None, :], self.starts[index][:, None])
@@ -120,6 +131,7 @@ def split_episodes(demos, spec, holdout_fraction: float, rng: np.random.Generato
         starts = np.cumsum([0] + [slices[i].stop - slices[i].start for i in ids[:-1]])
         if horizon is not None:
             return SubgoalData(obs, spec.to_stored_action(act), starts, horizon)
-        return SupervisedData(obs, spec.to_stored_action(act), starts, window)
+        vectors = np.concatenate([demos.vectors[slices[i]] for i in ids]) if demos.pixels else None
+        return SupervisedData(obs, spec.to_stored_action(act), starts, window, vectors)
 
     return take(train), take(hold)

@@ -211,6 +211,7 @@ class PixelObservation(gym.Wrapper):
             self.observation_space = frames
         self.proprio = bool(proprio)
         self._frames: deque = deque(maxlen=self.frame_stack)
+        self.state_observation = None  # the env's own observation (the state, or its goal dict) of the last reset/step
 
     def _point_robot_camera(self, base, camera: Optional[str]) -> None:
         """Robot envs: render from ``camera`` (their constructor takes none), with the goal markers hidden."""
@@ -269,6 +270,7 @@ class PixelObservation(gym.Wrapper):
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         raw, info = self.env.reset(seed=seed, options=options)
+        self.state_observation = raw  # what a state expert acts on (lfd demos collect env.obs=pixels)
         frame = self.render_frame()
         for _ in range(self.frame_stack):
             self._frames.append(frame)
@@ -277,6 +279,7 @@ class PixelObservation(gym.Wrapper):
 
     def step(self, action):
         raw, reward, terminated, truncated, info = self.env.step(action)
+        self.state_observation = raw
         self._frames.append(self.render_frame())
         obs, state = self._observation(raw)
         return obs, reward, terminated, truncated, {**info, "state": state}
