@@ -30,6 +30,7 @@ commands:
                                MSE (raw and per-dimension normalised) beside "no motion" (s_t+k = s_t)
   demos collect [overrides]    env=<env> expert=scripted|checkpoint|random episodes=N [dataset=<id>]
                                [video=true frames.width=64 frames.height=64]: a demo video for reward=video
+                               [env.obs=pixels env.pixels.width=84 ...]: pixel demos for algo=bc from pixels
   demos info <dataset_id> [root=DIR]
   demos validate <dataset_id> env=<env> [episodes=5|N|all root=DIR]
   report <dir> [<dir> ...] [metric=eval/return x=step|wall_time out=DIR allow_running=false

@@ -183,4 +183,6 @@ def dataset_info(dataset_id: str, root: Optional[str] = None) -> dict:
             "observation_space": str(dataset.observation_space), "action_space": str(dataset.action_space),
             "algorithm": meta.get("algorithm_name"), "has_sim_states": lfd_meta.get("sim_states"),
             # per episode (T + 1, H, W, 3) uint8, one frame per observation; None: no frames (reward=video needs them)
-            "frames": None if frames is None else f"(T+1, {', '.join(map(str, frames.shape[1:]))}) {frames.dtype}"}
+            "frames": None if frames is None else f"(T+1, {', '.join(map(str, frames.shape[1:]))}) {frames.dtype}",
+            # collected with env.obs=pixels: the env.pixels settings and camera its observations were rendered with
+            "pixels": lfd_meta.get("pixels")}
