@@ -84,7 +84,8 @@ def test_a_pixel_rollout_keeps_uint8_frames_and_the_vectors_beside_them():
     rollout.add(x, np.zeros((2, 1)), np.zeros(2), np.zeros(2), np.zeros(2), x, np.zeros(2), np.zeros(2))
     np.testing.assert_array_equal(rollout.obs[0], frames.astype(np.uint8))
     np.testing.assert_array_equal(rollout.vector[0], vectors)
-    batch = RolloutBatch(torch.from_numpy(rollout.flat("obs")), *([None] * 5), vector=torch.from_numpy(rollout.flat("vector")))
+    batch = RolloutBatch(torch.from_numpy(rollout.flat("obs")), *([None] * 5),
+                         vector=torch.from_numpy(rollout.flat("vector")))
     inputs = batch.inputs(torch.tensor([0, 1]))
     assert inputs.dtype == torch.float32 and inputs.shape == (2, 9 * 8 * 8 + 3)
     np.testing.assert_array_equal(inputs.numpy(), x)

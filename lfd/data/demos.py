@@ -105,7 +105,7 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
     vectors = []
     n = 0
     for ep in eps:
-        if pixels:  # uint8 frames as they are; the vectors beside them (proprio, desired goal) as policy_input orders them
+        if pixels:  # uint8 frames as they are; the vectors beside them (proprio, goal) in policy_input's order
             frames, vector = split_pixel_observations(ep.observations)
             obs.append(frames[:-1])
             nxt.append(frames[1:])
