@@ -29,6 +29,9 @@ REFERENCES = {
     "rl_demos_fetch_ablations": "Nair et al. (2018), ablations: removing the BC loss or the Q-filter hurts; resets help most "
                                 "on the harder tasks",
     "rl_demos_fetch_lam": "Zhu et al. (2018): a mix of GAIL and task reward beats either alone on their block tasks",
+    "rl_demos_fetch_ablations2": "Nair et al. (2018): demo-state resets help most on the harder tasks, and HER alone "
+                                 "(no demos) fails PickAndPlace in their budgets; Zhu et al. (2018): a GAIL + task "
+                                 "reward mix (lam 0.5) beats either reward alone on their block tasks",
     "dqfd_classic": "Hester et al. (2018) report DQfD ahead of DQN early in training on Atari (no classic-control "
                     "numbers): here, steps to within 10% of the scripted expert",
     "gail_table": "Ho & Ermon (2016): GAIL reaches about the expert (1.0 scaled) on CartPole, Acrobot, MountainCar "
@@ -280,7 +283,8 @@ def section_dynamics_kstep(d: dict) -> list[str]:
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
-            "rl_demos_fetch_lam": section_variants, "dqfd_classic": section_dqfd_classic,
+            "rl_demos_fetch_lam": section_variants, "rl_demos_fetch_ablations2": section_variants,
+            "dqfd_classic": section_dqfd_classic,
             "gail_table": section_gail_table, "td3_hopper_peers": section_td3_hopper_peers,
             "config_throughput": section_config_throughput, "headline": section_headline,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
