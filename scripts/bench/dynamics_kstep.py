@@ -32,10 +32,11 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from common import write_result  # noqa: E402
-from residual_physics import collect, k_step_mse, learned_predictor, make_env  # noqa: E402
+from residual_physics import collect, k_step_mse, make_env  # noqa: E402
 
 from lfd.config import EnsembleDynamicsConfig, GNDynamicsConfig, MLPDynamicsConfig  # noqa: E402
 from lfd.dynamics import build_dynamics  # noqa: E402
+from lfd.dynamics_eval import predictor  # noqa: E402
 
 DEFAULTS = {"envs": "HalfCheetah-v5,Swimmer-v5", "mass": "1.5", "train_segments": "100", "test_segments": "40",
             "segment": "25", "seeds": "0,1,2", "ks": "1,5,20", "epochs": ""}
@@ -60,12 +61,12 @@ def one_seed(env_id: str, args: dict, seed: int) -> dict:
         start = time.perf_counter()
         fits[name] = model.fit(x, u, np.zeros(len(x)), x_next)
         fit_s[name] = time.perf_counter() - start
-        predictors[name] = {"nominal": learned_predictor(model), "heavy": learned_predictor(model)}
+        predictors[name] = {"nominal": predictor(model), "heavy": predictor(model)}
         if name == "gn":  # the same weights on the heavier env's graph: it sees the new masses
             on_heavy = build_dynamics(schema(**overrides), heavy)
             on_heavy.load_state_dict(model.state_dict())
-            predictors["gn"]["heavy"] = learned_predictor(on_heavy)
-            predictors["gn-nominal-masses"] = {"heavy": learned_predictor(model)}
+            predictors["gn"]["heavy"] = predictor(on_heavy)
+            predictors["gn-nominal-masses"] = {"heavy": predictor(model)}
     ks = [int(k) for k in args["ks"].split(",")]
     errors = {name: {test: {k: {"norm": k_step_mse(p, *tests[test], k, scale), "raw": k_step_mse(p, *tests[test], k)}
                             for k in ks} for test, p in by_test.items()} for name, by_test in predictors.items()}

@@ -32,6 +32,7 @@ from common import write_result  # noqa: E402
 from lfd.config import EnsembleDynamicsConfig, MLPDynamicsConfig, ResidualDynamicsConfig  # noqa: E402
 from lfd.dynamics import build_dynamics  # noqa: E402
 from lfd.dynamics.mujoco_sim import random_segments  # noqa: E402
+from lfd.dynamics_eval import predictor  # noqa: E402
 
 DEFAULTS = {"env": "InvertedPendulum-v5", "mass": "1.5", "train_segments": "40", "test_segments": "40",
             "segment": "25", "seeds": "0,1,2", "ks": "1,5,20"}
@@ -63,15 +64,6 @@ def k_step_mse(predict, states, actions, k: int, scale: np.ndarray | None = None
     return float(((error if scale is None else error / scale) ** 2).mean())
 
 
-def learned_predictor(model):
-    def predict(x, u):
-        with torch.no_grad():
-            out = model.predict_mean(torch.as_tensor(x, dtype=torch.float32),
-                                     torch.as_tensor(model.clip_action(u), dtype=torch.float32))
-        return out[:, :-1].double().numpy()
-    return predict
-
-
 def one_seed(args: dict, seed: int) -> dict:
     env = make_env(args["env"], float(args["mass"]))
     length = int(args["segment"])
@@ -89,8 +81,7 @@ def one_seed(args: dict, seed: int) -> dict:
         start = time.perf_counter()
         model.fit(x, u, r, x_next)
         fit_s[name] = time.perf_counter() - start
-        predictors[name] = (lambda m: (lambda s, a: m.predict(s, a)[0]))(model) if name == "residual" \
-            else learned_predictor(model)
+        predictors[name] = predictor(model)
     ks = [int(k) for k in args["ks"].split(",")]
     errors = {name: {k: k_step_mse(p, test_s, test_a, k) for k in ks} for name, p in predictors.items()}
     return {"errors": errors, "fit_s": fit_s, "train_rows": len(x)}
