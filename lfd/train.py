@@ -207,6 +207,14 @@ def build_envs(cfg, closers, run=None, adr=None, reward=None):
     return envs
 
 
+def replay_frame_stack(env_cfg, spec) -> int:
+    """Pixels: replay shares frames between stacks (lfd.data.storage.ReplayStorage), so it needs their
+    number; 0 (whole observations) for state."""
+    from lfd.envs.pixels import pixels_args
+
+    return pixels_args(env_cfg)["frame_stack"] if spec.pixels else 0
+
+
 def build_off_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
                      adr=None):
     demos = build_demos(cfg, eval_env, normalizer)
@@ -216,7 +224,8 @@ def build_off_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, l
                             spec.goal_dim, obs_dtype=spec.obs_dtype,
                             state_dim=spec.state_dim if getattr(cfg.algo, "asymmetric", False) else 0,
                             proprio_dim=spec.proprio_dim,
-                            scalars=reward.collected_fields if reward is not None else ())
+                            scalars=reward.collected_fields if reward is not None else (),
+                            frame_stack=replay_frame_stack(cfg.env, spec))
     sampler = build_sampler(cfg.algo, storage, demos, spec, eval_env, rng, device, cfg.trainer.total_steps)
     loop = OffPolicyLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage, sampler, rng, logger,
                          None, build_demo_resets(cfg, demos, rng), reward)

@@ -29,15 +29,32 @@ def n_step_targets(batch: Batch, storage: ReplayStorage, rows: np.ndarray, envs:
         last = np.where(ok, step, last)
         k = np.where(ok, j + 1, k)
         alive = ok & (f["terminated"][step % R, envs] == 0)
-    obs_part = f["next_obs"][last % R, envs].reshape(len(rows), -1)
-    goal_part = batch.next_obs[:, obs_part.shape[1]:].cpu().numpy()
     t = lambda x: torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(device)  # noqa: E731
-    values = (t(reward), t(np.concatenate([obs_part, goal_part], axis=1)), t(f["terminated"][last % R, envs]),
-              t(gamma ** k))
+    if storage.obs_dtype == np.uint8:
+        next_obs = _pixel_next_obs(batch, storage, last, envs, device)
+    else:
+        obs_part = storage.next_obs_at(last, envs).reshape(len(rows), -1)
+        goal_part = batch.next_obs[:, obs_part.shape[1]:].cpu().numpy()
+        next_obs = t(np.concatenate([obs_part, goal_part], axis=1))
+    values = (t(reward), next_obs, t(f["terminated"][last % R, envs]), t(gamma ** k))
     if attach:
         batch.n_reward, batch.n_next_obs, batch.n_terminated, batch.n_discount = values
     else:
         batch.reward, batch.next_obs, batch.terminated, batch.discount = values
+
+
+def _pixel_next_obs(batch: Batch, storage: ReplayStorage, last: np.ndarray, envs: np.ndarray, device) -> torch.Tensor:
+    """s_{t+k} as :func:`to_batch` lays pixels out: the frames (B, C, H, W), or flattened with the vectors
+    beside them (proprio at t+k, then the goal the 1-step batch carries, relabelled or not)."""
+    frames = torch.from_numpy(np.ascontiguousarray(storage.next_obs_at(last, envs))).to(device).float()
+    if batch.next_obs.dim() == frames.dim():
+        return frames
+    image = frames[0].numel()
+    vectors = [batch.next_obs[:, image:]]
+    if "next_proprio" in storage.fields:
+        proprio = storage.fields["next_proprio"][last % storage.rows, envs]
+        vectors = [torch.from_numpy(proprio.astype(np.float32)).to(device), batch.next_obs[:, image + proprio.shape[1]:]]
+    return torch.cat([frames.flatten(1), *vectors], dim=1)
 
 
 def add_n_step_views(batch: Batch, storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, n_step: int,
