@@ -209,7 +209,7 @@ def test_a_tiny_asymmetric_sac_run_trains_logs_the_aux_loss_and_evaluates(lfd):
     result = lfd("train", *TINY_RUN, "trainer.log_every=100", "env.max_episode_steps=50")
     assert result.code == 0, result.err
     replay = torch.load(result.run_dir / "checkpoints" / "step_300" / "replay.pt")
-    assert tuple(replay["state"].shape[2:]) == (STATE,) and replay["obs"].dtype == torch.uint8
+    assert tuple(replay["state"].shape[2:]) == (STATE,) and replay["frames"].dtype == torch.uint8
     # the loop's rows: within an episode each state is the previous next_state; an episode's last
     # next_state is its final state (not the reset's, which is the next row's state)
     state, next_state, ep_end = replay["state"][:, 0], replay["next_state"][:, 0], replay["ep_end"][:, 0]

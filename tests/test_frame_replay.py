@@ -166,3 +166,53 @@ def test_84x84_rgb_stacked_3_costs_about_one_frame_per_transition():
     per_shared, per_whole = shared.nbytes / 100_000, whole.nbytes / 1000
     assert frame < per_shared < 1.01 * frame  # one frame, a few index fields, k+16 spare frames
     assert per_whole > 6 * frame and per_whole / per_shared > 5.9
+
+
+def test_a_pixel_run_samples_exactly_what_its_loop_stored(lfd, monkeypatch):
+    """The off-policy loop's own storage path (InvertedPendulum frames, 2 envs, 9-step episodes and falls,
+    a 20-row ring written 100 times): each batch the run samples equals, bit for bit, the rows a replay of
+    whole stacks got from the same add calls; so do n-step views over the final buffer and its checkpoint."""
+    import lfd.data.samplers as samplers
+
+    seen, checked = {}, []
+    add, to_batch = ReplayStorage.add, samplers.to_batch
+
+    def add_both(self, row, done):
+        add(self, row, done)
+        if self.frame_stack:
+            if "ref" not in seen:
+                seen.update(shared=self, ref=ReplayStorage(self.rows * self.num_envs, self.num_envs, self.obs_shape,
+                                                           row["action"].shape[1], obs_dtype=np.uint8))
+            add(seen["ref"], {k: row[k] for k in ("obs", "next_obs", "action", "reward", "terminated")}, done)
+
+    def checked_batch(storage, rows, envs, goal, reward, device):
+        batch = to_batch(storage, rows, envs, goal, reward, device)
+        if storage is seen.get("shared"):
+            ref = seen["ref"]
+            checked.append(torch.equal(batch.obs, torch.from_numpy(ref.obs_at(rows, envs)).float()) and
+                           torch.equal(batch.next_obs, torch.from_numpy(ref.next_obs_at(rows, envs)).float()))
+        return batch
+
+    monkeypatch.setattr(ReplayStorage, "add", add_both)
+    monkeypatch.setattr(samplers, "to_batch", checked_batch)
+    result = lfd("train", "algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.width=16",
+                 "env.pixels.height=16", "env.num_envs=2", "env.max_episode_steps=9", "algo.replay.capacity=40",
+                 "trainer.total_steps=200", "algo.learning_starts=60", "model.hidden=[32,32]", "algo.batch_size=16",
+                 "trainer.eval_episodes=1", "seed=1")
+    assert result.code == 0, result.err[-3000:]
+    shared, ref = seen["shared"], seen["ref"]
+    assert shared.rows_written == 100 and shared.rows == 20 and shared.frame_shape == (3, 16, 16)
+    assert len(checked) >= 80 and all(checked)
+    assert shared.finals_written >= 20  # episodes ended often (<= 9 steps each)
+    assert_same_stored(shared, ref)
+    for n in (2, 5):
+        a = UniformSampler(shared, np.random.default_rng(n), CPU, n_step=n, gamma=0.9, extra_n_step=n + 1)
+        b = UniformSampler(ref, np.random.default_rng(n), CPU, n_step=n, gamma=0.9, extra_n_step=n + 1)
+        for _ in range(3):
+            assert_same_batch(a.sample(64), b.sample(64))
+    root = result.run_dir / "checkpoints"
+    replay = torch.load(root / (root / "latest").read_text().strip() / "replay.pt", weights_only=True)
+    assert "obs" not in replay and "next_obs" not in replay
+    restored = ReplayStorage(40, 2, shared.obs_shape, 1, obs_dtype=np.uint8, frame_stack=3)
+    restored.load_state_dict(replay)
+    assert_same_stored(restored, ref)

@@ -182,7 +182,9 @@ def test_a_tiny_sac_run_from_pixels_trains_evaluates_and_checkpoints_a_uint8_rep
     result = lfd("train", *TINY_RUN, *FAST)
     assert result.code == 0, result.err
     replay = torch.load(result.run_dir / "checkpoints" / "step_300" / "replay.pt")
-    assert replay["obs"].dtype == torch.uint8 and tuple(replay["obs"].shape[2:]) == (9, 32, 32)
+    # frames shared between the stacks (lfd.data.storage): one (3, 32, 32) frame per row
+    assert replay["frames"].dtype == torch.uint8 and tuple(replay["frames"].shape[2:]) == (3, 32, 32)
+    assert "obs" not in replay and int(replay["frame_stack"]) == 3
 
 
 @pytest.mark.parametrize("overrides, message", [

@@ -267,7 +267,7 @@ def test_a_tiny_sac_her_run_from_fetch_pixels_trains_checkpoints_and_resumes(lfd
     assert result.code == 0, result.err
     ckpt = result.run_dir / "checkpoints" / "step_120"
     replay = torch.load(ckpt / "replay.pt")
-    assert replay["obs"].dtype == torch.uint8 and tuple(replay["obs"].shape[2:]) == SHAPE
+    assert replay["frames"].dtype == torch.uint8 and tuple(replay["frames"].shape[2:]) == (3, *SHAPE[1:])
     assert tuple(replay["proprio"].shape[2:]) == (10,) and tuple(replay["desired_goal"].shape[2:]) == (GOAL,)
     state = torch.load(ckpt / "state.pt", weights_only=False)
     normalizer = state["normalizer"]  # proprio + goal: the frames never reach it
