@@ -166,6 +166,8 @@ def test_84x84_rgb_stacked_3_costs_about_one_frame_per_transition():
     per_shared, per_whole = shared.nbytes / 100_000, whole.nbytes / 1000
     assert frame < per_shared < 1.01 * frame  # one frame, a few index fields, k+16 spare frames
     assert per_whole > 6 * frame and per_whole / per_shared > 5.9
+    single = [ReplayStorage(1000, 1, (3, 84, 84), 6, obs_dtype=np.uint8, frame_stack=k).nbytes for k in (0, 1)]
+    assert single[0] / single[1] > 1.9  # one frame, no stacking: still half of obs + next_obs
 
 
 def test_a_pixel_run_samples_exactly_what_its_loop_stored(lfd, monkeypatch):
