@@ -33,7 +33,7 @@ def n_step_targets(batch: Batch, storage: ReplayStorage, rows: np.ndarray, envs:
     if storage.obs_dtype == np.uint8:
         next_obs = _pixel_next_obs(batch, storage, last, envs, device)
     else:
-        obs_part = storage.next_obs_at(last, envs).reshape(len(rows), -1)
+        obs_part = f["next_obs"][last % R, envs].reshape(len(rows), -1)
         goal_part = batch.next_obs[:, obs_part.shape[1]:].cpu().numpy()
         next_obs = t(np.concatenate([obs_part, goal_part], axis=1))
     values = (t(reward), next_obs, t(f["terminated"][last % R, envs]), t(gamma ** k))

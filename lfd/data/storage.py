@@ -358,7 +358,10 @@ def to_batch(storage: ReplayStorage, rows: np.ndarray, envs: np.ndarray, goal: O
     """Policy inputs of the rows: obs ++ goal; pixel frames flattened first where vectors (proprio, the goal)
     follow them, or kept (B, C, H, W) where none do (``lfd.envs.make.EnvSpec.image_size``)."""
     f, pos = storage.fields, rows % storage.rows
-    obs, next_obs = storage.obs_at(rows, envs), storage.next_obs_at(rows, envs)
+    if storage.frame_stack:  # pixels with shared frames: the stacks rebuilt
+        obs, next_obs = storage.obs_at(rows, envs), storage.next_obs_at(rows, envs)
+    else:
+        obs, next_obs = f["obs"][pos, envs], f["next_obs"][pos, envs]
     if reward is None:
         reward = f["reward"][pos, envs]
 
