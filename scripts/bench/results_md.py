@@ -48,6 +48,8 @@ REFERENCES = {
                         "predicts the real system better than either alone",
     "dynamics_kstep": "Sanchez-Gonzalez et al. (2018): the GN beats an MLP on multi-step prediction of their "
                       "MuJoCo systems and generalises to unseen body parameters it is given as inputs",
+    "pixel_replay_memory": "issue 17's ask: 100k 84x84x3 frame-stacked observations in replay within a stated "
+                           "memory budget, frames shared between obs and next_obs",
     "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe",
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
     "exploration_mountain_car": "RL Zoo's tuned DQN reaches -100.8 at 120k steps; issue 16 found plain DQN here never "
@@ -280,6 +282,20 @@ def section_dynamics_kstep(d: dict) -> list[str]:
     return out
 
 
+def section_pixel_replay_memory(d: dict) -> list[str]:
+    out = [f"Replay for {d['size']}x{d['size']}x3 frames stacked {d['frame_stack']} ({d['frame_bytes']:,} bytes a frame), "
+           f"filled with {d['fill']:,} transitions in episodes of {d['episode']} steps and scaled to "
+           f"{d['capacity']:,}; sampling times are medians of {d['repeats']} batches of {d['batch']}:", "",
+           "| layout | bytes / transition | frames / transition | GB at capacity | to_batch ms | add us |",
+           "|---|---|---|---|---|---|"]
+    for layout in ("whole_stacks", "shared_frames"):
+        r = d[layout]
+        out.append(f"| {layout} | {r['bytes_per_transition']:,} | {r['frames_per_transition']:.3f} | "
+                   f"{r['gb_at_capacity']:.2f} | {1000 * r['to_batch_s']:.1f} | {1e6 * r['add_s']:.0f} |")
+    out += ["", f"Memory whole / shared: {d['memory_ratio']}x; to_batch time shared / whole: {d['to_batch_ratio']}."]
+    return out
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
@@ -291,6 +307,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "pets": section_pets, "rl_demos_fetch_dr": section_variants,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
+            "pixel_replay_memory": section_pixel_replay_memory,
             **{f"exploration_{suite}": section_exploration
                for suite in ("mountain_car", "mountain_car_continuous", "gail_mountain_car", "noisy_tv", "fetch_push")}}
 
