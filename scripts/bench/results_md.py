@@ -29,6 +29,9 @@ REFERENCES = {
     "rl_demos_fetch_ablations": "Nair et al. (2018), ablations: removing the BC loss or the Q-filter hurts; resets help most "
                                 "on the harder tasks",
     "rl_demos_fetch_lam": "Zhu et al. (2018): a mix of GAIL and task reward beats either alone on their block tasks",
+    "rl_demos_fetch_ablations2": "Nair et al. (2018): demo-state resets help most on the harder tasks, and HER alone "
+                                 "(no demos) fails PickAndPlace in their budgets; Zhu et al. (2018): a GAIL + task "
+                                 "reward mix (lam 0.5) beats either reward alone on their block tasks",
     "dqfd_classic": "Hester et al. (2018) report DQfD ahead of DQN early in training on Atari (no classic-control "
                     "numbers): here, steps to within 10% of the scripted expert",
     "gail_table": "Ho & Ermon (2016): GAIL reaches about the expert (1.0 scaled) on CartPole, Acrobot, MountainCar "
@@ -45,6 +48,8 @@ REFERENCES = {
                         "predicts the real system better than either alone",
     "dynamics_kstep": "Sanchez-Gonzalez et al. (2018): the GN beats an MLP on multi-step prediction of their "
                       "MuJoCo systems and generalises to unseen body parameters it is given as inputs",
+    "pixel_replay_memory": "issue 17's ask: 100k 84x84x3 frame-stacked observations in replay within a stated "
+                           "memory budget, frames shared between obs and next_obs",
     "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe",
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
     "exploration_mountain_car": "RL Zoo's tuned DQN reaches -100.8 at 120k steps; issue 16 found plain DQN here never "
@@ -277,16 +282,32 @@ def section_dynamics_kstep(d: dict) -> list[str]:
     return out
 
 
+def section_pixel_replay_memory(d: dict) -> list[str]:
+    out = [f"Replay for {d['size']}x{d['size']}x3 frames stacked {d['frame_stack']} ({d['frame_bytes']:,} bytes a frame), "
+           f"filled with {d['fill']:,} transitions in episodes of {d['episode']} steps and scaled to "
+           f"{d['capacity']:,}; sampling times are medians of {d['repeats']} batches of {d['batch']}:", "",
+           "| layout | bytes / transition | frames / transition | GB at capacity | to_batch ms | add us |",
+           "|---|---|---|---|---|---|"]
+    for layout in ("whole_stacks", "shared_frames"):
+        r = d[layout]
+        out.append(f"| {layout} | {r['bytes_per_transition']:,} | {r['frames_per_transition']:.3f} | "
+                   f"{r['gb_at_capacity']:.2f} | {1000 * r['to_batch_s']:.1f} | {1e6 * r['add_s']:.0f} |")
+    out += ["", f"Memory whole / shared: {d['memory_ratio']}x; to_batch time shared / whole: {d['to_batch_ratio']}."]
+    return out
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
-            "rl_demos_fetch_lam": section_variants, "dqfd_classic": section_dqfd_classic,
+            "rl_demos_fetch_lam": section_variants, "rl_demos_fetch_ablations2": section_variants,
+            "dqfd_classic": section_dqfd_classic,
             "gail_table": section_gail_table, "td3_hopper_peers": section_td3_hopper_peers,
             "config_throughput": section_config_throughput, "headline": section_headline,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "pets": section_pets, "rl_demos_fetch_dr": section_variants,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
+            "pixel_replay_memory": section_pixel_replay_memory,
             **{f"exploration_{suite}": section_exploration
                for suite in ("mountain_car", "mountain_car_continuous", "gail_mountain_car", "noisy_tv", "fetch_push")}}
 
