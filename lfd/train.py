@@ -212,7 +212,10 @@ def replay_frame_stack(env_cfg, spec) -> int:
     number; 0 (whole observations) for state."""
     from lfd.envs.pixels import pixels_args
 
-    return pixels_args(env_cfg)["frame_stack"] if spec.pixels else 0
+    args = pixels_args(env_cfg)
+    # an env whose own observations are images (env.obs=state, a uint8 (C, H, W) Box: not PixelObservation's
+    # stacks) is kept whole: lfd does not know how, or whether, its channels stack frames
+    return args["frame_stack"] if spec.pixels and args is not None else 0
 
 
 def build_off_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
