@@ -52,6 +52,12 @@ def run_jobs(jobs: dict[str, list[str]], work: Path, env: dict | None = None, pa
     return {k: v for k, v in done.items() if v is not None}
 
 
+def variant_runs(done: dict[str, Path], variant: str) -> dict[str, Path]:
+    """The finished runs of one variant, by seed key ("s0", ...), from :func:`run_jobs`'s
+    ``"<variant>/s<seed>"`` keys."""
+    return {key.split("/", 1)[1]: run for key, run in done.items() if key.split("/", 1)[0] == variant}
+
+
 LAST_K = 3  # issue 12's protocol: a seed's score is the mean of its last 3 evaluations
 
 

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, eval_curve, run_jobs, write_result  # noqa: E402
+from common import ROOT, eval_curve, run_jobs, variant_runs, write_result  # noqa: E402
 
 # ADR's thresholds in return units (t_L, t_H), per env: near the top of what a trained policy gets.
 ADR_THRESHOLDS = {"cartpole": (300.0, 475.0), "hopper": (1000.0, 2500.0), "halfcheetah": (1500.0, 4000.0)}
@@ -78,7 +78,7 @@ def main() -> None:
         done = run_jobs(jobs, work)
     results = {}
     for v in names:
-        runs = {k.split("/")[1]: r for k, r in done.items() if k.split("/")[0] == v}
+        runs = variant_runs(done, v)
         packer = {seed: robustness(r, "packer", episodes) for seed, r in runs.items()}
         grids = {seed: robustness(r, grid, max(episodes // 4, 3)) for seed, r in runs.items()}
         rows = {}

@@ -26,7 +26,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import collect_demos, eval_curve, fmt_row, run_jobs, seed_report, write_result  # noqa: E402
+from common import collect_demos, eval_curve, fmt_row, run_jobs, seed_report, variant_runs, write_result  # noqa: E402
 
 VARIANTS = ("state", "pixels")
 
@@ -66,7 +66,7 @@ def main(argv: list[str]) -> None:
         jobs = {f"{v}/s{seed}": [*overrides(v, args), f"seed={seed}"] for v in variants for seed in seeds}
         done = run_jobs(jobs, Path(tmp) / "runs", environ)
         for variant in variants:
-            group = {k: p for k, p in done.items() if k.startswith(f"{variant}/")}
+            group = {f"{variant}/{seed}": run for seed, run in variant_runs(done, variant).items()}
             if not group:
                 print(f"{variant}: every job failed", flush=True)
                 continue

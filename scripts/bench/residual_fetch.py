@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, eval_curve, fmt_row, run_jobs, seed_report, write_result  # noqa: E402
+from common import ROOT, eval_curve, fmt_row, run_jobs, seed_report, variant_runs, write_result  # noqa: E402
 
 
 def main() -> None:
@@ -37,7 +37,7 @@ def main() -> None:
     done = run_jobs(jobs, ROOT / "bench" / "work" / "residual_fetch" / time.strftime("%Y%m%d-%H%M%S"))
     results = {}
     for v in variants:
-        runs = {k.split("/")[1]: r for k, r in done.items() if k.split("/")[0] == v}
+        runs = variant_runs(done, v)
         if not runs:
             continue
         headline = seed_report(list(runs.values()), "eval/success")

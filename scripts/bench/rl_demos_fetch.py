@@ -29,7 +29,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, collect_demos, eval_curve, fmt_row, run_jobs, seed_report, train_sps, write_result  # noqa: E402
+from common import (  # noqa: E402
+    ROOT, collect_demos, eval_curve, fmt_row, run_jobs, seed_report, train_sps, variant_runs, write_result)
 
 
 VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos", "algo.q_weight=1"],
@@ -98,7 +99,7 @@ def main() -> None:
     done.update({k: Path(v).resolve() for k, v in given.items()})
     results = {}
     for v in names:
-        runs = {k.split("/")[1]: r for k, r in done.items() if k.split("/")[0] == v}
+        runs = variant_runs(done, v)
         if not runs:
             continue
         headline = seed_report(list(runs.values()), "eval/success")

@@ -23,7 +23,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, collect_demos, eval_curve, fmt_row, metrics, run_jobs, seed_report, write_result  # noqa: E402
+from common import (  # noqa: E402
+    ROOT, collect_demos, eval_curve, fmt_row, metrics, run_jobs, seed_report, variant_runs, write_result)
 
 # A close view of the table (the block and the goal are visible at 48x48); Fetch's own default is 2.5 m away.
 CAMERA = "+env.kwargs.default_camera_config={distance:1.0,azimuth:150.0,elevation:-35.0,lookat:[1.3,0.75,0.45]}"
@@ -66,7 +67,7 @@ def main() -> None:
     done = run_jobs(jobs, work / stamp, environ)
     results = {}
     for v in names:
-        runs = {k.split("/")[1]: r for k, r in done.items() if k.split("/")[0] == v}
+        runs = variant_runs(done, v)
         if not runs:
             continue
         headline = seed_report(list(runs.values()), "eval/success")
