@@ -44,6 +44,8 @@ REFERENCES = {
                       "ends above the controller",
     "pets": "Chua et al. (2018): PETS solves these tasks in a handful of episodes; targets from issue 15 "
             "(InvertedPendulum 1000 within 2k steps, Pendulum >= -200 within 5k)",
+    "mbpo": "Janner et al. (2019): MBPO solves InvertedPendulum within a few thousand env steps and reaches "
+            "Hopper ~3,000 by 75-125k, where model-free SAC is far lower at equal steps",
     "residual_physics": "Ajay et al. (2018), Zeng et al. (2019): a learned residual on an analytical simulator "
                         "predicts the real system better than either alone",
     "dynamics_kstep": "Sanchez-Gonzalez et al. (2018): the GN beats an MLP on multi-step prediction of their "
@@ -228,13 +230,16 @@ def section_residual_fetch(d: dict) -> list[str]:
 
 
 def section_pets(d: dict) -> list[str]:
-    out = ["| env | steps | algo | final return (IQM over seeds) | first step at target | plan ms/step |",
-           "|---|---|---|---|---|---|"]
+    """A model-based algo against SAC at equal env steps (scripts/bench/common.py's compare_at_equal_steps:
+    pets.py and mbpo.py)."""
+    out = ["| env | steps | algo | final return, IQM [95% CI] (last eval) | per seed | first step at target "
+           "| plan ms/step |", "|---|---|---|---|---|---|---|"]
     for env, e in d["envs"].items():
-        for algo, r in e.items():  # pets (older files) or pets_<planner> per planner, and sac
+        for algo, r in e.items():  # pets (older files) or pets_<planner> per planner, mbpo, and sac
             if isinstance(r, dict) and "report" in r:
-                out.append(f"| {env} (target {fmt(e['target'])}) | {e['steps']} | {algo} | {fmt(r['report']['iqm'])} | "
-                           f"{r.get('first_step_at_target')} | {r.get('plan_ms_per_step', '-')} |")
+                finals = ", ".join(fmt(v) for v in r.get("final_returns", []))
+                out.append(f"| {env} (target {fmt(e['target'])}) | {e['steps']} | {algo} | {iqm_cell(r['report'])} | "
+                           f"{finals} | {r.get('first_step_at_target')} | {r.get('plan_ms_per_step', '-')} |")
     return out
 
 
@@ -305,7 +310,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "config_throughput": section_config_throughput, "headline": section_headline,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
-            "pets": section_pets, "rl_demos_fetch_dr": section_variants,
+            "pets": section_pets, "mbpo": section_pets, "rl_demos_fetch_dr": section_variants,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
             "pixel_replay_memory": section_pixel_replay_memory,
             **{f"exploration_{suite}": section_exploration
