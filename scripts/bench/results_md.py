@@ -30,8 +30,7 @@ REFERENCES = {
                                 "on the harder tasks",
     "rl_demos_fetch_lam": "Zhu et al. (2018): a mix of GAIL and task reward beats either alone on their block tasks",
     "rl_demos_fetch_ablations2": "Nair et al. (2018): demo-state resets help most on the harder tasks, and HER alone "
-                                 "(no demos) fails PickAndPlace in their budgets; Zhu et al. (2018): a GAIL + task "
-                                 "reward mix (lam 0.5) beats either reward alone on their block tasks",
+                                 "(no demos) fails PickAndPlace in their budgets",
     "dqfd_classic": "Hester et al. (2018) report DQfD ahead of DQN early in training on Atari (no classic-control "
                     "numbers): here, steps to within 10% of the scripted expert",
     "gail_table": "Ho & Ermon (2016): GAIL reaches about the expert (1.0 scaled) on CartPole, Acrobot, MountainCar "
