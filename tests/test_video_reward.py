@@ -3,6 +3,8 @@ checkpoint and dense rewards, SAC and PPO runs with them (and resume), and the o
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -64,18 +66,32 @@ def episode_rewards(term: VideoTerm, frames: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def test_frames_round_trip_through_minari_and_info_shows_them(push_video):
+def test_frames_round_trip_through_minari_and_info_shows_them(push_video, tmp_path):
     dataset_id, root = push_video
     frames = load_video(dataset_id, root)
     assert frames.dtype == np.uint8 and frames.shape == (51, SIZE, SIZE, 3)  # one frame per observation
-    # the same frames the env renders on a replay of the episode's seed with the same expert
-    from lfd.data.collect import collect
-    from lfd.policy import make_expert
+    # the same frames the env renders on a replay of the episode's seed with the same expert, rendered
+    # in a fresh process: a second offscreen renderer in a test worker that earlier tests left GL
+    # contexts in once returned black frames mid-episode (the stored frames were right)
+    import subprocess
+    import sys
 
-    env = make_env(env_cfg("FetchPush-v4"), frames=frame_args(SIZE, SIZE))
-    buffers, _ = collect(env, make_expert("scripted", env, "FetchPush-v4", None, 0.0, 0).act, 1, 0, True, frames=True)
-    env.close()
-    np.testing.assert_array_equal(frames, buffers[0].infos["frames"])
+    out = tmp_path / "replayed.npy"
+    script = f"""
+import numpy as np, sys
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from test_video_reward import env_cfg
+from lfd.data.collect import collect
+from lfd.envs.frames import frame_args
+from lfd.envs.make import make_env
+from lfd.policy import make_expert
+env = make_env(env_cfg("FetchPush-v4"), frames=frame_args({SIZE}, {SIZE}))
+buffers, _ = collect(env, make_expert("scripted", env, "FetchPush-v4", None, 0.0, 0).act, 1, 0, True, frames=True)
+env.close()
+np.save({str(out)!r}, buffers[0].infos["frames"])
+"""
+    subprocess.run([sys.executable, "-c", script], check=True)
+    np.testing.assert_array_equal(frames, np.load(out))
     info = dataset_info(dataset_id, root)
     assert info["frames"] == f"(T+1, {SIZE}, {SIZE}, 3) uint8" and info["has_sim_states"] is True
     demos = load_demos(dataset_id, make_env(env_cfg("FetchPush-v4")), root=root)  # demos still load, states only
