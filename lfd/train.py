@@ -302,7 +302,7 @@ def build_planning(cfg, run, eval_env, spec, agent, policy, normalizer, rng, log
     envs = build_envs(cfg, closers, run, adr)
     log.info("%s (dynamics=%s)", agent.describe(), cfg.dynamics.name)
     if cfg.demos.dataset and not resumed and getattr(agent, "learns", False):  # a resumed run's data holds them
-        demos = load_demos(cfg.demos.dataset, eval_env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
+        demos = build_demos(cfg, eval_env, normalizer)  # (a planner reads raw observations: the statistics are unused)
         agent.record(demos.obs, demos.actions, demos.rewards, demos.next_obs)
         log.info("pets: its data starts with %d transitions of %d demo episodes (%s); the first model fit uses them",
                  len(demos), demos.num_episodes, demos.dataset_id)

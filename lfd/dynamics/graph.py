@@ -51,14 +51,12 @@ It is deterministic: ``rollout_batch`` rolls each candidate once and repeats it 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from lfd.dynamics.base import Dynamics
-from lfd.dynamics.learned import Standardiser
+from lfd.dynamics.learned import Standardiser, fit_with_early_stopping
 from lfd.errors import LfdError
 
 FREE, BALL, SLIDE, HINGE = 0, 1, 2, 3  # mjtJoint
@@ -495,9 +493,9 @@ class GraphNetworkDynamics(Dynamics):
             self.target_std = torch.where(spread > 1e-8, spread, torch.ones_like(spread))
             self.reward_norm.fit(r[train])
         optimiser = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-        best, best_state, stale, epochs = math.inf, {k: v.clone() for k, v in self.net.state_dict().items()}, 0, 0
         data = (qpos, qvel, u, qpos_next, qvel_next, r)
-        for epochs in range(1, cfg.epochs + 1):
+
+        def run_epoch():
             shuffled = train[torch.randperm(len(train), generator=generator)]
             self.net.train()
             for start in range(0, len(shuffled), cfg.batch_size):
@@ -505,18 +503,9 @@ class GraphNetworkDynamics(Dynamics):
                 optimiser.zero_grad()
                 loss.backward()
                 optimiser.step()
-            if held == 0:
-                continue
-            score = self._error(data, val)
-            if score < best * (1 - 1e-4):
-                best, stale = score, 0
-                best_state = {k: v.clone() for k, v in self.net.state_dict().items()}
-            else:
-                stale += 1
-                if stale >= cfg.patience:
-                    break
-        if held:
-            self.net.load_state_dict(best_state)
+
+        epochs, _ = fit_with_early_stopping(self.net, cfg.epochs, cfg.patience, run_epoch,
+                                            (lambda: self._error(data, val)) if held else None)
         self.fitted = True
         metrics = {"model_train_mse": self._error(data, train), "model_epochs": epochs, "model_rows": rows}
         if held:

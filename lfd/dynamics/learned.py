@@ -274,25 +274,10 @@ class LearnedDynamics(Dynamics):
         boot = (train[torch.randint(len(train), (self.members, len(train)), generator=generator)]
                 if self.probabilistic else train[None])
         optimiser = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-        best = torch.full((self.members,), float("inf"))
-        best_state = {k: v.clone() for k, v in self.net.state_dict().items()}
-        stale, epochs = 0, 0
-        for epochs in range(1, cfg.epochs + 1):
-            self._epoch(x, y, boot, optimiser, generator)
-            if held == 0:
-                continue
-            score = self._member_errors(x[val], y[val])[0]
-            improved = score < best * (1 - 1e-4)  # each member keeps its best held-out weights (best: inf at first)
-            if improved.any():
-                best = torch.where(improved, score, best)
-                self._keep(best_state, improved)
-                stale = 0
-            else:
-                stale += 1
-                if stale >= cfg.patience:
-                    break
+        epochs, best = fit_with_early_stopping(
+            self.net, cfg.epochs, cfg.patience, lambda: self._epoch(x, y, boot, optimiser, generator),
+            (lambda: self._member_errors(x[val], y[val])[0]) if held else None, per_member=True)
         if held:
-            self.net.load_state_dict(best_state)
             self.elites = torch.sort(torch.argsort(best)[:self.elite_count]).values
         self.fitted = True
         return self._fit_metrics(x, y, train, val, epochs)
@@ -317,10 +302,6 @@ class LearnedDynamics(Dynamics):
             return mse, mse
         nll = 0.5 * (((mean - y) ** 2) * torch.exp(-logvar) + logvar + math.log(2 * math.pi)).mean((1, 2))
         return mse, nll
-
-    def _keep(self, best_state: dict, improved: torch.Tensor) -> None:
-        for name, value in self.net.state_dict().items():
-            best_state[name][improved] = value[improved]
 
     def _fit_metrics(self, x, y, train, val, epochs: int) -> dict:
         mse, nll = self._member_errors(x[train], y[train])
@@ -349,3 +330,37 @@ class LearnedDynamics(Dynamics):
             return (f"ensemble of {self.members} Gaussian MLPs ({self.cfg.layers}x{self.cfg.hidden}), "
                     f"{self.elite_count} elites, {self.propagation.upper()} propagation")
         return f"deterministic MLP ({self.cfg.layers}x{self.cfg.hidden})"
+
+
+def fit_with_early_stopping(net: torch.nn.Module, epochs: int, patience: int, run_epoch, held_out_score=None,
+                            per_member: bool = False) -> tuple[int, torch.Tensor | None]:
+    """The learned models' training schedule: up to ``epochs`` calls of ``run_epoch``; after each, the
+    held-out score (lower is better: a float, or one per ensemble member). Each member keeps the weights
+    of its best score (``per_member``: every parameter's first axis is the member; else the whole net is
+    one), and training stops after ``patience`` epochs in which no member improved by 0.01%. With no
+    held-out rows (``held_out_score`` None) every epoch runs and the last weights stay.
+    Returns (epochs run, best scores or None)."""
+    best_state = {k: v.clone() for k, v in net.state_dict().items()}
+    best, stale, done = None, 0, 0
+    for done in range(1, epochs + 1):
+        run_epoch()
+        if held_out_score is None:
+            continue
+        score = torch.as_tensor(held_out_score()).reshape(-1)
+        best = torch.full_like(score, math.inf) if best is None else best
+        improved = score < best * (1 - 1e-4)
+        if improved.any():
+            best = torch.where(improved, score, best)
+            for name, value in net.state_dict().items():
+                if per_member:
+                    best_state[name][improved] = value[improved]
+                else:
+                    best_state[name] = value.clone()
+            stale = 0
+        else:
+            stale += 1
+            if stale >= patience:
+                break
+    if held_out_score is not None:
+        net.load_state_dict(best_state)
+    return done, best

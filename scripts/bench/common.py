@@ -58,6 +58,16 @@ def variant_runs(done: dict[str, Path], variant: str) -> dict[str, Path]:
     return {key.split("/", 1)[1]: run for key, run in done.items() if key.split("/", 1)[0] == variant}
 
 
+def variant_report(done: dict[str, Path], variant: str, metric: str = "eval/success"):
+    """One variant's seeds from :func:`run_jobs`: (its runs by seed key, `lfd report`'s row over them, each
+    seed's eval curve), or None (printed) when every one of its jobs failed."""
+    runs = variant_runs(done, variant)
+    if not runs:
+        print(f"{variant}: every job failed", flush=True)
+        return None
+    return runs, seed_report(list(runs.values()), metric), {seed: eval_curve(r, metric) for seed, r in runs.items()}
+
+
 LAST_K = 3  # issue 12's protocol: a seed's score is the mean of its last 3 evaluations
 
 

@@ -26,7 +26,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import collect_demos, eval_curve, fmt_row, run_jobs, seed_report, variant_runs, write_result  # noqa: E402
+from common import collect_demos, fmt_row, run_jobs, variant_report, write_result  # noqa: E402
 
 VARIANTS = ("state", "pixels")
 
@@ -66,14 +66,12 @@ def main(argv: list[str]) -> None:
         jobs = {f"{v}/s{seed}": [*overrides(v, args), f"seed={seed}"] for v in variants for seed in seeds}
         done = run_jobs(jobs, Path(tmp) / "runs", environ)
         for variant in variants:
-            group = {f"{variant}/{seed}": run for seed, run in variant_runs(done, variant).items()}
-            if not group:
-                print(f"{variant}: every job failed", flush=True)
+            if (report := variant_report(done, variant)) is None:
                 continue
-            headline[variant] = seed_report(list(group.values()), "eval/success")
+            _, headline[variant], curves = report
             headline[variant].pop("per_run")
-            for key, run in group.items():
-                curve = eval_curve(run, "eval/success")
+            for seed, curve in curves.items():
+                key = f"{variant}/{seed}"
                 runs[key] = {"overrides": jobs[key], "curve": curve, "final_success": curve[-1][2],
                              "wall_time_s": curve[-1][1]}
                 print(f"{key}: success " + " ".join(f"{s}:{v:.2f}" for s, _, v in curve)

@@ -30,7 +30,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import eval_curve, fmt_row, run_jobs, seed_report, train_sps, variant_runs, write_result  # noqa: E402
+from common import fmt_row, run_jobs, train_sps, variant_report, write_result  # noqa: E402
 
 VARIANTS = ("state", "pixels", "asymmetric")
 
@@ -66,14 +66,12 @@ def main(argv: list[str]) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         done = run_jobs(jobs, Path(tmp), environ)
         for variant in variants:
-            group = {f"{variant}/{seed}": run for seed, run in variant_runs(done, variant).items()}
-            if not group:
-                print(f"{variant}: every job failed", flush=True)
+            if (report := variant_report(done, variant)) is None:
                 continue
-            headline[variant] = seed_report(list(group.values()), "eval/success")
+            group, headline[variant], curves = report
             headline[variant].pop("per_run")
-            for key, run in group.items():
-                curve = eval_curve(run, "eval/success")
+            for seed, run in group.items():
+                key, curve = f"{variant}/{seed}", curves[seed]
                 first = next((step for step, _, s in curve if s >= 0.95), None)
                 try:  # the median of the log lines' rates after learning starts (none in a tiny smoke run)
                     sps = round(train_sps(run), 2)

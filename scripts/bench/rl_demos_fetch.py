@@ -30,7 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (  # noqa: E402
-    ROOT, collect_demos, eval_curve, fmt_row, run_jobs, seed_report, train_sps, variant_runs, write_result)
+    ROOT, collect_demos, fmt_row, run_jobs, train_sps, variant_report, write_result)
 
 
 VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos", "algo.q_weight=1"],
@@ -99,11 +99,9 @@ def main() -> None:
     done.update({k: Path(v).resolve() for k, v in given.items()})
     results = {}
     for v in names:
-        runs = variant_runs(done, v)
-        if not runs:
+        if (report := variant_report(done, v)) is None:
             continue
-        headline = seed_report(list(runs.values()), "eval/success")
-        curves = {seed: eval_curve(r, "eval/success") for seed, r in runs.items()}
+        runs, headline, curves = report
         firsts = {seed: next((s for s, _, x in c if x >= 0.9), None) for seed, c in curves.items()}
         grids = {seed: robustness_grid(r, args["grid"], int(args.get("grid_episodes", 10)))
                  for seed, r in runs.items()} if args.get("grid") else {}

@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (  # noqa: E402
-    ROOT, collect_demos, eval_curve, fmt_row, metrics, run_jobs, seed_report, variant_runs, write_result)
+    ROOT, collect_demos, fmt_row, metrics, run_jobs, variant_report, write_result)
 
 # A close view of the table (the block and the goal are visible at 48x48); Fetch's own default is 2.5 m away.
 CAMERA = "+env.kwargs.default_camera_config={distance:1.0,azimuth:150.0,elevation:-35.0,lookat:[1.3,0.75,0.45]}"
@@ -67,14 +67,13 @@ def main() -> None:
     done = run_jobs(jobs, work / stamp, environ)
     results = {}
     for v in names:
-        runs = variant_runs(done, v)
-        if not runs:
+        if (report := variant_report(done, v)) is None:
             continue
-        headline = seed_report(list(runs.values()), "eval/success")
+        runs, headline, curves = report
         reached = {seed: last_logged(r, "train/video/checkpoints_per_episode") for seed, r in runs.items()}
         results[v] = {"overrides": variant(v, form), "headline": headline, "checkpoints_per_episode": reached,
                       "video_reward_mean": {seed: last_logged(r, "train/video/reward_mean") for seed, r in runs.items()},
-                      "curves": {seed: eval_curve(r, "eval/success") for seed, r in runs.items()}}
+                      "curves": curves}
         print(f"{v:8s} {fmt_row(headline)}; checkpoints per episode (last log): {reached}", flush=True)
     write_result(name, {"env": "fetch_push", "algo": "sac_her", "form": form, "frame_size": size, "steps": steps,
                         "seeds": seeds, "extra": extra, "dataset": dataset, "variants": results})
