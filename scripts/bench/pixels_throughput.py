@@ -15,7 +15,7 @@ Two numbers, each for env.obs=pixels and env.obs=state, and their ratio (pixels 
    state side uses model=mlp_small (the 64x64 nets of the Zoo recipe lfd's FetchReach runs use).
 
 Run it on a quiet machine: the result records the load average before and after (a busy core
-halves the numbers). Results go to bench/results/pixels_throughput-*.json.
+halves the numbers). Results go to bench/results/pixels_throughput-<env>-*.json.
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def main(argv: list[str]) -> None:
               f"pixels / state {ratio:.3f}", flush=True)
     result["load_average_before"] = [round(x, 2) for x in load_before]
     result["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
-    write_result("pixels_throughput", result)
+    write_result(f"pixels_throughput-{env}", result)
 
 
 if __name__ == "__main__":

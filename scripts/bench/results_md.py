@@ -41,6 +41,8 @@ REFERENCES = {
                               "(E) ranges, and training on the random ranges (R) narrows that gap",
     "residual_fetch": "Silver et al. (2018): a residual on a flawed controller learns faster than RL from scratch and "
                       "ends above the controller",
+    "residual_fetch_why": "Silver et al. (2018) keep the residual near its base with a zero start and a critic "
+                          "burn-in; here: which setting stops the collapse",
     "pets": "Chua et al. (2018): PETS solves these tasks in a handful of episodes; targets from issue 15 "
             "(InvertedPendulum 1000 within 2k steps, Pendulum >= -200 within 5k)",
     "mbpo": "Janner et al. (2019): MBPO solves InvertedPendulum within a few thousand env steps and reaches "
@@ -51,6 +53,10 @@ REFERENCES = {
                       "MuJoCo systems and generalises to unseen body parameters it is given as inputs",
     "pixel_replay_memory": "issue 17's ask: 100k 84x84x3 frame-stacked observations in replay within a stated "
                            "memory budget, frames shared between obs and next_obs",
+    "hbc_table": "Mandlekar et al. (2020, IRIS/HBC) and robomimic (2021): on large noisy demo sets the subgoal "
+                 "hierarchy and the recurrent policy beat plain BC",
+    "pixels_throughput-fetch_reach": "issue 17's ask: rendering and training rates from pixels against the state",
+    "pixels_throughput-inverted_pendulum": "issue 17's ask: rendering and training rates from pixels against the state",
     "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe",
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
     "exploration_mountain_car": "RL Zoo's tuned DQN reaches -100.8 at 120k steps; issue 16 found plain DQN here never "
@@ -221,10 +227,13 @@ def section_dr_robustness(d: dict) -> list[str]:
 
 def section_residual_fetch(d: dict) -> list[str]:
     out = [f"Base: the scripted expert under observation noise std {d['observation_noise']}; "
-           f"{d['steps']} env steps per seed.", "", "| variant | eval success, IQM [95% CI] (mean of last 3 evals) |",
-           "|---|---|"]
+           f"{d['steps']} env steps per seed.", "",
+           "| variant | eval success, IQM [95% CI] (mean of last 3 evals) | per-seed curve | last mean abs(residual) |",
+           "|---|---|---|---|"]
     for v, r in d["variants"].items():
-        out.append(f"| {v} | {iqm_cell(r['headline'])} |")
+        curves = "; ".join(" ".join(f"{x:.2f}" for _, _, x in c) for c in r["curves"].values())
+        out.append(f"| {v} | {iqm_cell(r['headline'])} | {curves} | "
+                   f"{[fmt(x) for x in r.get('residual_abs_last', {}).values()] or '-'} |")
     return out
 
 
@@ -300,6 +309,30 @@ def section_pixel_replay_memory(d: dict) -> list[str]:
     return out
 
 
+def section_pixels_throughput(d: dict) -> list[str]:
+    r, t = d["render"], d["train"]
+    return [f"{d['env_id']}, {d['size']}x{d['size']} RGB frames stacked {d['frame_stack']}, {d['device']}, 1 torch "
+            f"thread; training: `{d['algo']}` (pixels: model=cnn at its defaults; state: an MLP), the median env "
+            f"steps/s of the log lines after learning starts at {d['learning_starts']} ({d['steps']} steps, a line "
+            f"every {d['log_every']}); load average before {d['load_average_before']}, after "
+            f"{d['load_average_after']}:", "",
+            "| measure | state | pixels | pixels / state |", "|---|---|---|---|",
+            f"| env steps/s, random actions (frames/s) | {fmt(r['state_sps'])} | {fmt(r['pixels_sps'])} | "
+            f"{fmt(r['pixels_over_state'])} |",
+            f"| training env steps/s (one update per step) | {fmt(t['state_sps'])} | {fmt(t['pixels_sps'])} | "
+            f"{fmt(t['pixels_over_state'])} |"]
+
+
+def section_hbc_table(d: dict) -> list[str]:
+    out = [f"Noisy scripted demos (action noise {d['noise']}, success only: {d['success_only']}), "
+           f"{d['updates']} updates per run, final evaluation on {d['eval_episodes']} episodes:", "",
+           "| algo | demos | eval success, IQM [95% CI] over seeds | per seed |", "|---|---|---|---|"]
+    for row in d["table"].values():
+        out.append(f"| {row['algo']} | {row['demos']} | {iqm_cell(row)} | "
+                   f"{[round(x, 3) for x in row['per_run'].values()]} |")
+    return out
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
@@ -309,9 +342,12 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "config_throughput": section_config_throughput, "headline": section_headline,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
+            "residual_fetch_why": section_residual_fetch,
             "pets": section_pets, "mbpo": section_pets, "rl_demos_fetch_dr": section_variants,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
-            "pixel_replay_memory": section_pixel_replay_memory,
+            "pixel_replay_memory": section_pixel_replay_memory, "hbc_table": section_hbc_table,
+            "pixels_throughput-fetch_reach": section_pixels_throughput,
+            "pixels_throughput-inverted_pendulum": section_pixels_throughput,
             **{f"exploration_{suite}": section_exploration
                for suite in ("mountain_car", "mountain_car_continuous", "gail_mountain_car", "noisy_tv", "fetch_push")}}
 
