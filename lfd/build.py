@@ -49,7 +49,8 @@ def uses_demos(cfg) -> str | None:
 
 
 # env.obs=pixels with model=cnn: the conv encoder in front of each of these (others refuse in one line)
-PIXEL_ALGOS = ("sac", "td3", "sac_her", "td3_her", "ppo", "trpo", "dqn", "bootstrapped_dqn", "bc")
+PIXEL_ALGOS = ("sac", "td3", "sac_her", "td3_her", "sac_her_demos", "td3_her_demos", "ppo", "trpo", "dqn",
+               "bootstrapped_dqn", "bc")
 
 
 def check_pixels(cfg, spec: EnvSpec) -> None:
@@ -79,10 +80,11 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
     replay = getattr(algo, "replay", None)
     samplers = ("uniform", "per", "her") if spec.goal else ("uniform", "per")
     unsupported = [
-        # bc clones pixel demos (datasets collected with env.obs=pixels: lfd.data.demos); nothing else reads them yet
-        (not offline and (bool(cfg.demos.dataset) or uses_demos(cfg) is not None),
-         "demonstrations except for algo=bc (demo replay, BC warm starts and demo resets record states): "
-         "drop demos="),
+        # pixel demos (datasets collected with env.obs=pixels: lfd.data.demos) feed bc and the actor-critics' demo
+        # replay, BC loss and demo-state resets; on-policy runs do not read them yet
+        (isinstance(algo, OnPolicyConfig) and uses_demos(cfg) is not None,
+         f"demonstrations with algo={algo.name} (BC warm starts and demo resets): use algo.bc_warmstart_updates=0 "
+         "algo.demo_reset_prob=0, or an off-policy algo (td3_her_demos, sac_her_demos)"),
         (cfg.reward.name not in ("task", "video") or cfg.reward.bonus != "none",
          "learned rewards and bonuses: use reward=task (or reward=video)"),
         (cfg.randomisation.name != "none", "randomisation: use randomisation=none"),

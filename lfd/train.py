@@ -221,6 +221,9 @@ def replay_frame_stack(env_cfg, spec) -> int:
 def build_off_policy(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger, device, closers, resumed,
                      adr=None):
     demos = build_demos(cfg, eval_env, normalizer)
+    state_normalizer = getattr(agent, "state_normalizer", None)
+    if demos is not None and demos.state is not None and state_normalizer is not None:
+        state_normalizer.update(demos.state)  # the asymmetric critic reads demo rows' states too
     reward = build_reward(cfg, spec, demos, device)
     envs = build_envs(cfg, closers, run, adr, reward)
     storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.stored_act_dim,

@@ -318,7 +318,7 @@ def test_a_state_dataset_for_bc_from_pixels_is_one_line(lfd, tmp_path):
     (["algo=dagger", "env=fetch_reach", "env.obs=pixels"], "for now, not algo=dagger"),
     (["algo=gail", "env=inverted_pendulum", "env.obs=pixels"], "for now, not algo=gail"),
     (["algo=ppo", "env=inverted_pendulum", "env.obs=pixels", "algo.bc_warmstart_updates=10", "demos=x/y-v0"],
-     "does not support demonstrations except for algo=bc"),
+     "does not support demonstrations with algo=ppo (BC warm starts and demo resets)"),
     (["algo=dqn", *env_args(), "algo.replay.n_step=3"], "does not support n-step returns"),
     (["algo=bc_rnn", "env=inverted_pendulum", "env.obs=pixels", "demos=x/y-v0"], "for now, not algo=bc_rnn"),
 ])

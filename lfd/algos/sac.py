@@ -27,7 +27,9 @@ target critics read the env's state x (batch.state, batch.next_state) through th
 the actor reads f(s). With no critic reading f, the actor's loss trains it (f joins the actor's
 optimiser; no target encoder: a' is drawn from pi(.|f(s'))), plus algo.aux_weight times algo.aux's
 loss ||g(f(s)) - x||^2 (an MLP head g predicting the state, or a field of it: algo.aux), so DrQ-style
-sharing is not possible. The critics' state is normalised by a running normaliser of its own.
+sharing is not possible. The critics' state is normalised by a running normaliser of its own. The
+Q-filtered BC term on demo rows (sac_her_demos; Nair et al. 2018) joins the actor's loss: with the
+asymmetric critic it trains f too, the filter asking the state-reading critic.
 
 Goal envs and proprio from pixels (``vector_dim`` > 0): the policy input is [frames, proprio, desired goal];
 every head reads [f(frames), the normalised vectors], the critic's and actor's alike (the vectors carry no
@@ -106,8 +108,8 @@ class SAC:
             mean_residual = self.actor(obs, deterministic=True)[0]  # (a residual policy's L2 is on its mean)
         if uses_bc(self, batch):  # BC clones (and the Q-filter judges) the policy's mean, not a sample of it
             mean_action = plus_base(mean_residual, batch.base_action)
-            q_mean = self.q_now(obs, mean_action)
-        actor_step(self, actor_loss, batch, obs, mean_action, q_mean, metrics,
+            q_mean = self.q_now(critic_obs if self.asymmetric else obs, mean_action)  # the critic's input
+        actor_step(self, actor_loss, batch, critic_obs if self.asymmetric else obs, mean_action, q_mean, metrics,
                    mean_residual if batch.base_action is not None else None)
         if self.cfg.autotune_alpha:
             alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()

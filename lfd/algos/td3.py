@@ -22,6 +22,10 @@ optimiser, every policy_delay updates), plus algo.aux_weight times algo.aux's ||
 head g predicting the state, or a field of it: algo.aux); DrQ-style sharing is not possible. The critics'
 state is normalised by a running normaliser of its own.
 
+Demonstrations (td3_her_demos from pixels): the Q-filtered BC term on demo rows (Nair et al. 2018) joins L_mu,
+so it trains what L_mu trains: with the asymmetric critic f too (the actor's encoder), the filter asking the
+state-reading critic; with the shared encoder mu's head only (f stays the critic's, as above).
+
 Goal envs and proprio from pixels (``vector_dim`` > 0): the policy input is [frames, proprio, desired goal];
 every head reads [f(frames), the normalised vectors]; the asymmetric critics read [normalised state, the
 normalised desired goal] (``goal_dim``), no frames.
@@ -95,8 +99,9 @@ class TD3:
             policy_action = plus_base(residual, batch.base_action)
             q_policy = self.critic(critic_obs if self.asymmetric else obs, policy_action)[0]
             actor_loss = plus_aux_loss(self, -q_policy.mean(), obs, batch, metrics)  # algo.aux (asymmetric only)
-            actor_step(self, actor_loss, batch, obs, policy_action, q_policy, metrics,
-                       residual if batch.base_action is not None else None)
+            # the Q-filter asks the critic, which reads the state where it is asymmetric, not mu's features
+            actor_step(self, actor_loss, batch, critic_obs if self.asymmetric else obs, policy_action, q_policy,
+                       metrics, residual if batch.base_action is not None else None)
             polyak_update(self.critic_target, self.critic, self.cfg.tau)
             polyak_update(self.actor_target, self.actor, self.cfg.tau)
             if self.encoder_target is not None:

@@ -4,7 +4,9 @@ Each step's ``infos`` carry the simulator state of the observation it belongs to
 (:mod:`lfd.envs.sim_state`), so a trainer can reset the simulator to any demonstrated state. With
 ``video=true`` they also carry ``frames``: the rendered frame of every observation, uint8
 ``(T + 1, H, W, 3)`` (Minari stores infos as plain HDF5 datasets: uint8 stays uint8, no float copy),
-which ``reward=video`` reads (:mod:`lfd.data.video`).
+which ``reward=video`` reads (:mod:`lfd.data.video`). A pixel env's (``env.obs=pixels``) infos also carry
+``state_vector``: its ``info["state"]`` per observation, float32 ``(T + 1, state_dim)`` (100 bytes a step for
+Fetch's 25 numbers), what an asymmetric critic reads on demo rows (:class:`lfd.data.demos.Demos`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from lfd.envs.episode import run_episode
 from lfd.errors import LfdError
 
 FRAMES_KEY = "frames"  # the episode infos' key of its rendered frames (video=true)
+STATE_VECTOR_KEY = "state_vector"  # ... and of a pixel env's info["state"] per observation (not simulator state)
 
 
 @dataclass
@@ -56,6 +59,8 @@ def collect(env: gym.Env, act: Callable, episodes: int, seed: int, success_only:
         infos = episode.state_arrays()
         if frames:
             infos[FRAMES_KEY] = np.stack(episode.obs_frames).astype(np.uint8)
+        if episode.info_states:
+            infos[STATE_VECTOR_KEY] = np.stack(episode.info_states).astype(np.float32)
         buffers.append(EpisodeBuffer(id=len(buffers), seed=ep_seed, observations=episode.observation_arrays(),
                                      actions=np.stack(episode.actions), rewards=episode.rewards,
                                      terminations=episode.terminations, truncations=episode.truncations,

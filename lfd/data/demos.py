@@ -12,7 +12,10 @@ Fetch's goal marker drawn; rebuilding stacks from them would match only some set
 them.) The observation space fixes the size, channels and stack; the dataset's description records the
 env.pixels settings it was collected with, and the camera (which no space shows) must match too. Each
 mismatch, and a state-only dataset, is one line. Frames stay uint8 here (:attr:`Demos.obs`), the vectors
-beside them float32 (:attr:`Demos.vectors`).
+beside them float32 (:attr:`Demos.vectors`). Datasets collected since pixel demos feed off-policy replay also
+record each observation's state vector (the env's ``info["state"]``, infos' ``state_vector``): an asymmetric
+critic reads it on demo rows (:attr:`Demos.state`, :attr:`Demos.next_state`). The goal dict's frames are not
+kept a second time in :attr:`Demos.raw_obs` (only its vectors).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from typing import Optional
 import gymnasium as gym
 import numpy as np
 
-from lfd.data.collect import FRAMES_KEY
+from lfd.data.collect import FRAMES_KEY, STATE_VECTOR_KEY
 from lfd.data.minari_io import check_spaces, minari_root, open_dataset
 from lfd.envs.make import is_goal_space, policy_input
 from lfd.envs.sim_state import has_states
@@ -50,6 +53,9 @@ class Demos:
     # pixel demos: obs/next_obs are uint8 frames (N, C, H, W); these the vectors beside them (N, v), v may be 0
     vectors: Optional[np.ndarray] = None
     next_vectors: Optional[np.ndarray] = None
+    # pixel demos that recorded it: the env's state vector (info["state"]) at obs and next_obs, (N, state_dim)
+    state: Optional[np.ndarray] = None
+    next_state: Optional[np.ndarray] = None
 
     @property
     def pixels(self) -> bool:
@@ -102,7 +108,7 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
     goal = is_goal_space(env.observation_space)
     pixels = pixel_frames_of(env.observation_space) is not None
     obs, nxt, acts, rews, terms, truncs, starts, raw, states, ach = [], [], [], [], [], [], [], [], [], []
-    vectors = []
+    vectors, state_vectors = [], []
     n = 0
     for ep in eps:
         if pixels:  # uint8 frames as they are; the vectors beside them (proprio, goal) in policy_input's order
@@ -120,18 +126,26 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
         truncs.append(np.asarray(ep.truncations, dtype=np.float32))
         starts.append(n)
         n += len(ep.actions)
-        if goal:
-            raw.append(ep.observations)
+        if goal:  # (pixels: the vectors only; the frames are obs and next_obs already)
+            raw.append({k: v for k, v in ep.observations.items() if not (pixels and k == "observation")})
             ach.append(np.asarray(ep.observations["achieved_goal"][1:], dtype=np.float32))
         if has_states(ep.infos):  # (a demo video's frames are not simulator state)
-            states.append({k: v for k, v in ep.infos.items() if k != FRAMES_KEY})
+            states.append({k: v for k, v in ep.infos.items() if k not in (FRAMES_KEY, STATE_VECTOR_KEY)})
+        if ep.infos and STATE_VECTOR_KEY in ep.infos:
+            state_vectors.append(np.asarray(ep.infos[STATE_VECTOR_KEY], dtype=np.float32))
     cat = lambda items: {k: np.concatenate([i[k] for i in items]) for k in items[0]} if items else None  # noqa: E731
     dtype = np.uint8 if pixels else np.float32
-    return Demos(dataset_id, ids, np.concatenate(obs).astype(dtype), np.concatenate(acts),
+    # every chosen episode recorded its state vectors, or none is used (datasets collected before they were)
+    recorded = len(state_vectors) == len(eps) and len(eps) > 0
+    demos = Demos(dataset_id, ids, np.concatenate(obs).astype(dtype), np.concatenate(acts),
                  np.concatenate(rews), np.concatenate(nxt).astype(dtype), np.concatenate(terms),
                  np.concatenate(truncs), np.asarray(starts), np.concatenate(ach) if ach else None, cat(raw),
                  cat(states), np.concatenate([v[:-1] for v in vectors]) if pixels else None,
                  np.concatenate([v[1:] for v in vectors]) if pixels else None)
+    if recorded:
+        demos.state = np.concatenate([v[:-1] for v in state_vectors])
+        demos.next_state = np.concatenate([v[1:] for v in state_vectors])
+    return demos
 
 
 def pixel_frames_of(space: gym.Space) -> Optional[gym.spaces.Box]:

@@ -152,8 +152,13 @@ class DemoMixSampler:
         return batch
 
 
-def demo_storage(demos, spec) -> ReplayStorage:
-    """Demonstrations as a replay storage of their own (one env, episodes in order, never evicted)."""
+def demo_storage(demos, spec, like: ReplayStorage | None = None) -> ReplayStorage:
+    """Demonstrations as a replay storage of their own (one env, episodes in order, never evicted), laid out
+    as ``like``, the run's replay: for pixel demos uint8 frames shared between stacks (``like.frame_stack``:
+    about one frame per transition, not float32 stacks), the state vectors where the run's replay keeps them
+    (algo.asymmetric: the dataset must have recorded them) and proprio beside the frames."""
+    if demos.pixels:
+        return _pixel_demo_storage(demos, spec, like)
     storage = ReplayStorage(len(demos), 1, spec.obs_shape, spec.stored_act_dim, spec.goal_dim)
     obs_dim = int(np.prod(spec.obs_shape))
     for sl in demos.episode_slices():
@@ -164,6 +169,32 @@ def demo_storage(demos, spec) -> ReplayStorage:
             if spec.goal_dim:
                 row["desired_goal"] = demos.obs[t, obs_dim:][None]
                 row["next_achieved_goal"] = demos.next_achieved_goal[t][None]
+            storage.add(row, np.array([t == sl.stop - 1]))
+    return storage
+
+
+def _pixel_demo_storage(demos, spec, like: ReplayStorage | None) -> ReplayStorage:
+    frame_stack = like.frame_stack if like is not None else 0
+    state_dim = like.fields["state"].shape[-1] if like is not None and "state" in like.fields else 0
+    if state_dim and demos.state is None:
+        raise LfdError(f"algo.asymmetric=true: dataset {demos.dataset_id} records no state vectors (info['state']) "
+                       "for the critic to read on demo rows; collect it again with `lfd demos collect env.obs=pixels` "
+                       "(which records them now), or use algo.asymmetric=false")
+    storage = ReplayStorage(len(demos), 1, spec.obs_shape, spec.stored_act_dim, spec.goal_dim, obs_dtype=np.uint8,
+                            state_dim=state_dim, proprio_dim=spec.proprio_dim, frame_stack=frame_stack)
+    p = spec.proprio_dim  # demos.vectors: proprio, then the desired goal (lfd.data.demos.split_pixel_observations)
+    for sl in demos.episode_slices():
+        for t in range(sl.start, sl.stop):
+            row = {"obs": demos.obs[t][None], "next_obs": demos.next_obs[t][None],
+                   "action": spec.to_stored_action(demos.actions[t])[None], "reward": demos.rewards[t:t + 1],
+                   "terminated": demos.terminations[t:t + 1]}
+            if p:
+                row.update(proprio=demos.vectors[t, :p][None], next_proprio=demos.next_vectors[t, :p][None])
+            if spec.goal_dim:
+                row["desired_goal"] = demos.vectors[t, p:][None]
+                row["next_achieved_goal"] = demos.next_achieved_goal[t][None]
+            if state_dim:
+                row.update(state=demos.state[t][None], next_state=demos.next_state[t][None])
             storage.add(row, np.array([t == sl.stop - 1]))
     return storage
 
@@ -181,7 +212,7 @@ def build_sampler(algo, storage: ReplayStorage, demos, spec, env, rng: np.random
     if replay.sampler == "per_demos":
         if demos is None:
             raise LfdError("algo.replay.sampler=per_demos puts demonstrations in the prioritised pool: give demos=<id>")
-        return PrioritizedDemoMixSampler(storage, demo_storage(demos, spec), rng, replay.per_demo_bonus,
+        return PrioritizedDemoMixSampler(storage, demo_storage(demos, spec, storage), rng, replay.per_demo_bonus,
                                          priority=replay.per_demo_priority, alpha=replay.per_alpha, beta0=replay.per_beta0, beta_steps=total_steps,
                                          eps=replay.per_eps, gamma=algo.gamma, n_step=replay.n_step, device=device,
                                          extra_n_step=extra_n)
@@ -209,4 +240,4 @@ def build_sampler(algo, storage: ReplayStorage, demos, spec, env, rng: np.random
         raise LfdError("prioritised replay with a fixed demo share is not built; for priorities over demos and "
                        "agent data use algo.replay.sampler=per_demos algo.demo_share=0, for a fixed share "
                        "algo.replay.sampler=uniform or her")
-    return DemoMixSampler(sampler, over(demo_storage(demos, spec)), algo.demo_share)
+    return DemoMixSampler(sampler, over(demo_storage(demos, spec, storage)), algo.demo_share)

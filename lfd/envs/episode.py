@@ -26,6 +26,9 @@ class Episode:
     frames: list = field(default_factory=list)  # one rendered frame per step (render=...)
     # T + 1 frames of the observations (record_frames=True: info["frame"] of a lfd.envs.frames.RenderFrame env)
     obs_frames: list = field(default_factory=list)
+    # T + 1 state vectors of the observations (record_states=True on a pixel env: its info["state"], what an
+    # asymmetric critic reads; lfd.envs.pixels), empty where the info has none
+    info_states: list = field(default_factory=list)
     last_info: dict = field(default_factory=dict)
 
     @property
@@ -65,6 +68,8 @@ def run_episode(env: gym.Env, act: Callable, seed: int, reset: Optional[Callable
     episode = Episode([obs], states=[sim_state(env)] if record_states else None)
     if record_frames:
         episode.obs_frames.append(info["frame"])
+    if record_states and "state" in info:
+        episode.info_states.append(np.asarray(info["state"], dtype=np.float32))
     done = False
     while not done:
         action = act(obs)
@@ -80,6 +85,8 @@ def run_episode(env: gym.Env, act: Callable, seed: int, reset: Optional[Callable
             episode.frames.append(render(env))
         if record_frames:
             episode.obs_frames.append(info["frame"])
+        if episode.info_states:
+            episode.info_states.append(np.asarray(info["state"], dtype=np.float32))
         episode.last_info = info
         done = terminated or truncated
     return episode

@@ -277,6 +277,16 @@ class PixelObservation(gym.Wrapper):
         obs, state = self._observation(raw)
         return obs, {**info, "state": state}
 
+    def restart_from(self, raw):
+        """The observation and state after the simulator was put into a recorded state (a demo-state reset,
+        lfd.loops.demo_resets) whose own observation is ``raw``: one frame rendered there fills the stack, as
+        a reset fills it, so the episode's frames are those of the restored state."""
+        self.state_observation = raw
+        frame = self.render_frame()
+        for _ in range(self.frame_stack):
+            self._frames.append(frame)
+        return self._observation(raw)
+
     def step(self, action):
         raw, reward, terminated, truncated, info = self.env.step(action)
         self.state_observation = raw

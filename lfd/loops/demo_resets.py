@@ -1,6 +1,8 @@
 """Demo-state resets (Nair et al. 2018): training episodes that start from recorded demonstration states.
 
-Shared by the off-policy and on-policy loops; needs sync envs and demos with simulator states.
+Shared by the off-policy and on-policy loops; needs sync envs and demos with simulator states. Pixel envs
+(env.obs=pixels) render the restored state and restack their frames (PixelObservation.restart_from), and the
+state vector of the restored observation replaces the reset's in ``info["state"]`` (the asymmetric critic's).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ class DemoResets:
         self.slices = demos.episode_slices()
         self.state_starts = np.asarray([sl.start + i for i, sl in enumerate(self.slices)])
 
-    def apply(self, envs, next_obs, done: np.ndarray):
+    def apply(self, envs, next_obs, done: np.ndarray, info: dict | None = None):
         for i in np.flatnonzero(done):
             if self.rng.random() >= self.prob:
                 continue
@@ -40,6 +42,11 @@ class DemoResets:
             if self.demos.raw_obs is not None:  # the goal: where this demonstration ended up
                 state["goal"] = self.demos.raw_obs["achieved_goal"][self.state_starts[e] + length]
             obs = restore_sim_state(envs.envs[i], state, elapsed_steps=0)
+            pixels = pixel_wrapper(envs.envs[i])
+            if pixels is not None:  # the frames of the restored state, and its state vector
+                obs, state_vector = pixels.restart_from(obs)
+                if info is not None and "state" in info:
+                    info["state"][i] = state_vector
             if isinstance(next_obs, dict):
                 for k in next_obs:
                     next_obs[k][i] = obs[k]
@@ -47,3 +54,14 @@ class DemoResets:
                 next_obs[i] = obs
             self.count += 1
         return next_obs
+
+
+def pixel_wrapper(env):
+    """The env's PixelObservation wrapper (env.obs=pixels), or None."""
+    from lfd.envs.pixels import PixelObservation
+
+    while env is not None:
+        if isinstance(env, PixelObservation):
+            return env
+        env = getattr(env, "env", None)
+    return None

@@ -128,7 +128,7 @@ class OffPolicyLoop(EnvLoop):
             if self.reward is not None:  # counts, memories and statistics of exploration bonuses
                 self.reward.observe(policy_input(obs), unit_action, policy_input(final_obs), terminated, done)
         if self.demo_resets is not None:
-            next_obs = self.demo_resets.apply(self.envs, next_obs, done)
+            next_obs = self.demo_resets.apply(self.envs, next_obs, done, info)
         if self.relabel_for_normalizer is None:  # (pixels: the vectors beside the frames, never the frames)
             self.normalizer.update(self.spec.normalizer_input(policy_input(obs)))
         elif done.any():

@@ -60,7 +60,7 @@ class OnPolicyLoop(EnvLoop):
             if self.reward is not None:  # counts, memories and statistics of exploration bonuses
                 self.reward.observe(x, action, final, terminated, done)
             if self.demo_resets is not None:
-                next_obs = self.demo_resets.apply(self.envs, next_obs, done)
+                next_obs = self.demo_resets.apply(self.envs, next_obs, done, info)
             self._track_episodes(reward, done, info)
             self.counters.step += self.n
             obs = next_obs
