@@ -176,3 +176,25 @@ def test_a_tiny_asymmetric_td3_her_demos_run_from_pixels_trains_checkpoints_and_
     assert resumed.code == 0, resumed.err
     replay = torch.load(result.run_dir / "checkpoints" / "step_120" / "replay.pt")
     assert int(replay["rows_written"]) == 120 and replay["frames"].dtype == torch.uint8
+
+
+def test_a_tiny_symmetric_sac_her_demos_run_from_pixels_trains_on_demo_rows(lfd, reach_pixel_demos):
+    from tests.conftest import read_jsonl
+
+    root, _, _ = reach_pixel_demos
+    result = lfd("train", "algo=sac_her_demos", *TINY, "demos=fetch/pixels-v0", f"demos.root={root}",
+                 "algo.augment=shift", "trainer.total_steps=60", "trainer.log_every=60")
+    assert result.code == 0, result.err
+    logged = {k: v for row in read_jsonl(result.run_dir / "metrics.jsonl") for k, v in row.items()}
+    assert logged["train/demo_share"] == pytest.approx(2 / 16) and "train/bc_loss" in logged, sorted(logged)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["algo=ddpgfd"], "for now, not algo=ddpgfd"),
+    (["algo=td3_her_demos", "algo.replay.sampler=per_demos", "algo.demo_share=0"],
+     "does not support algo.replay.sampler=per_demos"),
+])
+def test_what_pixel_demos_still_refuse_is_one_line(lfd, overrides, message):
+    result = lfd("train", *TINY, "demos=x/y-v0", *overrides)
+    lines = [line for line in result.err.splitlines() if line.strip()]
+    assert result.code != 0 and len(lines) == 1 and message in lines[0], result.err
