@@ -76,7 +76,6 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
                        f"algo={algo.name}")
     # env.normalize_obs normalises the vectors beside the frames (goal, proprio) and an asymmetric critic's
     # state; frames are only scaled by 1/255 (lfd.models.cnn)
-    offline = lookup(algo.name).loop == "offline"
     replay = getattr(algo, "replay", None)
     samplers = ("uniform", "per", "her") if spec.goal else ("uniform", "per")
     unsupported = [
