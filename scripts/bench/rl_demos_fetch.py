@@ -2,7 +2,8 @@
 over seeds, and its ablations side by side.
 
     python scripts/bench/rl_demos_fetch.py [env=fetch_pick_and_place] [steps=40000] [demos=100]
-        [variants=paper,q_weight1] [seeds=0,1,2] [eval_every=5000] [name=rl_demos_fetch] [extra overrides ...]
+        [variants=paper,q_weight1] [seeds=0,1,2] [eval_every=5000] [name=rl_demos_fetch] [pixels=<size>]
+        [asymmetric=true] [extra overrides ...]
 
 Variants (each run for every seed; at most two runs at once, this machine's two cores):
   paper         algo=td3_her_demos: Nair et al.'s actor loss (lambda1 = q_weight = 0.001, BC summed over
@@ -19,6 +20,12 @@ those variant/seed pairs instead of training them. Extra `key=value` arguments t
 Headline per variant: `lfd report`'s IQM over seeds of each seed's mean eval success over its last 3
 evaluations (20 episodes each), with a bootstrap 95% interval; the first step at >= 0.9 beside it.
 Runs are kept under bench/work/rl_demos_fetch/ (git-ignored) so a long run's curve can be read.
+
+`pixels=<size>` (issue 17; Pinto et al. 2018's setup): the demos are collected from pixels (`lfd demos collect
+env.obs=pixels`, size x size, 3 stacked RGB frames from Fetch's external_camera_0, the state vector recorded
+beside them) and every run observes pixels with model=cnn and, unless `asymmetric=false`, algo.asymmetric=true
+(critics on the state, the actor on frames). A pixel update at model=cnn's DrQ sizes takes seconds on a CPU:
+give device=cuda on a GPU machine, e.g. `name=pixels_pick_and_place pixels=84 variants=paper device=cuda`.
 """
 
 from __future__ import annotations
@@ -77,11 +84,16 @@ def main() -> None:
     work = ROOT / "bench" / "work" / name
     work.mkdir(parents=True, exist_ok=True)
     environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
-    dataset = f"{env}/scripted{n_demos}-v0"
-    collect_demos([f"env={env}", f"episodes={n_demos}", f"dataset={dataset}"], environ, reuse_existing=True)
+    pixels = ["env.obs=pixels", f"env.pixels.width={args['pixels']}", f"env.pixels.height={args['pixels']}"] \
+        if args.get("pixels") else []
+    dataset = f"{env}/scripted{n_demos}{'-pixels' + args['pixels'] if pixels else ''}-v0"
+    collect_demos([f"env={env}", f"episodes={n_demos}", f"dataset={dataset}", *pixels], environ, reuse_existing=True)
+    if pixels:  # what every run adds: the frames, the conv encoder, the asymmetric critic, the device
+        pixels += ["model=cnn", f"algo.asymmetric={args.get('asymmetric', 'true')}",
+                   f"device={args.get('device', 'cpu')}"]
     jobs = {}
     for v in names:
-        overrides = variant(v)
+        overrides = variant(v) + pixels
         demos = [f"demos={dataset}"] if "algo=td3_her_demos" in overrides else []
         for seed in seeds:
             jobs[f"{v}/s{seed}"] = [*overrides, f"env={env}", f"seed={seed}", *demos, f"trainer.total_steps={steps}",
@@ -108,7 +120,7 @@ def main() -> None:
         results[v] = {"overrides": variant(v), "headline": headline, "first_step_at_0.9": firsts, "grids": grids,
                       "train_sps_median": {seed: train_sps(r) for seed, r in runs.items()}, "curves": curves}
         print(f"{v:12s} {fmt_row(headline)}; first >= 0.9: {firsts}", flush=True)
-    write_result(name, {"env": env, "demos": n_demos, "steps": steps, "seeds": seeds, "extra": extra,
+    write_result(name, {"env": env, "demos": n_demos, "steps": steps, "seeds": seeds, "extra": extra, "pixels": pixels,
                         "reused_runs": {k: str(Path(v).resolve().relative_to(ROOT)) for k, v in given.items()},
                         "variants": results})
 
