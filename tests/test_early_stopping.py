@@ -25,7 +25,7 @@ def test_the_best_epochs_weights_are_kept_and_training_stops_after_patience_epoc
     scores = iter([3.0, 2.0, 2.5, 2.0, 2.7, 1.0])  # best at epoch 2; epochs 3-5 do not beat it
     epochs, best = fit_with_early_stopping(net, 100, 3, net.run_epoch, lambda: next(scores))
     assert epochs == 5 and net.epoch == 5  # stopped before the 6th epoch's better score
-    assert float(best) == 2.0 and float(net.w) == 2.0  # epoch 2's weights restored
+    assert float(best) == 2.0 and net.w.detach().item() == 2.0  # epoch 2's weights restored
 
 
 def test_each_member_keeps_its_own_best_and_any_members_gain_resets_patience():
@@ -41,4 +41,4 @@ def test_each_member_keeps_its_own_best_and_any_members_gain_resets_patience():
 def test_without_held_out_rows_every_epoch_runs_and_the_last_weights_stay():
     net = Scripted()
     epochs, best = fit_with_early_stopping(net, 7, 1, net.run_epoch)
-    assert (epochs, best, float(net.w)) == (7, None, 7.0)
+    assert (epochs, best, net.w.detach().item()) == (7, None, 7.0)
