@@ -269,3 +269,39 @@ def test_dynamics_on_an_env_with_no_known_constants_is_refused():
 
     with pytest.raises(LfdError, match="needs a MuJoCo env or a classic-control env with known constants"):
         Dynamics(gym.make("FrozenLake-v1"), parse_params({"m": [0.5, 1.5]}))
+
+
+def test_lowering_one_geoms_friction_is_masked_by_mujocos_max_rule_and_lfd_says_so(caplog):
+    """MuJoCo gives a contact the larger friction of its two geoms: FetchPickAndPlace's object at 0.1x
+    still grips the table at 1.0. lfd warns (once per parameter) where a range lowers a geom's friction
+    below a partner's, and not where the parameter covers every geom (Hopper's friction)."""
+    import mujoco
+
+    import lfd.envs.randomise.dynamics as dynamics
+    from lfd.envs.make import register_robotics
+
+    register_robotics()
+    dynamics._WARNED.clear()
+    spec = {"object_friction_low": {"field": "geom_friction", "names": ["object0"], "range": [0.1, 1.5]}}
+    with caplog.at_level("WARNING", logger="lfd"):
+        env = RandomisedEnv(gym.make("FetchPickAndPlace-v4"), DR, parse_params(spec))
+        RandomisedEnv(gym.make("FetchPickAndPlace-v4"), DR, parse_params(spec))  # a second env: no second line
+    lines = [r.getMessage() for r in caplog.records if "object_friction_low" in r.getMessage()]
+    assert len(lines) == 1 and "larger friction of its two geoms" in lines[0] and "friction >= 1 " in lines[0]
+    env.reset(seed=0)
+    model, data = env.unwrapped.model, env.unwrapped.data
+    obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "object0")
+
+    def object_contact_friction():
+        mujoco.mj_forward(model, data)
+        return [c.friction[0] for c in data.contact[:data.ncon] if obj in (c.geom1, c.geom2)]
+
+    env.dynamics.apply(np.array([0.1]))
+    assert model.geom_friction[obj, 0] == pytest.approx(0.1)
+    assert object_contact_friction() and all(f == pytest.approx(1.0) for f in object_contact_friction())
+    env.dynamics.apply(np.array([1.5]))
+    assert all(f == pytest.approx(1.5) for f in object_contact_friction())  # raising it does change contacts
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="lfd"):
+        hopper({"friction_all": {"field": "geom_friction", "range": [0.5, 1.5]}})
+    assert not [r for r in caplog.records if "friction_all" in r.getMessage()]

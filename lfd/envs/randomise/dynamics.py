@@ -9,7 +9,11 @@ never accumulate (gymnasium-robotics' reset restores ``data``, not ``model``).
 
 MuJoCo envs: fields of ``mjModel`` (``body_mass``, ``geom_friction``, ``dof_damping``,
 ``actuator_gear``, ``opt.gravity``, ...); geoms also match their body's name, so ``names: table0``
-finds Fetch's unnamed table geom. Classic-control envs: their physical constants
+finds Fetch's unnamed table geom. ``geom_friction`` is a geom's own coefficient: MuJoCo gives a contact
+the element-wise larger friction of its two geoms (when their ``geom_priority`` is equal), so scaling one
+geom's friction below that of the geoms it touches does not change those contacts (Fetch's object0 and
+table0 at 1.0 against the fingers' 1.0: factors below 1 leave the grasp as it was). lfd logs a warning
+once per parameter when a range reaches below such a partner. Classic-control envs: their physical constants
 (CartPole's ``force_mag``, ``length``, ``masspole``, ...), with derived constants recomputed.
 """
 
@@ -19,10 +23,15 @@ import fnmatch
 from dataclasses import dataclass
 from typing import Any, Optional
 
+import logging
+
 import gymnasium as gym
 import numpy as np
 
 from lfd.errors import LfdError
+
+log = logging.getLogger("lfd")
+_WARNED: set = set()  # friction parameters already warned about (one line per parameter, not per env)
 
 # model field -> (the element kind it is indexed by (None: a global option), values must stay >= 0)
 MUJOCO_FIELDS = {
@@ -200,7 +209,29 @@ class Dynamics:
             index = np.asarray(hit)
         nominal = self.nominal[field] if index is None else self.nominal[field][index]
         self._check_sign(p, field, np.asarray(nominal), non_negative)
+        if field == "geom_friction" and index is not None:
+            self._warn_if_friction_is_masked(p, index)
         return field, index
+
+    def _warn_if_friction_is_masked(self, p: Param, index: np.ndarray) -> None:
+        """MuJoCo's contact friction is the larger of the two geoms' (equal priority): lowering these geoms'
+        friction is masked in their contacts with any other geom of equal or higher priority whose sliding
+        friction is at least theirs."""
+        own = float(self.nominal["geom_friction"][index, 0].min())
+        lowest = own + p.low if p.mode == "add" else own * p.low
+        if lowest >= own or p.label in _WARNED:
+            return
+        model = self.env.model
+        others = np.setdiff1d(np.arange(model.ngeom), index)
+        masking = others[(model.geom_priority[others] >= int(np.max(model.geom_priority[index])))
+                         & (model.geom_friction[others, 0] >= own)]
+        if len(masking):
+            bodies = _names(model, "body")
+            shown = sorted({bodies[int(model.geom_bodyid[i])] for i in masking})
+            _WARNED.add(p.label)
+            log.warning("randomisation parameter '%s': MuJoCo gives a contact the larger friction of its two geoms, "
+                        "so values below %.3g do not lower its contacts with %d geoms of friction >= %.3g (of bodies "
+                        "%s%s)", p.label, own, len(masking), own, ", ".join(shown[:4]), ", ..." if len(shown) > 4 else "")
 
     def _check_sign(self, p: Param, field: str, nominal: np.ndarray, non_negative: bool) -> None:
         if not non_negative:
