@@ -57,7 +57,9 @@ REFERENCES = {
                  "hierarchy and the recurrent policy beat plain BC",
     "pixels_throughput-fetch_reach": "issue 17's ask: rendering and training rates from pixels against the state",
     "pixels_throughput-inverted_pendulum": "issue 17's ask: rendering and training rates from pixels against the state",
-    "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe",
+    "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe. MuJoCo gives "
+                         "a contact the larger friction of its two geoms, so friction factors below 1 on object0 "
+                         "(and table0) leave their contacts with the 1.0-friction fingers and object unchanged",
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
     "exploration_mountain_car": "RL Zoo's tuned DQN reaches -100.8 at 120k steps; issue 16 found plain DQN here never "
                                 "within 10% of the scripted expert in 50k",
@@ -137,6 +139,25 @@ def section_variants(d: dict) -> list[str]:
         h = v["headline"]
         out.append(f"| {name} (`{' '.join(v['overrides'])}`) | {iqm_cell(h)} | {h['final_step']} | "
                    f"{list(v['first_step_at_0.9'].values())} |")
+    return out
+
+
+def section_variants_grid(d: dict) -> list[str]:
+    """section_variants, plus each variant's robustness grid (success, the mean over seeds) where it was run."""
+    import numpy as np
+
+    out = section_variants(d)
+    for name, v in d["variants"].items():
+        grids = list(v.get("grids", {}).values())
+        if not grids:
+            continue
+        (rows, cols) = grids[0]["axes"]
+        mean = np.mean([np.asarray(g["success_rate"], dtype=float) for g in grids], axis=0)
+        out += ["", f"{name}: eval success over {rows['label']} (rows) x {cols['label']} (columns), scale factors, "
+                    f"mean of {len(grids)} seeds x {grids[0]['episodes']} episodes; overall {mean.mean():.3f}", "",
+                "| | " + " | ".join(f"{x:.3g}" for x in cols["values"]) + " |",
+                "|---|" + "---|" * len(cols["values"])]
+        out += [f"| {r:.3g} | " + " | ".join(f"{x:.2f}" for x in row) + " |" for r, row in zip(rows["values"], mean)]
     return out
 
 
@@ -343,7 +364,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "residual_fetch_why": section_residual_fetch,
-            "pets": section_pets, "mbpo": section_pets, "rl_demos_fetch_dr": section_variants,
+            "pets": section_pets, "mbpo": section_pets, "rl_demos_fetch_dr": section_variants_grid,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
             "pixel_replay_memory": section_pixel_replay_memory, "hbc_table": section_hbc_table,
             "pixels_throughput-fetch_reach": section_pixels_throughput,
