@@ -11,7 +11,7 @@ budget of trainer.total_steps=<updates> gradient updates (early stopping on held
 may end it sooner, and keeps the best weights). A seed's score is its final evaluation (the kept
 weights) on eval_episodes deterministic episodes: seed_report with last=1 and metric=eval/success
 (IQM over seeds with a 95% bootstrap interval). Writes bench/results/hbc_table-<stamp>.json.
-Not run yet: no numbers in the README.
+Results: bench/RESULTS.md (hbc_table) and the README's hbc section.
 """
 
 from __future__ import annotations
