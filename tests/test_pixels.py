@@ -196,7 +196,7 @@ def test_a_tiny_sac_run_from_pixels_trains_evaluates_and_checkpoints_a_uint8_rep
     (["algo=sac_her", "env=gym", "env.id=PointMaze_UMaze-v3", "env.obs=pixels", "model=cnn"],
      "robot envs (Fetch); PointMaze_UMaze-v3 (PointMazeEnv) is not one, which is not supported yet"),
     (["algo=ddpg_her", "env=fetch_reach", "env.obs=pixels", "model=cnn"],
-     "algo=sac|td3|sac_her|td3_her|ppo|trpo|dqn|bootstrapped_dqn|bc for now, not algo=ddpg_her"),
+     "for now, not algo=ddpg_her"),
     (["algo=dqn", "env=cartpole", "env.obs=pixels", "model=cnn"], "CartPole-v1 (CartPoleEnv) is not one"),
     (["algo=gail", "env=inverted_pendulum", "env.obs=pixels", "model=cnn"], "for now, not algo=gail"),
     (["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.width=8"],
