@@ -98,7 +98,8 @@ class SAC:
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
         # The actor loss sees the critic after its step.
-        q_policy = self.critic(critic_obs if self.asymmetric else obs, action).min(0).values
+        q_input = critic_obs if self.asymmetric else obs  # what the critic reads for the actor's loss and Q-filter
+        q_policy = self.critic(q_input, action).min(0).values
         actor_loss = (alpha * log_prob - q_policy).mean()
         metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean(),
                    "entropy": -log_prob.detach().mean(), "alpha": alpha}
@@ -108,8 +109,8 @@ class SAC:
             mean_residual = self.actor(obs, deterministic=True)[0]  # (a residual policy's L2 is on its mean)
         if uses_bc(self, batch):  # BC clones (and the Q-filter judges) the policy's mean, not a sample of it
             mean_action = plus_base(mean_residual, batch.base_action)
-            q_mean = self.q_now(critic_obs if self.asymmetric else obs, mean_action)  # the critic's input
-        actor_step(self, actor_loss, batch, critic_obs if self.asymmetric else obs, mean_action, q_mean, metrics,
+            q_mean = self.q_now(q_input, mean_action)
+        actor_step(self, actor_loss, batch, q_input, mean_action, q_mean, metrics,
                    mean_residual if batch.base_action is not None else None)
         if self.cfg.autotune_alpha:
             alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()

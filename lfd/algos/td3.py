@@ -97,11 +97,13 @@ class TD3:
                 obs = join(self.encoder(frames), vector)
             residual = self.actor(obs)  # the action itself, without a base
             policy_action = plus_base(residual, batch.base_action)
-            q_policy = self.critic(critic_obs if self.asymmetric else obs, policy_action)[0]
+            # what the critic reads for the actor's loss and the Q-filter: the state where it is asymmetric,
+            # else mu's own input
+            q_input = critic_obs if self.asymmetric else obs
+            q_policy = self.critic(q_input, policy_action)[0]
             actor_loss = plus_aux_loss(self, -q_policy.mean(), obs, batch, metrics)  # algo.aux (asymmetric only)
-            # the Q-filter asks the critic, which reads the state where it is asymmetric, not mu's features
-            actor_step(self, actor_loss, batch, critic_obs if self.asymmetric else obs, policy_action, q_policy,
-                       metrics, residual if batch.base_action is not None else None)
+            actor_step(self, actor_loss, batch, q_input, policy_action, q_policy, metrics,
+                       residual if batch.base_action is not None else None)
             polyak_update(self.critic_target, self.critic, self.cfg.tau)
             polyak_update(self.actor_target, self.actor, self.cfg.tau)
             if self.encoder_target is not None:

@@ -157,23 +157,34 @@ def demo_storage(demos, spec, like: ReplayStorage | None = None) -> ReplayStorag
     as ``like``, the run's replay: for pixel demos uint8 frames shared between stacks (``like.frame_stack``:
     about one frame per transition, not float32 stacks), the state vectors where the run's replay keeps them
     (algo.asymmetric: the dataset must have recorded them) and proprio beside the frames."""
-    if demos.pixels:
-        return _pixel_demo_storage(demos, spec, like)
-    storage = ReplayStorage(len(demos), 1, spec.obs_shape, spec.stored_act_dim, spec.goal_dim)
-    obs_dim = int(np.prod(spec.obs_shape))
+    storage, observed = _pixel_demo_layout(demos, spec, like) if demos.pixels else _state_demo_layout(demos, spec)
     for sl in demos.episode_slices():
         for t in range(sl.start, sl.stop):
-            row = {"obs": demos.obs[t, :obs_dim][None], "next_obs": demos.next_obs[t, :obs_dim][None],
-                   "action": spec.to_stored_action(demos.actions[t])[None], "reward": demos.rewards[t:t + 1],
-                   "terminated": demos.terminations[t:t + 1]}
+            row = {**observed(t), "action": spec.to_stored_action(demos.actions[t]), "reward": demos.rewards[t],
+                   "terminated": demos.terminations[t]}
             if spec.goal_dim:
-                row["desired_goal"] = demos.obs[t, obs_dim:][None]
-                row["next_achieved_goal"] = demos.next_achieved_goal[t][None]
-            storage.add(row, np.array([t == sl.stop - 1]))
+                row["next_achieved_goal"] = demos.next_achieved_goal[t]
+            storage.add({k: np.asarray(v)[None] for k, v in row.items()}, np.array([t == sl.stop - 1]))
     return storage
 
 
-def _pixel_demo_storage(demos, spec, like: ReplayStorage | None) -> ReplayStorage:
+def _state_demo_layout(demos, spec):
+    """State demos: whole float observations; a goal env's policy input ends with the desired goal."""
+    storage = ReplayStorage(len(demos), 1, spec.obs_shape, spec.stored_act_dim, spec.goal_dim)
+    obs_dim = int(np.prod(spec.obs_shape))
+
+    def observed(t: int) -> dict:
+        row = {"obs": demos.obs[t, :obs_dim], "next_obs": demos.next_obs[t, :obs_dim]}
+        if spec.goal_dim:
+            row["desired_goal"] = demos.obs[t, obs_dim:]
+        return row
+
+    return storage, observed
+
+
+def _pixel_demo_layout(demos, spec, like: ReplayStorage | None):
+    """Pixel demos: uint8 frame stacks (shared as the run's replay shares them), the vectors beside them
+    (proprio, then the desired goal: lfd.data.demos.split_pixel_observations) and the critic's state."""
     frame_stack = like.frame_stack if like is not None else 0
     state_dim = like.fields["state"].shape[-1] if like is not None and "state" in like.fields else 0
     if state_dim and demos.state is None:
@@ -182,21 +193,19 @@ def _pixel_demo_storage(demos, spec, like: ReplayStorage | None) -> ReplayStorag
                        "(which records them now), or use algo.asymmetric=false")
     storage = ReplayStorage(len(demos), 1, spec.obs_shape, spec.stored_act_dim, spec.goal_dim, obs_dtype=np.uint8,
                             state_dim=state_dim, proprio_dim=spec.proprio_dim, frame_stack=frame_stack)
-    p = spec.proprio_dim  # demos.vectors: proprio, then the desired goal (lfd.data.demos.split_pixel_observations)
-    for sl in demos.episode_slices():
-        for t in range(sl.start, sl.stop):
-            row = {"obs": demos.obs[t][None], "next_obs": demos.next_obs[t][None],
-                   "action": spec.to_stored_action(demos.actions[t])[None], "reward": demos.rewards[t:t + 1],
-                   "terminated": demos.terminations[t:t + 1]}
-            if p:
-                row.update(proprio=demos.vectors[t, :p][None], next_proprio=demos.next_vectors[t, :p][None])
-            if spec.goal_dim:
-                row["desired_goal"] = demos.vectors[t, p:][None]
-                row["next_achieved_goal"] = demos.next_achieved_goal[t][None]
-            if state_dim:
-                row.update(state=demos.state[t][None], next_state=demos.next_state[t][None])
-            storage.add(row, np.array([t == sl.stop - 1]))
-    return storage
+    p = spec.proprio_dim
+
+    def observed(t: int) -> dict:
+        row = {"obs": demos.obs[t], "next_obs": demos.next_obs[t]}
+        if p:
+            row.update(proprio=demos.vectors[t, :p], next_proprio=demos.next_vectors[t, :p])
+        if spec.goal_dim:
+            row["desired_goal"] = demos.vectors[t, p:]
+        if state_dim:
+            row.update(state=demos.state[t], next_state=demos.next_state[t])
+        return row
+
+    return storage, observed
 
 
 def build_sampler(algo, storage: ReplayStorage, demos, spec, env, rng: np.random.Generator, device,

@@ -270,18 +270,14 @@ class PixelObservation(gym.Wrapper):
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         raw, info = self.env.reset(seed=seed, options=options)
-        self.state_observation = raw  # what a state expert acts on (lfd demos collect env.obs=pixels)
-        frame = self.render_frame()
-        for _ in range(self.frame_stack):
-            self._frames.append(frame)
-        obs, state = self._observation(raw)
+        obs, state = self.restart_from(raw)
         return obs, {**info, "state": state}
 
     def restart_from(self, raw):
-        """The observation and state after the simulator was put into a recorded state (a demo-state reset,
-        lfd.loops.demo_resets) whose own observation is ``raw``: one frame rendered there fills the stack, as
-        a reset fills it, so the episode's frames are those of the restored state."""
-        self.state_observation = raw
+        """The observation and state of an episode starting where the simulator is, whose own observation is
+        ``raw`` (a reset, or a demo-state reset: lfd.loops.demo_resets): one frame rendered there fills the
+        stack, so the episode's frames are those of its first state."""
+        self.state_observation = raw  # what a state expert acts on (lfd demos collect env.obs=pixels)
         frame = self.render_frame()
         for _ in range(self.frame_stack):
             self._frames.append(frame)

@@ -42,9 +42,8 @@ class DemoResets:
             if self.demos.raw_obs is not None:  # the goal: where this demonstration ended up
                 state["goal"] = self.demos.raw_obs["achieved_goal"][self.state_starts[e] + length]
             obs = restore_sim_state(envs.envs[i], state, elapsed_steps=0)
-            pixels = pixel_wrapper(envs.envs[i])
-            if pixels is not None:  # the frames of the restored state, and its state vector
-                obs, state_vector = pixels.restart_from(obs)
+            if self.demos.pixels:  # (pixel demos load only into pixel envs) the restored state's frames and vector
+                obs, state_vector = envs.envs[i].get_wrapper_attr("restart_from")(obs)
                 if info is not None and "state" in info:
                     info["state"][i] = state_vector
             if isinstance(next_obs, dict):
@@ -55,13 +54,3 @@ class DemoResets:
             self.count += 1
         return next_obs
 
-
-def pixel_wrapper(env):
-    """The env's PixelObservation wrapper (env.obs=pixels), or None."""
-    from lfd.envs.pixels import PixelObservation
-
-    while env is not None:
-        if isinstance(env, PixelObservation):
-            return env
-        env = getattr(env, "env", None)
-    return None

@@ -218,6 +218,12 @@ def metrics(run_dir: Path) -> list[dict]:
     return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
 
 
+def last_adr_ranges(run_dir: Path) -> dict:
+    """ADR's ranges as a run last logged them (its ``adr/...`` metrics), {} for a run without ADR."""
+    return next(({k: v for k, v in m.items() if k.startswith("adr/")} for m in reversed(metrics(run_dir))
+                 if any(k.startswith("adr/") for k in m)), {})
+
+
 def eval_curve(run_dir: Path, key: str = "eval/return") -> list[tuple[int, float, float]]:
     """(step, wall_time, value) of every evaluation."""
     return [(m["step"], m["wall_time"], m[key]) for m in metrics(run_dir) if key in m]

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, eval_curve, run_jobs, variant_runs, write_result  # noqa: E402
+from common import ROOT, eval_curve, last_adr_ranges, run_jobs, variant_runs, write_result  # noqa: E402
 
 # ADR's thresholds in return units (t_L, t_H), per env: near the top of what a trained policy gets.
 ADR_THRESHOLDS = {"cartpole": (300.0, 475.0), "hopper": (1000.0, 2500.0), "halfcheetah": (1500.0, 4000.0)}
@@ -87,11 +87,7 @@ def main() -> None:
                                for p in packer.values()])
             lo, hi = bootstrap_ci(values)
             rows[row] = {"iqm": iqm(values), "ci": [lo, hi], "per_seed": values.tolist()}
-        adr_ranges = {}
-        if v == "adr":
-            for seed, r in runs.items():
-                last = [json.loads(x) for x in (r / "metrics.jsonl").read_text().splitlines() if '"adr/' in x]
-                adr_ranges[seed] = {k: val for k, val in last[-1].items() if k.startswith("adr/")} if last else {}
+        adr_ranges = {seed: last_adr_ranges(r) for seed, r in runs.items()} if v == "adr" else {}
         results[v] = {"packer": rows, "grids": grids, "curves": {s: eval_curve(r) for s, r in runs.items()},
                       "adr_final_ranges": adr_ranges, "run_dirs": {s: str(r.relative_to(ROOT)) for s, r in runs.items()}}
         print(f"{v:8s} " + "  ".join(f"{row} {rows[row]['iqm']:.0f} [{rows[row]['ci'][0]:.0f}, {rows[row]['ci'][1]:.0f}]"

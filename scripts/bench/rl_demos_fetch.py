@@ -37,7 +37,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (  # noqa: E402
-    ROOT, collect_demos, fmt_row, metrics, run_jobs, train_sps, variant_report, write_result)
+    ROOT, collect_demos, fmt_row, last_adr_ranges, run_jobs, train_sps, variant_report, write_result)
 
 
 VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos", "algo.q_weight=1"],
@@ -117,8 +117,7 @@ def main() -> None:
         firsts = {seed: next((s for s, _, x in c if x >= 0.9), None) for seed, c in curves.items()}
         grids = {seed: robustness_grid(r, args["grid"], int(args.get("grid_episodes", 10)))
                  for seed, r in runs.items()} if args.get("grid") else {}
-        adr = {seed: next(({k: x for k, x in m.items() if k.startswith("adr/")} for m in reversed(metrics(r))
-                            if any(k.startswith("adr/") for k in m)), None) for seed, r in runs.items()}
+        adr = {seed: last_adr_ranges(r) for seed, r in runs.items()}
         results[v] = {"overrides": variant(v), "headline": headline, "first_step_at_0.9": firsts, "grids": grids,
                       "adr_ranges_last": adr if any(adr.values()) else {},
                       "train_sps_median": {seed: train_sps(r) for seed, r in runs.items()}, "curves": curves}

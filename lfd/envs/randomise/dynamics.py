@@ -20,10 +20,9 @@ once per parameter when a range reaches below such a partner. Classic-control en
 from __future__ import annotations
 
 import fnmatch
+import logging
 from dataclasses import dataclass
 from typing import Any, Optional
-
-import logging
 
 import gymnasium as gym
 import numpy as np
