@@ -109,7 +109,7 @@ def resolve_axis(axis: Axis, labels: dict[str, Param], fields: tuple[str, ...], 
     """The Param a grid axis sets: a label (its fields, names and mode), a field, or an alias of one."""
     if axis.name in labels:
         return Param(axis.name, labels[axis.name].fields, labels[axis.name].names, axis.low, axis.high,
-                     "add" if labels[axis.name].mode == "add" else "scale")
+                     "add" if labels[axis.name].mode == "add" else "scale", contact=labels[axis.name].contact)
     field = axis.name if axis.name in fields else ALIASES.get(axis.name)
     if field in fields:
         return Param(axis.name, (field,), None, axis.low, axis.high)
@@ -129,7 +129,7 @@ def check_disjoint(params: list[Param]) -> None:
 
 def describe(p: Param) -> dict:
     return {"label": p.label, "fields": list(p.fields), "names": None if p.names is None else list(p.names),
-            "low": p.low, "high": p.high, "mode": p.mode, "exclude": None if p.exclude is None else list(p.exclude)}
+            "low": p.low, "high": p.high, "mode": p.mode, "exclude": None if p.exclude is None else list(p.exclude), "contact": p.contact}
 
 
 # ------------------------------------------------------------------------------------ studies

@@ -271,6 +271,51 @@ def test_dynamics_on_an_env_with_no_known_constants_is_refused():
         Dynamics(gym.make("FrozenLake-v1"), parse_params({"m": [0.5, 1.5]}))
 
 
+def test_contact_own_makes_a_lowered_friction_the_contacts_friction_and_nominal_restores_priorities(caplog):
+    """contact: own raises object0's geom_priority while a sample is written, so MuJoCo takes the object's
+    friction for its contacts with the table and the fingers: 0.1x reaches them. The other contact
+    parameters come along (lfd says so once); apply(None) is the nominal model, priorities included."""
+    import mujoco
+
+    import lfd.envs.randomise.dynamics as dynamics
+    from lfd.envs.make import register_robotics
+
+    register_robotics()
+    dynamics._WARNED.clear()
+    spec = {"object_friction": {"field": "geom_friction", "names": ["object0"], "range": [0.1, 1.5], "contact": "own"}}
+    with caplog.at_level("WARNING", logger="lfd"):
+        env = RandomisedEnv(gym.make("FetchPickAndPlace-v4"), DR, parse_params(spec))
+    lines = [r.getMessage() for r in caplog.records]
+    assert not [m for m in lines if "larger friction of its two geoms" in m]  # nothing is masked now
+    assert [m for m in lines if "take their own condim, solref and solimp" in m and "robot0:" in m]
+    model, data = env.unwrapped.model, env.unwrapped.data
+    nominal_priority = model.geom_priority.copy()
+    env.reset(seed=0)
+    obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "object0")
+
+    def object_contact_friction():
+        mujoco.mj_forward(model, data)
+        return [c.friction[0] for c in data.contact[:data.ncon] if obj in (c.geom1, c.geom2)]
+
+    env.dynamics.apply(np.array([0.1]))
+    assert model.geom_priority[obj] > np.delete(model.geom_priority, obj).max()
+    assert object_contact_friction() and all(f == pytest.approx(0.1) for f in object_contact_friction())
+    env.dynamics.apply(np.array([0.6]))
+    assert all(f == pytest.approx(0.6) for f in object_contact_friction())
+    env.dynamics.apply(None)
+    np.testing.assert_array_equal(model.geom_priority, nominal_priority)
+    assert all(f == pytest.approx(1.0) for f in object_contact_friction())
+
+
+@pytest.mark.parametrize("entry, message", [
+    ({"field": "geom_friction", "range": [0.5, 1.5], "contact": "min"}, "contact must be max .* or own"),
+    ({"field": "body_mass", "range": [0.5, 1.5], "contact": "own"}, "contact=own applies to geom_friction"),
+])
+def test_bad_contact_settings_are_one_line_errors(entry, message):
+    with pytest.raises(LfdError, match=message):
+        parse_params({"p": entry})
+
+
 def test_lowering_one_geoms_friction_is_masked_by_mujocos_max_rule_and_lfd_says_so(caplog):
     """MuJoCo gives a contact the larger friction of its two geoms: FetchPickAndPlace's object at 0.1x
     still grips the table at 1.0. lfd warns (once per parameter) where a range lowers a geom's friction

@@ -13,7 +13,14 @@ finds Fetch's unnamed table geom. ``geom_friction`` is a geom's own coefficient:
 the element-wise larger friction of its two geoms (when their ``geom_priority`` is equal), so scaling one
 geom's friction below that of the geoms it touches does not change those contacts (Fetch's object0 and
 table0 at 1.0 against the fingers' 1.0: factors below 1 leave the grasp as it was). lfd logs a warning
-once per parameter when a range reaches below such a partner. Classic-control envs: their physical constants
+once per parameter when a range reaches below such a partner. ``contact: own`` on a friction parameter
+is the way out: lfd raises the touched geoms' ``geom_priority`` above every other geom's whenever it
+writes a sample, and MuJoCo then takes a contact's parameters from its higher-priority geom, so the
+sampled friction is the contact's. It takes all of them: those contacts' condim, solref and solimp become
+these geoms' own too (Fetch's object against the fingers: condim 3 instead of their 4), so the model
+differs from the nominal one even at a factor of 1; ``apply(None)`` restores the nominal priorities, and
+lfd logs once which partners' values it overrides. Two ``own`` geoms touching each other (object0 and
+table0) keep MuJoCo's rule between them: the larger of their two sampled frictions. Classic-control envs: their physical constants
 (CartPole's ``force_mag``, ``length``, ``masspole``, ...), with derived constants recomputed.
 """
 
@@ -43,6 +50,7 @@ MUJOCO_FIELDS = {
     "cam_pos": ("camera", False),
 }
 MODES = ("scale", "add", "log_uniform")
+CONTACTS = ("max", "own")  # whose parameters a friction parameter's contacts take: MuJoCo's rule, or its geoms' own
 PLURAL = {"body": "bodies", "dof": "dofs (by joint name)"}
 
 
@@ -67,6 +75,7 @@ class Param:
     high: float
     mode: str = "scale"
     exclude: Optional[tuple[float, float]] = None  # an inner interval never sampled (Packer's extreme ranges)
+    contact: str = "max"  # geom_friction only: "own" raises its geoms' priority (see the module's docstring)
 
     @property
     def nominal(self) -> float:
@@ -93,9 +102,10 @@ def parse_params(spec: dict[str, Any], where: str = "randomisation.params") -> l
             value = {"range": list(value)}
         if not isinstance(value, dict):
             raise LfdError(f"{key} must be [low, high] or {{field: ..., range: [low, high], ...}}, got {value!r}")
-        unknown = set(value) - {"field", "names", "range", "mode", "exclude"}
+        unknown = set(value) - {"field", "names", "range", "mode", "exclude", "contact"}
         if unknown:
-            raise LfdError(f"{key}: unknown entries {sorted(unknown)}; valid: field, names, range, mode, exclude")
+            raise LfdError(f"{key}: unknown entries {sorted(unknown)}; valid: field, names, range, mode, exclude, "
+                           "contact")
         fields = value.get("field", label)
         fields = tuple(fields) if isinstance(fields, (list, tuple)) else (str(fields),)
         names = value.get("names")
@@ -116,7 +126,13 @@ def parse_params(spec: dict[str, Any], where: str = "randomisation.params") -> l
             exclude = (float(exclude[0]), float(exclude[1]))
             if not low <= exclude[0] <= exclude[1] <= high:
                 raise LfdError(f"{key}.exclude {list(exclude)} must lie inside range [{low:g}, {high:g}]")
-        out.append(Param(label, fields, names, low, high, mode, exclude))
+        contact = str(value.get("contact", "max"))
+        if contact not in CONTACTS:
+            raise LfdError(f"{key}.contact must be max (MuJoCo's rule: a contact takes the larger friction of its two "
+                           f"geoms) or own (these geoms' friction governs their contacts), got '{contact}'")
+        if contact == "own" and "geom_friction" not in fields:
+            raise LfdError(f"{key}.contact=own applies to geom_friction parameters; this one sets {', '.join(fields)}")
+        out.append(Param(label, fields, names, low, high, mode, exclude, contact))
     return out
 
 
@@ -149,9 +165,11 @@ class Dynamics:
         self.mujoco = getattr(self.env, "model", None) is not None and hasattr(self.env.model, "body_mass")
         self.targets: list[list[tuple]] = []  # per param: (getter, field, index) per field
         self.nominal: dict[str, Any] = {}
+        self.own_contacts: Optional[np.ndarray] = None  # geoms whose parameters govern their contacts (contact: own)
         if self.mujoco:
             for p in params:
                 self.targets.append([self._mujoco_target(p, f) for f in p.fields])
+            self._raise_priorities()
         else:
             known = next((f for cls, f in _classic_fields().items() if isinstance(self.env, cls)), None)
             if known is None:
@@ -208,9 +226,38 @@ class Dynamics:
             index = np.asarray(hit)
         nominal = self.nominal[field] if index is None else self.nominal[field][index]
         self._check_sign(p, field, np.asarray(nominal), non_negative)
-        if field == "geom_friction" and index is not None:
+        if field == "geom_friction" and p.contact == "own":
+            own = np.arange(self.env.model.ngeom) if index is None else index
+            self.own_contacts = own if self.own_contacts is None else np.union1d(self.own_contacts, own)
+        elif field == "geom_friction" and index is not None:
             self._warn_if_friction_is_masked(p, index)
         return field, index
+
+    def _raise_priorities(self) -> None:
+        """contact: own: the priority its geoms get while a sample is written (above every other geom's), and
+        one line naming the partners whose condim, solref or solimp those contacts no longer take."""
+        if self.own_contacts is None:
+            return
+        model, own = self.env.model, self.own_contacts
+        self.nominal["geom_priority"] = np.array(model.geom_priority, copy=True)
+        self.raised_priority = int(self.nominal["geom_priority"].max()) + 1
+        others = np.setdiff1d(np.arange(model.ngeom), own)
+        collides = lambda o: any((model.geom_contype[o] & model.geom_conaffinity[g]) or  # noqa: E731
+                                 (model.geom_contype[g] & model.geom_conaffinity[o]) for g in own)
+        others = np.array([o for o in others if collides(o)], dtype=int)
+        differs = lambda field: np.array([not np.allclose(getattr(model, field)[o], getattr(model, field)[own])  # noqa: E731
+                                          for o in others], dtype=bool)
+        overridden = others[differs("geom_condim") | differs("geom_solref") | differs("geom_solimp")] \
+            if len(others) else others
+        key = ("contact-own", tuple(own.tolist()))
+        if len(overridden) and key not in _WARNED:
+            _WARNED.add(key)
+            bodies = _names(model, "body")
+            shown = sorted({bodies[int(model.geom_bodyid[i])] for i in overridden})
+            log.warning("randomisation contact: own: the contacts of %d geoms now take their own condim, solref and "
+                        "solimp too, where %d geoms they can touch had different ones (of bodies %s%s): the model differs "
+                        "from the nominal one even at factor 1", len(own), len(overridden), ", ".join(shown[:4]),
+                        ", ..." if len(shown) > 4 else "")
 
     def _warn_if_friction_is_masked(self, p: Param, index: np.ndarray) -> None:
         """MuJoCo's contact friction is the larger of the two geoms' (equal priority): lowering these geoms'
@@ -230,7 +277,8 @@ class Dynamics:
             _WARNED.add(p.label)
             log.warning("randomisation parameter '%s': MuJoCo gives a contact the larger friction of its two geoms, "
                         "so values below %.3g do not lower its contacts with %d geoms of friction >= %.3g (of bodies "
-                        "%s%s)", p.label, own, len(masking), own, ", ".join(shown[:4]), ", ..." if len(shown) > 4 else "")
+                        "%s%s); contact: own on it makes its friction its contacts'", p.label, own, len(masking), own,
+                        ", ".join(shown[:4]), ", ..." if len(shown) > 4 else "")
 
     def _check_sign(self, p: Param, field: str, nominal: np.ndarray, non_negative: bool) -> None:
         if not non_negative:
@@ -250,6 +298,8 @@ class Dynamics:
                     for field, index in targets:
                         base, sel = self.nominal[field], Ellipsis if index is None else index
                         written[field][sel] = base[sel] + v if p.mode == "add" else base[sel] * v
+                if self.own_contacts is not None:  # their own friction is their contacts' (contact: own)
+                    written["geom_priority"][self.own_contacts] = self.raised_priority
             for field, value in written.items():
                 self._write(field, value)
             import mujoco
