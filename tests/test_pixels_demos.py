@@ -60,6 +60,18 @@ def test_pixel_demos_record_the_state_vector_of_every_observation(reach_pixel_de
     assert "observation" not in demos.raw_obs  # the frames are not kept twice
 
 
+def test_pixel_demo_obs_and_next_obs_read_one_copy_of_each_episodes_frames(reach_pixel_demos):
+    _, demos, _ = reach_pixel_demos
+    n, frames = len(demos), demos.obs.frames
+    assert demos.next_obs.frames is frames and len(frames) == n + demos.num_episodes  # T + 1 rows an episode
+    assert frames.nbytes == (n + demos.num_episodes) * int(np.prod(SHAPE))
+    for sl in demos.episode_slices():  # next_obs[t] is obs[t + 1] within an episode, and the final one after
+        np.testing.assert_array_equal(demos.next_obs[sl.start:sl.stop - 1], demos.obs[sl.start + 1:sl.stop])
+    ends = [sl.stop - 1 for sl in demos.episode_slices()]
+    assert not np.array_equal(demos.next_obs[ends], demos.obs[ends])  # a real final frame, not a repeat
+    assert np.asarray(demos.obs, dtype=np.float32).shape == (n, *SHAPE)
+
+
 def test_the_pixel_demo_storage_returns_the_datasets_stacks_and_states_at_one_frame_per_transition(reach_pixel_demos):
     _, demos, env = reach_pixel_demos
     spec = EnvSpec.of(env)

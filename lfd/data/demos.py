@@ -11,7 +11,8 @@ acts: same size, camera, grayscale, frame stack and stacking at resets. (A ``vid
 Fetch's goal marker drawn; rebuilding stacks from them would match only some settings, so BC refuses
 them.) The observation space fixes the size, channels and stack; the dataset's description records the
 env.pixels settings it was collected with, and the camera (which no space shows) must match too. Each
-mismatch, and a state-only dataset, is one line. Frames stay uint8 here (:attr:`Demos.obs`), the vectors
+mismatch, and a state-only dataset, is one line. Frames stay uint8 here, once per observation (:attr:`Demos.obs`
+and :attr:`Demos.next_obs` are :class:`FrameRows` of one array), the vectors
 beside them float32 (:attr:`Demos.vectors`). Datasets collected since pixel demos feed off-policy replay also
 record each observation's state vector (the env's ``info["state"]``, infos' ``state_vector``): an asymmetric
 critic reads it on demo rows (:attr:`Demos.state`, :attr:`Demos.next_state`). The goal dict's frames are not
@@ -33,6 +34,39 @@ from lfd.envs.sim_state import has_states
 from lfd.errors import LfdError
 
 
+class FrameRows:
+    """The rows of one shared uint8 frame array, by index, read like an array: a pixel demo's ``obs`` and
+    ``next_obs`` are its episodes' observations without each episode's last and without its first, so
+    both read one copy of the frames (at 84x84 RGB stacks of 3, 64 KB a row: two copies of 100
+    PickAndPlace episodes were 0.64 GB). Indexing returns arrays; ``np.asarray`` makes a copy of all rows."""
+
+    def __init__(self, frames: np.ndarray, rows: np.ndarray):
+        self.frames, self.rows = frames, rows
+
+    @property
+    def shape(self) -> tuple:
+        return (len(self.rows), *self.frames.shape[1:])
+
+    @property
+    def dtype(self):
+        return self.frames.dtype
+
+    @property
+    def ndim(self) -> int:
+        return self.frames.ndim
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __getitem__(self, key):
+        first, rest = (key[0], key[1:]) if isinstance(key, tuple) else (key, ())
+        return self.frames[(self.rows[first], *rest)]
+
+    def __array__(self, dtype=None, copy=None):
+        out = self.frames[self.rows]
+        return out if dtype is None else out.astype(dtype)
+
+
 @dataclass
 class Demos:
     """Demonstration transitions, flattened across the chosen episodes (policy inputs as the
@@ -40,10 +74,10 @@ class Demos:
 
     dataset_id: str
     episode_ids: list
-    obs: np.ndarray  # (N, obs_dim): observation ++ desired goal for goal envs
+    obs: np.ndarray  # (N, obs_dim): observation ++ desired goal for goal envs (pixels: FrameRows (N, C, H, W))
     actions: np.ndarray  # (N, act_dim) or (N,) for discrete actions
     rewards: np.ndarray
-    next_obs: np.ndarray
+    next_obs: np.ndarray  # (pixels: FrameRows over the same frames as obs)
     terminations: np.ndarray
     truncations: np.ndarray
     episode_starts: np.ndarray  # index into the arrays where each episode begins
@@ -111,10 +145,11 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
     vectors, state_vectors = [], []
     n = 0
     for ep in eps:
-        if pixels:  # uint8 frames as they are; the vectors beside them (proprio, goal) in policy_input's order
+        if pixels:  # uint8 frames as they are, once (T + 1 rows); the vectors beside them (proprio, goal)
             frames, vector = split_pixel_observations(ep.observations)
-            obs.append(frames[:-1])
-            nxt.append(frames[1:])
+            first = sum(len(f) for f in obs)  # where this episode's frames start in the shared array
+            obs.append(frames)
+            nxt.append(np.arange(first + 1, first + len(frames)))
             vectors.append(vector)
         else:
             flat = policy_input(ep.observations)
@@ -137,8 +172,13 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
     dtype = np.uint8 if pixels else np.float32
     # every chosen episode recorded its state vectors, or none is used (datasets collected before they were)
     recorded = len(state_vectors) == len(eps) and len(eps) > 0
-    demos = Demos(dataset_id, ids, np.concatenate(obs).astype(dtype), np.concatenate(acts),
-                 np.concatenate(rews), np.concatenate(nxt).astype(dtype), np.concatenate(terms),
+    if pixels:  # obs and next_obs: rows of one frame array (FrameRows)
+        frames, next_rows = np.concatenate(obs), np.concatenate(nxt)
+        obs_rows, next_obs = FrameRows(frames, next_rows - 1), FrameRows(frames, next_rows)
+    else:
+        obs_rows, next_obs = np.concatenate(obs).astype(dtype), np.concatenate(nxt).astype(dtype)
+    demos = Demos(dataset_id, ids, obs_rows, np.concatenate(acts),
+                 np.concatenate(rews), next_obs, np.concatenate(terms),
                  np.concatenate(truncs), np.asarray(starts), np.concatenate(ach) if ach else None, cat(raw),
                  cat(states), np.concatenate([v[:-1] for v in vectors]) if pixels else None,
                  np.concatenate([v[1:] for v in vectors]) if pixels else None)
