@@ -192,6 +192,31 @@ def section_td3_hopper_peers(d: dict) -> list[str]:
                        f"{list(s['last_step'].values())} | {s['complete']} |")
     if "ratio_lfd_over_sb3" in d["summary"]:
         out.append(f"\nlfd / SB3: {fmt(d['summary']['ratio_lfd_over_sb3'])}")
+    return out + [""] + peer_curves(d["curves"])
+
+
+def peer_curves(curves: dict, every: int = 20_000) -> list[str]:
+    """Both sides' curves every ``every`` env steps: the IQM over the seeds evaluated at that step, with a
+    bootstrap 95% interval (lfd.report.stats), and how many seeds that is."""
+    sys.path.insert(0, str(ROOT))
+    from lfd.report.stats import bootstrap_ci, iqm
+
+    at = {side: {} for side in curves}  # side -> step -> [value per seed]
+    for side, per_seed in curves.items():
+        for r in per_seed.values():
+            for step, _, value in r["curve"]:
+                if step % every == 0:
+                    at[side].setdefault(step, []).append(value)
+    sides = [s for s in ("lfd", "sb3") if at.get(s)]
+    out = ["| env steps | " + " | ".join(f"{s}: IQM [95% CI] (seeds)" for s in sides) + " |",
+           "|---" * (len(sides) + 1) + "|"]
+    for step in sorted(set().union(*(at[s] for s in sides))):
+        cells = []
+        for s in sides:
+            v = at[s].get(step)
+            lo, hi = bootstrap_ci(v) if v else (0, 0)
+            cells.append(f"{iqm(v):.0f} [{lo:.0f}, {hi:.0f}] ({len(v)})" if v else "")
+        out.append(f"| {step // 1000}k | " + " | ".join(cells) + " |")
     return out
 
 
