@@ -57,6 +57,8 @@ REFERENCES = {
                  "hierarchy and the recurrent policy beat plain BC",
     "pixels_throughput-fetch_reach": "issue 17's ask: rendering and training rates from pixels against the state",
     "pixels_throughput-inverted_pendulum": "issue 17's ask: rendering and training rates from pixels against the state",
+    "friction_contact": "MuJoCo's documentation: with equal geom priorities a contact takes the larger friction "
+                        "of its two geoms; with `contact: own` the object's sampled friction should be its contacts'",
     "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe. MuJoCo gives "
                          "a contact the larger friction of its two geoms, so friction factors below 1 on object0 "
                          "(and table0) leave their contacts with the 1.0-friction fingers and object unchanged",
@@ -379,7 +381,21 @@ def section_hbc_table(d: dict) -> list[str]:
     return out
 
 
+def section_friction_contact(d: dict) -> list[str]:
+    out = [f"lfd's scripted expert, {d['episodes']} episodes per cell on fixed seeds; the object's friction factor "
+           "against the friction MuJoCo gave its contacts (median over contact steps) and the expert's success:", "",
+           "| env | factor | max rule: contact friction | max rule: success | contact own: contact friction | "
+           "contact own: success |", "|---|---|---|---|---|---|"]
+    for env_id, modes in d["cells"].items():
+        for factor in modes["max"]:
+            m, o = modes["max"][factor], modes["own"][factor]
+            out.append(f"| {env_id} | {factor} | {fmt(m['contact_friction_median'])} | {fmt(m['success'])} | "
+                       f"{fmt(o['contact_friction_median'])} | {fmt(o['success'])} |")
+    return out
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
+            "friction_contact": section_friction_contact,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
             "rl_demos_fetch_lam": section_variants, "rl_demos_fetch_ablations2": section_variants,
