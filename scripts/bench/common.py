@@ -114,6 +114,23 @@ def lfd_eval(path: Path, episodes, environ: dict | None = None, extra: list[str]
         return json.loads(written.read_text())
 
 
+def baseline_return(env_name: str, kind: str, episodes: int, seed: int) -> float:
+    """Mean return of the random policy or the scripted expert on the evaluation seeds."""
+    import yaml
+    from omegaconf import OmegaConf
+
+    sys.path.insert(0, str(ROOT))
+    from lfd.envs.experts import RandomExpert, ScriptedExpert
+    from lfd.envs.make import make_env
+    from lfd.loops.base import EVAL_SEED_OFFSET
+    from lfd.runs.evaluate import evaluate
+
+    env_id = yaml.safe_load((ROOT / "conf" / "env" / f"{env_name}.yaml").read_text())["id"]
+    env = make_env(OmegaConf.create({"id": env_id, "kwargs": {}, "max_episode_steps": None}))
+    actor = ScriptedExpert(env_id) if kind == "scripted" else RandomExpert(env.action_space, seed)
+    return float(evaluate(actor, env, episodes, seed + EVAL_SEED_OFFSET)["return_mean"])
+
+
 def collect_demos(overrides: list[str], environ: dict, reuse_existing: bool = False) -> None:
     """`lfd demos collect <overrides>` into the Minari root ``environ`` names; with ``reuse_existing``,
     a dataset already there (from an earlier run of the same benchmark) is kept."""

@@ -24,8 +24,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bc_table import baseline_return, lfd_eval  # noqa: E402
-from common import ROOT, best_checkpoint, collect_demos, eval_curve, run_lfd, write_result  # noqa: E402
+from common import (ROOT, baseline_return, best_checkpoint, collect_demos, eval_curve, lfd_eval, run_lfd,  # noqa: E402
+                    write_result)
 
 
 def main() -> None:

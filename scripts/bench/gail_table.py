@@ -2,8 +2,8 @@
 
     python scripts/bench/gail_table.py [envs=cartpole,acrobot,mountain_car] [trajectories=1,4,7,10]
         [algo=gail] [steps=cartpole:30000,acrobot:50000,mountain_car:100000,pendulum:20000]
-        [eval_episodes=10] [seeds=0,1,2] [any other lfd train override, e.g. reward.discriminator.reward_form=gail,
-        or algo=dqn reward=imitation for GAIL's reward on DQN]
+        [eval_episodes=10] [seeds=0,1,2] [name=gail_table] [any other lfd train override, e.g.
+        reward.discriminator.reward_form=gail, or algo=dqn reward=imitation for GAIL's reward on DQN]
 
 Scaled return: 0 = a uniformly random policy, 1 = the scripted expert, both on the evaluation
 seeds. Each run is `lfd train algo=<algo> demos=<env>/scripted-v0 demos.episodes=<n>`; the paper
@@ -18,36 +18,37 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bc_table import baseline_return  # noqa: E402
-from common import ROOT, collect_demos, eval_curve, fmt_row, run_jobs, seed_report, write_result  # noqa: E402
+from common import (ROOT, baseline_return, collect_demos, eval_curve, fmt_row, run_jobs, seed_report,  # noqa: E402
+                    write_result)
 
 DEFAULT_STEPS = {"cartpole": 30_000, "acrobot": 50_000, "mountain_car": 100_000, "pendulum": 20_000}
 
 
-def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
-    envs = args.get("envs", "cartpole,acrobot,mountain_car").split(",")
-    sizes = [int(x) for x in args.get("trajectories", "1,4,7,10").split(",")]
-    algo, evals = args.get("algo", "gail"), int(args.get("eval_episodes", 10))
-    seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
-    steps = dict(DEFAULT_STEPS)
-    if "steps" in args:
-        steps.update({k: int(v) for k, v in (kv.split(":") for kv in args["steps"].split(","))})
-    own = ("envs", "trajectories", "algo", "steps", "eval_episodes", "seeds")
-    extra = [f"{k}={v}" for k, v in args.items() if k not in own]  # passed to lfd train (e.g. reward=imitation)
+def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, seeds: list[int], evals: int,
+                    extra: list[str], name: str, experts: dict | None = None) -> dict:
+    """Each env's scaled-return rows over demo counts and seeds: ``lfd train algo=<algo>`` on the first n
+    episodes of one dataset per env, headline by ``lfd report`` (IQM of each seed's last 3 evaluations).
+    ``experts``: env -> (``lfd demos collect`` source overrides, the expert's return on the evaluation
+    seeds); by default lfd's scripted expert. Writes bench/results/<name>-<stamp>.json."""
     table, jobs = {}, {}
-    work = ROOT / "bench" / "work" / f"gail_table-{algo}"
+    model = [] if any(e.startswith("model=") for e in extra) else ["model=mlp_small"]  # the tables' default net
+    work = ROOT / "bench" / "work" / name
     environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
     for env in envs:
-        collect_demos([f"env={env}", f"episodes={max(sizes)}", "success_only=false"], environ, reuse_existing=True)
+        source, expert = (experts or {}).get(env, (["expert=scripted"], None))
+        # a scripted expert's dataset is kept from an earlier run of this table; a checkpoint's is made anew
+        collect_demos([f"env={env}", *source, f"episodes={max(sizes)}", "success_only=false",
+                       f"dataset={env}/expert-v0"], environ, reuse_existing=source == ["expert=scripted"])
         # expert and random returns on the evaluation seeds of seed 0 (the scale; one number per env)
-        expert, rand = baseline_return(env, "scripted", evals, 0), baseline_return(env, "random", evals, 0)
-        table[env] = {"expert_return": expert, "random_return": rand, "steps": steps[env], "rows": {}}
+        expert = baseline_return(env, "scripted", evals, 0) if expert is None else expert
+        rand = baseline_return(env, "random", evals, 0)
+        table[env] = {"expert_return": expert, "random_return": rand, "steps": steps[env], "source": source,
+                      "rows": {}}
         for n in sizes:
             for seed in seeds:
                 jobs[f"{env}/{n}/s{seed}"] = [
-                    f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/scripted-v0", f"demos.episodes={n}",
-                    "model=mlp_small", f"trainer.total_steps={steps[env]}", f"trainer.eval_every={steps[env] // 10}",
+                    f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/expert-v0", f"demos.episodes={n}",
+                    *model, f"trainer.total_steps={steps[env]}", f"trainer.eval_every={steps[env] // 10}",
                     f"trainer.eval_episodes={evals}", *extra]
     done = run_jobs(jobs, work / time.strftime("%Y%m%d-%H%M%S"), environ)
     for env in envs:
@@ -66,7 +67,23 @@ def main() -> None:
                   f"[{scale(headline['iqm_ci_low']):.2f}, {scale(headline['iqm_ci_high']):.2f}]; return "
                   f"{fmt_row(headline)}", flush=True)
         print(f"{env}: expert {expert:.1f}, random {rand:.1f}", flush=True)
-    write_result("gail_table", {"algo": algo, "seeds": seeds, "extra": extra, "table": table})
+    result = {"algo": algo, "seeds": seeds, "extra": extra, "table": table}
+    write_result(name, result)
+    return result
+
+
+def main() -> None:
+    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    envs = args.get("envs", "cartpole,acrobot,mountain_car").split(",")
+    sizes = [int(x) for x in args.get("trajectories", "1,4,7,10").split(",")]
+    algo, evals = args.get("algo", "gail"), int(args.get("eval_episodes", 10))
+    seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
+    steps = dict(DEFAULT_STEPS)
+    if "steps" in args:
+        steps.update({k: int(v) for k, v in (kv.split(":") for kv in args["steps"].split(","))})
+    own = ("envs", "trajectories", "algo", "steps", "eval_episodes", "seeds", "name")
+    extra = [f"{k}={v}" for k, v in args.items() if k not in own]  # passed to lfd train (e.g. reward=imitation)
+    imitation_table(algo, envs, sizes, steps, seeds, evals, extra, args.get("name", "gail_table"))
 
 
 if __name__ == "__main__":

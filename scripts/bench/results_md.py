@@ -33,6 +33,8 @@ REFERENCES = {
                                  "(no demos) fails PickAndPlace in their budgets",
     "dqfd_classic": "Hester et al. (2018) report DQfD ahead of DQN early in training on Atari (no classic-control "
                     "numbers): here, steps to within 10% of the scripted expert",
+    "bc_table": "Ho & Ermon (2016): GAIL beats BC at few trajectories; BC nears the expert as trajectories grow "
+                "(their MuJoCo rows at 4 / 25 trajectories: Hopper 0.01 / 0.95, HalfCheetah -0.04 / 0.84)",
     "gail_table": "Ho & Ermon (2016): GAIL reaches about the expert (1.0 scaled) on CartPole, Acrobot, MountainCar "
                   "(1-10 trajectories, TRPO, far more env steps)",
     "td3_hopper_peers": "CleanRL TD3 Hopper-v4 about 3,100 at 1M steps; Fujimoto et al. (2018) about 3,500 at 1M",
@@ -400,7 +402,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
             "rl_demos_fetch_lam": section_variants, "rl_demos_fetch_ablations2": section_variants,
             "dqfd_classic": section_dqfd_classic,
-            "gail_table": section_gail_table, "td3_hopper_peers": section_td3_hopper_peers,
+            "gail_table": section_gail_table, "bc_table": section_gail_table, "td3_hopper_peers": section_td3_hopper_peers,
             "config_throughput": section_config_throughput, "headline": section_headline,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
