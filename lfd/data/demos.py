@@ -169,14 +169,13 @@ def load_demos(dataset_id: str, env: gym.Env, episodes: Optional[int] = None, se
         if ep.infos and STATE_VECTOR_KEY in ep.infos:
             state_vectors.append(np.asarray(ep.infos[STATE_VECTOR_KEY], dtype=np.float32))
     cat = lambda items: {k: np.concatenate([i[k] for i in items]) for k in items[0]} if items else None  # noqa: E731
-    dtype = np.uint8 if pixels else np.float32
     # every chosen episode recorded its state vectors, or none is used (datasets collected before they were)
     recorded = len(state_vectors) == len(eps) and len(eps) > 0
     if pixels:  # obs and next_obs: rows of one frame array (FrameRows)
         frames, next_rows = np.concatenate(obs), np.concatenate(nxt)
         obs_rows, next_obs = FrameRows(frames, next_rows - 1), FrameRows(frames, next_rows)
     else:
-        obs_rows, next_obs = np.concatenate(obs).astype(dtype), np.concatenate(nxt).astype(dtype)
+        obs_rows, next_obs = np.concatenate(obs).astype(np.float32), np.concatenate(nxt).astype(np.float32)
     demos = Demos(dataset_id, ids, obs_rows, np.concatenate(acts),
                  np.concatenate(rews), next_obs, np.concatenate(terms),
                  np.concatenate(truncs), np.asarray(starts), np.concatenate(ach) if ach else None, cat(raw),

@@ -33,9 +33,10 @@ def main() -> None:
     evals, updates = int(args.get("eval_episodes", 10)), int(args.get("updates", 10_000))
     experts = None
     if "expert" in args:  # a trained checkpoint: its own return on the evaluation seeds is the scale's 1
+        if len(envs) != 1:
+            raise SystemExit(f"expert=<run dir> is one env's expert; give one env, not envs={','.join(envs)}")
         path = Path(args["expert"])
-        experts = {env: (["expert=checkpoint", f"expert.path={path}"], lfd_eval(path, evals)["return_mean"])
-                   for env in envs}
+        experts = {envs[0]: (["expert=checkpoint", f"expert.path={path}"], lfd_eval(path, evals)["return_mean"])}
     own = ("envs", "trajectories", "seeds", "eval_episodes", "updates", "expert")
     extra = [f"{k}={v}" for k, v in args.items() if k not in own]  # passed to lfd train (e.g. model=mlp)
     imitation_table("bc", envs, sizes, {env: updates for env in envs}, seeds, evals, extra, "bc_table", experts)

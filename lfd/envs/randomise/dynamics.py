@@ -156,6 +156,13 @@ def _names(model, kind: str) -> list[str]:
     return out
 
 
+def _bodies_of(model, geoms: np.ndarray, shown: int = 4) -> str:
+    """The bodies these geoms belong to, sorted, the first ``shown`` named (the warnings' partner list)."""
+    bodies = _names(model, "body")
+    names = sorted({bodies[int(model.geom_bodyid[i])] for i in geoms})
+    return ", ".join(names[:shown]) + (", ..." if len(names) > shown else "")
+
+
 class Dynamics:
     """Writes sampled parameter values into one env's simulator; ``apply(None)`` restores the nominal model."""
 
@@ -169,7 +176,7 @@ class Dynamics:
         if self.mujoco:
             for p in params:
                 self.targets.append([self._mujoco_target(p, f) for f in p.fields])
-            self._raise_priorities()
+            self._prepare_own_contacts()
         else:
             known = next((f for cls, f in _classic_fields().items() if isinstance(self.env, cls)), None)
             if known is None:
@@ -233,7 +240,7 @@ class Dynamics:
             self._warn_if_friction_is_masked(p, index)
         return field, index
 
-    def _raise_priorities(self) -> None:
+    def _prepare_own_contacts(self) -> None:
         """contact: own: the priority its geoms get while a sample is written (above every other geom's), and
         one line naming the partners whose condim, solref or solimp those contacts no longer take."""
         if self.own_contacts is None:
@@ -247,17 +254,13 @@ class Dynamics:
         others = np.array([o for o in others if collides(o)], dtype=int)
         differs = lambda field: np.array([not np.allclose(getattr(model, field)[o], getattr(model, field)[own])  # noqa: E731
                                           for o in others], dtype=bool)
-        overridden = others[differs("geom_condim") | differs("geom_solref") | differs("geom_solimp")] \
-            if len(others) else others
+        overridden = others[differs("geom_condim") | differs("geom_solref") | differs("geom_solimp")]
         key = ("contact-own", tuple(own.tolist()))
         if len(overridden) and key not in _WARNED:
             _WARNED.add(key)
-            bodies = _names(model, "body")
-            shown = sorted({bodies[int(model.geom_bodyid[i])] for i in overridden})
             log.warning("randomisation contact: own: the contacts of %d geoms now take their own condim, solref and "
-                        "solimp too, where %d geoms they can touch had different ones (of bodies %s%s): the model differs "
-                        "from the nominal one even at factor 1", len(own), len(overridden), ", ".join(shown[:4]),
-                        ", ..." if len(shown) > 4 else "")
+                        "solimp too, where %d geoms they can touch had different ones (of bodies %s): the model differs "
+                        "from the nominal one even at factor 1", len(own), len(overridden), _bodies_of(model, overridden))
 
     def _warn_if_friction_is_masked(self, p: Param, index: np.ndarray) -> None:
         """MuJoCo's contact friction is the larger of the two geoms' (equal priority): lowering these geoms'
@@ -272,13 +275,11 @@ class Dynamics:
         masking = others[(model.geom_priority[others] >= int(np.max(model.geom_priority[index])))
                          & (model.geom_friction[others, 0] >= own)]
         if len(masking):
-            bodies = _names(model, "body")
-            shown = sorted({bodies[int(model.geom_bodyid[i])] for i in masking})
             _WARNED.add(p.label)
             log.warning("randomisation parameter '%s': MuJoCo gives a contact the larger friction of its two geoms, "
                         "so values below %.3g do not lower its contacts with %d geoms of friction >= %.3g (of bodies "
-                        "%s%s); contact: own on it makes its friction its contacts'", p.label, own, len(masking), own,
-                        ", ".join(shown[:4]), ", ..." if len(shown) > 4 else "")
+                        "%s); contact: own on it makes its friction its contacts'", p.label, own, len(masking), own,
+                        _bodies_of(model, masking))
 
     def _check_sign(self, p: Param, field: str, nominal: np.ndarray, non_negative: bool) -> None:
         if not non_negative:
