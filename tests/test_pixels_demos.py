@@ -72,6 +72,23 @@ def test_pixel_demo_obs_and_next_obs_read_one_copy_of_each_episodes_frames(reach
     assert np.asarray(demos.obs, dtype=np.float32).shape == (n, *SHAPE)
 
 
+def test_bcs_train_and_held_out_splits_index_the_demos_frames_without_copying_them(reach_pixel_demos):
+    from lfd.data.supervised import split_episodes
+
+    _, demos, env = reach_pixel_demos
+    train, held = split_episodes(demos, EnvSpec.of(env), 0.5, np.random.default_rng(0), 1)  # one episode each
+    assert train.obs.frames is demos.obs.frames and held.obs.frames is demos.obs.frames
+    first, second = demos.episode_slices()
+    starts = {int(train.obs.rows[0]), int(held.obs.rows[0])}
+    assert starts == {int(demos.obs.rows[first.start]), int(demos.obs.rows[second.start])}  # one episode each
+    for part in (train, held):  # each split reads exactly its episode's rows, in order
+        sl = first if part.obs.rows[0] == demos.obs.rows[first.start] else second
+        np.testing.assert_array_equal(np.asarray(part.obs), demos.obs[sl])
+        np.testing.assert_array_equal(part.vectors, demos.vectors[sl])
+    batch = train.batch(np.array([0, len(train) - 1]))
+    assert batch.obs.dtype == torch.float32 and batch.obs.shape[0] == 2
+
+
 def test_the_pixel_demo_storage_returns_the_datasets_stacks_and_states_at_one_frame_per_transition(reach_pixel_demos):
     _, demos, env = reach_pixel_demos
     spec = EnvSpec.of(env)

@@ -6,8 +6,8 @@ episode, padded at the start by repeating the first observation. :class:`Subgoal
 adds each step's future observations: the subgoal ``horizon`` steps ahead and a goal j <= horizon
 steps ahead, both clipped at the episode's last stored observation.
 
-Pixel data (``vectors`` given: BC from pixel demos) keeps the frames uint8 (N, C, H, W) and the vectors beside
-them (N, v) float32; a batch casts only its rows to float, as the policy input (frames, or [frames flattened,
+Pixel data (``vectors`` given: BC from pixel demos) keeps the frames uint8 (N, C, H, W), as row indices into
+the demos' one copy of them (:class:`lfd.data.demos.FrameRows`), and the vectors beside them (N, v) float32; a batch casts only its rows to float, as the policy input (frames, or [frames flattened,
 vectors]: lfd.envs.make.policy_input's layout).
 """
 
@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+
+from lfd.data.demos import FrameRows
 
 
 @dataclass
@@ -35,7 +37,12 @@ class SupervisedData:
     def __init__(self, obs: np.ndarray, actions: np.ndarray, episode_starts: np.ndarray, window: int = 1,
                  vectors: np.ndarray | None = None):
         self.vectors = None if vectors is None else np.asarray(vectors, dtype=np.float32)
-        self.obs = np.asarray(obs, dtype=np.uint8 if self.vectors is not None else np.float32)
+        if isinstance(obs, FrameRows):  # pixel demos' frames stay shared: a batch copies only its rows
+            if obs.dtype != np.uint8:
+                raise TypeError(f"pixel frames are stored as uint8, not {obs.dtype}")
+            self.obs = obs
+        else:
+            self.obs = np.asarray(obs, dtype=np.uint8 if self.vectors is not None else np.float32)
         self.actions = np.asarray(actions, dtype=np.float32)
         self.window = window
         # For each step, the index of its episode's first step (windows stop there).
@@ -126,7 +133,10 @@ def split_episodes(demos, spec, holdout_fraction: float, rng: np.random.Generato
     def take(ids):
         if not ids:
             return None
-        obs = np.concatenate([demos.obs[slices[i]] for i in ids])
+        if isinstance(demos.obs, FrameRows):  # pixels: the split's rows index the demos' one copy of the frames
+            obs = FrameRows(demos.obs.frames, np.concatenate([demos.obs.rows[slices[i]] for i in ids]))
+        else:
+            obs = np.concatenate([demos.obs[slices[i]] for i in ids])
         act = np.concatenate([demos.actions[slices[i]] for i in ids])
         starts = np.cumsum([0] + [slices[i].stop - slices[i].start for i in ids[:-1]])
         if horizon is not None:
