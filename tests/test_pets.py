@@ -92,10 +92,9 @@ def test_batched_members_equal_a_loop_over_members_and_each_particle_uses_its_ow
     torch.testing.assert_close(reward_mean, expected[:, -1], rtol=1e-4, atol=1e-4)
 
 
-@pytest.mark.parametrize("propagation", ["ts1", "tsinf"])
-def test_trajectory_sampling_shapes_and_tsinf_keeps_one_member_per_particle(propagation, monkeypatch):
+def test_ts1_draws_a_new_member_for_every_particle_at_every_step(monkeypatch):
     torch.manual_seed(0)
-    model = pendulum_model(propagation=propagation)
+    model = pendulum_model(propagation="ts1")
     seen = []
     original = model.propagate
 
@@ -107,9 +106,29 @@ def test_trajectory_sampling_shapes_and_tsinf_keeps_one_member_per_particle(prop
     plans = torch.rand(6, 8, 1) * 4 - 2
     states, rewards = model.rollout_batch(np.zeros(3), plans, particles=10)
     assert states.shape == (6, 10, 9, 3) and rewards.shape == (6, 10, 8) and len(seen) == 8
-    same = [torch.equal(seen[0], later) for later in seen[1:]]
-    assert all(same) if propagation == "tsinf" else not any(same)
+    assert not any(torch.equal(seen[0], later) for later in seen[1:])
     torch.testing.assert_close(states[:, :, 0], torch.zeros(6, 10, 3))
+
+
+def test_tsinf_rolls_each_particle_through_its_one_member_exactly_as_stepwise_propagation_would():
+    """TSinf's grouped rollout (grouped by elite once, for all steps) against :meth:`propagate` step by
+    step with the rollout's own assignment and the same random draws: the same states and rewards."""
+    torch.manual_seed(0)
+    model = pendulum_model(propagation="tsinf")
+    model.fit(*synthetic_transitions(200, seed=0))
+    plans = torch.rand(6, 8, 1) * 4 - 2  # 6 x 7 = 42 rows: not a multiple of the 5 elites (dummy rows)
+    states, rewards = model.rollout_batch(np.zeros(3), plans, particles=7, generator=torch.Generator().manual_seed(3))
+    assert states.shape == (6, 7, 9, 3) and rewards.shape == (6, 7, 8)
+    generator = torch.Generator().manual_seed(3)
+    assignment = model.new_assignment(42, generator)
+    assert torch.equal(assignment, model.assignment)  # the one assignment of the whole rollout
+    state, actions = torch.zeros(42, 3), plans.repeat_interleave(7, 0)
+    for t in range(8):
+        with torch.no_grad():
+            state, reward = model.propagate(state, actions[:, t], assignment, generator)
+        torch.testing.assert_close(states[:, :, t + 1].reshape(42, 3), state)
+        torch.testing.assert_close(rewards[:, :, t].reshape(42), reward)
+    assert states[:, :, 1:].std() > 0  # particles spread: the noise was drawn
 
 
 def test_the_deterministic_mlp_has_the_same_interface():

@@ -194,43 +194,68 @@ class LearnedDynamics(Dynamics):
 
         Rows are grouped by elite into one (E, R / E, in) batch (padded with a dummy row where R is not
         a multiple of E), so each row runs through only its own member, all in one batched forward."""
-        rows, elites = len(states), self.elite_count
+        rows = len(states)
+        index = self._group_index(assignment)
+        grouped = self._grouped(torch.cat([states, actions], -1), index)  # (E, per_member, in)
+        delta, reward = self._grouped_step(grouped, self._elite_weights(), generator, sample_reward)
+        out = self._ungrouped(torch.cat([delta, reward], -1), index, rows)
+        return states + out[:, :-1], out[:, -1]
+
+    def _group_index(self, assignment: torch.Tensor) -> torch.Tensor:
+        """(E, per_member) row numbers, each elite's rows in order, padded with the dummy row ``R``."""
+        rows, elites = len(assignment), self.elite_count
         per_member = -(-rows // elites)
-        # order rows by member; pad each member's group to per_member with the dummy row `rows`
         sorted_rows = torch.argsort(assignment, stable=True)
         counts = torch.bincount(assignment, minlength=elites)
         slot = torch.arange(rows) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
         index = torch.full((elites, per_member), rows, dtype=torch.long)
         index[assignment[sorted_rows], slot] = sorted_rows
-        inputs = torch.cat([states, actions], -1)
-        inputs = torch.cat([inputs, inputs[:1]], 0)[index]  # (E, per_member, in)
-        net_in = self.input_norm(inputs)
-        mean, logvar = self._elite_forward(net_in)
+        return index
+
+    @staticmethod
+    def _grouped(x: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """Rows (R, ...) to groups (E, per_member, ...); the dummy row repeats row 0 (its results are dropped)."""
+        return torch.cat([x, x[:1]], 0)[index]
+
+    @staticmethod
+    def _ungrouped(x: torch.Tensor, index: torch.Tensor, rows: int) -> torch.Tensor:
+        """Groups (E, per_member, ...) back to rows (R, ...), the dummy row dropped."""
+        out = torch.empty(rows + 1, *x.shape[2:])
+        out[index.reshape(-1)] = x.reshape(-1, *x.shape[2:])
+        return out[:rows]
+
+    def _elite_weights(self) -> dict:
+        """The elites' slices of the ensemble's weights (indexing copies them: a rollout takes them once)."""
+        elites = self.elites
+        weights = {"layers": [(layer.bias[elites], layer.weight[elites]) for layer in self.net.hidden],
+                   "head": (self.net.head.bias[elites], self.net.head.weight[elites])}
+        if self.probabilistic:
+            weights["logvar_bounds"] = (self.net.max_logvar[elites], self.net.min_logvar[elites])
+        return weights
+
+    def _grouped_step(self, inputs: torch.Tensor, weights: dict, generator: torch.Generator | None,
+                      sample_reward: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Grouped (s, a) rows (E, B, in) through their elites: (delta sampled, r) in env units, (E, B, n), (E, B, 1)."""
+        mean, logvar = self._elite_forward(self.input_norm(inputs), weights)
         std = self.target_norm.std
         mean = mean * std + self.target_norm.mean
-        if logvar is not None:
-            noise = torch.randn(mean.shape, generator=generator)
-            sampled = mean + torch.exp(0.5 * logvar) * std * noise
-            delta = sampled[..., :-1]
-            reward = sampled[..., -1:] if sample_reward else mean[..., -1:]
-        else:
-            delta, reward = mean[..., :-1], mean[..., -1:]
-        out = torch.empty(rows + 1, self.state_size + 1)
-        out[index.reshape(-1)] = torch.cat([delta, reward], -1).reshape(-1, self.state_size + 1)
-        out = out[:rows]
-        return states + out[:, :-1], out[:, -1]
+        if logvar is None:
+            return mean[..., :-1], mean[..., -1:]
+        noise = torch.randn(mean.shape, generator=generator)
+        sampled = mean + torch.exp(0.5 * logvar) * std * noise
+        return sampled[..., :-1], sampled[..., -1:] if sample_reward else mean[..., -1:]
 
-    def _elite_forward(self, x: torch.Tensor):
-        """The elites' forward on (E, B, in): the full ensemble's weights, sliced to the elites."""
-        elites = self.elites
-        for layer in self.net.hidden:
-            x = F.silu(torch.baddbmm(layer.bias[elites], x, layer.weight[elites]))
-        out = torch.baddbmm(self.net.head.bias[elites], x, self.net.head.weight[elites])
+    def _elite_forward(self, x: torch.Tensor, weights: dict):
+        """The elites' forward on (E, B, in) with :meth:`_elite_weights`' slices."""
+        for bias, weight in weights["layers"]:
+            x = F.silu(torch.baddbmm(bias, x, weight))
+        bias, weight = weights["head"]
+        out = torch.baddbmm(bias, x, weight)
         if not self.probabilistic:
             return out, None
         n = self.net.outputs
         mean, raw = out[..., :n], out[..., n:]
-        hi, lo = self.net.max_logvar[elites], self.net.min_logvar[elites]
+        hi, lo = weights["logvar_bounds"]
         logvar = hi - F.softplus(hi - raw)
         return mean, lo + F.softplus(logvar - lo)
 
@@ -239,22 +264,44 @@ class LearnedDynamics(Dynamics):
                       generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Every candidate plan (C, T, m), ``particles`` particles each, from x0: states (C, P, T + 1, n)
         and learned rewards (C, P, T). TSinf keeps ``self.assignment`` for the whole rollout; TS1 draws
-        a new one every step (``self.assignment`` is then the last step's)."""
+        a new one every step (``self.assignment`` is then the last step's).
+
+        TSinf's particles keep their elite, so the rollout stays grouped by elite from the first step to
+        the last (one grouping, one ungrouping, the elites' weights sliced once); TS1 regroups every step
+        (:meth:`propagate`). Both draw the same noise in the same order, so they agree on one assignment."""
         candidates, steps, _ = plans.shape
         rows = candidates * particles
         state = torch.as_tensor(x0, dtype=torch.float32).expand(rows, -1)
         actions = plans.repeat_interleave(particles, 0)  # row = candidate * P + particle
-        states, rewards = [state], []
         assignment = self.new_assignment(rows, generator)
-        for t in range(steps):
-            if self.propagation == "ts1" and t > 0:
-                assignment = self.new_assignment(rows, generator)
-            state, reward = self.propagate(state, actions[:, t], assignment, generator)
-            states.append(state)
-            rewards.append(reward)
+        if self.propagation == "tsinf":
+            states, rewards = self._rollout_grouped(state, actions, assignment, generator)
+        else:
+            states, rewards = [state], []
+            for t in range(steps):
+                if t > 0:
+                    assignment = self.new_assignment(rows, generator)
+                state, reward = self.propagate(state, actions[:, t], assignment, generator)
+                states.append(state)
+                rewards.append(reward)
+            states, rewards = torch.stack(states, 1), torch.stack(rewards, 1)
         self.assignment = assignment
-        states = torch.stack(states, 1).reshape(candidates, particles, steps + 1, -1)
-        return states, torch.stack(rewards, 1).reshape(candidates, particles, steps)
+        return states.reshape(candidates, particles, steps + 1, -1), rewards.reshape(candidates, particles, steps)
+
+    def _rollout_grouped(self, state: torch.Tensor, actions: torch.Tensor, assignment: torch.Tensor,
+                         generator: torch.Generator | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Rows (R, n) and their actions (R, T, m), each on its one elite for all T steps: (R, T + 1, n), (R, T)."""
+        rows, steps = actions.shape[:2]
+        index, weights = self._group_index(assignment), self._elite_weights()
+        state, actions = self._grouped(state, index), self._grouped(actions, index)
+        states, rewards = [state], []
+        for t in range(steps):
+            delta, reward = self._grouped_step(torch.cat([state, actions[:, :, t]], -1), weights, generator)
+            state = state + delta
+            states.append(state)
+            rewards.append(reward[..., 0])
+        return (self._ungrouped(torch.stack(states, 2), index, rows),
+                self._ungrouped(torch.stack(rewards, 2), index, rows))
 
     # ------------------------------------------------------------------------------- training
     def fit(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,

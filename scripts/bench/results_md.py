@@ -53,6 +53,8 @@ REFERENCES = {
                         "predicts the real system better than either alone",
     "dynamics_kstep": "Sanchez-Gonzalez et al. (2018): the GN beats an MLP on multi-step prediction of their "
                       "MuJoCo systems and generalises to unseen body parameters it is given as inputs",
+    "pets_model_throughput": "issue 15's ask: planning ms per env step and model samples per second against this "
+                             "machine's matmul GFLOP/s",
     "pixel_replay_memory": "issue 17's ask: 100k 84x84x3 frame-stacked observations in replay within a stated "
                            "memory budget, frames shared between obs and next_obs",
     "hbc_table": "Mandlekar et al. (2020, IRIS/HBC) and robomimic (2021): on large noisy demo sets the subgoal "
@@ -396,6 +398,27 @@ def section_friction_contact(d: dict) -> list[str]:
     return out
 
 
+def section_pets_model_throughput(d: dict) -> list[str]:
+    rows = d["rows"]
+    base = any("baseline" in r for r in rows)
+    out = [f"PETS' CEM planning on lfd's ensemble at its defaults ({rows[0]['model']['members']} members, "
+           f"{rows[0]['model']['elites']} elites, {rows[0]['model']['layers']} x {rows[0]['model']['hidden']} SiLU), "
+           f"{d['threads']} torch thread, random weights; the median of each side's runs; load average before "
+           f"{d['load_average_before']}, after {d['load_average_after']}:", "",
+           "| env | planner (population x particles, horizon, iterations) | plan ms / env step | model samples/s | "
+           "model GFLOP/s | of the matmul peak |" + (" baseline ms / step | speedup |" if base else ""),
+           "|---|---|---|---|---|---|" + ("---|---|" if base else "")]
+    for r in rows:
+        line = (f"| {r['env_id']} | {r['config']} ({r['population']} x {r['particles']}, {r['horizon']}, "
+                f"{r['iterations']}) | {r['plan_ms_median']:.1f} | {r['model_samples_per_s'] / 1e6:.2f} M | "
+                f"{r['model_gflops']:.1f} | {r['fraction_of_peak']:.0%} of {r['peak_gflops']:.1f} |")
+        if base:
+            b = r["baseline"]
+            line += f" {b['plan_ms_median']:.1f} ({b['rev']}) | {b['speedup']:.2f}x |"
+        out.append(line)
+    return out
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "friction_contact": section_friction_contact,
             "fetch_reach_throughput": section_fetch_reach_throughput,
@@ -407,7 +430,8 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "residual_fetch_why": section_residual_fetch,
-            "pets": section_pets, "mbpo": section_pets, "rl_demos_fetch_dr": section_variants_grid,
+            "pets": section_pets, "mbpo": section_pets, "pets_model_throughput": section_pets_model_throughput,
+            "rl_demos_fetch_dr": section_variants_grid,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
             "pixel_replay_memory": section_pixel_replay_memory, "hbc_table": section_hbc_table,
             "pixels_throughput-fetch_reach": section_pixels_throughput,
