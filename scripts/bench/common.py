@@ -178,8 +178,10 @@ def raw_env_rate(env_id: str, steps: int = 3000) -> float:
     return steps / elapsed
 
 
-def first_at_target(run_dir: Path, target: float, key: str = "eval/return"):
-    """The first evaluated step whose value reached ``target`` (None: never)."""
+def first_at_target(run_dir: Path, target: float | None, key: str = "eval/return"):
+    """The first evaluated step whose value reached ``target`` (None: never, or no target)."""
+    if target is None:
+        return None
     reached = [step for step, _, value in eval_curve(run_dir, key) if value >= target]
     return reached[0] if reached else None
 
@@ -195,7 +197,7 @@ def compare_at_equal_steps(name: str, args: dict, variants: dict, budgets: dict,
 
     ``variants``: label -> ``overrides(env, steps)`` (e.g. {"pets_cem": ..., "sac": ...}); ``shared``:
     ``overrides(env, steps, seed)`` every variant gets (the env, the schedule, the seed); ``budgets``:
-    env -> env steps; ``targets``: env -> the return to reach; ``extras``: label -> ``extra(run_dirs) ->
+    env -> env steps; ``targets``: env -> the return to reach (None: the issue sets none); ``extras``: label -> ``extra(run_dirs) ->
     (dict, text)`` of per-algo additions to its entry and its printed line. Jobs run through
     :func:`run_jobs` (``args['parallel']`` at a time); each (env, label) gets lfd report's row over the
     seeds (last evaluation), each seed's final return, curve, first step at the target and wall
@@ -225,7 +227,7 @@ def compare_at_equal_steps(name: str, args: dict, variants: dict, budgets: dict,
                 result["envs"][env][label] = entry
                 shown = ", ".join(f"{v:.1f}" for v in finals)
                 curves = "; ".join(" ".join(f"{s}:{v:.0f}" for s, v in c) for c in entry["curves"])
-                print(f"{env} {label} at {steps} steps: final eval returns [{shown}] (target {target:g}; first reached "
+                print(f"{env} {label} at {steps} steps: final eval returns [{shown}] (target {'none' if target is None else f'{target:g}'}; first reached "
                       f"at {entry['first_step_at_target']}); curves {curves}; wall {entry['wall_s']} s{text}", flush=True)
     write_result(name, result)
     return result

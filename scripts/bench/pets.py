@@ -1,6 +1,6 @@
 """PETS (algo=pets, dynamics=ensemble) against lfd's SAC at equal env steps, with one or more planners.
 
-    python scripts/bench/pets.py [seeds=0,1,2] [ip_steps=2000] [pendulum_steps=5000] [evals=4]
+    python scripts/bench/pets.py [seeds=0,1,2] [ip_steps=2000] [pendulum_steps=5000] [reacher_steps=0] [evals=4]
         [eval_episodes=3] [planner=cem|mppi|cem,mppi|...] [population=200] [elites=20] [particles=20]
         [horizon=25] [iterations=5] [temperature=1.0] [noise_std=0.3] [smoothing=0.0] [hidden=200]
         [layers=3] [parallel=2]
@@ -8,6 +8,8 @@
 - InvertedPendulum-v5: the target is return 1000 (the time limit, always upright) within 2k env steps;
   PETS plans with the env's healthy reward (+1 while |angle| <= 0.2).
 - Pendulum-v1: the target is >= -200 within 5k env steps; PETS plans with Pendulum's own reward.
+- Reacher-v5 (``reacher_steps`` > 0; issue 15's "one harder task ... as far as the CPU allows", with no
+  target): PETS plans with its model's learned reward head (lfd has no known reward for it).
 
 ``planner`` takes a comma-separated list (cem, icem, mppi, random): each is its own variant,
 ``pets_<planner>``, beside ``sac``; ``temperature``, ``noise_std`` and ``smoothing`` are MPPI's
@@ -30,13 +32,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import compare_at_equal_steps, last_metric, metrics  # noqa: E402
 
-TARGETS = {"inverted_pendulum": 1000.0, "pendulum": -200.0}
+TARGETS = {"inverted_pendulum": 1000.0, "pendulum": -200.0, "reacher": None}
+RANDOM_STEPS = {"pendulum": 200, "inverted_pendulum": 100, "reacher": 200}  # one Pendulum episode; a few IP ones; 4 Reacher ones
 PLANNER_KEYS = ("population", "elites", "particles", "horizon", "iterations", "temperature", "noise_std", "smoothing")
 
 
 def pets_overrides(env: str, planner: str, args: dict) -> list[str]:
-    random_steps = 200 if env == "pendulum" else 100  # one Pendulum episode; a few InvertedPendulum ones
-    return ["algo=pets", f"env={env}", f"algo.random_steps={random_steps}", "algo.train_every=200",
+    return ["algo=pets", f"env={env}", f"algo.random_steps={RANDOM_STEPS[env]}", "algo.train_every=200",
             f"algo.planner={planner}", *(f"algo.{k}={args[k]}" for k in PLANNER_KEYS),
             f"dynamics.hidden={args['hidden']}", f"dynamics.layers={args['layers']}"]
 
@@ -63,13 +65,16 @@ def pets_extra(dirs: list[Path]):
 
 
 def main() -> None:
-    args = {"seeds": "0,1,2", "ip_steps": "2000", "pendulum_steps": "5000", "evals": "4", "eval_episodes": "3",
+    args = {"seeds": "0,1,2", "ip_steps": "2000", "pendulum_steps": "5000", "reacher_steps": "0", "evals": "4",
+            "eval_episodes": "3",
             "population": "200", "elites": "20", "particles": "20", "horizon": "25", "iterations": "5",
             "planner": "cem", "temperature": "1.0", "noise_std": "0.3", "smoothing": "0.0", "hidden": "200",
             "layers": "3", "parallel": "2"}
     args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
     seeds = [int(s) for s in args["seeds"].split(",")]
-    budgets = {"inverted_pendulum": int(args["ip_steps"]), "pendulum": int(args["pendulum_steps"])}
+    budgets = {"inverted_pendulum": int(args["ip_steps"]), "pendulum": int(args["pendulum_steps"]),
+               "reacher": int(args["reacher_steps"])}
+    budgets = {env: steps for env, steps in budgets.items() if steps > 0}
     variants = {f"pets_{p}": (lambda env, steps, p=p: pets_overrides(env, p, args)) for p in args["planner"].split(",")}
     variants["sac"] = sac_overrides
     compare_at_equal_steps("pets", args, variants, budgets, TARGETS, seeds,
