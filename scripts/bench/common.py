@@ -178,6 +178,17 @@ def raw_env_rate(env_id: str, steps: int = 3000) -> float:
     return steps / elapsed
 
 
+def best_seconds(fn, calls: int, rounds: int) -> tuple[float, float]:
+    """(best, median) seconds per call over `rounds` timed rounds of `calls` calls each."""
+    per_call = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        per_call.append((time.perf_counter() - t0) / calls)
+    return min(per_call), statistics.median(per_call)
+
+
 def first_at_target(run_dir: Path, target: float | None, key: str = "eval/return"):
     """The first evaluated step whose value reached ``target`` (None: never, or no target)."""
     if target is None:

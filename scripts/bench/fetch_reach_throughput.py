@@ -32,7 +32,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import SB3_TAG, metrics, raw_env_rate, run_lfd, sb3_child_result, train_sps, write_result  # noqa: E402
+from common import (SB3_TAG, best_seconds, metrics, raw_env_rate, run_lfd, sb3_child_result,  # noqa: E402
+                    train_sps, write_result)
 
 ENV_ID = "FetchReach-v4"
 LEARNING_STARTS = 1000
@@ -166,17 +167,6 @@ def sac_update_flops(hidden: list[int], batch: int = BATCH) -> dict:
     }
     parts["total"] = sum(parts.values())
     return parts
-
-
-def best_seconds(fn, calls: int, rounds: int) -> tuple[float, float]:
-    """(best, median) seconds per call over `rounds` timed rounds of `calls` calls each."""
-    per_call = []
-    for _ in range(rounds):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        per_call.append((time.perf_counter() - t0) / calls)
-    return min(per_call), statistics.median(per_call)
 
 
 def compute_check(hidden: list[int]) -> dict:

@@ -40,28 +40,16 @@ import shutil
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, write_result  # noqa: E402
+from common import ROOT, best_seconds, write_result  # noqa: E402
 
 WORK = ROOT / "bench" / "work" / "pets_model_throughput"
 
 ENV_IDS = {"inverted_pendulum": "InvertedPendulum-v5", "pendulum": "Pendulum-v1", "halfcheetah": "HalfCheetah-v5"}
 CONFIGS = {"default": {"population": 200, "particles": 20, "horizon": 25, "iterations": 5},
            "small": {"population": 100, "particles": 5, "horizon": 20, "iterations": 3}}
-
-
-def timed(fn, calls: int, rounds: int) -> tuple[float, float]:
-    """(best, median) seconds per call over ``rounds`` rounds of ``calls`` calls."""
-    per_call = []
-    for _ in range(rounds):
-        start = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        per_call.append((time.perf_counter() - start) / calls)
-    return min(per_call), statistics.median(per_call)
 
 
 def matmul_peak(rows: int, width: int, elites: int, calls: int, rounds: int) -> dict:
@@ -77,7 +65,7 @@ def matmul_peak(rows: int, width: int, elites: int, calls: int, rounds: int) -> 
                            ("mm 256x256 @ 256x256", lambda: torch.mm(a, b), 2 * 256 ** 3)):
         for _ in range(5):
             fn()
-        best, _ = timed(fn, calls * 20, rounds)
+        best, _ = best_seconds(fn, calls * 20, rounds)
         out[name] = flop / best / 1e9
     return out
 
@@ -108,7 +96,7 @@ def measure(env_name: str, config: str, calls: int, rounds: int) -> dict:
     obs, _ = env.reset(seed=0)
     x = np.asarray(obs, dtype=np.float64)
     planner.plan(x)  # warm-up: allocator, first-call costs
-    best, median = timed(lambda: planner.plan(x), calls, rounds)
+    best, median = best_seconds(lambda: planner.plan(x), calls, rounds)
     rows = sizes["population"] * sizes["particles"]
     samples = sizes["iterations"] * sizes["horizon"] * rows  # (s, a) rows through the model per plan
     inputs, outputs = dynamics.state_size + dynamics.action_size, dynamics.state_size + 1
