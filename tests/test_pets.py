@@ -131,6 +131,49 @@ def test_tsinf_rolls_each_particle_through_its_one_member_exactly_as_stepwise_pr
     assert states[:, :, 1:].std() > 0  # particles spread: the noise was drawn
 
 
+def random_inverted_pendulum_transitions(env, rows: int, seed: int):
+    rng, out = np.random.default_rng(seed), []
+    obs, _ = env.reset(seed=seed)
+    while len(out) < rows:
+        action = rng.uniform(-3, 3, 1).astype(np.float32)
+        nxt, reward, term, trunc, _ = env.step(action)
+        out.append((obs, action, reward, nxt))
+        obs = env.reset()[0] if term or trunc else nxt
+    return [np.asarray(x, dtype=np.float32) for x in zip(*out)]
+
+
+def test_a_fit_judged_on_the_state_alone_predicts_the_state_better_when_the_reward_is_unpredictable():
+    """InvertedPendulum's reward is 1, and 0 at the terminal step the model can't foresee: judged with the
+    reward, the kept weights and elites follow the reward's error; judged on the state (what PETS does when
+    it knows the reward), the next state is predicted several times better."""
+    env = gym.make("InvertedPendulum-v5")
+    train, (obs, action, _, next_obs) = random_inverted_pendulum_transitions(env, 1000, 0), \
+        random_inverted_pendulum_transitions(env, 300, 1)
+    errors = {}
+    for scored in (True, False):
+        torch.manual_seed(0)
+        model = build_dynamics(EnsembleDynamicsConfig(hidden=32, layers=2), env)
+        model.reward_scored = scored
+        model.fit(*train)
+        with torch.no_grad():
+            predicted = model.predict_mean(torch.as_tensor(obs), torch.as_tensor(action))[:, :-1].numpy()
+        errors[scored] = float(((predicted - next_obs) ** 2).mean())
+    assert errors[False] < 0.5 * errors[True], errors
+
+
+def test_pets_judges_its_model_on_the_state_alone_only_where_it_knows_the_reward():
+    from omegaconf import OmegaConf
+
+    from lfd.algos.pets import PETS
+    from lfd.config import PETSConfig
+
+    known = build_dynamics(EnsembleDynamicsConfig(hidden=8, layers=1), gym.make("InvertedPendulum-v5"))
+    PETS(OmegaConf.structured(PETSConfig), known)
+    learned = build_dynamics(EnsembleDynamicsConfig(hidden=8, layers=1), gym.make("Reacher-v5"))
+    PETS(OmegaConf.structured(PETSConfig), learned)
+    assert known.reward_scored is False and learned.reward_scored is True
+
+
 def test_the_deterministic_mlp_has_the_same_interface():
     torch.manual_seed(0)
     model = build_dynamics(MLPDynamicsConfig(hidden=32, layers=2, epochs=150, patience=20), gym.make("Pendulum-v1"))

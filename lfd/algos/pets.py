@@ -98,6 +98,8 @@ class PETS(Planner):
         high = torch.as_tensor(dynamics.action_high, dtype=torch.float32)
         self.shooting = build_shooting(cfg, low, high)
         self.reward_fn, self.reward_source = self._reward(cfg, dynamics)
+        if hasattr(dynamics, "reward_scored"):  # a known reward: the model's fits are judged on the state alone
+            dynamics.reward_scored = self.reward_fn is None
         self.data = TransitionData()
         self.next_fit = cfg.random_steps if cfg.random_steps > 0 else cfg.train_every
         self.last_plan: torch.Tensor | None = None

@@ -14,7 +14,9 @@ and the reward, mean and log-variance, from (s, a):
   on the training split at each fit;
 - trained by the Gaussian NLL on bootstrap resamples (one per member) of the training split, with a
   held-out split and early stopping on its MSE; each member keeps its best held-out weights, and the
-  ``elites`` members with the lowest held-out MSE are the ones that propagate particles;
+  ``elites`` members with the lowest held-out MSE are the ones that propagate particles (that MSE is
+  the state's and the reward's, or the state's alone where the planner computes the reward itself:
+  ``reward_scored``);
 - members are one batched computation: every layer's weights are an (N, in, out) tensor applied with
   ``torch.baddbmm``, so N members and all particles of all candidates cost one call per layer.
 
@@ -144,6 +146,11 @@ class LearnedDynamics(Dynamics):
         self.elites = torch.arange(self.elite_count)
         self.assignment: torch.Tensor | None = None  # each particle's elite (index into self.elites), last rollout
         self.fitted = False
+        # Whether the held-out score that stops training and picks the elites counts the reward output. A
+        # planner that computes rewards itself (PETS with a known reward) sets it False: a reward the model
+        # can't predict (InvertedPendulum's 0 at the terminal step: most of the held-out error) then
+        # can't stop the state outputs' training after a few epochs.
+        self.reward_scored = True
 
     # ------------------------------------------------------------------------ the Dynamics seam
     def read_state(self, env, obs) -> np.ndarray:
@@ -323,7 +330,7 @@ class LearnedDynamics(Dynamics):
         optimiser = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         epochs, best = fit_with_early_stopping(
             self.net, cfg.epochs, cfg.patience, lambda: self._epoch(x, y, boot, optimiser, generator),
-            (lambda: self._member_errors(x[val], y[val])[0]) if held else None, per_member=True)
+            (lambda: self._held_out_score(x[val], y[val])) if held else None, per_member=True)
         if held:
             self.elites = torch.sort(torch.argsort(best)[:self.elite_count]).values
         self.fitted = True
@@ -341,6 +348,14 @@ class LearnedDynamics(Dynamics):
             optimiser.step()
 
     @torch.no_grad()
+    def _held_out_score(self, x, y) -> torch.Tensor:
+        """Each member's MSE (normalised units) over the scored outputs: the state's, and the reward's
+        if ``reward_scored``."""
+        mean, _ = self.net(x.expand(self.members, -1, -1))
+        scored = self.state_size + (1 if self.reward_scored else 0)
+        return ((mean - y)[..., :scored] ** 2).mean((1, 2))
+
+    @torch.no_grad()
     def _member_errors(self, x, y) -> tuple[torch.Tensor, torch.Tensor]:
         """Each member's MSE and Gaussian NLL (per output, normalised units) on rows (x, y)."""
         mean, logvar = self.net(x.expand(self.members, -1, -1))
@@ -356,7 +371,8 @@ class LearnedDynamics(Dynamics):
                "model_epochs": epochs, "model_rows": len(x)}
         if len(val):
             mse, nll = self._member_errors(x[val], y[val])
-            out.update(model_val_mse=float(mse[self.elites].mean()), model_val_nll=float(nll[self.elites].mean()))
+            out.update(model_val_mse=float(mse[self.elites].mean()), model_val_nll=float(nll[self.elites].mean()),
+                       model_val_score=float(self._held_out_score(x[val], y[val])[self.elites].mean()))
         return out
 
     # ----------------------------------------------------------------------------- checkpoint

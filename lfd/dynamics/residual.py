@@ -99,6 +99,15 @@ class ResidualPhysicsDynamics(Dynamics):
     def fitted(self) -> bool:
         return self.correction.fitted
 
+    @property
+    def reward_scored(self) -> bool:
+        """The correction's: whether its held-out score counts the reward (see LearnedDynamics)."""
+        return self.correction.reward_scored
+
+    @reward_scored.setter
+    def reward_scored(self, value: bool) -> None:
+        self.correction.reward_scored = value
+
     # ------------------------------------------------------------------------ the Dynamics seam
     def read_state(self, env, obs) -> np.ndarray:
         return self.sim.read_state(env, obs)
