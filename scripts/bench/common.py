@@ -89,7 +89,9 @@ def seed_report(run_dirs: list[Path], metric: str = "eval/return", out: Path | N
     if len(rows) != 1:  # one group's seeds: the runs must differ only in seed
         raise RuntimeError(f"expected one group, lfd report found {[r['group'] for r in rows]}")
     row = rows[0]
-    row["per_run"] = {str(Path(k).relative_to(ROOT)) if Path(k).is_relative_to(ROOT) else k: v
+    # run dirs inside the checkout by their relative path; elsewhere (a temporary directory) by name alone,
+    # so a result file names no machine's paths (issue 12's protocol)
+    row["per_run"] = {str(Path(k).relative_to(ROOT)) if Path(k).is_relative_to(ROOT) else Path(k).name: v
                       for k, v in row["per_run"].items()}
     return {k: row[k] for k in ("runs", "seeds", "mean", "std", "iqm", "iqm_ci_low", "iqm_ci_high", "final_step",
                                 "per_run")} | {"last": last, "metric": metric}

@@ -71,7 +71,11 @@ def robustness_grid(run: Path, grid: str, episodes: int) -> dict:
         if proc.returncode != 0:
             raise RuntimeError(f"lfd eval {run} robustness={grid}: {proc.stderr[-600:]}")
         (written,) = Path(out).glob("robustness*.json")
-        return json.loads(written.read_text())
+        grid_result = json.loads(written.read_text())
+    # its command and files name this machine's run and temporary paths (issue 12: results name none)
+    grid_result.pop("command", None)
+    grid_result.pop("files", None)
+    return grid_result
 
 
 def main() -> None:
