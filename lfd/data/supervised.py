@@ -7,8 +7,9 @@ adds each step's future observations: the subgoal ``horizon`` steps ahead and a 
 steps ahead, both clipped at the episode's last stored observation.
 
 Pixel data (``vectors`` given: BC from pixel demos) keeps the frames uint8 (N, C, H, W), as row indices into
-the demos' one copy of them (:class:`lfd.data.demos.FrameRows`), and the vectors beside them (N, v) float32; a batch casts only its rows to float, as the policy input (frames, or [frames flattened,
-vectors]: lfd.envs.make.policy_input's layout).
+the demos' one copy of them (:class:`lfd.data.demos.FrameRows`), and the vectors beside them (N, v) float32;
+a batch casts only its rows to float, as the policy input (frames, or [frames flattened, vectors]:
+lfd.envs.make.policy_input's layout).
 """
 
 from __future__ import annotations
