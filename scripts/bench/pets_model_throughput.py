@@ -107,16 +107,23 @@ def measure(env_name: str, config: str, calls: int, rounds: int) -> dict:
             "model": {"members": dyn_cfg.members, "elites": dyn_cfg.elites, "hidden": dyn_cfg.hidden,
                       "layers": dyn_cfg.layers, "inputs": inputs, "outputs": outputs},
             "plan_ms_best": 1e3 * best, "plan_ms_median": 1e3 * median, "samples_per_plan": samples,
-            "model_samples_per_s": samples / median, "plan_gflop": flop / 1e9,
-            "model_gflops": flop / median / 1e9, "matmul_gflops": peak, "peak_gflops": max(peak.values()),
-            "fraction_of_peak": flop / median / 1e9 / max(peak.values())}
+            "plan_gflop": flop / 1e9, "matmul_gflops": peak, "peak_gflops": max(peak.values())}
+
+
+def with_rates(r: dict) -> dict:
+    """The model's samples/s and GFLOP/s at the row's median plan time, and that against its matmul peak."""
+    seconds = r["plan_ms_median"] / 1e3
+    r["model_samples_per_s"] = r["samples_per_plan"] / seconds
+    r["model_gflops"] = r["plan_gflop"] / seconds
+    r["fraction_of_peak"] = r["model_gflops"] / r["peak_gflops"]
+    return r
 
 
 def measure_in_process(root: Path, env_name: str, config: str, calls: int, rounds: int) -> dict:
     """One measurement in a fresh process, importing the ``lfd`` under ``root``."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "_measure", f"root={root}", f"env={env_name}",
            f"config={config}", f"calls={calls}", f"rounds={rounds}"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(root)})
+    proc = subprocess.run(cmd, capture_output=True, text=True)  # the child puts ``root`` first on sys.path
     if proc.returncode != 0:
         sys.exit(f"pets_model_throughput: {' '.join(cmd)} failed: {proc.stderr.strip().splitlines()[-1:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -147,9 +154,9 @@ def main() -> None:
     args = {"envs": "inverted_pendulum,pendulum,halfcheetah", "configs": "default,small", "calls": "3",
             "rounds": "3", "pairs": "3"}
     args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
-    unknown = set(ENV_IDS) | set(CONFIGS)
+    known = set(ENV_IDS) | set(CONFIGS)
     for name in args["envs"].split(",") + args["configs"].split(","):
-        if name not in unknown:
+        if name not in known:
             sys.exit(f"pets_model_throughput: unknown env or config '{name}'; envs: {', '.join(ENV_IDS)}; "
                      f"configs: {', '.join(CONFIGS)}")
     sides = {"this": ROOT}
@@ -168,10 +175,8 @@ def main() -> None:
             r = dict(runs["this"][0])
             r["plan_ms_median"] = statistics.median(x["plan_ms_median"] for x in runs["this"])
             r["plan_ms_runs"] = [round(x["plan_ms_median"], 2) for x in runs["this"]]
-            r["model_samples_per_s"] = r["samples_per_plan"] / (r["plan_ms_median"] / 1e3)
-            r["model_gflops"] = r["plan_gflop"] / (r["plan_ms_median"] / 1e3)
             r["peak_gflops"] = statistics.median(x["peak_gflops"] for x in runs["this"])
-            r["fraction_of_peak"] = r["model_gflops"] / r["peak_gflops"]
+            with_rates(r)
             line = (f"{env_name:<18} {config:<8} plan {r['plan_ms_median']:8.1f} ms/step; "
                     f"{r['model_samples_per_s'] / 1e6:6.2f} M model samples/s = {r['model_gflops']:5.1f} GFLOP/s, "
                     f"{r['fraction_of_peak']:.0%} of the {r['peak_gflops']:.1f} GFLOP/s matmul peak")
