@@ -17,7 +17,6 @@ from lfd.data.video import load_video
 from lfd.demos_cmd import collect_command
 from lfd.envs.frames import frame_args
 from lfd.envs.make import make_env
-from lfd.errors import LfdError
 from lfd.rewards.video.embedding import FrameEmbedding, TDCClassifier, sample_pairs, train_tdc
 from lfd.rewards.video.term import FIELD, VideoTerm, checkpoint_indices
 from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint

@@ -16,7 +16,6 @@ from __future__ import annotations
 import logging
 import math
 
-import numpy as np
 import torch
 
 from lfd.algos.mbpo import ModelBuffer, model_rollouts, rollout_length, termination_for
