@@ -31,17 +31,38 @@ def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> P
     return Path(found[-1])
 
 
-def run_jobs(jobs: dict[str, list[str]], work: Path, env: dict | None = None, parallel: int | None = None) -> dict[str, Path]:
+def continue_or_start(overrides: list[str], runs_root: Path, env: dict | None = None) -> Path:
+    """A benchmark run that may span sessions: the newest run under ``runs_root`` from an earlier call
+    is kept as it is when it finished at ``trainer.total_steps`` or beyond, continued with `lfd train
+    resume=` when it has a checkpoint (a session's end or a kill stopped it), and else (no run, or one
+    stopped before its first checkpoint) a new run starts."""
+    steps = int(next(o.split("=", 1)[1] for o in reversed(overrides) if o.startswith("trainer.total_steps=")))
+    found = sorted(runs_root.glob("*/*/*/run.json"))  # <algo>/<env>/<stamp>: stamps sort by time
+    if found:
+        run, meta = found[-1].parent, json.loads(found[-1].read_text())
+        if meta.get("status") == "done" and int(meta.get("step", 0)) >= steps:
+            return run
+        if (run / "checkpoints" / "latest").exists():
+            return run_lfd([f"resume={run}", f"trainer.total_steps={steps}"], runs_root, env)
+    return run_lfd(overrides, runs_root, env)
+
+
+def run_jobs(jobs: dict[str, list[str]], work: Path, env: dict | None = None, parallel: int | None = None,
+             resume: bool = False) -> dict[str, Path]:
     """Run several `lfd train` jobs, at most ``parallel`` at a time (default 2, this machine's two
     cores; LFD_BENCH_PARALLEL=1 when another benchmark holds a core),
     each in its own runs root ``work/<key>`` (so no two share a directory); key -> run directory.
-    A job that fails is reported and left out, and the others go on."""
+    ``resume``: each job goes through :func:`continue_or_start`, so calling again with the same
+    ``work`` continues what an earlier call left. A job that fails is reported and left out, and the
+    others go on."""
     from concurrent.futures import ThreadPoolExecutor
+
+    launch = continue_or_start if resume else run_lfd
 
     def one(item):
         key, overrides = item
         try:
-            return key, run_lfd(overrides, work / key.replace("/", "_"), env)
+            return key, launch(overrides, work / key.replace("/", "_"), env)
         except RuntimeError as exc:
             print(f"job {key} failed: {str(exc)[-600:]}", file=sys.stderr, flush=True)
             return key, None
