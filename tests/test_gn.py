@@ -16,6 +16,7 @@ from lfd.config import GNDynamicsConfig
 from lfd.dynamics import build_dynamics
 from lfd.dynamics.graph import GraphNetwork, MujocoGraph
 from lfd.dynamics.mujoco_sim import random_segments
+from lfd.errors import LfdError
 
 SMALL = {"hidden": 64, "latent": 32, "layers": 1}
 
@@ -84,6 +85,32 @@ def test_the_network_is_invariant_to_the_order_of_nodes_and_edges():
     torch.testing.assert_close(reward_p, reward, rtol=1e-5, atol=1e-5)
     wrong, _ = net(nodes[:, perm_nodes], edges[:, perm_edges], glob, senders[perm_edges], receivers[perm_edges])
     assert not torch.allclose(wrong, out[:, perm_edges], atol=1e-3)  # the graph's wiring matters
+
+
+def test_trained_across_masses_the_gn_predicts_better_when_given_the_true_masses():
+    """Sanchez-Gonzalez et al.'s generalisation: fitted on rows from light and heavy copies of the system
+    (each row with its masses), the same weights predict the heavy copy far better from its own masses
+    than from the light ones, and a body_mass of the wrong shape is one line."""
+    def copy_with_masses(scale):
+        env = gym.make("InvertedPendulum-v5")
+        env.unwrapped.model.body_mass[:] *= scale
+        return env
+
+    light, heavy = copy_with_masses(0.5), copy_with_masses(2.0)
+    parts = [rows_of(*random_segments(env, 20, 5, seed=i, first_reset_seed=100 * i)) for i, env in enumerate((light, heavy))]
+    x, u, x_next = (np.concatenate(p) for p in zip(*parts))
+    masses = np.concatenate([np.repeat(env.unwrapped.model.body_mass[None], len(p[0]), 0)
+                             for env, p in zip((light, heavy), parts)])
+    model = gn_model(light, epochs=25, patience=25)
+    with pytest.raises(LfdError, match="body_mass must be"):
+        model.fit(x, u, np.zeros(len(x)), x_next, body_mass=masses[:, :2])
+    model.fit(x, u, np.zeros(len(x)), x_next, body_mass=masses)
+    told = gn_model(heavy, epochs=25)
+    told.load_state_dict(model.state_dict())
+    test_x, test_u, test_next = rows_of(*random_segments(heavy, 20, 5, seed=7, first_reset_seed=10_000))
+    error_told = ((told.predict(test_x, test_u)[0] - test_next) ** 2).mean()
+    error_light = ((model.predict(test_x, test_u)[0] - test_next) ** 2).mean()  # the light copy's masses
+    assert error_told < 0.5 * error_light, (error_told, error_light)
 
 
 def test_batched_shapes_checkpoint_round_trip_and_the_masses_it_sees():

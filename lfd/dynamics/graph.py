@@ -210,14 +210,19 @@ class MujocoGraph:
         return tuple(torch.stack(x, 1) for x in (xpos, xquat, lin, ang))
 
     # ------------------------------------------------------------------------- features
-    def features(self, qpos: torch.Tensor, qvel: torch.Tensor, ctrl: torch.Tensor):
-        """(nodes (B, nbody, F_n), edges (B, njnt, F_e), global (B, F_g)) for states and controls."""
+    def features(self, qpos: torch.Tensor, qvel: torch.Tensor, ctrl: torch.Tensor,
+                 body_mass: torch.Tensor | None = None):
+        """(nodes (B, nbody, F_n), edges (B, njnt, F_e), global (B, F_g)) for states and controls.
+        ``body_mass`` (B, nbody): each row's body masses in place of the model's (rows from copies of
+        the system that differ in mass, e.g. under dynamics randomisation)."""
         rows = qpos.shape[0]
         xpos, xquat, lin, ang = self.kinematics(qpos.double(), qvel.double())
         centre = xpos[:, 1:, :2].mean(1, keepdim=True) if self.nbody > 1 else 0.0
         xpos = torch.cat([xpos[..., :2] - centre, xpos[..., 2:]], -1)
-        nodes = torch.cat([self.static_nodes.expand(rows, -1, -1), xpos.float(), xquat.float(), lin.float(),
-                           ang.float()], -1)
+        static = self.static_nodes.expand(rows, -1, -1)
+        if body_mass is not None:
+            static = torch.cat([body_mass.float()[..., None], static[..., 1:]], -1)
+        nodes = torch.cat([static, xpos.float(), xquat.float(), lin.float(), ang.float()], -1)
         jq = qpos.new_zeros(rows, self.njnt, self.qwidth)
         jv = qvel.new_zeros(rows, self.njnt, self.dwidth)
         for j, kind in enumerate(self.joint_type):
@@ -427,10 +432,11 @@ class GraphNetworkDynamics(Dynamics):
     def join(self, qpos: torch.Tensor, qvel: torch.Tensor) -> torch.Tensor:
         return torch.cat([qpos[:, self.skip:], qvel], -1)
 
-    def forward(self, qpos: torch.Tensor, qvel: torch.Tensor, actions: torch.Tensor):
+    def forward(self, qpos: torch.Tensor, qvel: torch.Tensor, actions: torch.Tensor,
+                body_mass: torch.Tensor | None = None):
         """Normalised per-joint changes (B, njnt, out) and normalised reward (B, 1)."""
         g = self.graph
-        nodes, edges, glob = g.features(qpos, qvel, actions)
+        nodes, edges, glob = g.features(qpos, qvel, actions, body_mass)
         return self.net(self.node_norm(nodes), self.edge_norm(edges), self.global_norm(glob), g.senders, g.receivers)
 
     def predict_mean(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -468,22 +474,31 @@ class GraphNetworkDynamics(Dynamics):
 
     # ------------------------------------------------------------------------------- training
     def fit(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
-            generator: torch.Generator | None = None) -> dict:
+            generator: torch.Generator | None = None, body_mass: np.ndarray | None = None) -> dict:
         """Train on all transitions (squared error on normalised per-joint changes and reward, held-out
-        early stopping, noisy inputs); returns train and held-out MSE (normalised units)."""
+        early stopping, noisy inputs); returns train and held-out MSE (normalised units).
+        ``body_mass`` (rows, nbody): the masses each transition was made with, for data from copies of
+        the system that differ in mass (Sanchez-Gonzalez et al. train across such systems, so that the
+        mass inputs mean something); None: every row has the env's masses. Predictions then use the
+        masses of the env the model is built on (build one on the changed env and load the weights)."""
         cfg, g = self.cfg, self.graph
         qpos, qvel = self.split(torch.as_tensor(np.asarray(obs), dtype=torch.float64))
         qpos_next, qvel_next = self.split(torch.as_tensor(np.asarray(next_obs), dtype=torch.float64))
         u = torch.as_tensor(self.clip_action(np.asarray(actions, dtype=np.float64)), dtype=torch.float64)
         r = torch.as_tensor(np.asarray(rewards, dtype=np.float64), dtype=torch.float32)[:, None]
         rows = len(qpos)
+        mass = (self.graph.static_nodes[:, 0].expand(rows, -1) if body_mass is None
+                else torch.as_tensor(np.asarray(body_mass), dtype=torch.float32))
+        if mass.shape != (rows, self.graph.nbody):
+            raise LfdError(f"dynamics=gn: body_mass must be (rows, bodies) = ({rows}, {self.graph.nbody}), "
+                           f"got {tuple(mass.shape)}")
         held = int(round(cfg.holdout_fraction * rows)) if rows >= 10 else 0
         order = torch.randperm(rows, generator=generator)
         val, train = order[:held], order[held:]
         self.qpos_std = qpos[train].std(0).clamp_min(1e-6) if len(train) > 1 else torch.ones(self.nq, dtype=torch.float64)
         self.qvel_std = qvel[train].std(0).clamp_min(1e-6) if len(train) > 1 else torch.ones(self.nv, dtype=torch.float64)
         with torch.no_grad():
-            nodes, edges, glob = g.features(qpos[train], qvel[train], u[train])
+            nodes, edges, glob = g.features(qpos[train], qvel[train], u[train], mass[train])
             _fit_norm(self.node_norm, nodes.reshape(-1, g.node_size))
             _fit_norm(self.edge_norm, edges.reshape(-1, g.edge_size))
             _fit_norm(self.global_norm, glob)
@@ -493,7 +508,7 @@ class GraphNetworkDynamics(Dynamics):
             self.target_std = torch.where(spread > 1e-8, spread, torch.ones_like(spread))
             self.reward_norm.fit(r[train])
         optimiser = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-        data = (qpos, qvel, u, qpos_next, qvel_next, r)
+        data = (qpos, qvel, u, qpos_next, qvel_next, r, mass)
 
         def run_epoch():
             shuffled = train[torch.randperm(len(train), generator=generator)]
@@ -512,12 +527,12 @@ class GraphNetworkDynamics(Dynamics):
             metrics["model_val_mse"] = self._error(data, val)
         return metrics
 
-    def _loss(self, qpos, qvel, u, qpos_next, qvel_next, r, generator=None, noise: bool = True) -> torch.Tensor:
+    def _loss(self, qpos, qvel, u, qpos_next, qvel_next, r, mass, generator=None, noise: bool = True) -> torch.Tensor:
         g = self.graph
         if noise and self.cfg.noise_std > 0:
             qpos, qvel = g.perturb(qpos, qvel, self.qpos_std, self.qvel_std, self.cfg.noise_std, generator)
         target = (g.difference(qpos, qvel, qpos_next, qvel_next).float() - self.target_mean) / self.target_std
-        delta, reward = self.forward(qpos, qvel, u)
+        delta, reward = self.forward(qpos, qvel, u, mass)
         mask = torch.zeros(g.njnt, g.out_size)  # only each joint's real coordinates count
         for j, kind in enumerate(g.joint_type):
             mask[j, :DOF_WIDTH[kind]] = 1.0

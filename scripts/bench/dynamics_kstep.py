@@ -2,7 +2,7 @@
 Sanchez-Gonzalez et al. 2018) against PETS' probabilistic ensemble and one MLP (Chua et al. 2018).
 
     python scripts/bench/dynamics_kstep.py [envs=HalfCheetah-v5,Swimmer-v5] [mass=1.5] [train_segments=100]
-        [test_segments=40] [segment=25] [seeds=0,1,2] [ks=1,5,20] [epochs=]
+        [test_segments=40] [segment=25] [seeds=0,1,2] [ks=1,5,20] [epochs=] [train_mass=<low>:<high>]
 
 Per env and seed: random-action segments of ``segment`` steps from reset states (the unwrapped env,
 scripts/bench/residual_physics.py's collector), ``train_segments`` of them on the env as shipped to fit
@@ -17,6 +17,12 @@ is the one fitted on the nominal data; ``gn`` there reads the heavier masses fro
 static node features: a gn built on that env with the fitted weights loaded), and ``gn-nominal-masses``
 is the same network given the nominal masses, so the difference between the two is what the mass
 inputs buy. Reported: mean [min, max] over seeds.
+
+``train_mass=low:high`` trains as Sanchez-Gonzalez et al. do for generalisation: every training
+segment comes from its own copy of the env with every body's mass times a factor drawn uniformly
+from [low, high] (seeded), the gn is told each row's masses (GraphNetworkDynamics.fit's body_mass)
+and the ensemble and mlp get the same rows without them; the tests are as above (the file is then
+named dynamics_kstep-train_mass).
 """
 
 from __future__ import annotations
@@ -39,16 +45,29 @@ from lfd.dynamics import build_dynamics  # noqa: E402
 from lfd.dynamics_eval import predictor  # noqa: E402
 
 DEFAULTS = {"envs": "HalfCheetah-v5,Swimmer-v5", "mass": "1.5", "train_segments": "100", "test_segments": "40",
-            "segment": "25", "seeds": "0,1,2", "ks": "1,5,20", "epochs": ""}
+            "segment": "25", "seeds": "0,1,2", "ks": "1,5,20", "epochs": "", "train_mass": ""}
 MODELS = {"gn": GNDynamicsConfig, "ensemble": EnsembleDynamicsConfig, "mlp": MLPDynamicsConfig}
 ROWS = ("gn", "gn-nominal-masses", "ensemble", "mlp")  # gn-nominal-masses: the heavier env only
 TESTS = ("nominal", "heavy")
 
 
+def training_segments(env_id: str, nominal, args: dict, seed: int):
+    """Training segments (S, T + 1, n), their actions (S, T, m), and each segment's body masses (S, nbody)
+    (None when all come from the env as shipped)."""
+    count, length = int(args["train_segments"]), int(args["segment"])
+    if not args["train_mass"]:
+        return (*collect(nominal, count, length, seed), None)
+    low, high = (float(v) for v in args["train_mass"].split(":"))
+    factors = np.random.default_rng(seed).uniform(low, high, count)
+    parts = [collect(make_env(env_id, float(f)), 1, length, seed * 1000 + i) for i, f in enumerate(factors)]
+    masses = nominal.unwrapped.model.body_mass[None] * factors[:, None]
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), masses
+
+
 def one_seed(env_id: str, args: dict, seed: int) -> dict:
     nominal, heavy = make_env(env_id, 1.0), make_env(env_id, float(args["mass"]))
     length, held = int(args["segment"]), int(args["test_segments"])
-    train_s, train_a = collect(nominal, int(args["train_segments"]), length, seed)
+    train_s, train_a, train_mass = training_segments(env_id, nominal, args, seed)
     tests = {"nominal": collect(nominal, held, length, 10_000 + seed), "heavy": collect(heavy, held, length, 10_000 + seed)}
     n = train_s.shape[-1]
     x, u, x_next = train_s[:, :-1].reshape(-1, n), train_a.reshape(-1, train_a.shape[-1]), train_s[:, 1:].reshape(-1, n)
@@ -59,7 +78,8 @@ def one_seed(env_id: str, args: dict, seed: int) -> dict:
         torch.manual_seed(seed)
         model = build_dynamics(schema(**overrides), nominal)
         start = time.perf_counter()
-        fits[name] = model.fit(x, u, np.zeros(len(x)), x_next)
+        told = {"body_mass": np.repeat(train_mass, length, 0)} if name == "gn" and train_mass is not None else {}
+        fits[name] = model.fit(x, u, np.zeros(len(x)), x_next, **told)
         fit_s[name] = time.perf_counter() - start
         predictors[name] = {"nominal": predictor(model), "heavy": predictor(model)}
         if name == "gn":  # the same weights on the heavier env's graph: it sees the new masses
@@ -102,7 +122,8 @@ def main(argv: list[str]) -> None:
             fit = (f"  (fit {statistics.mean(runs[env_id][s]['fit_s'][name] for s in seeds):.1f}s)"
                    if name in MODELS else "")
             print(f"  {name:18s} " + "  ".join(cells[:-1]) + fit)
-    write_result("dynamics_kstep", {"args": args, "table": table, "runs": runs})
+    name = "dynamics_kstep-train_mass" if args["train_mass"] else "dynamics_kstep"
+    write_result(name, {"args": args, "table": table, "runs": runs})
 
 
 if __name__ == "__main__":

@@ -51,6 +51,8 @@ REFERENCES = {
             "Hopper ~3,000 by 75-125k, where model-free SAC is far lower at equal steps",
     "residual_physics": "Ajay et al. (2018), Zeng et al. (2019): a learned residual on an analytical simulator "
                         "predicts the real system better than either alone",
+    "dynamics_kstep-train_mass": "Sanchez-Gonzalez et al. (2018): trained across systems with different "
+                                 "parameters, the GN generalises to parameters it is given as inputs",
     "dynamics_kstep": "Sanchez-Gonzalez et al. (2018): the GN beats an MLP on multi-step prediction of their "
                       "MuJoCo systems and generalises to unseen body parameters it is given as inputs",
     "pets_model_throughput": "issue 15's ask: planning ms per env step and model samples per second against this "
@@ -330,10 +332,12 @@ def section_residual_physics(d: dict) -> list[str]:
 
 def section_dynamics_kstep(d: dict) -> list[str]:
     a = d["args"]
+    trained_on = (f"on copies of the env with body masses x U({a['train_mass'].replace(':', ', ')}), one per segment "
+                  "(gn: told each row's masses)" if a.get("train_mass") else "on the env as shipped")
     out = [f"Held-out open-loop k-step MSE on (qpos, qvel), each dimension over its training variance, mean "
-           f"[min, max] over seeds {a['seeds']}; every model fitted on the env as shipped ({a['train_segments']} "
-           f"random-action segments of {a['segment']} steps), tested on it and on a copy with body masses "
-           f"x{a['mass']} (gn: given the new masses; gn-nominal-masses: given the old ones):"]
+           f"[min, max] over seeds {a['seeds']}; every model fitted {trained_on} ({a['train_segments']} "
+           f"random-action segments of {a['segment']} steps), tested on the env as shipped and on a copy with body masses "
+           f"x{a['mass']} (gn: given the new masses; gn-nominal-masses: given the nominal ones):"]
     for env_id, rows in d["table"].items():
         ks = sorted(rows["gn"]["nominal"], key=int)
         columns = [(test, k) for test in ("nominal", "heavy") for k in ks]
@@ -433,6 +437,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "pets": section_pets, "mbpo": section_pets, "pets_model_throughput": section_pets_model_throughput,
             "rl_demos_fetch_dr": section_variants_grid,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
+            "dynamics_kstep-train_mass": section_dynamics_kstep,
             "pixel_replay_memory": section_pixel_replay_memory, "hbc_table": section_hbc_table,
             "pixels_throughput-fetch_reach": section_pixels_throughput,
             "pixels_throughput-inverted_pendulum": section_pixels_throughput,
