@@ -2,12 +2,18 @@
 
     python scripts/bench/expert.py env=hopper [algo=td3] [steps=1000000] [seed=0] [select_episodes=10]
         [eval_episodes=10] [run=<existing run dir: select from it instead of training>]
+        [start_from=<a finished or interrupted run of the same env and algo: continue a copy of it>]
 
 Issue 12's protocol for experts: one documented command each (this one), as strong as a standard
 run gets (CleanRL's TD3 at 1M steps: Hopper about 3.1k, HalfCheetah about 9.6k), and selected on
 seeds disjoint from the evaluation seeds. The run lives in bench/experts/<env>/ (git-ignored),
 keeps every checkpoint (trainer.keep_checkpoints=0, one every 50k steps) and continues with
 `lfd train resume=` when run again, so 1M steps can be spread over several sessions.
+``start_from`` (used only while bench/experts/<env>/ holds no run) copies a run made with the same
+recipe, e.g. a td3_hopper_peers.py lfd run at 300k (its overrides include RECIPE's), into
+bench/experts/<env>/ and continues the copy, so the steps already trained are not trained again;
+the copy's run.json records where it came from, and only checkpoints from the copy onwards are
+kept for selection (the original keeps its last three).
 
 Selection: each kept checkpoint is evaluated on `select_episodes` episodes with seeds from
 SELECTION_SEED (5,000,000: never an evaluation seed, which are seed + 1,000,000 + i); the best one
@@ -17,6 +23,8 @@ reference (Fu et al. 2020: Hopper 3234.3, HalfCheetah 12135.0, random 20.3 / -28
 
 from __future__ import annotations
 
+import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -29,11 +37,29 @@ D4RL = {"hopper": (20.272305, 3234.3), "halfcheetah": (-280.178953, 12135.0), "w
 RECIPE = ["algo.learning_starts=10000", "algo.batch_size=256", "model=mlp"]
 
 
-def train(env: str, algo: str, steps: int, seed: int) -> Path:
+def copy_start(source: Path, root: Path, env: str, algo: str) -> None:
+    """Copy ``source`` (a run of ``algo`` on ``env`` with a checkpoint, on RECIPE) under ``root`` to continue."""
+    meta = json.loads((source / "run.json").read_text())
+    words = meta.get("command", "").split()
+    if (meta.get("env"), meta.get("algo")) != (env, algo) or not all(o in words for o in RECIPE):
+        raise SystemExit(f"start_from={source}: not an {algo} run on {env} with {' '.join(RECIPE)}")
+    if not (source / "checkpoints" / "latest").exists():
+        raise SystemExit(f"start_from={source}: no checkpoint to continue from")
+    target = root / algo / env / source.name
+    shutil.copytree(source, target, ignore=shutil.ignore_patterns("bench-*"))
+    meta["continued_from"] = {"run": source.name, "step": meta.get("step"), "command": meta.get("command")}
+    (target / "run.json").write_text(json.dumps(meta, indent=2))
+
+
+def train(env: str, algo: str, steps: int, seed: int, start_from: Path | None = None) -> Path:
     root = ROOT / "bench" / "experts" / env
     existing = sorted(root.glob(f"{algo}/{env}/*/run.json"))
+    if not existing and start_from is not None:
+        copy_start(start_from, root, env, algo)
+        existing = sorted(root.glob(f"{algo}/{env}/*/run.json"))
     if existing:
-        args = [f"resume={existing[-1].parent}", f"trainer.total_steps={steps}"]
+        args = [f"resume={existing[-1].parent}", f"trainer.total_steps={steps}", "trainer.eval_every=25000",
+                "trainer.checkpoint_every=50000", "trainer.keep_checkpoints=0"]
     else:
         args = [f"algo={algo}", f"env={env}", f"seed={seed}", *RECIPE, f"trainer.total_steps={steps}",
                 "trainer.eval_every=25000", "trainer.eval_episodes=10", "trainer.checkpoint_every=50000",
@@ -47,7 +73,8 @@ def main() -> None:
     args = dict(a.split("=", 1) for a in sys.argv[1:])
     env, algo = args.get("env", "hopper"), args.get("algo", "td3")
     steps, seed = int(args.get("steps", 1_000_000)), int(args.get("seed", 0))
-    run = Path(args["run"]) if "run" in args else train(env, algo, steps, seed)
+    start_from = Path(args["start_from"]).resolve() if "start_from" in args else None
+    run = Path(args["run"]) if "run" in args else train(env, algo, steps, seed, start_from)
     checkpoints = sorted((run / "checkpoints").glob("step_*"), key=lambda p: int(p.name.split("_")[1]))
     if not checkpoints:
         raise SystemExit(f"{run}: no checkpoints")
