@@ -169,9 +169,29 @@ def test_pets_judges_its_model_on_the_state_alone_only_where_it_knows_the_reward
 
     known = build_dynamics(EnsembleDynamicsConfig(hidden=8, layers=1), gym.make("InvertedPendulum-v5"))
     PETS(OmegaConf.structured(PETSConfig), known)
-    learned = build_dynamics(EnsembleDynamicsConfig(hidden=8, layers=1), gym.make("Reacher-v5"))
+    learned = build_dynamics(EnsembleDynamicsConfig(hidden=8, layers=1), gym.make("Swimmer-v5"))
     PETS(OmegaConf.structured(PETSConfig), learned)
     assert known.reward_scored is False and learned.reward_scored is True
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"reward_dist_weight": 2.0, "reward_control_weight": 0.3}])
+def test_pets_scores_reacher_plans_with_the_reward_the_env_pays_for_the_weights_it_was_made_with(kwargs):
+    from omegaconf import OmegaConf
+
+    from lfd.algos.pets import PETS
+    from lfd.config import PETSConfig
+
+    env = gym.make("Reacher-v5", **kwargs)
+    agent = PETS(OmegaConf.structured(PETSConfig), build_dynamics(EnsembleDynamicsConfig(hidden=8, layers=1), env))
+    assert "Reacher-v5's reward" in agent.reward_source
+    obs, _ = env.reset(seed=0)
+    rng, states, actions, paid = np.random.default_rng(0), [obs], [], []
+    for _ in range(6):
+        action = rng.uniform(-1, 1, 2).astype(np.float32)
+        obs, reward, *_ = env.step(action)
+        states.append(obs), actions.append(action), paid.append(reward)
+    scored = agent.reward_fn(torch.as_tensor(np.array(states))[None, None], torch.as_tensor(np.array(actions))[None])
+    np.testing.assert_allclose(scored[0, 0].numpy(), paid, rtol=1e-5)
 
 
 def test_the_deterministic_mlp_has_the_same_interface():

@@ -3,8 +3,8 @@
 # deterministic baseline dynamics=mlp). Every env step algo.planner (cem | icem | mppi | random) searches
 # algo.horizon-step action sequences on the model, algo.particles particles per candidate, and takes
 # the first action; the first algo.random_steps act at random and the model is refitted on all data
-# every algo.train_every steps. The plan's reward (algo.reward=auto): Pendulum-v1's and
-# InvertedPendulum's own (computed from s, a, s'), else the model's learned reward; the run's log
+# every algo.train_every steps. The plan's reward (algo.reward=auto): Pendulum-v1's, InvertedPendulum's
+# and Reacher-v5's own (computed from s, a, s'), else the model's learned reward; the run's log
 # says which. Keys: lfd/config.py (PETSConfig, EnsembleDynamicsConfig).
 defaults:
   - /schema/algo/pets@algo

@@ -48,18 +48,36 @@ def inverted_pendulum_reward(states: torch.Tensor, plans: torch.Tensor) -> torch
     return torch.cumprod(healthy.float(), dim=-1)
 
 
-KNOWN_REWARDS = {  # env id -> (reward of (states (C, P, T + 1, n), plans (C, T, m)) -> (C, P, T), what it is)
-    "Pendulum-v1": (pendulum_reward, "Pendulum-v1's reward -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2)"),
-    "InvertedPendulum-v5": (inverted_pendulum_reward, "InvertedPendulum's healthy reward (+1 per step while "
-                            "|angle| <= 0.2 and finite, 0 from the first step that is not)"),
-    "InvertedPendulum-v4": (inverted_pendulum_reward, "InvertedPendulum's healthy reward (+1 per step while "
-                            "|angle| <= 0.2 and finite, 0 from the first step that is not)"),
+def reacher_reward(env_kwargs: dict):
+    """Reacher-v5's reward for the weights the env was made with (gymnasium's defaults 1 and 1), and its
+    description: r = -w_dist ||fingertip - target|| - w_ctrl ||a||^2, the distance read from s' (its
+    last two entries; the env computes it after the step, and the two bodies share a height)."""
+    dist = float(env_kwargs.get("reward_dist_weight", 1.0))
+    ctrl = float(env_kwargs.get("reward_control_weight", 1.0))
+
+    def reward(states: torch.Tensor, plans: torch.Tensor) -> torch.Tensor:
+        gap = states[..., 1:, 8:10].norm(dim=-1)
+        return -dist * gap - ctrl * plans.pow(2).sum(-1)[:, None]
+
+    return reward, f"Reacher-v5's reward -{dist:g} ||fingertip - target|| - {ctrl:g} ||a||^2"
+
+
+HEALTHY = ("InvertedPendulum's healthy reward (+1 per step while |angle| <= 0.2 and finite, 0 from the first "
+           "step that is not)")
+# env id -> (env kwargs -> (reward of (states (C, P, T + 1, n), plans (C, T, m)) -> (C, P, T), what it is))
+KNOWN_REWARDS = {
+    "Pendulum-v1": lambda kwargs: (pendulum_reward, "Pendulum-v1's reward -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2)"),
+    "InvertedPendulum-v5": lambda kwargs: (inverted_pendulum_reward, HEALTHY),
+    "InvertedPendulum-v4": lambda kwargs: (inverted_pendulum_reward, HEALTHY),
+    "Reacher-v5": reacher_reward,
 }
 
 
-def known_reward(env_id: str):
-    """(reward function, description) where lfd knows ``env_id``'s reward from (s, a, s'); else None."""
-    return KNOWN_REWARDS.get(env_id)
+def known_reward(env_id: str, env_kwargs: dict | None = None):
+    """(reward function, description) where lfd knows ``env_id``'s reward from (s, a, s') for an env made
+    with ``env_kwargs``; else None."""
+    make = KNOWN_REWARDS.get(env_id)
+    return None if make is None else make(env_kwargs or {})
 
 
 class TransitionData:
@@ -108,7 +126,7 @@ class PETS(Planner):
     def _reward(cfg, dynamics):
         if cfg.reward not in REWARDS:
             raise one_of("algo.reward", cfg.reward, REWARDS)
-        known = known_reward(dynamics.env_id)
+        known = known_reward(dynamics.env_id, dynamics.env_kwargs)
         if cfg.reward == "known" and known is None:
             raise LfdError(f"algo.reward=known: lfd cannot compute {dynamics.env_id}'s reward from (s, a, s'); "
                            f"it knows {', '.join(KNOWN_REWARDS)}: use algo.reward=learned")

@@ -13,6 +13,14 @@ from __future__ import annotations
 import numpy as np
 
 
+def env_identity(env, fallback: str) -> tuple[str, dict]:
+    """(gymnasium id, the keyword arguments it was made with) of ``env``; (``fallback``, {}) for an env
+    made without a spec. The kwargs can change an env's reward (Reacher's weights), which a planner
+    scoring plans with the env's own reward must follow."""
+    spec = env.spec
+    return (spec.id, dict(spec.kwargs)) if spec is not None else (fallback, {})
+
+
 class Dynamics:
     """x' = f(x, u) for one env step, its Jacobians, and how to read x off the env being acted in."""
 
@@ -24,6 +32,7 @@ class Dynamics:
     action_high: np.ndarray
     dt: float  # seconds per env step
     env_id: str
+    env_kwargs: dict  # what the env was made with (gymnasium.make's kwargs)
     state_names: str  # what x holds, for messages, e.g. "(qpos, qvel)"
     learned = False  # a model fitted on the run's transitions (lfd/dynamics/learned.py): one shared by all envs
 

@@ -55,7 +55,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from lfd.dynamics.base import Dynamics
+from lfd.dynamics.base import Dynamics, env_identity
 from lfd.dynamics.learned import Standardiser, fit_with_early_stopping
 from lfd.errors import LfdError
 
@@ -371,7 +371,7 @@ class GraphNetworkDynamics(Dynamics):
         from lfd.dynamics import _is_mujoco_env
 
         unwrapped = env.unwrapped
-        self.env_id = env.spec.id if env.spec is not None else type(unwrapped).__name__
+        self.env_id, self.env_kwargs = env_identity(env, type(unwrapped).__name__)
         if not _is_mujoco_env(unwrapped):
             raise LfdError(f"dynamics=gn builds its graph from a MuJoCo model: {self.env_id} is not a gymnasium "
                            "MuJoCo env (InvertedPendulum-v5, HalfCheetah-v5, Swimmer-v5, ...)")

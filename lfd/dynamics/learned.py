@@ -35,7 +35,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from lfd.dynamics.base import Dynamics
+from lfd.dynamics.base import Dynamics, env_identity
 from lfd.errors import LfdError
 
 PROPAGATIONS = ("ts1", "tsinf")
@@ -139,7 +139,7 @@ class LearnedDynamics(Dynamics):
         self.action_high = np.asarray(env.action_space.high, dtype=np.float64)
         unwrapped = env.unwrapped
         self.dt = float(getattr(unwrapped, "dt", 1.0))
-        self.env_id = env.spec.id if env.spec is not None else type(unwrapped).__name__
+        self.env_id, self.env_kwargs = env_identity(env, type(unwrapped).__name__)
         inputs, outputs = self.state_size + self.action_size, self.state_size + 1  # (s, a) -> (s' - s, r)
         self.net = GaussianEnsemble(self.members, inputs, outputs, cfg.hidden, cfg.layers, self.probabilistic)
         self.input_norm, self.target_norm = Standardiser(inputs), Standardiser(outputs)

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfd.dynamics.base import Dynamics
+from lfd.dynamics.base import Dynamics, env_identity
 
 
 class MujocoDynamics(Dynamics):
@@ -51,7 +51,7 @@ class MujocoDynamics(Dynamics):
         self.action_low = np.asarray(env.action_space.low, dtype=np.float64)
         self.action_high = np.asarray(env.action_space.high, dtype=np.float64)
         self.dt = float(m.opt.timestep * self.frame_skip)
-        self.env_id = env.spec.id if env.spec is not None else type(unwrapped).__name__
+        self.env_id, self.env_kwargs = env_identity(env, type(unwrapped).__name__)
         self.state_names = "(qpos, qvel" + (", act)" if m.na else ")")
         self._init_state = np.concatenate([unwrapped.init_qpos, unwrapped.init_qvel, np.zeros(m.na)])
         self._a = np.zeros((self.tangent_size, self.tangent_size))  # mjd_transitionFD's outputs

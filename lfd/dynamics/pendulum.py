@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from lfd.dynamics.base import Dynamics
+from lfd.dynamics.base import Dynamics, env_identity
 
 TWO_PI = 2.0 * math.pi
 
@@ -38,7 +38,7 @@ class PendulumDynamics(Dynamics):
         self.env = env.unwrapped  # its parameters, read live
         self.action_low = np.asarray(env.action_space.low, dtype=np.float64)
         self.action_high = np.asarray(env.action_space.high, dtype=np.float64)
-        self.env_id = env.spec.id if env.spec is not None else "Pendulum"
+        self.env_id, self.env_kwargs = env_identity(env, "Pendulum")
 
     @property
     def dt(self) -> float:

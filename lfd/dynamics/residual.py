@@ -44,7 +44,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from lfd.dynamics.base import Dynamics
+from lfd.dynamics.base import Dynamics, env_identity
 from lfd.errors import LfdError
 
 
@@ -55,7 +55,7 @@ def nominal_simulator(env, cfg):
     from lfd.dynamics.mujoco_sim import MujocoDynamics
 
     unwrapped = env.unwrapped
-    env_id = env.spec.id if env.spec is not None else type(unwrapped).__name__
+    env_id, _ = env_identity(env, type(unwrapped).__name__)
     if not _is_mujoco_env(unwrapped) or unwrapped.spec is None:
         raise LfdError(f"dynamics=residual corrects a known simulator: lfd has none of {env_id}; it knows "
                        "gymnasium's MuJoCo envs (InvertedPendulum-v5, HalfCheetah-v5, ...)")
@@ -90,7 +90,7 @@ class ResidualPhysicsDynamics(Dynamics):
         self.cfg = cfg
         self.sim = nominal_simulator(env, cfg)
         for name in ("state_size", "tangent_size", "position_size", "action_size", "action_low", "action_high",
-                     "dt", "env_id", "state_names"):
+                     "dt", "env_id", "env_kwargs", "state_names"):
             setattr(self, name, getattr(self.sim, name))
         self.correction = LearnedDynamics(cfg, env, state_size=self.state_size)
         _zero_head(self.correction.net)
