@@ -3,7 +3,7 @@
     python scripts/bench/pets.py [seeds=0,1,2] [ip_steps=2000] [pendulum_steps=5000] [reacher_steps=0] [evals=4]
         [eval_episodes=3] [planner=cem|mppi|cem,mppi|...] [population=200] [elites=20] [particles=20]
         [horizon=25] [iterations=5] [temperature=1.0] [noise_std=0.3] [smoothing=0.0] [hidden=200]
-        [layers=3] [parallel=2]
+        [layers=3] [parallel=2] [name=pets]
 
 - InvertedPendulum-v5: the target is return 1000 (the time limit, always upright) within 2k env steps;
   PETS plans with the env's healthy reward (+1 while |angle| <= 0.2).
@@ -22,6 +22,7 @@ a seed's evaluation reached the target, wall seconds, and for PETS its planning 
 (the median of its log lines, training and evaluation) and its last held-out model MSE. PETS' planning
 on CPU is the cost: population x particles rows through the ensemble, horizon x iterations times per
 env step; smaller population, particles or network trade return for speed.
+The result file is named ``name`` (pets-reacher for a Reacher-only run keeps the full pets file beside it).
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def main() -> None:
             "eval_episodes": "3",
             "population": "200", "elites": "20", "particles": "20", "horizon": "25", "iterations": "5",
             "planner": "cem", "temperature": "1.0", "noise_std": "0.3", "smoothing": "0.0", "hidden": "200",
-            "layers": "3", "parallel": "2"}
+            "layers": "3", "parallel": "2", "name": "pets"}
     args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
     seeds = [int(s) for s in args["seeds"].split(",")]
     budgets = {"inverted_pendulum": int(args["ip_steps"]), "pendulum": int(args["pendulum_steps"]),
@@ -78,7 +79,7 @@ def main() -> None:
     budgets = {env: steps for env, steps in budgets.items() if steps > 0}
     variants = {f"pets_{p}": (lambda env, steps, p=p: pets_overrides(env, p, args)) for p in args["planner"].split(",")}
     variants["sac"] = sac_overrides
-    compare_at_equal_steps("pets", args, variants, budgets, TARGETS, seeds,
+    compare_at_equal_steps(args["name"], args, variants, budgets, TARGETS, seeds,
                            lambda env, steps, seed: [*schedule(steps, args), f"seed={seed}"],
                            {label: pets_extra for label in variants if label != "sac"})
 

@@ -47,6 +47,8 @@ REFERENCES = {
                           "burn-in; here: which setting stops the collapse",
     "pets": "Chua et al. (2018): PETS solves these tasks in a handful of episodes; targets from issue 15 "
             "(InvertedPendulum 1000 within 2k steps, Pendulum >= -200 within 5k)",
+    "pets-reacher": "Chua et al. (2018) plan with each task's known cost (their Reacher is a 7-DOF arm); "
+                    "issue 15 sets no target for the harder task",
     "mbpo": "Janner et al. (2019): MBPO solves InvertedPendulum within a few thousand env steps and reaches "
             "Hopper ~3,000 by 75-125k, where model-free SAC is far lower at equal steps",
     "residual_physics": "Ajay et al. (2018), Zeng et al. (2019): a learned residual on an analytical simulator "
@@ -434,7 +436,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "residual_fetch_why": section_residual_fetch,
-            "pets": section_pets, "mbpo": section_pets, "pets_model_throughput": section_pets_model_throughput,
+            "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets, "pets_model_throughput": section_pets_model_throughput,
             "rl_demos_fetch_dr": section_variants_grid,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
             "dynamics_kstep-train_mass": section_dynamics_kstep,
