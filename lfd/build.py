@@ -8,7 +8,7 @@ import torch
 from lfd.algos.common import aux_range, aux_target
 from lfd.algos.residual import PolicyBase, ResidualAgent, ScriptedBase, saved_base
 from lfd.config import (ActorCriticConfig, BCRNNConfig, HBCConfig, EnsembleDynamicsConfig, OffPolicyConfig, OnPolicyConfig,
-                        PETSConfig, as_dict, from_saved)
+                        ILQRConfig, PETSConfig, as_dict, from_saved)
 from lfd.envs.experts import has_continuous_scripted_expert
 from lfd.envs.make import EnvSpec
 from lfd.errors import LfdError, one_of
@@ -240,24 +240,29 @@ def check_base_fits(meta: dict, spec: EnvSpec, ckpt) -> None:
                        "on it")
 
 
+LEARNED_MODELS = ("ensemble", "mlp", "residual", "gn")  # dynamics= a planner fits to its own transitions
+
+
 def _check_planner(cfg) -> None:
     """Planners: a model to plan with, their own cost, and training envs whose states they can read.
     (Whether lfd knows the env's dynamics, and the setpoint's size, are checked as the planner is built.)"""
-    name, learned = cfg.algo.name, isinstance(cfg.algo, PETSConfig)
+    name, pets = cfg.algo.name, isinstance(cfg.algo, PETSConfig)
+    learned = cfg.dynamics.name in LEARNED_MODELS
     if cfg.dynamics.name == "none":
-        model = "dynamics=ensemble|mlp|residual|gn (learned)" if learned else "dynamics=true (the env's own)"
+        model = ("dynamics=ensemble|mlp|residual|gn (learned)" if pets else "dynamics=true (the env's own)"
+                 + (" or ensemble|mlp|residual|gn (learned)" if isinstance(cfg.algo, ILQRConfig) else ""))
         raise LfdError(f"algo {name} plans with a model of the dynamics: {model}")
-    if learned and cfg.dynamics.name not in ("ensemble", "mlp", "residual", "gn"):
+    if pets and not learned:
         raise LfdError(f"algo {name} learns its model: dynamics=ensemble|mlp|residual|gn, not "
                        f"dynamics={cfg.dynamics.name}")
-    if not learned and cfg.dynamics.name != "true":
+    if learned and not (pets or isinstance(cfg.algo, ILQRConfig)):
         raise LfdError(f"algo {name} plans on known dynamics (dynamics=true); dynamics={cfg.dynamics.name} is "
-                       "learned, for algo=pets")
-    if learned:
+                       "learned, for algo=pets or algo=ilqr")
+    if pets:
         _check_pets(cfg)
-    elif cfg.demos.dataset:
+    elif cfg.demos.dataset and not learned:
         raise LfdError(f"algo {name} plans on known dynamics and learns nothing from data: drop demos= "
-                       "(demos seed a learned model's data: algo=pets|mbpo)")
+                       "(demos seed a learned model's data: algo=pets|ilqr|mbpo with a learned dynamics=)")
     if cfg.reward.name != "task":
         raise LfdError(f"algo {name} minimises its own cost (algo.cost); reward={cfg.reward.name} needs an "
                        "algorithm that learns from rewards")

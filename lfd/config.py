@@ -353,6 +353,10 @@ class ILQRConfig(PlannerConfig):
     # Stop when an iteration improves the cost by less than this fraction, or changes no control by
     # more than this fraction of the action range
     tolerance: float = 1e-4
+    # On a learned model (dynamics=ensemble|mlp|gn|residual) only, as PETS: the first env steps act
+    # uniformly at random (the model's first data), then the model is refitted on all data this often
+    random_steps: int = 200
+    train_every: int = 200
 
 
 @dataclass

@@ -306,13 +306,39 @@ def test_pets_checkpoint_resume_and_eval_round_trip(lfd, tmp_path):
     torch.testing.assert_close(after["data"]["obs"][:60], state["data"]["obs"])
 
 
+def test_ilqr_learns_a_model_of_reacher_plans_on_it_and_resumes_with_its_data(lfd):
+    """algo=ilqr on a learned model (the issue's `algo=ilqr env=reacher dynamics=ensemble`): 300 random
+    steps, a fit every 50, then iLQR on the model's mean with Reacher's reward, distance squared."""
+    args = ["algo=ilqr", "env=reacher", "dynamics=mlp", "dynamics.hidden=32", "dynamics.layers=2",
+            "algo.random_steps=300", "algo.train_every=50", "algo.horizon=6", "algo.iterations=2",
+            "algo.first_iterations=5", "trainer.total_steps=350", "trainer.eval_every=350",
+            "trainer.eval_episodes=2", "trainer.log_every=50"]
+    result = lfd("train", *args)
+    assert result.code == 0, result.err
+    run = result.run_dir
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [row["step"] for row in rows if "train/model_val_mse" in row] == [300, 350]
+    # random actions score about -43 over Reacher's 50 steps, zero actions -6 to -10 on these starts
+    assert rows[-1]["eval/return"] > -20, rows[-1]
+    assert rows[-1]["eval/cost_after"] <= rows[-1]["eval/cost_before"]
+    assert "distance squared" in (run / "train.log").read_text()
+    state = torch.load(run / "checkpoints" / "step_350" / "state.pt", weights_only=True)["agent"]
+    assert state["data"]["obs"].shape == (350, 10) and int(state["next_fit"]) == 400
+    resumed = lfd("train", f"resume={run}", "trainer.total_steps=400", "trainer.eval_every=1000")
+    assert resumed.code == 0, resumed.err
+    after = torch.load(run / "checkpoints" / "step_400" / "state.pt", weights_only=True)["agent"]
+    torch.testing.assert_close(after["data"]["obs"][:350], state["data"]["obs"])
+    assert after["data"]["obs"].shape == (400, 10)
+
+
 @pytest.mark.parametrize("args, message", [
     (["algo=pets", "env=cartpole"], "algo pets needs continuous actions"),
     (["algo=sac", "env=pendulum", "dynamics=ensemble"], "algo sac learns without a model"),
     (["algo=pets", "env=pendulum", "dynamics.members=3", "dynamics.elites=5"], "dynamics.elites (5) must be <="),
     (["algo=pets", "env=pendulum", "algo.population=10", "algo.elites=20"], "algo.population (10) must be >="),
     (["algo=pets", "env=pendulum", "dynamics=true"], "algo pets learns its model: dynamics=ensemble|mlp"),
-    (["algo=ilqr", "env=pendulum", "dynamics=ensemble"], "algo ilqr plans on known dynamics"),
+    (["algo=lqr", "env=pendulum", "dynamics=ensemble"], "algo lqr plans on known dynamics"),
+    (["algo=ilqr", "env=pendulum", "dynamics=ensemble"], "it has no setpoint; give algo.setpoint="),
     (["algo=pets", "env=pendulum", "algo.planner=mpc"], "algo.planner"),
     (["algo=pets", "env=mountain_car_continuous", "algo.reward=known"], "algo.reward=known: lfd cannot compute"),
 ])

@@ -1,8 +1,10 @@
 # @package _global_
 # iLQR as model-predictive control (Li & Todorov 2004; Tassa et al. 2012): every env step, iLQR
 # plans algo.horizon steps ahead on the known dynamics (dynamics=true) from the true state,
-# warm-started by the last plan shifted by one, and the first action is taken. Keys: lfd/config.py
-# (ILQRConfig); the cost is algo.cost (auto: Pendulum-v1's own -reward; quadratic elsewhere).
+# warm-started by the last plan shifted by one, and the first action is taken; on a learned model
+# (dynamics=ensemble|mlp|gn|residual) it learns that model as PETS does (algo.random_steps, then a
+# refit every algo.train_every). Keys: lfd/config.py (ILQRConfig); the cost is algo.cost (auto:
+# Pendulum-v1's own -reward, a learned Reacher-v5's with its distance squared; quadratic elsewhere).
 defaults:
   - /schema/algo/ilqr@algo
   - override /dynamics@dynamics: "true"

@@ -24,15 +24,21 @@ clamped controls no feedback (Tassa, Mansard & Todorov 2014, one clamping round 
 projected Newton QP), and the forward pass clips what the feedback adds. MPC: every env step plans ``horizon`` steps from the true state,
 warm-started by the last plan shifted one step (its last control repeated), and acts with the
 first control; ``iterations`` bounds the work per step (``first_iterations`` for an episode's first).
+
+On a learned model (``dynamics=ensemble|mlp|gn|residual``) iLQR learns it as PETS does
+(:class:`lfd.algos.planning.LearnsModel`): ``algo.random_steps`` random steps, then a refit on all
+transitions every ``algo.train_every``; it plans on the elites' mean prediction and its autograd
+Jacobians, from the observation.
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfd.algos.planning import Planner, build_cost
+from lfd.algos.planning import LearnsModel, Planner, build_cost
 
 
 @dataclass
@@ -173,11 +179,14 @@ def solve(dynamics, cost, x0: np.ndarray, actions: np.ndarray, cfg, max_iteratio
     return out
 
 
-class ILQR(Planner):
+class ILQR(LearnsModel, Planner):
     def __init__(self, cfg, dynamics):
         super().__init__(cfg, dynamics)
         self.cost = build_cost(cfg, dynamics, cfg.terminal_weight)
         self.last_plan = None  # the previous step's controls, to warm-start from
+        self.learns = dynamics.learned  # a learned model: the planning loop feeds it transitions
+        if self.learns:
+            self.start_learning(cfg)
 
     def reset(self) -> None:
         self.last_plan = None
@@ -197,7 +206,23 @@ class ILQR(Planner):
                         "cost_after": solution.costs[-1]}
         return solution.actions[0]
 
+    def spawn(self, dynamics) -> "ILQR":
+        """Another env's planner; on a learned model it shares this one's model and data (as PETS')."""
+        if not self.learns:
+            return super().spawn(dynamics)
+        other = copy.copy(self)
+        other.reset()
+        return other
+
+    def state_dict(self) -> dict:
+        return self.learning_state() if self.learns else {}
+
+    def load_state_dict(self, state: dict) -> None:
+        if self.learns:
+            self.load_learning_state(state)
+
     def describe(self) -> str:
         return (f"ilqr on {self.dynamics.env_id}: horizon {self.cfg.horizon} steps "
                 f"({self.cfg.horizon * self.dynamics.dt:.2f} s), {self.cost.describe()}, "
-                f"terminal weight {self.cfg.terminal_weight}")
+                f"terminal weight {self.cfg.terminal_weight}"
+                + (f"; learning its model: {self.dynamics.describe()}" if self.learns else ""))

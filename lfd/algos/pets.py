@@ -22,7 +22,7 @@ import math
 import numpy as np
 import torch
 
-from lfd.algos.planning import Planner
+from lfd.algos.planning import LearnsModel, Planner
 from lfd.algos.shooting import build_shooting
 from lfd.errors import LfdError, one_of
 
@@ -80,34 +80,7 @@ def known_reward(env_id: str, env_kwargs: dict | None = None):
     return None if make is None else make(env_kwargs or {})
 
 
-class TransitionData:
-    """Every transition the run has collected, as growing arrays (the model is refitted on all of them)."""
-
-    FIELDS = ("obs", "action", "reward", "next_obs")
-
-    def __init__(self):
-        self.chunks = {k: [] for k in self.FIELDS}
-        self.size = 0
-
-    def add(self, obs, action, reward, next_obs) -> None:
-        for key, value in zip(self.FIELDS, (obs, action, reward, next_obs)):
-            self.chunks[key].append(np.asarray(value, dtype=np.float32))
-        self.size += len(obs)
-
-    def arrays(self) -> dict:
-        return {k: np.concatenate(v) if v else np.zeros((0,)) for k, v in self.chunks.items()}
-
-    def state_dict(self) -> dict:
-        return {k: torch.as_tensor(v) for k, v in self.arrays().items()} if self.size else {}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.chunks = {k: [state[k].numpy()] if k in state else [] for k in self.FIELDS}
-        self.size = len(state["obs"]) if "obs" in state else 0
-
-
-class PETS(Planner):
-    learns = True  # the planning loop records transitions and calls fit (lfd/loops/planning.py)
-
+class PETS(LearnsModel, Planner):
     def __init__(self, cfg, dynamics):
         if not getattr(dynamics, "learned", False):
             raise LfdError("algo=pets plans on a model it learns: dynamics=ensemble|mlp|residual|gn")
@@ -118,8 +91,7 @@ class PETS(Planner):
         self.reward_fn, self.reward_source = self._reward(cfg, dynamics)
         if hasattr(dynamics, "reward_scored"):  # a known reward: the model's fits are judged on the state alone
             dynamics.reward_scored = self.reward_fn is None
-        self.data = TransitionData()
-        self.next_fit = cfg.random_steps if cfg.random_steps > 0 else cfg.train_every
+        self.start_learning(cfg)
         self.last_plan: torch.Tensor | None = None
 
     @staticmethod
@@ -160,20 +132,6 @@ class PETS(Planner):
         self.metrics = dict(metrics)
         return plan[0].double().numpy()
 
-    # ------------------------------------------------------------------------------ learning
-    def record(self, obs, action, reward, next_obs) -> None:
-        self.data.add(obs, action, reward, next_obs)
-
-    def fit_due(self, step: int) -> bool:
-        return step >= self.next_fit and self.data.size > 0
-
-    def fit(self, step: int) -> dict:
-        """Refit the model on all data; the next fit is train_every steps on."""
-        data = self.data.arrays()
-        metrics = self.dynamics.fit(data["obs"], data["action"], data["reward"], data["next_obs"])
-        self.next_fit = step + self.cfg.train_every
-        return metrics
-
     # ------------------------------------------------------------------------ the Planner seam
     def spawn(self, dynamics) -> "PETS":
         """The same planner acting in another env: it shares this one's model and data (one model is
@@ -190,10 +148,7 @@ class PETS(Planner):
                 f"{self.reward_source}")
 
     def state_dict(self) -> dict:
-        return {"model": self.dynamics.state_dict(), "data": self.data.state_dict(),
-                "next_fit": torch.tensor(self.next_fit)}
+        return self.learning_state()
 
     def load_state_dict(self, state: dict) -> None:
-        self.dynamics.load_state_dict(state["model"])
-        self.data.load_state_dict(state["data"])
-        self.next_fit = int(state["next_fit"])
+        self.load_learning_state(state)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import torch
 
 from lfd.errors import LfdError
 
@@ -64,7 +65,7 @@ def build_cost(cfg, dynamics, terminal_weight: float = 1.0) -> QuadraticCost:
     """The cost ``cfg.cost`` names (see PlannerConfig.cost), checked against the model's sizes."""
     if cfg.cost not in COSTS:
         raise LfdError(f"unknown algo.cost '{cfg.cost}'; valid: {', '.join(COSTS)}")
-    known = dynamics.reward_weights()
+    known, source = reward_quadratic(dynamics)
     if cfg.cost == "reward" and known is None:
         raise LfdError(f"algo.cost=reward: lfd cannot compute {dynamics.env_id}'s reward from (s, a); "
                        "use algo.cost=quadratic")
@@ -74,8 +75,7 @@ def build_cost(cfg, dynamics, terminal_weight: float = 1.0) -> QuadraticCost:
             raise LfdError(f"algo.{given[0]} sets the quadratic cost, but algo.cost={cfg.cost} plans with "
                            f"{dynamics.env_id}'s own reward: add algo.cost=quadratic")
         q, r, x_star, u_star = known
-        return QuadraticCost(q, r, x_star, u_star, dynamics.difference, terminal_weight,
-                             source=f"{dynamics.env_id}'s -reward as a")
+        return QuadraticCost(q, r, x_star, u_star, dynamics.difference, terminal_weight, source=source)
     x_star = _sized(cfg.setpoint, dynamics.state_size, "algo.setpoint", dynamics,
                     f"the planning state {dynamics.state_names}")
     x_star = dynamics.default_setpoint() if x_star is None else x_star
@@ -89,6 +89,25 @@ def build_cost(cfg, dynamics, terminal_weight: float = 1.0) -> QuadraticCost:
     u_star = _sized(cfg.action_setpoint, m, "algo.action_setpoint", dynamics, "an action")
     u_star = holding_action(dynamics, x_star) if u_star is None else u_star
     return QuadraticCost(q, r, x_star, u_star, dynamics.difference, terminal_weight)
+
+
+def reward_quadratic(dynamics):
+    """The env's -reward as a quadratic cost, ((Q diag, R diag, x*, u*), what it is), or (None, None):
+    the model's own (``reward_weights``: Pendulum-v1's is exact), or, for a learned model of Reacher-v5
+    (its planning state is the observation, whose last two entries are fingertip - target), the reward
+    with its distance squared, w_dist ||fingertip - target||^2 + w_ctrl ||a||^2 (iLQR needs a quadratic;
+    the env pays the distance itself), with the weights the env was made with."""
+    known = dynamics.reward_weights()
+    if known is not None:
+        return known, f"{dynamics.env_id}'s -reward as a"
+    if getattr(dynamics, "learned", False) and dynamics.env_id == "Reacher-v5" and dynamics.state_size == 10:
+        kwargs = dynamics.env_kwargs
+        q = np.zeros(10)
+        q[8:10] = float(kwargs.get("reward_dist_weight", 1.0))
+        r = np.full(dynamics.action_size, float(kwargs.get("reward_control_weight", 1.0)))
+        return (q, r, np.zeros(10), np.zeros(dynamics.action_size)), \
+            "Reacher-v5's -reward with its distance squared, as a"
+    return None, None
 
 
 def default_state_weights(dynamics) -> np.ndarray:
@@ -112,6 +131,8 @@ def holding_action(dynamics, x_star: np.ndarray) -> np.ndarray:
     """The action that keeps x* where it is, in least squares: one Gauss-Newton step on
     f(x*, u) - x* from u = 0 (0 itself at a rest equilibrium, e.g. an upright pendulum)."""
     u0 = dynamics.clip_action(np.zeros(dynamics.action_size))
+    if getattr(dynamics, "learned", False):  # not fitted yet when the cost is built: no equilibrium to read
+        return u0
     _, b = dynamics.linearise(x_star, u0)
     drift = dynamics.difference(dynamics.step(x_star, u0), x_star)
     if not np.any(drift):
@@ -152,3 +173,64 @@ class Planner:
 
     def load_state_dict(self, state: dict) -> None:
         pass
+
+
+class TransitionData:
+    """Every transition the run has collected, as growing arrays (the model is refitted on all of them)."""
+
+    FIELDS = ("obs", "action", "reward", "next_obs")
+
+    def __init__(self):
+        self.chunks = {k: [] for k in self.FIELDS}
+        self.size = 0
+
+    def add(self, obs, action, reward, next_obs) -> None:
+        for key, value in zip(self.FIELDS, (obs, action, reward, next_obs)):
+            self.chunks[key].append(np.asarray(value, dtype=np.float32))
+        self.size += len(obs)
+
+    def arrays(self) -> dict:
+        return {k: np.concatenate(v) if v else np.zeros((0,)) for k, v in self.chunks.items()}
+
+    def state_dict(self) -> dict:
+        return {k: torch.as_tensor(v) for k, v in self.arrays().items()} if self.size else {}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.chunks = {k: [state[k].numpy()] if k in state else [] for k in self.FIELDS}
+        self.size = len(state["obs"]) if "obs" in state else 0
+
+
+class LearnsModel:
+    """What a planner on a learned model (``dynamics.learned``: algo=pets, algo=ilqr on dynamics=ensemble
+    and the like) adds to the planner seam: every transition kept (``record``, called by the planning
+    loop), and the model refitted on all of them once ``cfg.random_steps`` random steps are in, then
+    every ``cfg.train_every`` env steps (``fit_due`` / ``fit``); the model and the data go into
+    checkpoints (``learning_state``)."""
+
+    learns = True  # the planning loop records transitions and calls fit (lfd/loops/planning.py)
+
+    def start_learning(self, cfg) -> None:
+        self.data = TransitionData()
+        self.next_fit = cfg.random_steps if cfg.random_steps > 0 else cfg.train_every
+
+    def record(self, obs, action, reward, next_obs) -> None:
+        self.data.add(obs, action, reward, next_obs)
+
+    def fit_due(self, step: int) -> bool:
+        return step >= self.next_fit and self.data.size > 0
+
+    def fit(self, step: int) -> dict:
+        """Refit the model on all data; the next fit is train_every steps on."""
+        data = self.data.arrays()
+        metrics = self.dynamics.fit(data["obs"], data["action"], data["reward"], data["next_obs"])
+        self.next_fit = step + self.cfg.train_every
+        return metrics
+
+    def learning_state(self) -> dict:
+        return {"model": self.dynamics.state_dict(), "data": self.data.state_dict(),
+                "next_fit": torch.tensor(self.next_fit)}
+
+    def load_learning_state(self, state: dict) -> None:
+        self.dynamics.load_state_dict(state["model"])
+        self.data.load_state_dict(state["data"])
+        self.next_fit = int(state["next_fit"])

@@ -407,7 +407,8 @@ class GraphNetworkDynamics(Dynamics):
         return np.asarray(obs, dtype=np.float64).reshape(-1)
 
     def default_setpoint(self) -> np.ndarray:
-        raise LfdError("dynamics=gn is a learned model: it has no setpoint (use algo=pets)")
+        raise LfdError("dynamics=gn is a learned model: it has no setpoint; give algo.setpoint= (and "
+                       "algo.state_weights=) for a quadratic cost, or plan with algo=pets")
 
     @torch.no_grad()
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:

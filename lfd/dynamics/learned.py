@@ -157,7 +157,8 @@ class LearnedDynamics(Dynamics):
         return np.asarray(obs, dtype=np.float64).reshape(-1)
 
     def default_setpoint(self) -> np.ndarray:
-        raise LfdError(f"dynamics={self.cfg.name} is a learned model: it has no setpoint (use algo=pets)")
+        raise LfdError(f"dynamics={self.cfg.name} is a learned model: it has no setpoint; give algo.setpoint= "
+                       "(and algo.state_weights=) for a quadratic cost, or plan with algo=pets")
 
     @torch.no_grad()
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
