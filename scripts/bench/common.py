@@ -31,6 +31,23 @@ def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> P
     return Path(found[-1])
 
 
+def run_name(run: Path) -> str:
+    """A run's name in a result file: its path relative to the checkout, else (a temporary or another
+    directory) its own name, so a result file names no machine's paths (issue 12's protocol)."""
+    return str(run.relative_to(ROOT)) if run.is_relative_to(ROOT) else run.name
+
+
+def finished(meta: dict, steps: int) -> bool:
+    """Whether a run.json records a run that ended normally at ``steps`` env steps or beyond."""
+    return meta.get("status") == "done" and int(meta.get("step", 0)) >= steps
+
+
+def made_with(meta: dict, overrides: list[str]) -> bool:
+    """Whether a run.json's command holds every one of ``overrides``."""
+    words = meta.get("command", "").split()
+    return all(o in words for o in overrides)
+
+
 def continue_or_start(overrides: list[str], runs_root: Path, env: dict | None = None) -> Path:
     """A benchmark run that may span sessions: the newest run under ``runs_root`` from an earlier call
     is kept as it is when it finished at ``trainer.total_steps`` or beyond, continued with `lfd train
@@ -40,7 +57,7 @@ def continue_or_start(overrides: list[str], runs_root: Path, env: dict | None = 
     found = sorted(runs_root.glob("*/*/*/run.json"))  # <algo>/<env>/<stamp>: stamps sort by time
     if found:
         run, meta = found[-1].parent, json.loads(found[-1].read_text())
-        if meta.get("status") == "done" and int(meta.get("step", 0)) >= steps:
+        if finished(meta, steps):
             return run
         if (run / "checkpoints" / "latest").exists():
             return run_lfd([f"resume={run}", f"trainer.total_steps={steps}"], runs_root, env)
@@ -110,10 +127,7 @@ def seed_report(run_dirs: list[Path], metric: str = "eval/return", out: Path | N
     if len(rows) != 1:  # one group's seeds: the runs must differ only in seed
         raise RuntimeError(f"expected one group, lfd report found {[r['group'] for r in rows]}")
     row = rows[0]
-    # run dirs inside the checkout by their relative path; elsewhere (a temporary directory) by name alone,
-    # so a result file names no machine's paths (issue 12's protocol)
-    row["per_run"] = {str(Path(k).relative_to(ROOT)) if Path(k).is_relative_to(ROOT) else Path(k).name: v
-                      for k, v in row["per_run"].items()}
+    row["per_run"] = {run_name(Path(k)): v for k, v in row["per_run"].items()}
     return {k: row[k] for k in ("runs", "seeds", "mean", "std", "iqm", "iqm_ci_low", "iqm_ci_high", "final_step",
                                 "per_run")} | {"last": last, "metric": metric}
 
@@ -123,18 +137,34 @@ def fmt_row(row: dict) -> str:
             f"(mean of the last {row['last']} evaluations per seed, at step {row['final_step']})")
 
 
-def lfd_eval(path: Path, episodes, environ: dict | None = None, extra: list[str] | None = None) -> dict:
-    """``lfd eval <path> episodes=N [extra...]`` into a fresh directory, and the evaluation file it wrote."""
+def lfd_eval(path: Path, episodes, environ: dict | None = None, extra: list[str] | None = None,
+             record: str = "eval", out: Path | None = None) -> dict:
+    """``lfd eval <path> episodes=N [extra...]`` into ``out`` (emptied first, so the one ``<record>*.json``
+    there is this call's) or a fresh temporary directory, and the ``<record>*.json`` file it wrote."""
+    import shutil
     import tempfile
 
-    with tempfile.TemporaryDirectory() as out:
+    with tempfile.TemporaryDirectory() as tmp:
+        target = Path(tmp) if out is None else Path(out)
+        if out is not None:
+            shutil.rmtree(target, ignore_errors=True)
         done = subprocess.run([sys.executable, "-m", "cli.main", "eval", str(path), f"episodes={episodes}",
-                               f"out={out}", *(extra or [])], cwd=ROOT, capture_output=True, text=True,
+                               f"out={target}", *(extra or [])], cwd=ROOT, capture_output=True, text=True,
                               env={**os.environ, **(environ or {})})
         if done.returncode != 0:
             raise SystemExit(done.stderr)
-        (written,) = Path(out).glob("eval*.json")
+        (written,) = target.glob(f"{record}*.json")
         return json.loads(written.read_text())
+
+
+def robustness_study(run: Path, spec: str, episodes: int, keep_in: Path | None = None) -> dict:
+    """``lfd eval <run> robustness=<spec> episodes=N``: the study's record, without its command and file
+    paths (they name this machine's run and output directories; issue 12: result files name none).
+    ``keep_in``: where its table and heatmap stay (emptied first); else a temporary directory."""
+    study = lfd_eval(run, episodes, extra=[f"robustness={spec}"], record="robustness", out=keep_in)
+    study.pop("command", None)
+    study.pop("files", None)
+    return study
 
 
 def baseline_return(env_name: str, kind: str, episodes: int, seed: int) -> float:

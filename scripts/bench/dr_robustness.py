@@ -29,14 +29,12 @@ training them again. ``trained=`` is an older name for ``work=``.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, eval_curve, last_adr_ranges, run_jobs, variant_runs, write_result  # noqa: E402
+from common import (ROOT, eval_curve, finished, last_adr_ranges, made_with, robustness_study, run_jobs,  # noqa: E402
+                    run_name, variant_runs, write_result)
 from td3_hopper_peers import LFD as MUJOCO_TD3  # noqa: E402
 
 # ADR's thresholds in return units (t_L, t_H), per env. CartPole: near the top of what a trained
@@ -48,18 +46,6 @@ GRIDS = {"cartpole": "force:0.25:2.5:6,length:0.25:2.5:6", "hopper": "body_mass:
 MUJOCO = ("hopper", "halfcheetah")
 VARIANTS = {"nominal": [], "dr": ["randomisation=dynamics"],
             "adr": ["randomisation=adr", "randomisation.adr.metric=return", "randomisation.adr.buffer_size=5"]}
-
-
-def robustness(run: Path, spec: str, episodes: int) -> dict:
-    out = run / f"bench-robustness-{spec.split(':')[0]}"
-    shutil.rmtree(out, ignore_errors=True)  # an earlier call's study would be read back in place of this one
-    proc = subprocess.run([sys.executable, "-m", "cli.main", "eval", str(run), f"robustness={spec}",
-                           f"episodes={episodes}", f"out={out}"], cwd=ROOT, capture_output=True, text=True,
-                          env={**os.environ})
-    if proc.returncode != 0:
-        raise RuntimeError(f"lfd eval {run} robustness={spec}: {proc.stderr[-800:]}")
-    (written,) = out.glob("robustness*.json")
-    return json.loads(written.read_text())
 
 
 def schedule(env: str, algo: str, steps: int) -> list[str]:
@@ -80,18 +66,13 @@ def peer_nominal_runs(peers: Path, seeds: list[int], steps: int) -> dict[str, Pa
         if not runs:
             continue
         meta = json.loads(runs[-1].read_text())
-        if not all(o in meta["command"].split() for o in [*MUJOCO_TD3, f"seed={seed}"]):
+        if not made_with(meta, [*MUJOCO_TD3, f"seed={seed}"]):
             raise SystemExit(f"nominal_from: {runs[-1].parent} is not td3_hopper_peers' recipe for seed {seed}")
-        if meta.get("status") == "done" and int(meta.get("step", 0)) >= steps:
+        if finished(meta, steps):
             found[f"nominal/s{seed}"] = runs[-1].parent
         else:
             print(f"nominal_from: seed {seed}'s run is at step {meta.get('step')} of {steps}", flush=True)
     return found
-
-
-def shown(run: Path) -> str:
-    """A run's name in the result file: relative to the checkout, else its own name (no machine paths)."""
-    return str(run.relative_to(ROOT)) if run.is_relative_to(ROOT) else run.name
 
 
 def main() -> None:
@@ -126,8 +107,10 @@ def main() -> None:
     results = {}
     for v in names:
         runs = variant_runs(done, v)
-        packer = {seed: robustness(r, "packer", episodes) for seed, r in runs.items()}
-        grids = {seed: robustness(r, grid, max(episodes // 4, 3)) for seed, r in runs.items()}
+        # each study's table and heatmap stay in its run, under bench-robustness-<kind>
+        packer = {seed: robustness_study(r, "packer", episodes, r / "bench-robustness-packer") for seed, r in runs.items()}
+        grids = {seed: robustness_study(r, grid, max(episodes // 4, 3), r / f"bench-robustness-{grid.split(':')[0]}")
+                 for seed, r in runs.items()}
         rows = {}
         for row in ("default", "random", "extreme"):
             values = np.array([next(r for r in p["rows"] if r["condition"].lower() == row)["return_mean"]
@@ -136,7 +119,7 @@ def main() -> None:
             rows[row] = {"iqm": iqm(values), "ci": [lo, hi], "per_seed": values.tolist()}
         adr_ranges = {seed: last_adr_ranges(r) for seed, r in runs.items()} if v == "adr" else {}
         results[v] = {"packer": rows, "grids": grids, "curves": {s: eval_curve(r) for s, r in runs.items()},
-                      "adr_final_ranges": adr_ranges, "run_dirs": {s: shown(r) for s, r in runs.items()}}
+                      "adr_final_ranges": adr_ranges, "run_dirs": {s: run_name(r) for s, r in runs.items()}}
         print(f"{v:8s} " + "  ".join(f"{row} {rows[row]['iqm']:.0f} [{rows[row]['ci'][0]:.0f}, {rows[row]['ci'][1]:.0f}]"
                                      for row in rows), flush=True)
     write_result(f"dr_robustness-{env}", {"env": env, "algo": algo, "steps": steps, "seeds": seeds,

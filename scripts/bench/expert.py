@@ -30,18 +30,19 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, lfd_eval, write_result  # noqa: E402
+from common import ROOT, lfd_eval, made_with, write_result  # noqa: E402
 
 SELECTION_SEED = 5_000_000
 D4RL = {"hopper": (20.272305, 3234.3), "halfcheetah": (-280.178953, 12135.0), "walker2d": (1.629008, 4592.3)}
 RECIPE = ["algo.learning_starts=10000", "algo.batch_size=256", "model=mlp"]
+# evaluations and checkpoints, every one kept for selection; set again on resume (a start_from copy's own differ)
+SCHEDULE = ["trainer.eval_every=25000", "trainer.checkpoint_every=50000", "trainer.keep_checkpoints=0"]
 
 
 def copy_start(source: Path, root: Path, env: str, algo: str) -> None:
     """Copy ``source`` (a run of ``algo`` on ``env`` with a checkpoint, on RECIPE) under ``root`` to continue."""
     meta = json.loads((source / "run.json").read_text())
-    words = meta.get("command", "").split()
-    if (meta.get("env"), meta.get("algo")) != (env, algo) or not all(o in words for o in RECIPE):
+    if (meta.get("env"), meta.get("algo")) != (env, algo) or not made_with(meta, RECIPE):
         raise SystemExit(f"start_from={source}: not an {algo} run on {env} with {' '.join(RECIPE)}")
     if not (source / "checkpoints" / "latest").exists():
         raise SystemExit(f"start_from={source}: no checkpoint to continue from")
@@ -58,12 +59,10 @@ def train(env: str, algo: str, steps: int, seed: int, start_from: Path | None = 
         copy_start(start_from, root, env, algo)
         existing = sorted(root.glob(f"{algo}/{env}/*/run.json"))
     if existing:
-        args = [f"resume={existing[-1].parent}", f"trainer.total_steps={steps}", "trainer.eval_every=25000",
-                "trainer.checkpoint_every=50000", "trainer.keep_checkpoints=0"]
+        args = [f"resume={existing[-1].parent}", f"trainer.total_steps={steps}", *SCHEDULE]
     else:
-        args = [f"algo={algo}", f"env={env}", f"seed={seed}", *RECIPE, f"trainer.total_steps={steps}",
-                "trainer.eval_every=25000", "trainer.eval_episodes=10", "trainer.checkpoint_every=50000",
-                "trainer.keep_checkpoints=0", f"runs_root={root}"]
+        args = [f"algo={algo}", f"env={env}", f"seed={seed}", *RECIPE, f"trainer.total_steps={steps}", *SCHEDULE,
+                "trainer.eval_episodes=10", f"runs_root={root}"]
     subprocess.run([sys.executable, "-m", "cli.main", "train", *args, "logger.live=plain",
                     "logger.tensorboard=false"], cwd=ROOT, check=True)
     return sorted(root.glob(f"{algo}/{env}/*/run.json"))[-1].parent

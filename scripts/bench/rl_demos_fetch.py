@@ -37,7 +37,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (  # noqa: E402
-    ROOT, collect_demos, fmt_row, last_adr_ranges, run_jobs, train_sps, variant_report, write_result)
+    ROOT, collect_demos, fmt_row, last_adr_ranges, robustness_study, run_jobs, train_sps, variant_report, write_result)
 
 
 VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos", "algo.q_weight=1"],
@@ -58,24 +58,6 @@ def variant(name: str) -> list[str]:
     if name not in VARIANTS:
         raise SystemExit(f"unknown variant '{name}'; valid: {', '.join(VARIANTS)}, lam<value>")
     return VARIANTS[name]
-
-
-def robustness_grid(run: Path, grid: str, episodes: int) -> dict:
-    """`lfd eval <run> robustness=<grid>`: the success over a grid of fixed parameter values."""
-    import subprocess
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as out:
-        proc = subprocess.run([sys.executable, "-m", "cli.main", "eval", str(run), f"robustness={grid}",
-                               f"episodes={episodes}", f"out={out}"], cwd=ROOT, capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise RuntimeError(f"lfd eval {run} robustness={grid}: {proc.stderr[-600:]}")
-        (written,) = Path(out).glob("robustness*.json")
-        grid_result = json.loads(written.read_text())
-    # its command and files name this machine's run and temporary paths (issue 12: results name none)
-    grid_result.pop("command", None)
-    grid_result.pop("files", None)
-    return grid_result
 
 
 def main() -> None:
@@ -119,7 +101,7 @@ def main() -> None:
             continue
         runs, headline, curves = report
         firsts = {seed: next((s for s, _, x in c if x >= 0.9), None) for seed, c in curves.items()}
-        grids = {seed: robustness_grid(r, args["grid"], int(args.get("grid_episodes", 10)))
+        grids = {seed: robustness_study(r, args["grid"], int(args.get("grid_episodes", 10)))
                  for seed, r in runs.items()} if args.get("grid") else {}
         adr = {seed: last_adr_ranges(r) for seed, r in runs.items()}
         results[v] = {"overrides": variant(v), "headline": headline, "first_step_at_0.9": firsts, "grids": grids,
