@@ -247,15 +247,15 @@ def _check_planner(cfg) -> None:
     """Planners: a model to plan with, their own cost, and training envs whose states they can read.
     (Whether lfd knows the env's dynamics, and the setpoint's size, are checked as the planner is built.)"""
     name, pets = cfg.algo.name, isinstance(cfg.algo, PETSConfig)
-    learned = cfg.dynamics.name in LEARNED_MODELS
+    learned, can_learn = cfg.dynamics.name in LEARNED_MODELS, pets or isinstance(cfg.algo, ILQRConfig)
+    models = "|".join(LEARNED_MODELS)
     if cfg.dynamics.name == "none":
-        model = ("dynamics=ensemble|mlp|residual|gn (learned)" if pets else "dynamics=true (the env's own)"
-                 + (" or ensemble|mlp|residual|gn (learned)" if isinstance(cfg.algo, ILQRConfig) else ""))
+        model = (f"dynamics={models} (learned)" if pets else "dynamics=true (the env's own)"
+                 + (f" or {models} (learned)" if can_learn else ""))
         raise LfdError(f"algo {name} plans with a model of the dynamics: {model}")
     if pets and not learned:
-        raise LfdError(f"algo {name} learns its model: dynamics=ensemble|mlp|residual|gn, not "
-                       f"dynamics={cfg.dynamics.name}")
-    if learned and not (pets or isinstance(cfg.algo, ILQRConfig)):
+        raise LfdError(f"algo {name} learns its model: dynamics={models}, not dynamics={cfg.dynamics.name}")
+    if learned and not can_learn:
         raise LfdError(f"algo {name} plans on known dynamics (dynamics=true); dynamics={cfg.dynamics.name} is "
                        "learned, for algo=pets or algo=ilqr")
     if pets:

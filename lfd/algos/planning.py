@@ -100,7 +100,7 @@ def reward_quadratic(dynamics):
     known = dynamics.reward_weights()
     if known is not None:
         return known, f"{dynamics.env_id}'s -reward as a"
-    if getattr(dynamics, "learned", False) and dynamics.env_id == "Reacher-v5" and dynamics.state_size == 10:
+    if dynamics.learned and dynamics.env_id == "Reacher-v5" and dynamics.state_size == 10:
         kwargs = dynamics.env_kwargs
         q = np.zeros(10)
         q[8:10] = float(kwargs.get("reward_dist_weight", 1.0))
@@ -131,7 +131,7 @@ def holding_action(dynamics, x_star: np.ndarray) -> np.ndarray:
     """The action that keeps x* where it is, in least squares: one Gauss-Newton step on
     f(x*, u) - x* from u = 0 (0 itself at a rest equilibrium, e.g. an upright pendulum)."""
     u0 = dynamics.clip_action(np.zeros(dynamics.action_size))
-    if getattr(dynamics, "learned", False):  # not fitted yet when the cost is built: no equilibrium to read
+    if dynamics.learned:  # not fitted yet when the cost is built: no equilibrium to read
         return u0
     _, b = dynamics.linearise(x_star, u0)
     drift = dynamics.difference(dynamics.step(x_star, u0), x_star)
