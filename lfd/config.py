@@ -842,6 +842,10 @@ class GNDynamicsConfig(LearnedDynamicsConfig):
     batch_size: int = 128  # rows (graphs) per gradient step
     epochs: int = 100  # passes over the training split at most per fit
     patience: int = 10  # a fit stops after this many epochs without a better held-out MSE
+    # env: the nodes' masses are those of the env each transition came from and each plan is made in
+    # (read off the simulator: under randomisation=dynamics the episode's sampled masses); nominal: the
+    # masses of the env as built, always (the model is not told what the randomiser changed)
+    masses: str = "env"
 
 
 DYNAMICS_SCHEMAS = {"none": DynamicsConfig, "true": TrueDynamicsConfig, "ensemble": EnsembleDynamicsConfig,

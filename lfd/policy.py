@@ -53,7 +53,11 @@ class PlanningPolicy:
         self.planner.reset()
 
     def act(self, obs, deterministic: bool = True) -> np.ndarray:
-        x = self.planner.dynamics.read_state(self.env, obs)
+        dynamics = self.planner.dynamics
+        params = dynamics.physical_parameters(self.env)
+        if params is not None:  # dynamics=gn plans for the masses of the env it acts in (one model may serve many)
+            dynamics.assume(params)
+        x = dynamics.read_state(self.env, obs)
         action = self.planner.act(x)
         self.metrics.add(self.planner.metrics)
         return action.astype(np.float32)

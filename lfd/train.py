@@ -306,7 +306,9 @@ def build_planning(cfg, run, eval_env, spec, agent, policy, normalizer, rng, log
     log.info("%s (dynamics=%s)", agent.describe(), cfg.dynamics.name)
     if cfg.demos.dataset and not resumed and getattr(agent, "learns", False):  # a resumed run's data holds them
         demos = build_demos(cfg, eval_env, normalizer)  # (a planner reads raw observations: the statistics are unused)
-        agent.record(demos.obs, demos.actions, demos.rewards, demos.next_obs)
+        params = agent.dynamics.physical_parameters(eval_env)  # demos come from the env as built (dynamics=gn)
+        agent.record(demos.obs, demos.actions, demos.rewards, demos.next_obs,
+                     None if params is None else np.repeat(params[None], len(demos.obs), 0))
         log.info("pets: its data starts with %d transitions of %d demo episodes (%s); the first model fit uses them",
                  len(demos), demos.num_episodes, demos.dataset_id)
 

@@ -164,6 +164,65 @@ def test_pets_on_the_gn_trains_checkpoints_resumes_and_evaluates(lfd, tmp_path):
     assert evaluated.code == 0, evaluated.err
 
 
+def test_under_randomisation_the_gn_learns_from_each_episodes_masses_and_plans_with_its_envs(lfd, tmp_path):
+    """lfd train randomisation=dynamics dynamics=gn: every transition is kept with the masses of the episode it
+    came from (the randomiser's sample), the fit is told them, and a plan uses the masses of its env."""
+    args = ["algo=pets", "dynamics=gn", "env=inverted_pendulum", "env.max_episode_steps=10", "trainer.total_steps=40",
+            "algo.random_steps=20", "algo.train_every=20", "trainer.eval_episodes=1", "trainer.log_every=20",
+            "algo.particles=1", "algo.population=20", "algo.elites=4", "algo.iterations=1", "algo.horizon=5",
+            "dynamics.epochs=2", "dynamics.hidden=16", "dynamics.latent=8", "dynamics.layers=1",
+            "randomisation=dynamics"]  # masses and damping sampled per episode
+    result = lfd("train", *args)
+    assert result.code == 0, result.err
+    data = torch.load(result.run_dir / "checkpoints" / "step_40" / "state.pt", weights_only=True)["agent"]["data"]
+    nominal = gym.make("InvertedPendulum-v5").unwrapped.model.body_mass
+    assert data["params"].shape == (40, 3)
+    factors = data["params"].numpy()[:, 1:] / nominal[1:]  # the world body (index 0) has no mass
+    np.testing.assert_allclose(factors[:, 0], factors[:, 1], rtol=1e-6)  # one factor, shared by the bodies
+    changes = np.flatnonzero(np.abs(np.diff(factors[:, 0])) > 1e-6) + 1
+    per_episode = factors[np.r_[0, changes], 0]  # the rows' factor, episode by episode
+    logged = [json.loads(line)["params"]["mass"] for line in
+              (result.run_dir / "randomisation.jsonl").read_text().splitlines()]  # the randomiser's samples
+    assert len(per_episode) >= 3
+    np.testing.assert_allclose(per_episode, logged[:len(per_episode)], rtol=1e-6)
+    told_not = lfd("train", *args, "dynamics.masses=nominal", runs_root=tmp_path / "nominal")
+    assert told_not.code == 0, told_not.err
+    state = torch.load(told_not.run_dir / "checkpoints" / "step_40" / "state.pt", weights_only=True)["agent"]
+    assert "params" not in state["data"]
+    # the same seed, so the same actions and sampled masses: only what the fit was told differs (the mean
+    # mass the nodes' normaliser saw)
+    told = torch.load(result.run_dir / "checkpoints" / "step_40" / "state.pt", weights_only=True)["agent"]["model"]
+    assert abs(float(told["node_norm"]["mean"][0] - state["model"]["node_norm"]["mean"][0])) > 1e-3
+
+
+def test_a_plan_on_the_gn_uses_the_masses_of_the_env_it_acts_in():
+    from omegaconf import OmegaConf
+
+    from lfd.algos.pets import PETS
+    from lfd.config import PETSConfig
+    from lfd.policy import PlanningPolicy
+
+    env, heavy = gym.make("InvertedPendulum-v5"), gym.make("InvertedPendulum-v5")
+    heavy.unwrapped.model.body_mass[:] *= 2.0
+    model = gn_model(env, epochs=2)
+    states, actions = random_segments(env, 4, 5, seed=0, first_reset_seed=0)
+    x, u, x_next = rows_of(states, actions)
+    model.fit(x, u, np.zeros(len(x)), x_next)
+    built_on_heavy = gn_model(heavy, epochs=2)
+    built_on_heavy.load_state_dict(model.state_dict())
+    cfg = OmegaConf.structured(PETSConfig(population=8, elites=2, iterations=1, horizon=3, particles=1))
+    obs, _ = heavy.reset(seed=0)
+    PlanningPolicy(PETS(cfg, model), heavy).act(obs)
+    torch.testing.assert_close(model.assumed_mass[0], torch.as_tensor(heavy.unwrapped.model.body_mass).float())
+    np.testing.assert_allclose(model.predict(x, u)[0], built_on_heavy.predict(x, u)[0], rtol=1e-5, atol=1e-6)
+    PlanningPolicy(PETS(cfg, model), env).act(env.reset(seed=0)[0])  # back in the nominal env
+    assert not np.allclose(model.predict(x, u)[0], built_on_heavy.predict(x, u)[0], atol=1e-6)
+    nominal = gn_model(env, epochs=2, masses="nominal")
+    assert nominal.physical_parameters(heavy) is None
+    with pytest.raises(LfdError, match="dynamics.masses must be env or nominal"):
+        gn_model(env, masses="true")
+
+
 @pytest.mark.parametrize("args, message", [
     (["env=pendulum"], "dynamics=gn builds its graph from a MuJoCo model: Pendulum-v1 is not"),
     (["env=mountain_car_continuous"], "MountainCarContinuous-v0 is not a gymnasium MuJoCo env"),

@@ -21,3 +21,7 @@ batch_size: 128  # graphs per gradient step
 epochs: 100  # passes over the training split at most per fit
 patience: 10  # a fit stops after this many epochs without a better held-out MSE (the best weights are kept)
 holdout_fraction: 0.2  # share of transitions held out for early stopping (none under 10 transitions)
+# env: the nodes' masses are those of the env each transition came from and each plan is made in (read
+# off the simulator; under randomisation=dynamics, the episode's sampled masses); nominal: the masses of
+# the env as built, always (the model is not told what the randomiser changed)
+masses: env

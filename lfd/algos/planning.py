@@ -176,21 +176,32 @@ class Planner:
 
 
 class TransitionData:
-    """Every transition the run has collected, as growing arrays (the model is refitted on all of them)."""
+    """Every transition the run has collected, as growing arrays (the model is refitted on all of them),
+    and, for a model told the system's parameters (dynamics=gn), the parameters each was made with."""
 
-    FIELDS = ("obs", "action", "reward", "next_obs")
+    FIELDS = ("obs", "action", "reward", "next_obs", "params")
 
     def __init__(self):
         self.chunks = {k: [] for k in self.FIELDS}
         self.size = 0
 
-    def add(self, obs, action, reward, next_obs) -> None:
-        for key, value in zip(self.FIELDS, (obs, action, reward, next_obs)):
-            self.chunks[key].append(np.asarray(value, dtype=np.float32))
+    def add(self, obs, action, reward, next_obs, params=None) -> None:
+        for key, value in zip(self.FIELDS, (obs, action, reward, next_obs, params)):
+            if value is not None:
+                self.chunks[key].append(np.asarray(value, dtype=np.float32))
         self.size += len(obs)
 
     def arrays(self) -> dict:
-        return {k: np.concatenate(v) if v else np.zeros((0,)) for k, v in self.chunks.items()}
+        """Each field's rows; ``params`` only where some were recorded, and then for every transition."""
+        out = {k: np.concatenate(v) if v else np.zeros((0,)) for k, v in self.chunks.items() if k != "params"}
+        if self.chunks["params"]:
+            params = np.concatenate(self.chunks["params"])
+            if len(params) != self.size:
+                raise LfdError(f"the run's model data has physical parameters for {len(params)} of its {self.size} "
+                               "transitions (a checkpoint from before dynamics.masses=env?): train it with "
+                               "dynamics.masses=nominal")
+            out["params"] = params
+        return out
 
     def state_dict(self) -> dict:
         return {k: torch.as_tensor(v) for k, v in self.arrays().items()} if self.size else {}
@@ -213,8 +224,10 @@ class LearnsModel:
         self.data = TransitionData()
         self.next_fit = cfg.random_steps if cfg.random_steps > 0 else cfg.train_every
 
-    def record(self, obs, action, reward, next_obs) -> None:
-        self.data.add(obs, action, reward, next_obs)
+    def record(self, obs, action, reward, next_obs, params=None) -> None:
+        """Transitions (rows), with the physical parameters of the env each came from where the model
+        is told them (``params``, rows; see Dynamics.physical_parameters)."""
+        self.data.add(obs, action, reward, next_obs, params)
 
     def fit_due(self, step: int) -> bool:
         return step >= self.next_fit and self.data.size > 0
@@ -222,7 +235,8 @@ class LearnsModel:
     def fit(self, step: int) -> dict:
         """Refit the model on all data; the next fit is train_every steps on."""
         data = self.data.arrays()
-        metrics = self.dynamics.fit(data["obs"], data["action"], data["reward"], data["next_obs"])
+        told = {"body_mass": data["params"]} if "params" in data else {}  # dynamics=gn's masses (its only kind)
+        metrics = self.dynamics.fit(data["obs"], data["action"], data["reward"], data["next_obs"], **told)
         self.next_fit = step + self.cfg.train_every
         return metrics
 

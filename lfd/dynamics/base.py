@@ -51,6 +51,15 @@ class Dynamics:
         """The state a setpoint controller holds when the config names none."""
         raise NotImplementedError
 
+    def physical_parameters(self, env) -> np.ndarray | None:
+        """What a model that is told the system's parameters (dynamics=gn: its bodies' masses) reads off
+        ``env`` now, for the transitions it learns from and the predictions it plans with; None for
+        a model that is not told them (every other one)."""
+        return None
+
+    def assume(self, params: np.ndarray) -> None:
+        """Predict for the system ``params`` describes (as :meth:`physical_parameters` gave them)."""
+
     def reward_weights(self):
         """The env's reward as a quadratic cost, (Q diagonal, R diagonal, x*, u*) with -reward =
         dx'Q dx + du'R du, where lfd knows it from (s, a); None otherwise."""

@@ -401,10 +401,24 @@ class GraphNetworkDynamics(Dynamics):
         self.reward_norm = Standardiser(1)
         self.qpos_std, self.qvel_std = torch.ones(m.nq, dtype=torch.float64), torch.ones(m.nv, dtype=torch.float64)
         self.fitted = False
+        if cfg.masses not in ("env", "nominal"):
+            raise LfdError(f"dynamics.masses must be env or nominal, got '{cfg.masses}'")
+        # the body masses predictions use (1, nbody) when a call gives none; None: the graph's, as built
+        self.assumed_mass: torch.Tensor | None = None
 
     # ------------------------------------------------------------------------ the Dynamics seam
     def read_state(self, env, obs) -> np.ndarray:
         return np.asarray(obs, dtype=np.float64).reshape(-1)
+
+    def physical_parameters(self, env) -> np.ndarray | None:
+        """The body masses of ``env``'s MjModel now (dynamics.masses=env): under randomisation=dynamics
+        the episode's sampled ones, which the randomiser writes into the model; None with masses=nominal."""
+        if self.cfg.masses == "nominal":
+            return None
+        return np.array(env.unwrapped.model.body_mass, dtype=np.float32)
+
+    def assume(self, params: np.ndarray) -> None:
+        self.assumed_mass = torch.as_tensor(np.asarray(params), dtype=torch.float32).reshape(1, self.graph.nbody)
 
     def default_setpoint(self) -> np.ndarray:
         raise LfdError("dynamics=gn is a learned model: it has no setpoint; give algo.setpoint= (and "
@@ -435,8 +449,11 @@ class GraphNetworkDynamics(Dynamics):
 
     def forward(self, qpos: torch.Tensor, qvel: torch.Tensor, actions: torch.Tensor,
                 body_mass: torch.Tensor | None = None):
-        """Normalised per-joint changes (B, njnt, out) and normalised reward (B, 1)."""
+        """Normalised per-joint changes (B, njnt, out) and normalised reward (B, 1); ``body_mass`` (B, nbody)
+        each row's masses (None: those :meth:`assume` was given, else the graph's own)."""
         g = self.graph
+        if body_mass is None and self.assumed_mass is not None:
+            body_mass = self.assumed_mass.expand(len(qpos), -1)
         nodes, edges, glob = g.features(qpos, qvel, actions, body_mass)
         return self.net(self.node_norm(nodes), self.edge_norm(edges), self.global_norm(glob), g.senders, g.receivers)
 
@@ -480,8 +497,9 @@ class GraphNetworkDynamics(Dynamics):
         early stopping, noisy inputs); returns train and held-out MSE (normalised units).
         ``body_mass`` (rows, nbody): the masses each transition was made with, for data from copies of
         the system that differ in mass (Sanchez-Gonzalez et al. train across such systems, so that the
-        mass inputs mean something); None: every row has the env's masses. Predictions then use the
-        masses of the env the model is built on (build one on the changed env and load the weights)."""
+        mass inputs mean something; `lfd train` passes the masses each transition had, see
+        :meth:`physical_parameters`); None: every row has the env's masses as built. Predictions then use
+        the masses :meth:`assume` was given, else those of the env the model is built on."""
         cfg, g = self.cfg, self.graph
         qpos, qvel = self.split(torch.as_tensor(np.asarray(obs), dtype=torch.float64))
         qpos_next, qvel_next = self.split(torch.as_tensor(np.asarray(next_obs), dtype=torch.float64))

@@ -9,7 +9,8 @@ of each step's solve); evaluations add the same under ``eval/``.
 
 A planner that learns its model (``agent.learns``: algo=pets on dynamics=ensemble|mlp) also gets,
 here: uniformly random actions for its first ``algo.random_steps``; every step's transitions (the
-true final observation where an episode ended), recorded in the agent; and a refit of the model
+true final observation where an episode ended, and for dynamics=gn the masses of the env it came from),
+recorded in the agent; and a refit of the model
 whenever ``agent.fit_due(step)``, logged as ``train/model_*`` (train and held-out NLL and MSE,
 epochs). The model and its data are in the agent's ``state_dict``: checkpoints, resume and
 ``lfd eval`` carry them.
@@ -46,13 +47,22 @@ class PlanningLoop(EnvLoop):
             return self.rng.uniform(space.low, space.high, (self.n,) + space.shape).astype(np.float32)
         return np.stack([actor.act(_row(self.obs, i)) for i, actor in enumerate(self.actors)])
 
+    def _parameters(self) -> np.ndarray | None:
+        """Each training env's physical parameters now, for a model told them (dynamics=gn's masses),
+        read before the step: an episode that ends in it resets, and a randomiser resamples them."""
+        if not self.learns:
+            return None
+        params = [self.agent.dynamics.physical_parameters(env) for env in self.envs.envs]
+        return None if params[0] is None else np.stack(params)
+
     def _iteration(self) -> None:
         actions = self._actions()
         check_actions(actions, self.counters.step, self.state_dict)  # a model that blew up: one line
+        params = self._parameters()
         next_obs, reward, terminated, truncated, info = self.envs.step(actions)
         done = np.logical_or(terminated, truncated)
         if self.learns:
-            self.agent.record(self.obs, actions, reward, final_observations(next_obs, info, done))
+            self.agent.record(self.obs, actions, reward, final_observations(next_obs, info, done), params)
         for i in np.flatnonzero(done):  # a new episode: no warm start from the last one's plan
             self.actors[i].reset()
         self._track_episodes(reward, done, info)
