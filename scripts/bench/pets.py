@@ -3,7 +3,8 @@
     python scripts/bench/pets.py [seeds=0,1,2] [ip_steps=2000] [pendulum_steps=5000] [reacher_steps=0] [evals=4]
         [eval_episodes=3] [planner=cem|mppi|cem,mppi|...] [population=200] [elites=20] [particles=20]
         [horizon=25] [iterations=5] [temperature=1.0] [noise_std=0.3] [smoothing=0.0] [hidden=200]
-        [layers=3] [parallel=2] [name=pets]
+        [layers=3] [parallel=2] [name=pets] [ilqr=ensemble,...] [ilqr_horizon=15] [ilqr_iterations=3]
+        [ilqr_first_iterations=10] [sac=true]
 
 - InvertedPendulum-v5: the target is return 1000 (the time limit, always upright) within 2k env steps;
   PETS plans with the env's healthy reward (+1 while |angle| <= 0.2).
@@ -22,6 +23,10 @@ a seed's evaluation reached the target, wall seconds, and for PETS its planning 
 (the median of its log lines, training and evaluation) and its last held-out model MSE. PETS' planning
 on CPU is the cost: population x particles rows through the ensemble, horizon x iterations times per
 env step; smaller population, particles or network trade return for speed.
+``ilqr`` adds iLQR as MPC on a learned model (algo=ilqr dynamics=<each name given>; variant ``ilqr_<name>``),
+learnt as PETS learns its model (the same random steps, refits and network) and planning with the
+env's -reward as a quadratic (Reacher: its distance squared); ``planner=`` empty and ``sac=false`` leave out
+PETS and SAC, for a run that only adds a variant beside an earlier file's.
 The result file is named ``name`` (pets-reacher for a Reacher-only run keeps the full pets file beside it).
 """
 
@@ -42,6 +47,13 @@ PLANNER_KEYS = ("population", "elites", "particles", "horizon", "iterations", "t
 def pets_overrides(env: str, planner: str, args: dict) -> list[str]:
     return ["algo=pets", f"env={env}", f"algo.random_steps={RANDOM_STEPS[env]}", "algo.train_every=200",
             f"algo.planner={planner}", *(f"algo.{k}={args[k]}" for k in PLANNER_KEYS),
+            f"dynamics.hidden={args['hidden']}", f"dynamics.layers={args['layers']}"]
+
+
+def ilqr_overrides(env: str, dynamics: str, args: dict) -> list[str]:
+    return ["algo=ilqr", f"dynamics={dynamics}", f"env={env}", f"algo.random_steps={RANDOM_STEPS[env]}",
+            "algo.train_every=200", f"algo.horizon={args['ilqr_horizon']}", f"algo.iterations={args['ilqr_iterations']}",
+            f"algo.first_iterations={args['ilqr_first_iterations']}",
             f"dynamics.hidden={args['hidden']}", f"dynamics.layers={args['layers']}"]
 
 
@@ -71,14 +83,19 @@ def main() -> None:
             "eval_episodes": "3",
             "population": "200", "elites": "20", "particles": "20", "horizon": "25", "iterations": "5",
             "planner": "cem", "temperature": "1.0", "noise_std": "0.3", "smoothing": "0.0", "hidden": "200",
-            "layers": "3", "parallel": "2", "name": "pets"}
+            "layers": "3", "parallel": "2", "name": "pets", "ilqr": "", "ilqr_horizon": "15", "ilqr_iterations": "3",
+            "ilqr_first_iterations": "10", "sac": "true"}
     args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
     seeds = [int(s) for s in args["seeds"].split(",")]
     budgets = {"inverted_pendulum": int(args["ip_steps"]), "pendulum": int(args["pendulum_steps"]),
                "reacher": int(args["reacher_steps"])}
     budgets = {env: steps for env, steps in budgets.items() if steps > 0}
-    variants = {f"pets_{p}": (lambda env, steps, p=p: pets_overrides(env, p, args)) for p in args["planner"].split(",")}
-    variants["sac"] = sac_overrides
+    variants = {f"pets_{p}": (lambda env, steps, p=p: pets_overrides(env, p, args))
+                for p in args["planner"].split(",") if p}
+    variants.update({f"ilqr_{d}": (lambda env, steps, d=d: ilqr_overrides(env, d, args))
+                     for d in args["ilqr"].split(",") if d})
+    if args["sac"] == "true":
+        variants["sac"] = sac_overrides
     compare_at_equal_steps(args["name"], args, variants, budgets, TARGETS, seeds,
                            lambda env, steps, seed: [*schedule(steps, args), f"seed={seed}"],
                            {label: pets_extra for label in variants if label != "sac"})
