@@ -82,7 +82,7 @@ def known_reward(env_id: str, env_kwargs: dict | None = None):
 
 class PETS(LearnsModel, Planner):
     def __init__(self, cfg, dynamics):
-        if not getattr(dynamics, "learned", False):
+        if not dynamics.learned:
             raise LfdError("algo=pets plans on a model it learns: dynamics=ensemble|mlp|residual|gn")
         super().__init__(cfg, dynamics)
         low = torch.as_tensor(dynamics.action_low, dtype=torch.float32)

@@ -159,11 +159,14 @@ def lfd_eval(path: Path, episodes, environ: dict | None = None, extra: list[str]
 
 def robustness_study(run: Path, spec: str, episodes: int, keep_in: Path | None = None) -> dict:
     """``lfd eval <run> robustness=<spec> episodes=N``: the study's record, without its command and file
-    paths (they name this machine's run and output directories; issue 12: result files name none).
-    ``keep_in``: where its table and heatmap stay (emptied first); else a temporary directory."""
+    paths, and its run and checkpoint named by :func:`run_name` (issue 12: result files name no machine's
+    paths). ``keep_in``: where its table and heatmap stay (emptied first); else a temporary directory."""
     study = lfd_eval(run, episodes, extra=[f"robustness={spec}"], record="robustness", out=keep_in)
     study.pop("command", None)
     study.pop("files", None)
+    for key in ("run", "checkpoint"):
+        if key in study:
+            study[key] = run_name(Path(study[key]))
     return study
 
 
