@@ -250,17 +250,15 @@ def _check_planner(cfg) -> None:
     learned, can_learn = cfg.dynamics.name in LEARNED_MODELS, pets or isinstance(cfg.algo, ILQRConfig)
     models = "|".join(LEARNED_MODELS)
     if cfg.dynamics.name == "none":
-        model = (f"dynamics={models} (learned)" if pets else "dynamics=true (the env's own)"
-                 + (f" or {models} (learned)" if can_learn else ""))
+        model = (f"dynamics={models} (learned) or true (the simulator itself)" if pets
+                 else "dynamics=true (the env's own)" + (f" or {models} (learned)" if can_learn else ""))
         raise LfdError(f"algo {name} plans with a model of the dynamics: {model}")
-    if pets and not learned:
-        raise LfdError(f"algo {name} learns its model: dynamics={models}, not dynamics={cfg.dynamics.name}")
     if learned and not can_learn:
         raise LfdError(f"algo {name} plans on known dynamics (dynamics=true); dynamics={cfg.dynamics.name} is "
                        "learned, for algo=pets or algo=ilqr")
     if pets:
         _check_pets(cfg)
-    elif cfg.demos.dataset and not learned:
+    if cfg.demos.dataset and not learned:
         raise LfdError(f"algo {name} plans on known dynamics and learns nothing from data: drop demos= "
                        "(demos seed a learned model's data: algo=pets|ilqr|mbpo with a learned dynamics=)")
     if cfg.reward.name != "task":

@@ -331,12 +331,56 @@ def test_ilqr_learns_a_model_of_reacher_plans_on_it_and_resumes_with_its_data(lf
     assert after["data"]["obs"].shape == (400, 10)
 
 
+# ------------------------------------------------------------ PETS on the simulator (dynamics=true)
+def test_the_simulators_batched_rollouts_are_the_env_stepping_and_leave_it_as_it_was():
+    from lfd.dynamics.mujoco_sim import MujocoDynamics
+
+    env = gym.make("InvertedPendulum-v5")
+    obs, _ = env.reset(seed=3)
+    before = env.unwrapped.data.qpos.copy(), env.unwrapped.data.qvel.copy()
+    model = MujocoDynamics(env)
+    assert model.observes_state and not MujocoDynamics(gym.make("HalfCheetah-v5")).observes_state
+    np.testing.assert_array_equal(env.unwrapped.data.qpos, before[0])  # the check put the state back
+    plans = torch.rand(5, 8, 1, generator=torch.Generator().manual_seed(0)) * 8 - 4  # beyond the bounds: clipped
+    states, rewards = model.rollout_batch(model.read_state(env, obs), plans, particles=3)
+    assert states.shape == (5, 3, 9, 4) and rewards is None and torch.equal(states[:, 0], states[:, 2])
+    np.testing.assert_array_equal(env.unwrapped.data.qpos, before[0])  # planning does not move the env
+    for c in (0, 4):  # each candidate's states are those the env itself passes through
+        env.reset(seed=3)
+        path = [obs] + [env.unwrapped.step(np.clip(u, -3, 3))[0] for u in plans[c].numpy()]
+        np.testing.assert_allclose(states[c, 0].numpy(), np.array(path), atol=1e-5)
+
+
+def test_pets_on_the_simulator_plans_learns_nothing_checkpoints_and_evaluates(lfd, tmp_path):
+    args = ["algo=pets", "dynamics=true", "env=inverted_pendulum", "env.max_episode_steps=60", "trainer.total_steps=60",
+            "trainer.eval_episodes=1", "trainer.log_every=60", "algo.population=30", "algo.elites=5",
+            "algo.iterations=2", "algo.horizon=8", "algo.particles=1"]
+    result = lfd("train", *args)
+    assert result.code == 0, result.err
+    run = result.run_dir
+    assert "the MuJoCo simulator itself" in (run / "train.log").read_text()
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert not any("train/model_val_mse" in row for row in rows)  # nothing is fitted
+    assert "train/plan_ms" in next(r for r in rows if "train/plan_ms" in r)
+    # a perfect model with the env's reward holds the pole for all 60 steps; doing nothing lets it fall
+    # within 20-36 steps (20 evaluation seeds), random actions within 3-12
+    assert rows[-1]["eval/return"] == 60.0, rows[-1]
+    state = torch.load(run / "checkpoints" / "step_60" / "state.pt", weights_only=True)["agent"]
+    assert state == {}
+    evaluated = lfd("eval", str(run), "episodes=1", f"out={tmp_path / 'evals'}")
+    assert evaluated.code == 0, evaluated.err
+
+
 @pytest.mark.parametrize("args, message", [
     (["algo=pets", "env=cartpole"], "algo pets needs continuous actions"),
     (["algo=sac", "env=pendulum", "dynamics=ensemble"], "algo sac learns without a model"),
     (["algo=pets", "env=pendulum", "dynamics.members=3", "dynamics.elites=5"], "dynamics.elites (5) must be <="),
     (["algo=pets", "env=pendulum", "algo.population=10", "algo.elites=20"], "algo.population (10) must be >="),
-    (["algo=pets", "env=pendulum", "dynamics=true"], "algo pets learns its model: dynamics=ensemble|mlp"),
+    (["algo=pets", "env=pendulum", "dynamics=true"], "Pendulum-v1's observation is not its simulator state"),
+    (["algo=pets", "env=reacher", "dynamics=true"], "Reacher-v5's observation is not its simulator state"),
+    (["algo=pets", "env=inverted_pendulum", "dynamics=true", "algo.reward=learned"],
+     "algo=pets dynamics=true plans with the env's own reward"),
+    (["algo=pets", "env=inverted_pendulum", "dynamics=true", "demos=ip-demos"], "learns nothing from data: drop demos="),
     (["algo=lqr", "env=pendulum", "dynamics=ensemble"], "algo lqr plans on known dynamics"),
     (["algo=ilqr", "env=pendulum", "dynamics=ensemble"], "it has no setpoint; give algo.setpoint="),
     (["algo=pets", "env=pendulum", "algo.planner=mpc"], "algo.planner"),

@@ -5,7 +5,9 @@
 # the first action; the first algo.random_steps act at random and the model is refitted on all data
 # every algo.train_every steps. The plan's reward (algo.reward=auto): Pendulum-v1's, InvertedPendulum's
 # and Reacher-v5's own (computed from s, a, s'), else the model's learned reward; the run's log
-# says which. Keys: lfd/config.py (PETSConfig, EnsembleDynamicsConfig).
+# says which. dynamics=true plans on the simulator itself with the env's own reward and learns nothing
+# (InvertedPendulum: its observation is the simulator state). Keys: lfd/config.py (PETSConfig,
+# EnsembleDynamicsConfig).
 defaults:
   - /schema/algo/pets@algo
   - override /dynamics@dynamics: ensemble

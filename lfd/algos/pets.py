@@ -12,6 +12,11 @@ repeated).
 
 The reward a plan is scored with (``algo.reward``): the env's own where lfd computes it from
 (s, a, s') (:func:`known_reward`), else the model's learned reward head.
+
+``dynamics=true`` plans on the simulator itself (lfd/dynamics/mujoco_sim.py's batched rollouts) with the
+env's own reward, and learns nothing: the same planner with a perfect model, which says how much of a
+shortfall is the planner's and the reward's rather than the learned model's (where the observation is
+the simulator state: InvertedPendulum).
 """
 
 from __future__ import annotations
@@ -82,9 +87,12 @@ def known_reward(env_id: str, env_kwargs: dict | None = None):
 
 class PETS(LearnsModel, Planner):
     def __init__(self, cfg, dynamics):
-        if not dynamics.learned:
-            raise LfdError("algo=pets plans on a model it learns: dynamics=ensemble|mlp|residual|gn")
+        if not dynamics.learned and not getattr(dynamics, "observes_state", False):
+            raise LfdError(f"algo=pets dynamics=true scores plans with the env's own reward, which lfd computes "
+                           f"from the observation: {dynamics.env_id}'s observation is not its simulator state; "
+                           "plan on a learned model: dynamics=ensemble|mlp|residual|gn")
         super().__init__(cfg, dynamics)
+        self.learns = dynamics.learned  # on the simulator itself (dynamics=true) there is no model to fit
         low = torch.as_tensor(dynamics.action_low, dtype=torch.float32)
         high = torch.as_tensor(dynamics.action_high, dtype=torch.float32)
         self.shooting = build_shooting(cfg, low, high)
@@ -99,6 +107,9 @@ class PETS(LearnsModel, Planner):
         if cfg.reward not in REWARDS:
             raise one_of("algo.reward", cfg.reward, REWARDS)
         known = known_reward(dynamics.env_id, dynamics.env_kwargs)
+        if not dynamics.learned and (cfg.reward == "learned" or known is None):
+            raise LfdError(f"algo=pets dynamics=true plans with the env's own reward; lfd computes it for "
+                           f"{', '.join(KNOWN_REWARDS)}, not {dynamics.env_id} (the simulator has no reward head)")
         if cfg.reward == "known" and known is None:
             raise LfdError(f"algo.reward=known: lfd cannot compute {dynamics.env_id}'s reward from (s, a, s'); "
                            f"it knows {', '.join(KNOWN_REWARDS)}: use algo.reward=learned")
@@ -137,6 +148,7 @@ class PETS(LearnsModel, Planner):
         """The same planner acting in another env: it shares this one's model and data (one model is
         learned from every env's transitions) and keeps its own warm start."""
         other = copy.copy(self)
+        other.dynamics = dynamics  # a learned model: this one's, shared; dynamics=true: the simulator of that env
         other.shooting = copy.copy(self.shooting)
         other.reset()
         return other
@@ -148,7 +160,8 @@ class PETS(LearnsModel, Planner):
                 f"{self.reward_source}")
 
     def state_dict(self) -> dict:
-        return self.learning_state()
+        return self.learning_state() if self.learns else {}
 
     def load_state_dict(self, state: dict) -> None:
-        self.load_learning_state(state)
+        if self.learns:
+            self.load_learning_state(state)

@@ -23,11 +23,18 @@ Jacobians, in MuJoCo's tangent space, by one of two routes that give the same ma
   2 (2 nv + na + nu) env steps.
 
 tests/test_lqr.py checks both against finite differences of the real env step.
+
+Rollouts for a sampling planner (``rollout_batch``: algo=pets dynamics=true, PETS with a perfect model)
+run every candidate plan in C through ``mujoco.rollout``, each action held for ``frame_skip`` mj_steps.
+The simulator is deterministic, so a candidate's particles are copies. PETS scores them with the env's
+own reward, which lfd computes from the observation: so this is offered only where the observation is
+the planning state itself (``observes_state``: InvertedPendulum's (qpos, qvel)).
 """
 
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from lfd.dynamics.base import Dynamics, env_identity
 
@@ -56,6 +63,7 @@ class MujocoDynamics(Dynamics):
         self._init_state = np.concatenate([unwrapped.init_qpos, unwrapped.init_qvel, np.zeros(m.na)])
         self._a = np.zeros((self.tangent_size, self.tangent_size))  # mjd_transitionFD's outputs
         self._b = np.zeros((self.tangent_size, self.action_size))
+        self.observes_state = observes_state(env)
 
     def read_state(self, env, obs) -> np.ndarray:
         data = env.unwrapped.data
@@ -79,6 +87,31 @@ class MujocoDynamics(Dynamics):
         self._load(x, self.clip_action(u))
         self._mj.mj_step(self.model, self.data, nstep=self.frame_skip)
         return self._state()
+
+    @torch.no_grad()
+    def rollout_batch(self, x0: np.ndarray, plans: torch.Tensor, particles: int,
+                      generator: torch.Generator | None = None) -> tuple[torch.Tensor, None]:
+        """Every candidate plan (C, T, m) from x0 on the simulator: states (C, P, T + 1, n), the P particles
+        copies (it is deterministic); no rewards (PETS scores the states with the env's reward)."""
+        from mujoco import rollout
+
+        mj, k = self._mj, self.frame_skip
+        candidates, steps, _ = plans.shape
+        self._load(np.asarray(x0, dtype=np.float64), np.zeros(self.action_size))
+        spec = mj.mjtState.mjSTATE_FULLPHYSICS
+        start = np.empty(mj.mj_stateSize(self.model, spec))
+        mj.mj_getState(self.model, self.data, start, spec)
+        controls = np.clip(plans.double().numpy(), self.action_low, self.action_high).repeat(k, axis=1)
+        out, _ = rollout.rollout(self.model, self.data, initial_state=start[None], control=controls)
+        # FULLPHYSICS is (time, qpos, qvel, act, ...): the planning state after each env step's last mj_step
+        after = out[:, k - 1::k, 1:1 + self.state_size]
+        states = np.concatenate([np.broadcast_to(np.asarray(x0, dtype=np.float64), (candidates, 1, self.state_size)),
+                                 after], axis=1)
+        states = torch.as_tensor(states, dtype=torch.float32)
+        return states[:, None].expand(-1, particles, -1, -1), None
+
+    def describe(self) -> str:
+        return f"the MuJoCo simulator itself ({self.frame_skip} mj_steps of {self.model.opt.timestep:g} s per env step)"
 
     @property
     def uses_transition_fd(self) -> bool:
@@ -140,6 +173,29 @@ class MujocoDynamics(Dynamics):
         dq = np.zeros(nv)
         self._mj.mj_differentiatePos(self.model, dq, 1.0, ref[:nq], x[:nq])  # quaternions on their manifold
         return np.concatenate([dq, x[nq:] - ref[nq:]])
+
+
+def observes_state(env) -> bool:
+    """Whether ``env``'s observation is its simulator state (qpos, qvel, act), checked on a moved state:
+    the env's state is set a little off its initial one, observed, and put back."""
+    import mujoco
+
+    unwrapped = env.unwrapped
+    if not hasattr(unwrapped, "_get_obs"):
+        return False
+    m, d = unwrapped.model, unwrapped.data
+    saved = d.qpos.copy(), d.qvel.copy(), d.act.copy()
+    rng = np.random.default_rng(0)
+    try:
+        d.qpos[:] = unwrapped.init_qpos + rng.uniform(-0.01, 0.01, m.nq)
+        d.qvel[:] = unwrapped.init_qvel + rng.uniform(-0.01, 0.01, m.nv)
+        mujoco.mj_forward(m, d)
+        obs = np.asarray(unwrapped._get_obs(), dtype=np.float64).reshape(-1)
+        state = np.concatenate([d.qpos, d.qvel, d.act])
+        return obs.shape == state.shape and bool(np.allclose(obs, state))
+    finally:
+        d.qpos[:], d.qvel[:], d.act[:] = saved
+        mujoco.mj_forward(m, d)
 
 
 def random_segments(env, segments: int, length: int, seed: int, first_reset_seed: int) -> tuple[np.ndarray, np.ndarray]:
