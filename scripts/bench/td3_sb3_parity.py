@@ -233,7 +233,8 @@ def main() -> None:
                 f"{name}: |mu diff| {g['max_action_diff']:.1e} |Q1 diff|/std {g['max_q1_diff_over_q1_std']:.1e} "
                 f"|param diff| {g['relative_param_diff']:.1e}" for name, g in (("lfd-SB3", lfd_sb3), ("lfd-nudged", control))),
                 flush=True)
-    result = {"updates": updates, "seed": seed, "replay": Path(args["replay_from"]).name if "replay_from" in args else "random actions",
+    replay_name = Path(args["replay_from"]).name if "replay_from" in args else "random actions"
+    result = {"updates": updates, "seed": seed, "replay": replay_name,
               "replay_rows": rows, "recipe": RECIPE, "checks": checks,
               "critic_loss_relative_gap": {"median": float(np.median(loss_gap)), "max": float(np.max(loss_gap)),
                                            "first_10_max": float(np.max(loss_gap[:10]))}}
