@@ -341,6 +341,7 @@ def test_the_simulators_batched_rollouts_are_the_env_stepping_and_leave_it_as_it
     model = MujocoDynamics(env)
     assert model.observes_state and not MujocoDynamics(gym.make("HalfCheetah-v5")).observes_state
     np.testing.assert_array_equal(env.unwrapped.data.qpos, before[0])  # the check put the state back
+    np.testing.assert_array_equal(env.unwrapped.data.qvel, before[1])
     plans = torch.rand(5, 8, 1, generator=torch.Generator().manual_seed(0)) * 8 - 4  # beyond the bounds: clipped
     states, rewards = model.rollout_batch(model.read_state(env, obs), plans, particles=3)
     assert states.shape == (5, 3, 9, 4) and rewards is None and torch.equal(states[:, 0], states[:, 2])

@@ -33,6 +33,8 @@ the planning state itself (``observes_state``: InvertedPendulum's (qpos, qvel)).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 
@@ -63,7 +65,7 @@ class MujocoDynamics(Dynamics):
         self._init_state = np.concatenate([unwrapped.init_qpos, unwrapped.init_qvel, np.zeros(m.na)])
         self._a = np.zeros((self.tangent_size, self.tangent_size))  # mjd_transitionFD's outputs
         self._b = np.zeros((self.tangent_size, self.action_size))
-        self.observes_state = observes_state(env)
+        self._env = env  # for observes_state, asked only by a planner that needs it (PETS)
 
     def read_state(self, env, obs) -> np.ndarray:
         data = env.unwrapped.data
@@ -87,6 +89,11 @@ class MujocoDynamics(Dynamics):
         self._load(x, self.clip_action(u))
         self._mj.mj_step(self.model, self.data, nstep=self.frame_skip)
         return self._state()
+
+    @functools.cached_property
+    def observes_state(self) -> bool:
+        """Whether the env's observation is this model's planning state (see :func:`observes_state`)."""
+        return observes_state(self._env)
 
     @torch.no_grad()
     def rollout_batch(self, x0: np.ndarray, plans: torch.Tensor, particles: int,
@@ -184,7 +191,7 @@ def observes_state(env) -> bool:
     if not hasattr(unwrapped, "_get_obs"):
         return False
     m, d = unwrapped.model, unwrapped.data
-    saved = d.qpos.copy(), d.qvel.copy(), d.act.copy()
+    saved = d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.qacc_warmstart.copy()
     rng = np.random.default_rng(0)
     try:
         d.qpos[:] = unwrapped.init_qpos + rng.uniform(-0.01, 0.01, m.nq)
@@ -194,7 +201,7 @@ def observes_state(env) -> bool:
         state = np.concatenate([d.qpos, d.qvel, d.act])
         return obs.shape == state.shape and bool(np.allclose(obs, state))
     finally:
-        d.qpos[:], d.qvel[:], d.act[:] = saved
+        d.qpos[:], d.qvel[:], d.act[:], d.qacc_warmstart[:] = saved
         mujoco.mj_forward(m, d)
 
 
