@@ -47,6 +47,11 @@ REFERENCES = {
                           "burn-in; here: which setting stops the collapse",
     "pets": "Chua et al. (2018): PETS solves these tasks in a handful of episodes; targets from issue 15 "
             "(InvertedPendulum 1000 within 2k steps, Pendulum >= -200 within 5k)",
+    "td3_sb3_parity": "issue 12: the same update rule gives the same networks up to rounding; the nudged-lfd "
+                      "control shows how fast training amplifies rounding",
+    "pets_oracle": "issue 15's target: InvertedPendulum 1000 within 2k env steps; here the planner has a perfect "
+                   "model, so what it misses is the planner's and the reward's",
+    "ilqr-reacher": "pets-reacher above: PETS (CEM) -5.5 and SAC -8.8 at 5k steps, 3 seeds, the same evaluator",
     "pets-reacher": "Chua et al. (2018) plan with each task's known cost (their Reacher is a 7-DOF arm); "
                     "issue 15 sets no target for the harder task",
     "mbpo": "Janner et al. (2019): MBPO solves InvertedPendulum within a few thousand env steps and reaches "
@@ -307,6 +312,28 @@ def section_pets(d: dict) -> list[str]:
     return out
 
 
+def section_td3_sb3_parity(d: dict) -> list[str]:
+    """lfd's and SB3's TD3 updates from the same weights on the same batches, beside a nudged-lfd control."""
+    out = [f"{d['updates']} updates on `{Path(d['replay']).name}` ({d['replay_rows']} rows); critic losses agree to "
+           f"{fmt(d['critic_loss_relative_gap']['first_10_max'])} (relative) over the first 10 updates.", "",
+           "| update | lfd vs SB3: max \\|mu diff\\| | lfd vs nudged lfd | lfd vs SB3: max \\|Q1 diff\\| / std | "
+           "lfd vs nudged lfd |", "|---|---|---|---|---|"]
+    for c in d["checks"]:
+        a, b = c["lfd_vs_sb3"], c["lfd_vs_nudged_lfd"]
+        out.append(f"| {c['update']} | {a['max_action_diff']:.1e} | {b['max_action_diff']:.1e} | "
+                   f"{a['max_q1_diff_over_q1_std']:.1e} | {b['max_q1_diff_over_q1_std']:.1e} |")
+    return out
+
+
+def section_pets_oracle(d: dict) -> list[str]:
+    """PETS' planner on the simulator itself: each episode's return and where it ended."""
+    out = ["| horizon | returns | mean | fell with the cart at the rail |", "|---|---|---|---|"]
+    for horizon, h in d["horizons"].items():
+        returns = ", ".join(f"{e['return']:.0f}" for e in h["episodes"])
+        out.append(f"| {horizon} | {returns} | {h['mean_return']:.0f} | {h['ended_at_rail']} of {len(h['episodes'])} |")
+    return out
+
+
 def section_exploration(d: dict) -> list[str]:
     """One row per (algo, variant) of an exploration suite (scripts/bench/exploration.py)."""
     out = ["| algo | variant | eval return (Fetch: success), IQM [95% CI] (mean of last 3 evals) | at step | first eval at target, per seed "
@@ -436,6 +463,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "residual_fetch_why": section_residual_fetch,
+            "td3_sb3_parity": section_td3_sb3_parity, "pets_oracle": section_pets_oracle, "ilqr-reacher": section_pets,
             "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets, "pets_model_throughput": section_pets_model_throughput,
             "rl_demos_fetch_dr": section_variants_grid,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
