@@ -145,8 +145,9 @@ class PETS(LearnsModel, Planner):
 
     # ------------------------------------------------------------------------ the Planner seam
     def spawn(self, dynamics) -> "PETS":
-        """The same planner acting in another env: it shares this one's model and data (one model is
-        learned from every env's transitions) and keeps its own warm start."""
+        """The same planner acting in another env, on ``dynamics``: a learned model is this one's, shared
+        with its data (one model is learned from every env's transitions); dynamics=true is that env's
+        own simulator. It keeps its own warm start."""
         other = copy.copy(self)
         other.dynamics = dynamics  # a learned model: this one's, shared; dynamics=true: the simulator of that env
         other.shooting = copy.copy(self.shooting)
