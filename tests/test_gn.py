@@ -219,7 +219,7 @@ def test_a_plan_on_the_gn_uses_the_masses_of_the_env_it_acts_in():
     assert not np.allclose(model.predict(x, u)[0], built_on_heavy.predict(x, u)[0], atol=1e-6)
     nominal = gn_model(env, epochs=2, masses="nominal")
     assert nominal.physical_parameters(heavy) is None
-    with pytest.raises(LfdError, match="dynamics.masses must be env or nominal"):
+    with pytest.raises(LfdError, match="unknown dynamics.masses 'true'; valid: env, nominal"):
         gn_model(env, masses="true")
 
 

@@ -57,7 +57,7 @@ import torch.nn.functional as F
 
 from lfd.dynamics.base import Dynamics, env_identity
 from lfd.dynamics.learned import Standardiser, fit_with_early_stopping
-from lfd.errors import LfdError
+from lfd.errors import LfdError, one_of
 
 FREE, BALL, SLIDE, HINGE = 0, 1, 2, 3  # mjtJoint
 QPOS_WIDTH = {FREE: 7, BALL: 4, SLIDE: 1, HINGE: 1}
@@ -362,6 +362,9 @@ def observation_skip(env, env_id: str, model) -> int:
                    "and Swimmer's are)")
 
 
+MASSES = ("env", "nominal")  # dynamics.masses: what the nodes' masses are (GNDynamicsConfig)
+
+
 class GraphNetworkDynamics(Dynamics):
     """The graph network model; see the module docstring."""
 
@@ -401,8 +404,8 @@ class GraphNetworkDynamics(Dynamics):
         self.reward_norm = Standardiser(1)
         self.qpos_std, self.qvel_std = torch.ones(m.nq, dtype=torch.float64), torch.ones(m.nv, dtype=torch.float64)
         self.fitted = False
-        if cfg.masses not in ("env", "nominal"):
-            raise LfdError(f"dynamics.masses must be env or nominal, got '{cfg.masses}'")
+        if cfg.masses not in MASSES:
+            raise one_of("dynamics.masses", cfg.masses, MASSES)
         # the body masses predictions use (1, nbody) when a call gives none; None: the graph's, as built
         self.assumed_mass: torch.Tensor | None = None
 
