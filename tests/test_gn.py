@@ -102,9 +102,9 @@ def test_trained_across_masses_the_gn_predicts_better_when_given_the_true_masses
     masses = np.concatenate([np.repeat(env.unwrapped.model.body_mass[None], len(p[0]), 0)
                              for env, p in zip((light, heavy), parts)])
     model = gn_model(light, epochs=25, patience=25)
-    with pytest.raises(LfdError, match="body_mass must be"):
-        model.fit(x, u, np.zeros(len(x)), x_next, body_mass=masses[:, :2])
-    model.fit(x, u, np.zeros(len(x)), x_next, body_mass=masses)
+    with pytest.raises(LfdError, match="body masses must be"):
+        model.fit(x, u, np.zeros(len(x)), x_next, params=masses[:, :2])
+    model.fit(x, u, np.zeros(len(x)), x_next, params=masses)
     told = gn_model(heavy, epochs=25)
     told.load_state_dict(model.state_dict())
     test_x, test_u, test_next = rows_of(*random_segments(heavy, 20, 5, seed=7, first_reset_seed=10_000))

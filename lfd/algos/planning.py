@@ -235,7 +235,8 @@ class LearnsModel:
     def fit(self, step: int) -> dict:
         """Refit the model on all data; the next fit is train_every steps on."""
         data = self.data.arrays()
-        told = {"body_mass": data["params"]} if "params" in data else {}  # dynamics=gn's masses (its only kind)
+        # only a model told the system's parameters takes them (``fit(..., params=)``: dynamics=gn)
+        told = {"params": data["params"]} if "params" in data else {}
         metrics = self.dynamics.fit(data["obs"], data["action"], data["reward"], data["next_obs"], **told)
         self.next_fit = step + self.cfg.train_every
         return metrics

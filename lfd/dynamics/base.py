@@ -53,8 +53,9 @@ class Dynamics:
 
     def physical_parameters(self, env) -> np.ndarray | None:
         """What a model that is told the system's parameters (dynamics=gn: its bodies' masses) reads off
-        ``env`` now, for the transitions it learns from and the predictions it plans with; None for
-        a model that is not told them (every other one)."""
+        ``env`` now, for the transitions it learns from (a learned model's ``fit(..., params=rows)``)
+        and the predictions it plans with (:meth:`assume`); None for a model that is not told them
+        (every other one)."""
         return None
 
     def assume(self, params: np.ndarray) -> None:

@@ -495,10 +495,10 @@ class GraphNetworkDynamics(Dynamics):
 
     # ------------------------------------------------------------------------------- training
     def fit(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
-            generator: torch.Generator | None = None, body_mass: np.ndarray | None = None) -> dict:
+            generator: torch.Generator | None = None, params: np.ndarray | None = None) -> dict:
         """Train on all transitions (squared error on normalised per-joint changes and reward, held-out
         early stopping, noisy inputs); returns train and held-out MSE (normalised units).
-        ``body_mass`` (rows, nbody): the masses each transition was made with, for data from copies of
+        ``params`` (rows, nbody): the body masses each transition was made with, for data from copies of
         the system that differ in mass (Sanchez-Gonzalez et al. train across such systems, so that the
         mass inputs mean something; `lfd train` passes the masses each transition had, see
         :meth:`physical_parameters`); None: every row has the env's masses as built. Predictions then use
@@ -509,10 +509,10 @@ class GraphNetworkDynamics(Dynamics):
         u = torch.as_tensor(self.clip_action(np.asarray(actions, dtype=np.float64)), dtype=torch.float64)
         r = torch.as_tensor(np.asarray(rewards, dtype=np.float64), dtype=torch.float32)[:, None]
         rows = len(qpos)
-        mass = (self.graph.static_nodes[:, 0].expand(rows, -1) if body_mass is None
-                else torch.as_tensor(np.asarray(body_mass), dtype=torch.float32))
+        mass = (self.graph.static_nodes[:, 0].expand(rows, -1) if params is None
+                else torch.as_tensor(np.asarray(params), dtype=torch.float32))
         if mass.shape != (rows, self.graph.nbody):
-            raise LfdError(f"dynamics=gn: body_mass must be (rows, bodies) = ({rows}, {self.graph.nbody}), "
+            raise LfdError(f"dynamics=gn: the body masses must be (rows, bodies) = ({rows}, {self.graph.nbody}), "
                            f"got {tuple(mass.shape)}")
         held = int(round(cfg.holdout_fraction * rows)) if rows >= 10 else 0
         order = torch.randperm(rows, generator=generator)

@@ -68,8 +68,7 @@ class MujocoDynamics(Dynamics):
         self._env = env  # for observes_state, asked only by a planner that needs it (PETS)
 
     def read_state(self, env, obs) -> np.ndarray:
-        data = env.unwrapped.data
-        return np.concatenate([data.qpos, data.qvel, data.act])
+        return simulator_state(env.unwrapped.data)
 
     def default_setpoint(self) -> np.ndarray:
         return self._init_state.copy()  # the env's initial qpos, qvel: upright for the inverted pendulums
@@ -81,14 +80,10 @@ class MujocoDynamics(Dynamics):
         d.act[:] = x[nq + nv:]
         d.ctrl[:] = u
 
-    def _state(self) -> np.ndarray:
-        d = self.data
-        return np.concatenate([d.qpos, d.qvel, d.act])
-
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         self._load(x, self.clip_action(u))
         self._mj.mj_step(self.model, self.data, nstep=self.frame_skip)
-        return self._state()
+        return simulator_state(self.data)
 
     @functools.cached_property
     def observes_state(self) -> bool:
@@ -182,6 +177,11 @@ class MujocoDynamics(Dynamics):
         return np.concatenate([dq, x[nq:] - ref[nq:]])
 
 
+def simulator_state(data) -> np.ndarray:
+    """The planning state x = (qpos, qvel, act) of an mjData, as a new array."""
+    return np.concatenate([data.qpos, data.qvel, data.act])
+
+
 def observes_state(env) -> bool:
     """Whether ``env``'s observation is its simulator state (qpos, qvel, act), checked on a moved state:
     the env's state is set a little off its initial one, observed, and put back."""
@@ -198,7 +198,7 @@ def observes_state(env) -> bool:
         d.qvel[:] = unwrapped.init_qvel + rng.uniform(-0.01, 0.01, m.nv)
         mujoco.mj_forward(m, d)
         obs = np.asarray(unwrapped._get_obs(), dtype=np.float64).reshape(-1)
-        state = np.concatenate([d.qpos, d.qvel, d.act])
+        state = simulator_state(d)
         return obs.shape == state.shape and bool(np.allclose(obs, state))
     finally:
         d.qpos[:], d.qvel[:], d.act[:], d.qacc_warmstart[:] = saved
