@@ -20,7 +20,7 @@ inputs buy. Reported: mean [min, max] over seeds.
 
 ``train_mass=low:high`` trains as Sanchez-Gonzalez et al. do for generalisation: every training
 segment comes from its own copy of the env with every body's mass times a factor drawn uniformly
-from [low, high] (seeded), the gn is told each row's masses (GraphNetworkDynamics.fit's body_mass)
+from [low, high] (seeded), the gn is told each row's masses (GraphNetworkDynamics.fit's params)
 and the ensemble and mlp get the same rows without them; the tests are as above (the file is then
 named dynamics_kstep-train_mass).
 """
@@ -78,7 +78,7 @@ def one_seed(env_id: str, args: dict, seed: int) -> dict:
         torch.manual_seed(seed)
         model = build_dynamics(schema(**overrides), nominal)
         start = time.perf_counter()
-        told = {"body_mass": np.repeat(train_mass, length, 0)} if name == "gn" and train_mass is not None else {}
+        told = {"params": np.repeat(train_mass, length, 0)} if name == "gn" and train_mass is not None else {}
         fits[name] = model.fit(x, u, np.zeros(len(x)), x_next, **told)
         fit_s[name] = time.perf_counter() - start
         predictors[name] = {"nominal": predictor(model), "heavy": predictor(model)}
