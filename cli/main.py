@@ -192,7 +192,16 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
     (e.g. reward.lam exists only under reward=mix), instead of Hydra's advice to add it with '+'."""
     import re
 
-    match = re.search(r"Key '(\w+)' not in '(\w+)'.*?full_key: (\w+)\.", _one_line(exc))
+    line = _one_line(exc)
+    top = re.search(r"Key '(\w+)' not in 'TrainConfig'.*?full_key: \1 ", line + " ")
+    if top:  # a key of no group: perhaps one of lfd eval's options, given to lfd train
+        from lfd.eval_run import EvalConfig
+
+        key = top.group(1)
+        if key in EvalConfig.__dataclass_fields__ and key != "path":
+            return f"unknown config key {key} for lfd train: {key} is an option of lfd eval (lfd eval <run dir> {key}=...)"
+        return f"unknown config key {key}: no schema declares it; `lfd train --cfg job` lists the valid keys"
+    match = re.search(r"Key '(\w+)' not in '(\w+)'.*?full_key: (\w+)\.", line)
     if not match:
         return None
     key, schema, group = match.groups()

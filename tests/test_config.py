@@ -52,7 +52,10 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["env=nope"], "Available options in 'env'"),
     (["algo.batchsize=3"], "algo.batchsize"),
     (["algo.batch_size=abc"], "could not be converted to Integer"),
-    (["typo_key=1"], "typo_key"),
+    (["typo_key=1"], "unknown config key typo_key: no schema declares it"),
+    # lfd eval's options given to lfd train: the error says where they belong.
+    (["robustness=packer"], "robustness is an option of lfd eval"),
+    (["episodes=5"], "episodes is an option of lfd eval"),
     (["env=gym"], "env.id"),
     (["env=gym", "env.id=NoSuchEnv-v0"], "gymnasium does not know env id 'NoSuchEnv-v0'"),
     # Box2D is an extra: the error names it (where Box2D is installed this runs, and the test says so).
