@@ -70,6 +70,14 @@ def fail(message: str, code: int = EXIT_USER_ERROR) -> int:
     return code
 
 
+def console_out():
+    """rich's console for lfd's tables. Where stdout is no terminal (a log file, a pipe, CI) rich
+    would wrap tables at 80 columns, cutting headers and run names: 120 there."""
+    from rich.console import Console
+
+    return Console() if sys.stdout.isatty() else Console(width=120)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv or argv[0] in ("-h", "--help", "help"):
@@ -387,11 +395,10 @@ def _compose(config_name: str, overrides: list[str]):
 
 
 def demos_command(args: list[str]) -> int:
-    from rich.console import Console
 
     from lfd.errors import LfdError
 
-    console = Console()
+    console = console_out()
     if not args or args[0] in ("-h", "--help"):
         print(USAGE)
         return 0
@@ -478,7 +485,6 @@ def eval_command(args: list[str]) -> int:
     result = evaluate_checkpoint(ecfg, args, progress=lambda line: print(line, file=sys.stderr, flush=True))
     if ecfg.robustness is not None:
         return print_robustness(result)
-    from rich.console import Console
     from rich.table import Table
 
     under = result["randomisation"]["label"]
@@ -489,7 +495,7 @@ def eval_command(args: list[str]) -> int:
     success = "-" if result["success_rate"] is None else f"{result['success_rate']:.2f}"
     table.add_row(str(result["episodes"]), f"{result['return_mean']:.3f}", f"{result['return_std']:.3f}",
                   success, f"{result['length_mean']:.1f}")
-    console = Console()
+    console = console_out()
     console.print(table)
     # a new file per evaluation (earlier ones are kept); soft_wrap keeps each path on one line
     console.print(f"wrote {result['eval_json']}" + (f" and {result['video']}" if "video" in result else ""),
@@ -505,7 +511,6 @@ def dynamics_command(args: list[str]) -> int:
         return 0
     if args[0] != "eval":
         raise LfdError(f"unknown dynamics command '{args[0]}'; valid: eval (lfd dynamics eval <run_dir> horizon=1,5,20)")
-    from rich.console import Console
     from rich.table import Table
 
     from lfd.dynamics_eval import evaluate_dynamics, parse_args
@@ -524,7 +529,7 @@ def dynamics_command(args: list[str]) -> int:
         model, still = row["model"], row["no_motion"]
         table.add_row(k, str(row["windows"]), f"{model['normalised']:.4g}", f"{still['normalised']:.4g}",
                       f"{model['raw']:.4g}", f"{still['raw']:.4g}")
-    console = Console()
+    console = console_out()
     console.print(table)
     short = [k for k, row in result["horizons"].items() if not row["windows"]]
     if short:
@@ -536,7 +541,6 @@ def dynamics_command(args: list[str]) -> int:
 
 def print_robustness(record: dict) -> int:
     """The study's table (the Markdown file holds the same), then the files it wrote."""
-    from rich.console import Console
     from rich.table import Table
 
     title, header, rows = record["table"]
@@ -545,7 +549,7 @@ def print_robustness(record: dict) -> int:
         table.add_column(column, justify="left" if i == 0 else "right")
     for row in rows:
         table.add_row(*row)
-    console = Console()
+    console = console_out()
     console.print(table)
     files = record["files"]
     for key in ("json", "md", "png"):
@@ -559,7 +563,6 @@ def report_command(args: list[str]) -> int:
     if not args or any(a in ("-h", "--help") for a in args):
         print(USAGE)
         return 0
-    from rich.console import Console
     from rich.table import Table
 
     from lfd.errors import LfdError
@@ -596,7 +599,7 @@ def report_command(args: list[str]) -> int:
         norm = "-" if r["iqm_normalised"] is None else f"{r['iqm_normalised']:.3f}"
         table.add_row(r["group"], str(r["runs"]), f"{r['mean']:.4g}", f"{r['std']:.3g}", f"{r['iqm']:.4g}",
                       f"[{r['iqm_ci_low']:.4g}, {r['iqm_ci_high']:.4g}]", norm, str(r["final_step"]))
-    console = Console()
+    console = console_out()
     console.print(table)
     # soft_wrap: notes and paths are printed whole (the terminal wraps them), never cut or folded
     # at the console's width, so a path can be copied from the output
@@ -607,7 +610,6 @@ def report_command(args: list[str]) -> int:
 
 
 def sweep_command(args: list[str]) -> int:
-    from rich.console import Console
 
     from lfd.errors import LfdError
     from lfd.report.report import sweep_status
@@ -615,7 +617,7 @@ def sweep_command(args: list[str]) -> int:
     if len(args) != 2 or args[0] != "status":
         raise LfdError("usage: lfd sweep status <sweep dir>")
     jobs = sweep_status([Path(args[1])])
-    console = Console()
+    console = console_out()
     for status in sorted(jobs):
         console.print(f"{status:12s} {len(jobs[status]):3d}  " + " ".join(jobs[status]))
     return 1 if any(k in jobs for k in ("failed", "lost", "missing")) else 0
