@@ -35,6 +35,10 @@ class EvalConfig:
     # empty: the nominal env
     randomisation: list[str] = field(default_factory=list)
     robustness: Optional[str] = None  # a grid '<param>:<low>:<high>:<points>[,...]' or 'packer' (lfd.robustness)
+    # robustness= only: the contact rule of its friction (geom_friction) parameters, max (MuJoCo's: a contact
+    # takes the larger friction of its two geoms) or own (their sampled friction is their contacts'); null:
+    # each parameter's own, from the run's config (so a run trained with contact: own is judged with it)
+    contact: Optional[str] = None
 
 
 def parse_eval_args(args: list[str]) -> EvalConfig:
@@ -71,6 +75,15 @@ def parse_eval_args(args: list[str]) -> EvalConfig:
         if ecfg.video:
             raise LfdError("robustness= writes tables and plots, not videos: drop video=true")
         parse_robustness(ecfg.robustness)  # malformed: one line now, before the checkpoint is read
+    if ecfg.contact is not None:
+        from lfd.envs.randomise.dynamics import CONTACTS
+
+        if ecfg.robustness is None:
+            raise LfdError("contact= sets the contact rule of a robustness study's friction parameters: "
+                           "give it with robustness=")
+        if ecfg.contact not in CONTACTS:
+            raise LfdError(f"contact must be max (MuJoCo's rule: a contact takes the larger friction of its two "
+                           f"geoms) or own (the parameter's geoms' friction governs their contacts), got '{ecfg.contact}'")
     if randomisation:
         compose(randomisation, conf_dir())  # a misspelt option or key: the same
     return ecfg
@@ -214,5 +227,5 @@ def evaluate_robustness(ecfg: EvalConfig, run_cfg, ckpt: Path, meta: dict, out_d
     command = "lfd eval " + (shlex.join(args) if args is not None else f"{shlex.quote(ecfg.path)} "
                              f"robustness={ecfg.robustness} episodes={ecfg.episodes}")
     study = Study(run_cfg, ckpt, meta, lambda env: load_policy(ckpt, env, ecfg.device), ecfg.episodes, seed,
-                  ecfg.deterministic, out_dir, command, progress)
+                  ecfg.deterministic, out_dir, command, progress, ecfg.contact)
     return run_study(study, ecfg.robustness)

@@ -19,6 +19,7 @@ plot for one parameter) of return and, where the env reports it, success.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -147,6 +148,18 @@ class Study:
     out_dir: Path
     command: str
     progress: Optional[Callable[[str], None]] = None
+    contact: Optional[str] = None  # max | own for every friction parameter; None: each parameter's own
+
+    def with_contact(self, params: list[Param]) -> list[Param]:
+        """``params`` with this study's contact rule on their friction (geom_friction) parameters. A rule
+        given for a study with no friction parameter would change nothing: refused."""
+        if self.contact is None:
+            return params
+        if not any("geom_friction" in p.fields for p in params):
+            shown = ", ".join(f"{p.label} ({'/'.join(p.fields)})" for p in params)
+            raise LfdError(f"contact={self.contact} applies to friction (geom_friction) parameters; "
+                           f"this study's are {shown}")
+        return [dataclasses.replace(p, contact=self.contact) if "geom_friction" in p.fields else p for p in params]
 
     def evaluate(self, policy, env) -> dict:
         from lfd.runs.evaluate import evaluate
@@ -159,7 +172,8 @@ class Study:
         m = self.meta
         return {"kind": kind, "run": str(run_dir_of(self.checkpoint)), "checkpoint": str(self.checkpoint),
                 "step": m["step"], "algo": m["algo"], "env_id": m["env_id"], "command": self.command,
-                "episodes": self.episodes, "seed": self.seed, "deterministic": self.deterministic}
+                "episodes": self.episodes, "seed": self.seed, "deterministic": self.deterministic,
+                "contact": self.contact}
 
     def say(self, line: str) -> None:
         if self.progress is not None:
@@ -185,7 +199,7 @@ def run_grid(study: Study, axes: list[Axis]) -> dict:
     probe = make_env(cfg.env)  # which fields this env has, before any file is written
     fields = model_fields(probe)
     probe.close()
-    params = [resolve_axis(a, run_labels(cfg), fields, cfg.env.id) for a in axes]
+    params = study.with_contact([resolve_axis(a, run_labels(cfg), fields, cfg.env.id) for a in axes])
     check_disjoint(params)
     ev = build_eval_env(cfg, params)
     try:
@@ -233,8 +247,8 @@ def run_packer(study: Study) -> dict:
         raise LfdError(f"robustness=packer has presets for {', '.join(PACKER_RANGES)} (Packer et al. 2018); "
                        f"this run's env is {cfg.env.id}: grid its parameters instead "
                        "(robustness=<param>:<low>:<high>:<points>)")
-    conditions = (("Default", []), ("Random", packer_params(cfg.env.id, "R")),
-                  ("Extreme", packer_params(cfg.env.id, "E")))
+    conditions = (("Default", []), ("Random", study.with_contact(packer_params(cfg.env.id, "R"))),
+                  ("Extreme", study.with_contact(packer_params(cfg.env.id, "E"))))
     json_path = reserve_result_file(study.out_dir, "robustness_packer")
     rows, policy = [], None
     try:

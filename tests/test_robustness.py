@@ -221,3 +221,38 @@ def test_bad_input_fails_with_one_line(lfd, run_dir, monkeypatch):
     result = lfd("eval", str(run_dir), "robustness=packer")
     assert result.code == 2 and result.err.count("\n") == 1 and "has presets for HalfCheetah, Hopper" in result.err
     assert not list(run_dir.glob("robustness*")) and not list(run_dir.glob("eval_*"))  # no record of a failure
+
+
+def test_eval_contact_sets_the_contact_rule_of_friction_parameters(lfd, monkeypatch):
+    """`lfd eval ... contact=own`: the grid's friction parameter governs its geoms' contacts (their
+    priority is raised while a cell's sample is in the model), whatever the run was trained with;
+    without it, the run's own rule (max: priorities untouched)."""
+    from lfd import robustness
+
+    trained = lfd("train", "algo=td3", "env=inverted_pendulum", "preset=smoke",
+                  "env.dynamics.cart_friction={field: geom_friction, names: [cart], range: [0.5, 1.5]}")
+    assert trained.code == 0, trained.err
+    run = trained.run_dir
+    priorities, evaluate = [], robustness.Study.evaluate
+
+    def spy(self, policy, env):
+        out = evaluate(self, policy, env)
+        priorities.append(env.unwrapped.model.geom_priority.tolist())  # rail, cart, cpole after the cell
+        return out
+
+    monkeypatch.setattr(robustness.Study, "evaluate", spy)
+    own = lfd("eval", str(run), "robustness=cart_friction:0.5:1.5:2", "contact=own", "episodes=1")
+    assert own.code == 0, own.err
+    record = read(run / "robustness.json")
+    assert record["contact"] == "own" and record["axes"][0]["contact"] == "own"
+    assert priorities == [[0, 1, 0], [0, 1, 0]]  # the cart's geom only, in both cells
+    priorities.clear()
+    default = lfd("eval", str(run), "robustness=cart_friction:0.5:1.5:2", "episodes=1")
+    assert default.code == 0, default.err
+    assert read(run / "robustness-2.json")["axes"][0]["contact"] == "max"
+    assert priorities == [[0, 0, 0], [0, 0, 0]]
+    for args, message in ((["contact=own"], "give it with robustness="),
+                          (["robustness=mass:0.5:1:2", "contact=own"], "this study's are mass (body_mass)"),
+                          (["robustness=cart_friction:0.5:1:2", "contact=min"], "contact must be max")):
+        bad = lfd("eval", str(run), "episodes=1", *args)
+        assert bad.code == 2 and bad.err.count("\n") == 1 and message in bad.err, bad.err

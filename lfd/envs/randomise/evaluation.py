@@ -74,7 +74,8 @@ def split_params(params: list[Param], observed: list[Param]) -> tuple[list[Param
             continue
         taken.add(match.label)
         to_observed[match.label] = run_param.label
-        outer.append(dataclasses.replace(run_param, low=match.low, high=match.high, exclude=match.exclude))
+        outer.append(dataclasses.replace(run_param, low=match.low, high=match.high, exclude=match.exclude,
+                                         contact=match.contact))  # (lfd eval contact= may set it)
     return outer, [p for p in params if p.label not in taken], to_observed
 
 
