@@ -157,11 +157,14 @@ def lfd_eval(path: Path, episodes, environ: dict | None = None, extra: list[str]
         return json.loads(written.read_text())
 
 
-def robustness_study(run: Path, spec: str, episodes: int, keep_in: Path | None = None) -> dict:
-    """``lfd eval <run> robustness=<spec> episodes=N``: the study's record, without its command and file
-    paths, and its run and checkpoint named by :func:`run_name` (issue 12: result files name no machine's
-    paths). ``keep_in``: where its table and heatmap stay (emptied first); else a temporary directory."""
-    study = lfd_eval(run, episodes, extra=[f"robustness={spec}"], record="robustness", out=keep_in)
+def robustness_study(run: Path, spec: str, episodes: int, keep_in: Path | None = None,
+                     contact: str | None = None) -> dict:
+    """``lfd eval <run> robustness=<spec> episodes=N [contact=...]``: the study's record, without its command
+    and file paths, and its run and checkpoint named by :func:`run_name` (issue 12: result files name no
+    machine's paths). ``keep_in``: where its table and heatmap stay (emptied first); else a temporary
+    directory. ``contact``: the friction parameters' contact rule (None: each run's own)."""
+    extra = [f"robustness={spec}"] + ([f"contact={contact}"] if contact else [])
+    study = lfd_eval(run, episodes, extra=extra, record="robustness", out=keep_in)
     study.pop("command", None)
     study.pop("files", None)
     for key in ("run", "checkpoint"):

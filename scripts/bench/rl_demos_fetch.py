@@ -14,7 +14,9 @@ Variants (each run for every seed; at most two runs at once, this machine's two 
   dr, adr       randomisation=dynamics | adr (issue 14): object mass/friction, table friction
   lam0.5, lam0.9, ...  reward=mix reward.lam=<lam>: Zhu et al. (2018)'s GAIL + task reward mix on the recipe
 `grid=object_mass:0.5:2:4,object_friction:0.5:1.5:3` also evaluates every run over that robustness grid
-(`lfd eval <run> robustness=<grid> episodes=grid_episodes`, default 10) and keeps the tables.
+(`lfd eval <run> robustness=<grid> episodes=grid_episodes`, default 10) and keeps the tables;
+`grid_contact=own` evaluates every run's grid with the friction parameters governing their contacts
+(`lfd eval ... contact=own`), nominal runs included, whatever rule each was trained with.
 `runs=paper/s1:<run dir>,...` reports finished runs (e.g. from an earlier session, same settings) for
 those variant/seed pairs instead of training them. Extra `key=value` arguments that contain a dot are passed to every `lfd train` (e.g. algo.batch_size=256).
 Headline per variant: `lfd report`'s IQM over seeds of each seed's mean eval success over its last 3
@@ -101,7 +103,8 @@ def main() -> None:
             continue
         runs, headline, curves = report
         firsts = {seed: next((s for s, _, x in c if x >= 0.9), None) for seed, c in curves.items()}
-        grids = {seed: robustness_study(r, args["grid"], int(args.get("grid_episodes", 10)))
+        grids = {seed: robustness_study(r, args["grid"], int(args.get("grid_episodes", 10)),
+                                        contact=args.get("grid_contact"))
                  for seed, r in runs.items()} if args.get("grid") else {}
         adr = {seed: last_adr_ranges(r) for seed, r in runs.items()}
         results[v] = {"overrides": variant(v), "headline": headline, "first_step_at_0.9": firsts, "grids": grids,
