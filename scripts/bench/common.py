@@ -327,10 +327,11 @@ def best_checkpoint(run_dir: Path, key: str = "eval/return") -> Path:
     return kept[max(scored)[1]]
 
 
-def train_sps(run_dir: Path) -> float:
-    """Median env steps/s over the log lines after learning started (each line's own window)."""
+def train_sps(run_dir: Path) -> float | None:
+    """Median env steps/s over the log lines after learning started (each line's own window); None for a
+    run too short to have logged one."""
     values = [m["sps"] for m in metrics(run_dir) if "sps" in m and m.get("updates", 0) > 0]
-    return statistics.median(values[1:] if len(values) > 2 else values)
+    return statistics.median(values[1:] if len(values) > 2 else values) if values else None
 
 
 def machine() -> dict:
