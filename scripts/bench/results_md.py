@@ -198,15 +198,23 @@ def section_gail_table(d: dict) -> list[str]:
 
 
 def section_td3_hopper_peers(d: dict) -> list[str]:
-    out = ["| side | return, IQM [95% CI] (mean of last 3 evals) | seeds | last step | complete |", "|---|---|---|---|---|"]
+    out = ["| side | return, IQM [95% CI] (mean of last 3 evals) | per seed | first eval >= 1000 | last step "
+           "| complete |", "|---|---|---|---|---|---|"]
     for side in ("lfd", "sb3"):
         s = d["summary"].get(side)
         if s:
             lo, hi = s["iqm_ci"]
-            out.append(f"| {side} | {fmt(s['iqm'])} [{fmt(lo)}, {fmt(hi)}] | {sorted(s['final_mean_last3'])} | "
+            escape = s.get("first_step_at_escape", {})
+            out.append(f"| {side} | {fmt(s['iqm'])} [{fmt(lo)}, {fmt(hi)}] | "
+                       f"{', '.join(fmt(v) for v in s['final_mean_last3'].values())} | "
+                       f"{', '.join('never' if v is None else f'{v // 1000}k' for v in escape.values()) or '-'} | "
                        f"{list(s['last_step'].values())} | {s['complete']} |")
-    if "ratio_lfd_over_sb3" in d["summary"]:
-        out.append(f"\nlfd / SB3: {fmt(d['summary']['ratio_lfd_over_sb3'])}")
+    summary = d["summary"]
+    if "ratio_lfd_over_sb3" in summary:
+        out.append(f"\nlfd / SB3: {fmt(summary['ratio_lfd_over_sb3'])}")
+    if "lfd_below_sb3_p" in summary:
+        out.append(f"One-sided exact Mann-Whitney p: lfd's final scores lower {fmt(summary['lfd_below_sb3_p'])}, "
+                   f"lfd's plateau escapes later {fmt(summary['lfd_escapes_later_p'])}.")
     return out + [""] + peer_curves(d["curves"])
 
 

@@ -18,7 +18,9 @@ every 25k steps to sb3-s<seed>-checkpoint/, so rerunning the script continues bo
 session's end stopped them (SB3's exploration-noise RNG restarts from the seed on resume). `collect=true` writes the result from
 whatever those hold (a run the session's end cut short is reported as partial, with its last step).
 Headline: per side, the IQM over seeds of the mean of each seed's last 3 evaluations, with a
-bootstrap 95% interval (lfd.report.stats, the statistics `lfd report` uses).
+bootstrap 95% interval (lfd.report.stats, the statistics `lfd report` uses). Beside it: each seed's
+first evaluation at >= 1000 (when it left the ~330 plateau where Hopper policies stand still), and
+exact one-sided Mann-Whitney p-values that lfd's final scores are lower and its escapes later.
 
 Internal mode: `td3_hopper_peers.py _sb3 seed=S steps=N eval_every=E eval_episodes=K` trains SB3 once.
 """
@@ -37,6 +39,7 @@ from common import ROOT, eval_curve, write_result  # noqa: E402
 EVAL_SEED_OFFSET = 1_000_000  # lfd.loops.base.EVAL_SEED_OFFSET
 WORK = ROOT / "bench" / "work" / "td3_hopper_peers"
 LAST_K = 3
+ESCAPE = 1000.0  # an eval return that says a seed has left the ~330 standing plateau (issue 12)
 CHECKPOINT_EVERY = 25_000  # both sides checkpoint this often (lfd: trainer.checkpoint_every)
 LFD = ["algo=td3", "env=hopper", "model=mlp", "algo.learning_starts=10000", "algo.batch_size=256",
        "algo.actor_lr=3e-4", "algo.critic_lr=3e-4", "algo.gamma=0.99", "algo.tau=0.005", "algo.policy_delay=2",
@@ -163,10 +166,30 @@ def summarise(found: dict, steps: int) -> dict:
                          "iqm_ci": [lo, hi], "complete": all(v >= steps for v in last_steps.values())}
         print(f"{side}: IQM of the last {LAST_K} evaluations over seeds {sorted(finals)}: {iqm(values):.0f} "
               f"[{lo:.0f}, {hi:.0f}]; last steps {last_steps}", flush=True)
+    for side, per_seed in found.items():  # when each seed left the ~330 plateau issue 12 found (None: never)
+        if side in summary:
+            summary[side]["first_step_at_escape"] = {
+                s: next((step for step, _, v in r["curve"] if v >= ESCAPE), None) for s, r in per_seed.items()}
     if "lfd" in summary and "sb3" in summary:
         summary["ratio_lfd_over_sb3"] = summary["lfd"]["iqm"] / summary["sb3"]["iqm"]
         print(f"lfd / SB3 IQM: {summary['ratio_lfd_over_sb3']:.2f}")
+        summary["lfd_below_sb3_p"] = one_sided_p(summary, "final_mean_last3", lower_is_worse=True)
+        summary["lfd_escapes_later_p"] = one_sided_p(summary, "first_step_at_escape", lower_is_worse=False)
+        print(f"one-sided exact Mann-Whitney p: lfd's final scores below SB3's {summary['lfd_below_sb3_p']:.3f}; "
+              f"lfd leaves the plateau (first eval >= {ESCAPE:.0f}) later {summary['lfd_escapes_later_p']:.3f}")
     return summary
+
+
+def one_sided_p(summary: dict, key: str, lower_is_worse: bool) -> float:
+    """Exact one-sided Mann-Whitney U p-value that lfd's per-seed ``key`` is worse than SB3's (finals:
+    lower; escape steps: higher, a seed that never escaped counting as the latest)."""
+    from scipy.stats import mannwhitneyu
+
+    def values(side):
+        return [float("inf") if v is None else v for v in summary[side][key].values()]
+
+    return float(mannwhitneyu(values("lfd"), values("sb3"), alternative="less" if lower_is_worse else "greater",
+                              method="exact").pvalue)
 
 
 def main() -> None:
