@@ -24,7 +24,8 @@ commands:
        [robustness=<param>:<low>:<high>:<points>[,<param>:<low>:<high>:<points>] | robustness=packer]
                                a grid over 1-2 parameters (a label of env.dynamics, a model field such
                                as body_mass, a constant such as force_mag), or Packer et al. 2018's
-                               Default/Random/Extreme rows: robustness[_packer].json, .md, .png
+                               Default/Random/Extreme rows: robustness[_packer].json, .md, .png;
+                               contact=max|own: the friction parameters' contact rule (default: the run's)
   dynamics eval <run_dir|checkpoint> [horizon=1,5,20 episodes=5 seed=S actions=policy|random out=DIR]
                                a pets/mbpo run's learned model on held-out episodes: open-loop k-step
                                MSE (raw and per-dimension normalised) beside "no motion" (s_t+k = s_t)
