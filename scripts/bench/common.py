@@ -137,6 +137,20 @@ def fmt_row(row: dict) -> str:
             f"(mean of the last {row['last']} evaluations per seed, at step {row['final_step']})")
 
 
+def kept_study(run: Path, episodes: int, extra: list[str], keep_in: Path) -> dict | None:
+    """The one robustness*.json in ``keep_in`` if :func:`lfd_eval` wrote it with these arguments on the
+    run's last step (run.json's), else None."""
+    import shlex
+
+    found = sorted(Path(keep_in).glob("robustness*.json"))
+    if len(found) != 1:
+        return None
+    study = json.loads(found[0].read_text())
+    command = "lfd eval " + shlex.join([str(run), f"episodes={episodes}", f"out={keep_in}", *extra])
+    last_step = json.loads((run / "run.json").read_text()).get("step")
+    return study if study.get("command") == command and study.get("step") == last_step else None
+
+
 def lfd_eval(path: Path, episodes, environ: dict | None = None, extra: list[str] | None = None,
              record: str = "eval", out: Path | None = None) -> dict:
     """``lfd eval <path> episodes=N [extra...]`` into ``out`` (emptied first, so the one ``<record>*.json``
@@ -158,13 +172,17 @@ def lfd_eval(path: Path, episodes, environ: dict | None = None, extra: list[str]
 
 
 def robustness_study(run: Path, spec: str, episodes: int, keep_in: Path | None = None,
-                     contact: str | None = None) -> dict:
+                     contact: str | None = None, reuse: bool = False) -> dict:
     """``lfd eval <run> robustness=<spec> episodes=N [contact=...]``: the study's record, without its command
     and file paths, and its run and checkpoint named by :func:`run_name` (issue 12: result files name no
     machine's paths). ``keep_in``: where its table and heatmap stay (emptied first); else a temporary
-    directory. ``contact``: the friction parameters' contact rule (None: each run's own)."""
+    directory. ``contact``: the friction parameters' contact rule (None: each run's own). ``reuse``: a
+    study already in ``keep_in`` from this very command, on the run's final checkpoint, is read instead
+    of run again (a long benchmark evaluates its finished runs while others still train)."""
     extra = [f"robustness={spec}"] + ([f"contact={contact}"] if contact else [])
-    study = lfd_eval(run, episodes, extra=extra, record="robustness", out=keep_in)
+    study = kept_study(run, episodes, extra, keep_in) if reuse and keep_in is not None else None
+    if study is None:
+        study = lfd_eval(run, episodes, extra=extra, record="robustness", out=keep_in)
     study.pop("command", None)
     study.pop("files", None)
     for key in ("run", "checkpoint"):

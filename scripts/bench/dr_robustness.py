@@ -23,7 +23,9 @@ same arguments keeps the finished runs, continues the interrupted ones from thei
 (`lfd train resume=`) and starts the missing ones; the evaluations and the result file come once
 every run has finished. ``nominal_from=<td3_hopper_peers work dir>`` takes the nominal runs from
 td3_hopper_peers.py (its lfd-s<seed> runs: the same recipe, so the same experiment) instead of
-training them again. ``trained=`` is an older name for ``work=``.
+training them again. ``trained=`` is an older name for ``work=``. ``reuse_studies=true`` keeps a study a
+run already holds from the same command on its final checkpoint (`evaluate_only=true` writes them for
+the finished runs, training nothing, while other runs still train), instead of evaluating it again.
 """
 
 from __future__ import annotations
@@ -87,6 +89,7 @@ def main() -> None:
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
     names = args.get("variants", "nominal,dr,adr").split(",")
     grid = args.get("grid", GRIDS.get(env, GRIDS["cartpole"]))
+    reuse = "true" in (args.get("reuse_studies"), args.get("evaluate_only"))  # evaluate_only: keep what is there
     low, high = ADR_THRESHOLDS[env]
     jobs = {}
     for v in names:
@@ -99,6 +102,23 @@ def main() -> None:
     if "nominal_from" in args:  # td3_hopper_peers.py trains (and continues) these; here they are only read
         done.update(peer_nominal_runs(Path(args["nominal_from"]).resolve(), seeds, steps))
         train = {k: v for k, v in jobs.items() if not k.startswith("nominal/")}
+
+    def studies(run: Path) -> tuple[dict, dict]:
+        """The run's Packer rows and its grid; each study's table and heatmap stay in the run, under
+        bench-robustness-<kind>."""
+        return (robustness_study(run, "packer", episodes, run / "bench-robustness-packer", reuse=reuse),
+                robustness_study(run, grid, max(episodes // 4, 3), run / f"bench-robustness-{grid.split(':')[0]}",
+                                 reuse=reuse))
+
+    if args.get("evaluate_only", "false") == "true":  # the finished runs' studies now; no training, no result
+        for key in train:
+            found = sorted((work.resolve() / key.replace("/", "_")).glob("*/*/*/run.json"))  # as continue_or_start
+            if found and finished(json.loads(found[-1].read_text()), steps):
+                done[key] = found[-1].parent
+        for key, run in sorted(done.items()):
+            studies(run)
+            print(f"evaluated {key}: {run_name(run)}", flush=True)
+        return
     done.update(run_jobs(train, work.resolve(), resume=True))
     unfinished = sorted(set(jobs) - set(done))
     if unfinished:
@@ -107,10 +127,8 @@ def main() -> None:
     results = {}
     for v in names:
         runs = variant_runs(done, v)
-        # each study's table and heatmap stay in its run, under bench-robustness-<kind>
-        packer = {seed: robustness_study(r, "packer", episodes, r / "bench-robustness-packer") for seed, r in runs.items()}
-        grids = {seed: robustness_study(r, grid, max(episodes // 4, 3), r / f"bench-robustness-{grid.split(':')[0]}")
-                 for seed, r in runs.items()}
+        both = {seed: studies(r) for seed, r in runs.items()}
+        packer, grids = ({seed: b[0] for seed, b in both.items()}, {seed: b[1] for seed, b in both.items()})
         rows = {}
         for row in ("default", "random", "extreme"):
             values = np.array([next(r for r in p["rows"] if r["condition"].lower() == row)["return_mean"]
