@@ -282,11 +282,19 @@ def section_ilqr_lqr(d: dict) -> list[str]:
 def section_dr_robustness(d: dict) -> list[str]:
     out = [f"{d['algo']} on {d['env']}, {d['steps']} env steps per seed; eval return per Packer et al. row "
            f"({d['episodes']} episodes, parameters drawn per episode), IQM over seeds [95% CI]:", "",
-           "| trained | Default (D) | Random (R) | Extreme (E) |", "|---|---|---|---|"]
+           "| trained | Default (D) | Random (R) | Extreme (E) | D / R / E per seed | grid: mean over its cells, per seed |",
+           "|---|---|---|---|---|---|"]
     for v, r in d["variants"].items():
+        rows = ("default", "random", "extreme")
         cells = [f"{fmt(r['packer'][row]['iqm'])} [{fmt(r['packer'][row]['ci'][0])}, {fmt(r['packer'][row]['ci'][1])}]"
-                 for row in ("default", "random", "extreme")]
-        out.append(f"| {v} | " + " | ".join(cells) + " |")
+                 for row in rows]
+        per_seed = "; ".join(" / ".join(fmt(r["packer"][row]["per_seed"][i]) for row in rows)
+                             for i in range(len(r["packer"]["default"]["per_seed"])))
+        grid = ", ".join(fmt(sum(map(sum, g["return_mean"])) / sum(map(len, g["return_mean"])))
+                         for g in r.get("grids", {}).values()) or "-"
+        out.append(f"| {v} | " + " | ".join(cells) + f" | {per_seed} | {grid} |")
+    if d.get("grid"):
+        out += ["", f"Grid: `{d['grid']}` (factors on the nominal model), {max(d['episodes'] // 4, 3)} episodes a cell."]
     adr = d["variants"].get("adr", {}).get("adr_final_ranges")
     if adr:
         out += ["", "ADR's final ranges per seed: " + "; ".join(
