@@ -208,7 +208,8 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
 
         key = top.group(1)
         if key in EvalConfig.__dataclass_fields__ and key != "path":
-            return f"unknown config key {key} for lfd train: {key} is an option of lfd eval (lfd eval <run dir> {key}=...)"
+            return (f"unknown config key {key} for lfd train: {key} is an option of lfd eval "
+                    f"(lfd eval <run dir> {key}=...)")
         return f"unknown config key {key}: no schema declares it; `lfd train --cfg job` lists the valid keys"
     match = re.search(r"Key '(\w+)' not in '(\w+)'.*?full_key: (\w+)\.", line)
     if not match:
@@ -396,7 +397,6 @@ def _compose(config_name: str, overrides: list[str]):
 
 
 def demos_command(args: list[str]) -> int:
-
     from lfd.errors import LfdError
 
     console = console_out()
@@ -611,7 +611,6 @@ def report_command(args: list[str]) -> int:
 
 
 def sweep_command(args: list[str]) -> int:
-
     from lfd.errors import LfdError
     from lfd.report.report import sweep_status
 
