@@ -39,7 +39,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (  # noqa: E402
-    ROOT, collect_demos, fmt_row, last_adr_ranges, robustness_study, run_jobs, train_sps, variant_report, write_result)
+    ROOT, collect_demos, fmt_row, last_adr_ranges, robustness_study, run_jobs, run_name, train_sps, variant_report,
+    write_result)
 
 
 VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos", "algo.q_weight=1"],
@@ -112,7 +113,7 @@ def main() -> None:
                       "train_sps_median": {seed: train_sps(r) for seed, r in runs.items()}, "curves": curves}
         print(f"{v:12s} {fmt_row(headline)}; first >= 0.9: {firsts}", flush=True)
     write_result(name, {"env": env, "demos": n_demos, "steps": steps, "seeds": seeds, "extra": extra, "pixels": pixels,
-                        "reused_runs": {k: str(Path(v).resolve().relative_to(ROOT)) for k, v in given.items()},
+                        "reused_runs": {k: run_name(Path(v).resolve()) for k, v in given.items()},  # (no machine paths)
                         "variants": results})
 
 
