@@ -76,14 +76,12 @@ def parse_eval_args(args: list[str]) -> EvalConfig:
             raise LfdError("robustness= writes tables and plots, not videos: drop video=true")
         parse_robustness(ecfg.robustness)  # malformed: one line now, before the checkpoint is read
     if ecfg.contact is not None:
-        from lfd.envs.randomise.dynamics import CONTACTS
+        from lfd.envs.randomise.dynamics import check_contact
 
         if ecfg.robustness is None:
             raise LfdError("contact= sets the contact rule of a robustness study's friction parameters: "
                            "give it with robustness=")
-        if ecfg.contact not in CONTACTS:
-            raise LfdError(f"contact must be max (MuJoCo's rule: a contact takes the larger friction of its two "
-                           f"geoms) or own (the parameter's geoms' friction governs their contacts), got '{ecfg.contact}'")
+        check_contact("contact", ecfg.contact)
     if randomisation:
         compose(randomisation, conf_dir())  # a misspelt option or key: the same
     return ecfg

@@ -51,6 +51,15 @@ MUJOCO_FIELDS = {
 }
 MODES = ("scale", "add", "log_uniform")
 CONTACTS = ("max", "own")  # whose parameters a friction parameter's contacts take: MuJoCo's rule, or its geoms' own
+
+
+def check_contact(key: str, contact: str) -> None:
+    """A contact rule (``key``: where it was given) is one of CONTACTS, or one line saying what each means."""
+    if contact not in CONTACTS:
+        raise LfdError(f"{key} must be max (MuJoCo's rule: a contact takes the larger friction of its two geoms) "
+                       f"or own (the parameter's geoms' friction governs their contacts), got '{contact}'")
+
+
 PLURAL = {"body": "bodies", "dof": "dofs (by joint name)"}
 
 
@@ -127,9 +136,7 @@ def parse_params(spec: dict[str, Any], where: str = "randomisation.params") -> l
             if not low <= exclude[0] <= exclude[1] <= high:
                 raise LfdError(f"{key}.exclude {list(exclude)} must lie inside range [{low:g}, {high:g}]")
         contact = str(value.get("contact", "max"))
-        if contact not in CONTACTS:
-            raise LfdError(f"{key}.contact must be max (MuJoCo's rule: a contact takes the larger friction of its two "
-                           f"geoms) or own (these geoms' friction governs their contacts), got '{contact}'")
+        check_contact(f"{key}.contact", contact)
         if contact == "own" and "geom_friction" not in fields:
             raise LfdError(f"{key}.contact=own applies to geom_friction parameters; this one sets {', '.join(fields)}")
         out.append(Param(label, fields, names, low, high, mode, exclude, contact))
