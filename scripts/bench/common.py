@@ -54,14 +54,19 @@ def continue_or_start(overrides: list[str], runs_root: Path, env: dict | None = 
     resume=` when it has a checkpoint (a session's end or a kill stopped it), and else (no run, or one
     stopped before its first checkpoint) a new run starts."""
     steps = int(next(o.split("=", 1)[1] for o in reversed(overrides) if o.startswith("trainer.total_steps=")))
-    found = sorted(runs_root.glob("*/*/*/run.json"))  # <algo>/<env>/<stamp>: stamps sort by time
-    if found:
-        run, meta = found[-1].parent, json.loads(found[-1].read_text())
-        if finished(meta, steps):
+    run = newest_run(runs_root)
+    if run is not None:
+        if finished(json.loads((run / "run.json").read_text()), steps):
             return run
         if (run / "checkpoints" / "latest").exists():
             return run_lfd([f"resume={run}", f"trainer.total_steps={steps}"], runs_root, env)
     return run_lfd(overrides, runs_root, env)
+
+
+def newest_run(runs_root: Path) -> Path | None:
+    """The newest run directory under a runs root (<algo>/<env>/<stamp>: stamps sort by time), or None."""
+    found = sorted(Path(runs_root).glob("*/*/*/run.json"))
+    return found[-1].parent if found else None
 
 
 def run_jobs(jobs: dict[str, list[str]], work: Path, env: dict | None = None, parallel: int | None = None,
@@ -146,9 +151,14 @@ def kept_study(run: Path, episodes: int, extra: list[str], keep_in: Path) -> dic
     if len(found) != 1:
         return None
     study = json.loads(found[0].read_text())
-    command = "lfd eval " + shlex.join([str(run), f"episodes={episodes}", f"out={keep_in}", *extra])
+    command = "lfd eval " + shlex.join(eval_args(run, episodes, keep_in, extra))  # as lfd eval records it
     last_step = json.loads((run / "run.json").read_text()).get("step")
     return study if study.get("command") == command and study.get("step") == last_step else None
+
+
+def eval_args(path: Path, episodes, out: Path, extra: list[str] | None) -> list[str]:
+    """What :func:`lfd_eval` passes to `lfd eval` (and :func:`kept_study` finds in a study's command)."""
+    return [str(path), f"episodes={episodes}", f"out={out}", *(extra or [])]
 
 
 def lfd_eval(path: Path, episodes, environ: dict | None = None, extra: list[str] | None = None,
@@ -162,9 +172,8 @@ def lfd_eval(path: Path, episodes, environ: dict | None = None, extra: list[str]
         target = Path(tmp) if out is None else Path(out)
         if out is not None:
             shutil.rmtree(target, ignore_errors=True)
-        done = subprocess.run([sys.executable, "-m", "cli.main", "eval", str(path), f"episodes={episodes}",
-                               f"out={target}", *(extra or [])], cwd=ROOT, capture_output=True, text=True,
-                              env={**os.environ, **(environ or {})})
+        done = subprocess.run([sys.executable, "-m", "cli.main", "eval", *eval_args(path, episodes, target, extra)],
+                              cwd=ROOT, capture_output=True, text=True, env={**os.environ, **(environ or {})})
         if done.returncode != 0:
             raise SystemExit(done.stderr)
         (written,) = target.glob(f"{record}*.json")

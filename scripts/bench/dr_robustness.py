@@ -35,8 +35,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (ROOT, eval_curve, finished, last_adr_ranges, made_with, robustness_study, run_jobs,  # noqa: E402
-                    run_name, variant_runs, write_result)
+from common import (ROOT, eval_curve, finished, last_adr_ranges, made_with, newest_run, robustness_study,  # noqa: E402
+                    run_jobs, run_name, variant_runs, write_result)
 from td3_hopper_peers import LFD as MUJOCO_TD3  # noqa: E402
 
 # ADR's thresholds in return units (t_L, t_H), per env. CartPole: near the top of what a trained
@@ -89,7 +89,8 @@ def main() -> None:
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
     names = args.get("variants", "nominal,dr,adr").split(",")
     grid = args.get("grid", GRIDS.get(env, GRIDS["cartpole"]))
-    reuse = "true" in (args.get("reuse_studies"), args.get("evaluate_only"))  # evaluate_only: keep what is there
+    evaluate_only = args.get("evaluate_only", "false") == "true"
+    reuse = evaluate_only or args.get("reuse_studies", "false") == "true"  # evaluate_only keeps what is there
     low, high = ADR_THRESHOLDS[env]
     jobs = {}
     for v in names:
@@ -110,11 +111,11 @@ def main() -> None:
                 robustness_study(run, grid, max(episodes // 4, 3), run / f"bench-robustness-{grid.split(':')[0]}",
                                  reuse=reuse))
 
-    if args.get("evaluate_only", "false") == "true":  # the finished runs' studies now; no training, no result
+    if evaluate_only:  # the finished runs' studies now; no training, no result
         for key in train:
-            found = sorted((work.resolve() / key.replace("/", "_")).glob("*/*/*/run.json"))  # as continue_or_start
-            if found and finished(json.loads(found[-1].read_text()), steps):
-                done[key] = found[-1].parent
+            run = newest_run(work.resolve() / key.replace("/", "_"))  # the run continue_or_start would keep
+            if run is not None and finished(json.loads((run / "run.json").read_text()), steps):
+                done[key] = run
         for key, run in sorted(done.items()):
             studies(run)
             print(f"evaluated {key}: {run_name(run)}", flush=True)

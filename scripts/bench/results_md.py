@@ -16,6 +16,8 @@ import re
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "bench" / "results"
 STAMP = re.compile(r"^(?P<name>.+)-(?P<stamp>\d{8}-\d{6})(?P<rest>.*)$")
@@ -159,8 +161,6 @@ def section_variants(d: dict) -> list[str]:
 
 def section_variants_grid(d: dict) -> list[str]:
     """section_variants, plus each variant's robustness grid (success, the mean over seeds) where it was run."""
-    import numpy as np
-
     out = section_variants(d)
     for name, v in d["variants"].items():
         grids = list(v.get("grids", {}).values())
@@ -290,8 +290,8 @@ def section_dr_robustness(d: dict) -> list[str]:
                  for row in rows]
         per_seed = "; ".join(" / ".join(fmt(r["packer"][row]["per_seed"][i]) for row in rows)
                              for i in range(len(r["packer"]["default"]["per_seed"])))
-        grid = ", ".join(fmt(sum(map(sum, g["return_mean"])) / sum(map(len, g["return_mean"])))
-                         for g in r.get("grids", {}).values()) or "-"
+        # (a one-axis grid's return_mean is a list, a two-axis grid's a list of rows)
+        grid = ", ".join(fmt(float(np.mean(g["return_mean"]))) for g in r.get("grids", {}).values()) or "-"
         out.append(f"| {v} | " + " | ".join(cells) + f" | {per_seed} | {grid} |")
     if d.get("grid"):
         out += ["", f"Grid: `{d['grid']}` (factors on the nominal model), {max(d['episodes'] // 4, 3)} episodes a cell."]

@@ -163,13 +163,12 @@ def summarise(found: dict, steps: int) -> dict:
         values = np.array(list(finals.values()))
         lo, hi = bootstrap_ci(values)
         summary[side] = {"final_mean_last3": finals, "last_step": last_steps, "iqm": iqm(values),
-                         "iqm_ci": [lo, hi], "complete": all(v >= steps for v in last_steps.values())}
+                         "iqm_ci": [lo, hi], "complete": all(v >= steps for v in last_steps.values()),
+                         # when each seed left the ~330 plateau issue 12 found (None: never)
+                         "first_step_at_escape": {s: next((step for step, _, v in r["curve"] if v >= ESCAPE), None)
+                                                  for s, r in per_seed.items()}}
         print(f"{side}: IQM of the last {LAST_K} evaluations over seeds {sorted(finals)}: {iqm(values):.0f} "
               f"[{lo:.0f}, {hi:.0f}]; last steps {last_steps}", flush=True)
-    for side, per_seed in found.items():  # when each seed left the ~330 plateau issue 12 found (None: never)
-        if side in summary:
-            summary[side]["first_step_at_escape"] = {
-                s: next((step for step, _, v in r["curve"] if v >= ESCAPE), None) for s, r in per_seed.items()}
     if "lfd" in summary and "sb3" in summary:
         summary["ratio_lfd_over_sb3"] = summary["lfd"]["iqm"] / summary["sb3"]["iqm"]
         print(f"lfd / SB3 IQM: {summary['ratio_lfd_over_sb3']:.2f}")
