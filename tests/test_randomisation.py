@@ -350,3 +350,19 @@ def test_lowering_one_geoms_friction_is_masked_by_mujocos_max_rule_and_lfd_says_
     with caplog.at_level("WARNING", logger="lfd"):
         hopper({"friction_all": {"field": "geom_friction", "range": [0.5, 1.5]}})
     assert not [r for r in caplog.records if "friction_all" in r.getMessage()]
+
+
+def test_contact_own_on_every_geom_changes_nothing_and_lfd_says_so(caplog):
+    """Raising every geom's priority leaves them equal, so MuJoCo's max rule still holds between them:
+    contact: own on Hopper's all-geoms friction is moot. lfd warns once and leaves the priorities alone."""
+    import lfd.envs.randomise.dynamics as dynamics
+
+    dynamics._WARNED.clear()
+    with caplog.at_level("WARNING", logger="lfd"):
+        env = hopper({"friction_all": {"field": "geom_friction", "range": [0.5, 1.5], "contact": "own"}})
+    assert len([r for r in caplog.records if "contact: own changes nothing" in r.getMessage()]) == 1
+    model = env.unwrapped.model
+    nominal_priority = model.geom_priority.copy()
+    env.dynamics.apply(np.array([0.5]))
+    np.testing.assert_array_equal(model.geom_priority, nominal_priority)
+    np.testing.assert_allclose(model.geom_friction[:, 0], 0.5 * env.dynamics.nominal["geom_friction"][:, 0])
