@@ -366,6 +366,13 @@ def machine() -> dict:
             "date": time.strftime("%Y-%m-%d %H:%M"), "load_average": [round(x, 2) for x in os.getloadavg()]}
 
 
+def portable(command: str) -> str:
+    """A command with every absolute path into some checkout's ``bench/work`` or ``bench/results`` (another
+    worktree's, this one's) written from ``bench/`` on, as it reads in any checkout: a result names no
+    machine's paths (issue 12's protocol)."""
+    return re.sub(r"/[^\s,:=]*?/(?=bench/(?:work|results)/)", "", command)
+
+
 def provenance() -> dict:
     """What every result records about where it came from (issue 12's protocol): the lfd commit
     (and whether the tree had uncommitted changes) and the command, relative to the checkout."""
@@ -375,7 +382,7 @@ def provenance() -> dict:
     script = Path(sys.argv[0]).resolve()
     shown = script.relative_to(ROOT) if ROOT in script.parents else script.name
     return {"commit": git("rev-parse", "--short", "HEAD"), "tree_dirty": bool(git("status", "--porcelain", "lfd")),
-            "command": " ".join(["python", str(shown), *sys.argv[1:]])}
+            "command": portable(" ".join(["python", str(shown), *sys.argv[1:]]))}
 
 
 def write_result(name: str, result: dict) -> Path:

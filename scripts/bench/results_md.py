@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
-RESULTS = ROOT / "bench" / "results"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import RESULTS, ROOT, portable  # noqa: E402
 STAMP = re.compile(r"^(?P<name>.+)-(?P<stamp>\d{8}-\d{6})(?P<rest>.*)$")
 
 # The figure each benchmark is compared against: the paper's or the peer's, as their authors report it.
@@ -523,7 +523,7 @@ def render(found: dict[str, list[Path]]) -> str:
             continue
         if name in REFERENCES:
             lines += ["", f"Reference: {REFERENCES[name]}."]
-        lines += ["", f"Reproduce: `{d.get('command', '?')}` (commit {commit}"
+        lines += ["", f"Reproduce: `{portable(d.get('command', '?'))}` (commit {commit}"
                   + (", uncommitted changes" if d.get("tree_dirty") else "")
                   + f"; {machine.get('date', '?')}, {machine.get('cpus', '?')} CPUs, load average "
                   f"{machine.get('load_average', '?')}; file `{latest.relative_to(ROOT)}`)", ""]
