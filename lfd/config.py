@@ -176,10 +176,14 @@ class MBPOConfig(SACConfig):
 
     name: str = "mbpo"
     learning_starts: int = 500  # env steps at random before the first model fit and the first update
-    updates_per_step: float = 5.0  # SAC updates per env step (the paper: 20-40 on GPU; 5 keeps a CPU run short)
+    updates_per_step: float = 5.0  # SAC updates per env step (the paper: 10 on InvertedPendulum, 20-40 elsewhere; 5 keeps a CPU run short)
     model_train_every: int = 250  # env steps between fits of the model on all of D_env (the paper: 250)
     rollout_every: int = 250  # env steps between rounds of model rollouts (the paper: 250, after each fit)
-    rollout_batch: int = 400  # start states per round, drawn uniformly from D_env (the paper: 100k on GPU)
+    # Start states per round, drawn uniformly from D_env (the paper: 100k). At updates_per_step=5 this keeps each
+    # model row's reuse near the paper's: SAC draws it about 15 times while D_model holds it at k = 1 (the
+    # paper: about 6 on InvertedPendulum, 12 on Hopper); 400, lfd's earlier default, drew each ~760 times. A
+    # round of 20k one-step rollouts takes ~0.2 s on one CPU core, the round's 1,250 SAC updates ~10 s.
+    rollout_batch: int = 20_000
     # The rollout length k: [start_step, end_step, k_min, k_max], k_min before start_step, then linear in the
     # env step up to k_max at end_step (the paper's schedule; Hopper: [20000, 100000, 1, 15]); k is rounded down
     rollout_length: list[int] = field(default_factory=lambda: [0, 10000, 1, 1])

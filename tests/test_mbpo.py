@@ -124,7 +124,10 @@ def test_mbpo_smoke_run_writes_model_metrics(lfd):
         assert key in train[-1], key
     assert train[-1]["train/model_share"] == pytest.approx(1 - round(0.05 * 32) / 32)
     assert train[-1]["train/model_buffer_size"] > 0
-    assert "terminate by InvertedPendulum-v5's own termination" in (result.run_dir / "train.log").read_text()
+    log = (result.run_dir / "train.log").read_text()
+    assert "terminate by InvertedPendulum-v5's own termination" in log
+    # the smoke preset: 1 update x 32 rows x 0.95 model share x 100 steps per round / 64 rollouts of 1 step
+    assert "SAC draws each model row about 47.5 times (k=1;" in log
 
 
 def test_mbpo_checkpoint_resume_and_eval_round_trip(lfd, tmp_path):

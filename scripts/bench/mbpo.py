@@ -2,7 +2,7 @@
 
     python scripts/bench/mbpo.py [seeds=0,1,2] [envs=inverted_pendulum,hopper] [ip_steps=5000]
         [hopper_steps=20000] [evals=4] [eval_episodes=5] [updates_per_step=5] [sac_updates_per_step=same]
-        [batch_size=256] [real_ratio=0.05] [rollout_batch=400] [k_max=15] [hidden=200] [layers=3] [parallel=2]
+        [batch_size=256] [real_ratio=0.05] [rollout_batch=20000] [k_max=15] [hidden=200] [layers=3] [parallel=2]
 
 - InvertedPendulum-v5: the target is return 1000 (the time limit, always upright); rollouts stop at
   its known termination (|angle| > 0.2); k = 1 (the paper's schedule for it).
@@ -65,7 +65,7 @@ def mbpo_extra(dirs: list[Path]):
 def main() -> None:
     args = {"seeds": "0,1,2", "envs": "inverted_pendulum,hopper", "ip_steps": "5000", "hopper_steps": "20000",
             "evals": "4", "eval_episodes": "5", "updates_per_step": "5", "sac_updates_per_step": "same",
-            "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "400", "k_max": "15", "hidden": "200",
+            "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "20000", "k_max": "15", "hidden": "200",
             "layers": "3", "parallel": "2"}
     args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
     seeds = [int(s) for s in args["seeds"].split(",")]
