@@ -120,9 +120,9 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
     """Errors for combinations that cannot work, before any env step or network is built (once per run)."""
     entry = lookup(cfg.algo.name)
     check_pixels(cfg, spec)
-    if entry.loop == "mbpo" and cfg.reward.name != "task":  # said before the reward's own demands (demos=)
-        raise LfdError(f"algo mbpo learns the task's reward with its model; reward={cfg.reward.name} is not "
-                       "supported yet (use reward=task)")
+    if entry.loop == "mbpo" and cfg.reward.name == "video":  # said before the reward's own demands
+        raise LfdError("algo mbpo: reward=video is fixed when a real transition is collected (the episode's progress "
+                       "along the video), which a model rollout has none of: use reward=task, imitation, mix or learned")
     check_reward_config(cfg)
     if cfg.reward.bonus != "none" and entry.loop not in ("off_policy", "on_policy"):
         raise LfdError(f"reward.bonus={cfg.reward.bonus} is a reward for an algorithm that learns from rewards in "

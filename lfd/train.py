@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 
 from lfd.algos.residual import saved_base
 from lfd.build import build_agent, build_policy, check_compatible, resolve_device, uses_demos
-from lfd.config import BCRNNConfig, HBCConfig, as_dict, from_saved, typed
+from lfd.config import BCRNNConfig, HBCConfig, ImitationRewardConfig, as_dict, from_saved, typed
 from lfd.data.demos import load_demos
 from lfd.data.samplers import build_sampler
 from lfd.data.storage import ReplayStorage
@@ -328,10 +328,17 @@ def build_mbpo(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger,
     from lfd.dynamics import build_dynamics
     from lfd.loops.mbpo import MBPOLoop, ModelBuffer, model_buffer_capacity
 
+    demos = build_demos(cfg, eval_env, normalizer)
+    # reward=imitation|mix|learned: every SAC batch, model rows included, is rescored by the reward's terms
+    # (OffPolicyLoop._learn); the model's reward head predicts the task term
+    reward = build_reward(cfg, spec, demos, device)
+    adversarial = isinstance(cfg.reward, ImitationRewardConfig)  # reward=imitation|mix: a discriminator learns
     envs = build_envs(cfg, closers, run, adr)
     storage = ReplayStorage(cfg.algo.replay.capacity, envs.num_envs, spec.obs_shape, spec.stored_act_dim)
-    if cfg.demos.dataset and not resumed:  # D_env starts with the demos (a resumed run's replay holds them)
-        demos = build_demos(cfg, eval_env, normalizer)
+    if demos is not None and adversarial:
+        log.info("mbpo: the demos (%s) are the discriminator's expert rows; they do not seed D_env, whose rows are "
+                 "its policy rows", demos.dataset_id)
+    elif demos is not None and not resumed:  # D_env starts with the demos (a resumed run's replay holds them)
         seeded = storage.prefill({"obs": demos.obs, "action": spec.to_stored_action(demos.actions),
                                   "reward": demos.rewards, "next_obs": demos.next_obs,
                                   "terminated": demos.terminations})
@@ -341,7 +348,7 @@ def build_mbpo(cfg, run, eval_env, spec, agent, policy, normalizer, rng, logger,
     model_buffer = ModelBuffer(model_buffer_capacity(cfg.algo), spec.obs_dim, spec.stored_act_dim)
     sampler = MixedSampler(real, model_buffer, cfg.algo.real_ratio, rng, device)
     loop = MBPOLoop(cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage, sampler, rng, logger, None,
-                    model=build_dynamics(cfg.dynamics, eval_env), model_buffer=model_buffer)
+                    reward=reward, model=build_dynamics(cfg.dynamics, eval_env), model_buffer=model_buffer)
     loop.adr = adr
     return loop
 

@@ -112,6 +112,22 @@ def test_the_model_buffer_is_a_ring():
     assert len(buffer) == 10 and sorted(buffer.fields["obs"][:, 0].tolist()) == list(range(8, 18))
 
 
+def test_a_discriminator_learns_from_real_rows_while_sac_learns_from_model_rows():
+    """reward=imitation|mix under MBPO: with real_ratio 0 SAC's batches are all model rows (reward 0 here),
+    but the rows the discriminator is handed as the policy's are all real (reward 1)."""
+    from types import SimpleNamespace
+
+    from lfd.loops.mbpo import MBPOLoop
+
+    storage, model = filled_storages()
+    rng = np.random.default_rng(0)
+    sampler = MixedSampler(UniformSampler(storage, rng), model, 0.0, rng, "cpu")
+    model.add({"obs": np.zeros((50, 4)), "next_obs": np.zeros((50, 4)), "action": np.zeros((50, 1)),
+               "reward": np.zeros(50), "terminated": np.zeros(50)})
+    assert float(sampler.sample(64).reward.max()) == 0.0
+    assert float(MBPOLoop.policy_rows(SimpleNamespace(sampler=sampler), 64).reward.min()) == 1.0
+
+
 # ------------------------------------------------------------------------------- through the CLI
 def test_mbpo_smoke_run_writes_model_metrics(lfd):
     result = lfd("train", "algo=mbpo", "env=inverted_pendulum", "preset=smoke", *SMALL_MODEL)
@@ -161,7 +177,7 @@ def test_mbpo_checkpoint_resume_and_eval_round_trip(lfd, tmp_path):
     (["algo=mbpo", "env=inverted_pendulum", "algo.rollout_length=[0,100,1]"], "algo.rollout_length is [start_step"),
     (["algo=mbpo", "env=inverted_pendulum", "algo.termination=learned"], "algo.termination"),
     (["algo=mbpo", "env=inverted_pendulum", "algo.replay.sampler=per"], "algo.replay.sampler=uniform"),
-    (["algo=mbpo", "env=inverted_pendulum", "reward=imitation"], "reward=imitation is not supported yet"),
+    (["algo=mbpo", "env=inverted_pendulum", "reward=video"], "reward=video is fixed when a real transition"),
 ])
 def test_bad_mbpo_input_is_one_line_and_leaves_no_run_dir(lfd, args, message):
     result = lfd("train", *args)

@@ -65,6 +65,24 @@ def test_mbpo_demos_seed_the_real_replay_of_its_first_fit(lfd, tmp_path, demos):
     assert "D_env starts with" in (seeded.run_dir / "train.log").read_text()
 
 
+@pytest.mark.parametrize("reward", [["reward=imitation"], ["reward=mix", "reward.lam=0.5"]])
+def test_mbpo_learns_from_a_gail_reward_whose_demos_stay_out_of_d_env(lfd, tmp_path, demos, reward):
+    """Zhu et al.'s reward for MBPO: SAC's batches (model rows included) are rescored by the
+    discriminator, which trains on real rows against the demos; the demos are its expert rows and do
+    not seed D_env (there they would be called the policy's)."""
+    from lfd.runs.checkpoint import load_checkpoint
+
+    result = lfd("train", *MBPO, f"demos={DATASET}", *reward, "reward.discriminator.update_every=50",
+                 runs_root=tmp_path)
+    assert result.code == 0, result.err
+    train = [row for row in read_jsonl(result.run_dir / "metrics.jsonl") if "train/reward/imitation" in row]
+    assert train and "train/disc_loss" in train[-1] and "train/model_share" in train[-1], train
+    assert first_fit_rows(result.run_dir) == 100  # the run's own steps only (smoke: the first fit at 100)
+    _, _, replay = load_checkpoint(result.run_dir / "checkpoints" / "step_200", with_replay=True)
+    assert replay["obs"].shape[0] == 200
+    assert "they do not seed D_env" in (result.run_dir / "train.log").read_text()
+
+
 def test_a_known_dynamics_planner_refuses_demos_in_one_line(lfd, demos):
     result = lfd("train", "algo=lqr", "env=inverted_pendulum", f"demos={DATASET}")
     assert result.code == 2 and "algo lqr plans on known dynamics and learns nothing from data" in result.err

@@ -111,6 +111,11 @@ class MBPOLoop(OffPolicyLoop):
         self.update_metrics.add({"rollout_length": self.rollout_k, "rollout_mean_length": out["mean_length"],
                                  "model_rollout_rows": len(out["obs"])})
 
+    def policy_rows(self, n: int):
+        """Real transitions only: a discriminator (reward=imitation|mix) learns what the policy does in the env,
+        not what the model predicts it would."""
+        return self.sampler.real.sample(n)
+
     def _learn(self, batch) -> None:
         super()._learn(batch)
         self.update_metrics.add({"model_share": self.sampler.model_share,

@@ -176,6 +176,10 @@ class OffPolicyLoop(EnvLoop):
             row.update(obs=np.reshape(obs, (self.n, -1)), next_obs=np.reshape(next_obs, (self.n, -1)))
         return row
 
+    def policy_rows(self, n: int):
+        """A batch of the policy's own transitions, the rows a discriminator learns to tell from the demos."""
+        return self.sampler.sample(n)
+
     def _update(self) -> None:
         if self.counters.step < self.algo.learning_starts or len(self.storage) == 0:
             return
@@ -185,7 +189,7 @@ class OffPolicyLoop(EnvLoop):
         if hasattr(self.sampler, "set_env_step"):  # PER's beta anneals on env steps (lfd.data.priority)
             self.sampler.set_env_step(self.counters.step)
         if self.reward is not None:  # the discriminator learns on replay vs demos, at its own rate
-            metrics = self.reward.maybe_update(self.counters.step, self.sampler.sample, self.agent)
+            metrics = self.reward.maybe_update(self.counters.step, self.policy_rows, self.agent)
             if metrics:
                 self.update_metrics.add(metrics)
         for _ in range(int(self.counters.update_debt)):
