@@ -121,8 +121,9 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
     entry = lookup(cfg.algo.name)
     check_pixels(cfg, spec)
     if entry.loop == "mbpo" and cfg.reward.name == "video":  # said before the reward's own demands
-        raise LfdError("algo mbpo: reward=video is fixed when a real transition is collected (the episode's progress "
-                       "along the video), which a model rollout has none of: use reward=task, imitation, mix or learned")
+        raise LfdError("algo mbpo: reward=video is fixed when a real transition is collected (the episode's "
+                       "progress along the video), which a model rollout has none of: use reward=task, imitation, "
+                       "mix or learned")
     check_reward_config(cfg)
     if cfg.reward.bonus != "none" and entry.loop not in ("off_policy", "on_policy"):
         raise LfdError(f"reward.bonus={cfg.reward.bonus} is a reward for an algorithm that learns from rewards in "

@@ -176,7 +176,8 @@ class MBPOConfig(SACConfig):
 
     name: str = "mbpo"
     learning_starts: int = 500  # env steps at random before the first model fit and the first update
-    updates_per_step: float = 5.0  # SAC updates per env step (the paper: 10 on InvertedPendulum, 20-40 elsewhere; 5 keeps a CPU run short)
+    # SAC updates per env step (the paper: 10 on InvertedPendulum, 20-40 elsewhere; 5 keeps a CPU run short)
+    updates_per_step: float = 5.0
     model_train_every: int = 250  # env steps between fits of the model on all of D_env (the paper: 250)
     rollout_every: int = 250  # env steps between rounds of model rollouts (the paper: 250, after each fit)
     # Start states per round, drawn uniformly from D_env (the paper: 100k). At updates_per_step=5 this keeps each

@@ -27,10 +27,10 @@ log = logging.getLogger("lfd")
 def draws_per_model_row(algo, k: int) -> float:
     """How often SAC draws each model row, on average, while D_model holds it (rollouts of length k): the
     model rows drawn per round over the rows one round writes (with a full buffer a row lives capacity /
-    rows-per-round rounds and is drawn with probability 1 / capacity per draw: the capacity cancels). The paper's settings
-    give about 6 on InvertedPendulum (10 updates per step, 256 rows, real_ratio 0.05, 100k rollouts every
-    250 steps, k = 1) and 12 on Hopper at k = 1 (20 updates); far more and SAC fits the same few model
-    states over and over."""
+    rows-per-round rounds and is drawn with probability 1 / capacity per draw: the capacity cancels). The
+    paper's settings give about 6 on InvertedPendulum (10 updates per step, 256 rows, real_ratio 0.05, 100k
+    rollouts every 250 steps, k = 1) and 12 on Hopper at k = 1 (20 updates); far more and SAC fits the same
+    few model states over and over."""
     drawn_per_round = algo.updates_per_step * algo.batch_size * (1.0 - algo.real_ratio) * algo.rollout_every
     return drawn_per_round / max(algo.rollout_batch * k, 1)
 
@@ -52,9 +52,11 @@ class MBPOLoop(OffPolicyLoop):
         self.rollout_k = rollout_length(self.algo.rollout_length, 0)
         # (dynamics.propagation is PETS' setting: MBPO's rollouts draw an elite per row per step, TS1)
         k_min, k_max = int(self.algo.rollout_length[2]), int(self.algo.rollout_length[3])
-        log.info("mbpo: %s, rolled out TS1; rollouts terminate by %s; reward: the model's learned reward head; "
+        reward = ("the model's learned reward head" if self.reward is None else
+                  f"reward={self.cfg.reward.name}'s terms on every batch, the task's from the model's reward head")
+        log.info("mbpo: %s, rolled out TS1; rollouts terminate by %s; reward: %s; "
                  "D_model holds %d rows; SAC draws each model row about %.3g times (k=%d%s; the paper: 6-12 at k=1)",
-                 model.describe().split(",")[0] + f", {model.elite_count} elites", termination,
+                 model.describe().split(",")[0] + f", {model.elite_count} elites", termination, reward,
                  model_buffer.capacity, draws_per_model_row(self.algo, k_min), k_min,
                  "" if k_max == k_min else f", %.3g at k=%d" % (draws_per_model_row(self.algo, k_max), k_max))
 
