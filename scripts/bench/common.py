@@ -302,30 +302,30 @@ def compare_at_equal_steps(name: str, args: dict, variants: dict, budgets: dict,
     extras = extras or {}
     jobs = {f"{label}/{env}/s{seed}": make(env, steps) + shared(env, steps, seed)
             for env, steps in budgets.items() for seed in seeds for label, make in variants.items()}
-    import tempfile
-
-    with tempfile.TemporaryDirectory(prefix=f"lfd-bench-{name}-") as work:
-        runs = run_jobs(jobs, Path(work), parallel=int(args.get("parallel", 2)))
-        result = {"args": args, "envs": {}}
-        for env, steps in budgets.items():
-            target = targets[env]
-            result["envs"][env] = {"steps": steps, "target": target}
-            for label in variants:
-                dirs = [runs[k] for k in (f"{label}/{env}/s{s}" for s in seeds) if k in runs]
-                if not dirs:
-                    continue
-                finals = [eval_curve(d)[-1][2] for d in dirs]
-                entry = {"report": seed_report(dirs, last=1), "final_returns": finals,
-                         "curves": [[(s, v) for s, _, v in eval_curve(d)] for d in dirs],
-                         "first_step_at_target": [first_at_target(d, target) for d in dirs],
-                         "wall_s": [round(metrics(d)[-1]["wall_time"], 1) for d in dirs]}
-                extra, text = extras[label](dirs) if label in extras else ({}, "")
-                entry.update(extra)
-                result["envs"][env][label] = entry
-                shown = ", ".join(f"{v:.1f}" for v in finals)
-                curves = "; ".join(" ".join(f"{s}:{v:.0f}" for s, v in c) for c in entry["curves"])
-                print(f"{env} {label} at {steps} steps: final eval returns [{shown}] (target {'none' if target is None else f'{target:g}'}; first reached "
-                      f"at {entry['first_step_at_target']}); curves {curves}; wall {entry['wall_s']} s{text}", flush=True)
+    # the runs stay under bench/work/<name>/<stamp> (git-ignored), so their curves and checkpoints can be read
+    work = ROOT / "bench" / "work" / name / time.strftime("%Y%m%d-%H%M%S")
+    runs = run_jobs(jobs, work, parallel=int(args.get("parallel", 2)))
+    result = {"args": args, "envs": {}}
+    for env, steps in budgets.items():
+        target = targets[env]
+        result["envs"][env] = {"steps": steps, "target": target}
+        for label in variants:
+            dirs = [runs[k] for k in (f"{label}/{env}/s{s}" for s in seeds) if k in runs]
+            if not dirs:
+                continue
+            finals = [eval_curve(d)[-1][2] for d in dirs]
+            entry = {"report": seed_report(dirs, last=1), "final_returns": finals,
+                     "curves": [[(s, v) for s, _, v in eval_curve(d)] for d in dirs],
+                     "first_step_at_target": [first_at_target(d, target) for d in dirs],
+                     "wall_s": [round(metrics(d)[-1]["wall_time"], 1) for d in dirs]}
+            extra, text = extras[label](dirs) if label in extras else ({}, "")
+            entry.update(extra)
+            result["envs"][env][label] = entry
+            shown = ", ".join(f"{v:.1f}" for v in finals)
+            curves = "; ".join(" ".join(f"{s}:{v:.0f}" for s, v in c) for c in entry["curves"])
+            goal = "none" if target is None else f"{target:g}"
+            print(f"{env} {label} at {steps} steps: final eval returns [{shown}] (target {goal}; first reached "
+                  f"at {entry['first_step_at_target']}); curves {curves}; wall {entry['wall_s']} s{text}", flush=True)
     write_result(name, result)
     return result
 
