@@ -1,11 +1,11 @@
 """How far MBPO's model rows are from the real ones (issue 15): a finished `algo=mbpo` run's model, one step
 from its own real replay rows, against what the env did.
 
-    python scripts/bench/mbpo_model_rows.py run=<mbpo run dir> [rows=3000] [seed=0]
+    python scripts/bench/mbpo_model_rows.py run=<mbpo run dir> [rows=3000] [seed=0] [name=mbpo_model_rows]
 
 For the first ``rows`` real transitions of the run's final checkpoint, the model predicts s' three ways:
 sampled as MBPO's rollouts sample it (each row a random elite, s' and r drawn from its Gaussian), and as
-the elites' mean. Printed and written to bench/results/mbpo_model_rows-*.json:
+the elites' mean. Printed and written to bench/results/<name>-*.json:
 - per state dimension, the mean |s'_model - s'_real| (sampled, elite mean) beside the spread of s';
 - the reward: real, sampled, and the model's mean reward on the rows where the episode really ended;
 - terminations (lfd's known termination function on the predicted s'): the share of rows, and the share
@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, run_name, write_result  # noqa: E402
+from common import ROOT, portable, run_name, write_result  # noqa: E402
 
 
 def main() -> None:
@@ -57,7 +57,7 @@ def main() -> None:
     mean_state, mean_reward = mean[:, :-1], mean[:, -1]
     import json
 
-    trained_by = json.loads((run / "run.json").read_text()).get("command")  # how the run was made
+    trained_by = portable(json.loads((run / "run.json").read_text()).get("command", "?"))  # how the run was made
     result = {"run": run_name(run), "run_command": trained_by, "checkpoint_step": read_meta(ckpt).get("step"),
               "rows": n, "next_obs_std": next_obs.std(0).tolist(),
               "abs_error_sampled": (sampled - next_obs).abs().mean(0).tolist(),
@@ -74,7 +74,7 @@ def main() -> None:
                       termination_mismatch_mean=float((on_mean != terminated).float().mean()))
     for key, value in result.items():
         print(f"{key}: {[round(v, 4) for v in value] if isinstance(value, list) else value}")
-    write_result("mbpo_model_rows", {"command_args": args, **result})
+    write_result(args.get("name", "mbpo_model_rows"), {"command_args": args, **result})
 
 
 if __name__ == "__main__":
