@@ -350,6 +350,24 @@ def section_pets_oracle(d: dict) -> list[str]:
     return out
 
 
+def section_mbpo_model_rows(d: dict) -> list[str]:
+    """One mbpo run's model against its real rows (scripts/bench/mbpo_model_rows.py)."""
+    dims = range(len(d["next_obs_std"]))
+    cells = lambda key: " / ".join(f"{d[key][i]:.3g}" for i in dims)  # noqa: E731
+    out = [f"Run `{d['run']}` (`{d['run_command']}`), {d['rows']} real rows of its step-{d['checkpoint_step']} "
+           "checkpoint.", "", "| | per state dimension |", "|---|---|",
+           f"| spread of s' (std) | {cells('next_obs_std')} |", f"| mean abs error, s' sampled | {cells('abs_error_sampled')} |",
+           f"| mean abs error, elites' mean | {cells('abs_error_elite_mean')} |", "",
+           f"Reward: real {d['reward_real_mean']:.3f}, sampled {d['reward_sampled_mean']:.3f} (std "
+           f"{d['reward_sampled_std']:.3f}); the model's mean reward where the episode really ended: "
+           f"{fmt(d['model_reward_at_real_terminations'])}."]
+    if "termination_mismatch_sampled" in d:
+        out += ["", f"Terminations: real {d['real_termination_rate']:.4f} of rows; the known termination disagrees "
+                f"with the env on {d['termination_mismatch_sampled']:.4f} of rows on sampled s' and "
+                f"{d['termination_mismatch_mean']:.4f} on the elites' mean."]
+    return out
+
+
 def section_exploration(d: dict) -> list[str]:
     """One row per (algo, variant) of an exploration suite (scripts/bench/exploration.py)."""
     out = ["| algo | variant | eval return (Fetch: success), IQM [95% CI] (mean of last 3 evals) | at step | first eval at target, per seed "
@@ -480,7 +498,8 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "residual_fetch_why": section_residual_fetch,
             "td3_sb3_parity": section_td3_sb3_parity, "pets_oracle": section_pets_oracle, "ilqr-reacher": section_pets,
-            "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets, "pets_model_throughput": section_pets_model_throughput,
+            "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets,
+            "mbpo_model_rows-defaults": section_mbpo_model_rows, "mbpo_model_rows-paper_ip": section_mbpo_model_rows, "pets_model_throughput": section_pets_model_throughput,
             "rl_demos_fetch_dr": section_variants_grid,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
             "dynamics_kstep-train_mass": section_dynamics_kstep,
