@@ -281,7 +281,7 @@ def _check_pets(cfg) -> None:
 
 def _check_mbpo(cfg, spec: EnvSpec) -> None:
     """MBPO: a probabilistic ensemble to roll out, the task's reward, flat observations, a uniform D_env."""
-    from lfd.algos.mbpo import TERMINATION_MODES, check_schedule
+    from lfd.algos.mbpo import TERMINATION_MODES, check_schedule, reward_for
 
     algo = cfg.algo
     if cfg.dynamics.name != "ensemble":
@@ -302,6 +302,7 @@ def _check_mbpo(cfg, spec: EnvSpec) -> None:
     check_schedule(algo.rollout_length)
     if algo.termination not in TERMINATION_MODES:
         raise one_of("algo.termination", algo.termination, TERMINATION_MODES)
+    reward_for(algo.reward, cfg.env.id, dict(cfg.env.kwargs), spec.action_low, spec.action_high)  # one line if not
 
 
 def _check_demo_resets(cfg) -> None:

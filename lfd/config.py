@@ -196,6 +196,10 @@ class MBPOConfig(SACConfig):
     # (InvertedPendulum: |pole angle| > 0.2; Hopper: its healthy z, angle and state ranges), else none |
     # none: rollouts never terminate (they are k steps long; Pendulum-v1 never terminates anyway)
     termination: str = "auto"
+    # A model row's reward: auto -- the env's own from (s, a, s') where lfd knows it (InvertedPendulum's healthy
+    # reward, Pendulum's, Reacher's; PETS' known rewards), else the model's reward head | known (refused where
+    # lfd does not know it) | learned: the model's reward head everywhere (the paper's)
+    reward: str = "auto"
 
 
 @dataclass

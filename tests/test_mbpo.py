@@ -65,6 +65,36 @@ def test_model_rollouts_stop_rows_at_the_known_termination():
     assert len(free["obs"]) == 15 and not free["terminated"].any()
 
 
+def test_a_known_reward_pays_model_rows_as_the_env_pays_real_ones():
+    """Pendulum's reward from (s, a, s') with the policy's [-1, 1] actions (the env's are +-2) equals what
+    the env paid; InvertedPendulum's row that terminates pays 0, as the env's does (a reward head does not)."""
+    from lfd.algos.mbpo import reward_for, step_reward
+
+    env = gym.make("Pendulum-v1")
+    reward, _ = step_reward("Pendulum-v1", {}, env.action_space.low, env.action_space.high)
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    rows = []
+    for _ in range(40):
+        unit = rng.uniform(-1, 1, size=1)
+        next_obs, paid, *_ = env.step(2.0 * unit)
+        rows.append((obs, unit, next_obs, paid))
+        obs = next_obs
+    s, a, s2, paid = (torch.as_tensor(np.array(x), dtype=torch.float32) for x in zip(*rows))
+    np.testing.assert_allclose(reward(s, a, s2).numpy(), paid.numpy(), rtol=1e-4, atol=1e-4)
+
+    start = torch.zeros(3, 4)
+    start[:, 1] = torch.tensor([0.0, 0.05, 0.15])
+    known, description = reward_for("auto", "InvertedPendulum-v5", {}, [-3.0], [3.0])
+    assert "healthy" in description
+    out = model_rollouts(TiltingModel(), zero_policy, start, steps=5, terminated_fn=inverted_pendulum_done,
+                         reward_fn=known)
+    assert out["reward"][out["terminated"] == 1].tolist() == [0.0] * 3
+    assert out["reward"][out["terminated"] == 0].tolist() == [1.0] * 3
+    assert reward_for("auto", "Hopper-v5", {}, [-1.0] * 3, [1.0] * 3) == (None, "the model's learned reward head")
+    assert reward_for("learned", "InvertedPendulum-v5", {}, [-3.0], [3.0])[0] is None
+
+
 def test_termination_is_known_for_inverted_pendulum_and_hopper_and_none_elsewhere():
     assert termination_for("auto", "InvertedPendulum-v5")[0] is inverted_pendulum_done
     assert termination_for("auto", "Hopper-v5")[0] is not None
@@ -144,6 +174,7 @@ def test_mbpo_smoke_run_writes_model_metrics(lfd):
     assert "terminate by InvertedPendulum-v5's own termination" in log
     # the smoke preset: 1 update x 32 rows x 0.95 model share x 100 steps per round / 64 rollouts of 1 step
     assert "SAC draws each model row about 47.5 times (k=1;" in log
+    assert "reward: model rows: InvertedPendulum's healthy reward" in log
 
 
 def test_mbpo_checkpoint_resume_and_eval_round_trip(lfd, tmp_path):
@@ -178,6 +209,8 @@ def test_mbpo_checkpoint_resume_and_eval_round_trip(lfd, tmp_path):
     (["algo=mbpo", "env=inverted_pendulum", "algo.termination=learned"], "algo.termination"),
     (["algo=mbpo", "env=inverted_pendulum", "algo.replay.sampler=per"], "algo.replay.sampler=uniform"),
     (["algo=mbpo", "env=inverted_pendulum", "reward=video"], "reward=video is fixed when a real transition"),
+    (["algo=mbpo", "env=hopper", "algo.reward=known"], "algo.reward=known: lfd cannot compute Hopper-v5's reward"),
+    (["algo=mbpo", "env=inverted_pendulum", "algo.reward=oracle"], "algo.reward"),
 ])
 def test_bad_mbpo_input_is_one_line_and_leaves_no_run_dir(lfd, args, message):
     result = lfd("train", *args)

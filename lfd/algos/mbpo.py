@@ -16,7 +16,9 @@ policy learner is lfd's SAC, unchanged; what MBPO adds is where its batches come
 Short rollouts are the point of the paper: the model's error compounds with k, so MBPO branches many
 short rollouts from real states rather than simulating whole episodes. Rows stop where lfd knows the
 env's termination from s' (:data:`TERMINATIONS`: the healthy checks of InvertedPendulum and Hopper);
-elsewhere rollouts run their k steps (no learned termination). This module holds those parts; the loop
+elsewhere rollouts run their k steps (no learned termination). A row's reward is the env's own where
+lfd knows it from (s, a, s') (``algo.reward=auto``: PETS' known rewards, so InvertedPendulum's row that
+terminates pays 0 as the env does), else the model's learned reward head. This module holds those parts; the loop
 that drives them is lfd/loops/mbpo.py.
 """
 
@@ -64,6 +66,43 @@ def termination_for(mode: str, env_id: str):
     return None, "none (rollouts run k steps)"
 
 
+REWARD_SOURCES = ("auto", "known", "learned")
+
+
+def step_reward(env_id: str, env_kwargs: dict, action_low, action_high):
+    """A model row's reward from (s, a, s') where lfd knows the env's reward (PETS' :func:`known_reward`:
+    InvertedPendulum's healthy reward, Pendulum's, Reacher's), as ``reward(obs, unit_action, next_obs) -> (R,)``
+    with actions in the networks' [-1, 1] units; and what it is. None where lfd does not know it."""
+    from lfd.algos.pets import known_reward
+
+    known = known_reward(env_id, env_kwargs)
+    if known is None:
+        return None
+    trajectory_reward, description = known
+    low = torch.as_tensor(np.asarray(action_low), dtype=torch.float32)
+    high = torch.as_tensor(np.asarray(action_high), dtype=torch.float32)
+
+    def reward(obs: torch.Tensor, unit_action: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+        env_action = low + (unit_action + 1.0) * 0.5 * (high - low)
+        # each row a one-step "plan": states (R, 1 particle, 2 steps, n), plans (R, 1 step, m)
+        return trajectory_reward(torch.stack([obs, next_obs], 1)[:, None], env_action[:, None]).reshape(-1)
+
+    return reward, description
+
+
+def reward_for(source: str, env_id: str, env_kwargs: dict, action_low, action_high):
+    """The model rows' reward function (None: the model's learned reward head) and what it is, for the log."""
+    if source not in REWARD_SOURCES:
+        raise one_of("algo.reward", source, REWARD_SOURCES)
+    known = step_reward(env_id, env_kwargs, action_low, action_high) if source != "learned" else None
+    if source == "known" and known is None:
+        from lfd.algos.pets import KNOWN_REWARDS
+
+        raise LfdError(f"algo.reward=known: lfd cannot compute {env_id}'s reward from (s, a, s'); it knows "
+                       f"{', '.join(KNOWN_REWARDS)}: use algo.reward=learned (the model's reward head)")
+    return known if known is not None else (None, "the model's learned reward head")
+
+
 def rollout_length(schedule, step: int) -> int:
     """The paper's schedule: k_min until start_step, linear to k_max at end_step, k_max after."""
     start, end, k_min, k_max = schedule
@@ -83,10 +122,11 @@ def check_schedule(schedule) -> None:
 
 @torch.no_grad()
 def model_rollouts(model, act, start: torch.Tensor, steps: int, terminated_fn=None,
-                   generator: torch.Generator | None = None) -> dict:
+                   generator: torch.Generator | None = None, reward_fn=None) -> dict:
     """Roll ``start`` (R, n) ``steps`` steps through ``model`` with actions ``act(obs) -> [-1, 1] units``.
 
-    Each step draws a new elite per row (TS1) and samples s' and r from it. A row that terminates
+    Each step draws a new elite per row (TS1) and samples s' and r from it; with ``reward_fn`` (a known
+    reward, :func:`reward_for`) r is that function of (s, a, s') instead. A row that terminates
     (``terminated_fn``) or leaves the finite numbers is stored with that step and not continued.
     Returns flat arrays obs, action, reward, next_obs, terminated (all steps' rows together) and the
     mean number of steps a row ran (``mean_length``)."""
@@ -98,7 +138,9 @@ def model_rollouts(model, act, start: torch.Tensor, steps: int, terminated_fn=No
         obs = state[alive]
         action = act(obs).float()
         assignment = model.new_assignment(len(obs), generator)
-        next_obs, reward = model.propagate(obs, action, assignment, generator, sample_reward=True)
+        next_obs, reward = model.propagate(obs, action, assignment, generator, sample_reward=reward_fn is None)
+        if reward_fn is not None:
+            reward = reward_fn(obs, action, next_obs)
         finite = torch.isfinite(next_obs).all(-1) & torch.isfinite(reward)
         done = terminated_fn(next_obs) if terminated_fn is not None else torch.zeros(len(obs), dtype=torch.bool)
         keep = finite  # a diverged prediction teaches nothing: dropped, and its row stops

@@ -18,7 +18,7 @@ import math
 
 import torch
 
-from lfd.algos.mbpo import ModelBuffer, model_rollouts, rollout_length, termination_for
+from lfd.algos.mbpo import ModelBuffer, model_rollouts, reward_for, rollout_length, termination_for
 from lfd.loops.off_policy import OffPolicyLoop
 
 log = logging.getLogger("lfd")
@@ -47,13 +47,18 @@ class MBPOLoop(OffPolicyLoop):
         super().__init__(*args, **kwargs)
         self.model, self.model_buffer = model, model_buffer
         self.terminated_fn, termination = termination_for(self.algo.termination, model.env_id)
+        self.reward_fn, model_reward = reward_for(self.algo.reward, model.env_id, model.env_kwargs,
+                                                  model.action_low, model.action_high)
+        # a known reward: the fits are judged on the state alone (InvertedPendulum's 0 at a termination, which
+        # (s, a) cannot predict, would otherwise be most of the held-out error), as PETS does
+        model.reward_scored = self.reward_fn is None
         self.next_fit = self.next_rollout = self.algo.learning_starts
         self.generator = torch.Generator().manual_seed(int(cfg_seed(self.cfg)))
         self.rollout_k = rollout_length(self.algo.rollout_length, 0)
         # (dynamics.propagation is PETS' setting: MBPO's rollouts draw an elite per row per step, TS1)
         k_min, k_max = int(self.algo.rollout_length[2]), int(self.algo.rollout_length[3])
-        reward = ("the model's learned reward head" if self.reward is None else
-                  f"reward={self.cfg.reward.name}'s terms on every batch, the task's from the model's reward head")
+        reward = (f"model rows: {model_reward}" if self.reward is None else
+                  f"reward={self.cfg.reward.name}'s terms on every batch, the task's for model rows: {model_reward}")
         log.info("mbpo: %s, rolled out TS1; rollouts terminate by %s; reward: %s; "
                  "D_model holds %d rows; SAC draws each model row about %.3g times (k=%d%s; the paper: 6-12 at k=1)",
                  model.describe().split(",")[0] + f", {model.elite_count} elites", termination, reward,
@@ -107,7 +112,8 @@ class MBPOLoop(OffPolicyLoop):
         def act(obs: torch.Tensor) -> torch.Tensor:  # SAC's stochastic policy, as it acts in the env
             return self.agent.act(obs.to(self.agent.device)).cpu()
 
-        out = model_rollouts(self.model, act, start, self.rollout_k, self.terminated_fn, self.generator)
+        out = model_rollouts(self.model, act, start, self.rollout_k, self.terminated_fn, self.generator,
+                             self.reward_fn)
         self.model_buffer.add(out)
         self.next_rollout = self.counters.step + self.algo.rollout_every
         self.update_metrics.add({"rollout_length": self.rollout_k, "rollout_mean_length": out["mean_length"],
