@@ -334,6 +334,13 @@ def metrics(run_dir: Path) -> list[dict]:
     return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
 
 
+def adr_range_curve(run_dir: Path) -> list[list]:
+    """ADR's ranges over training, as the run logged them: [step, {"adr/<param>_low": ..., "_high": ...,
+    "adr/moves": ...}] per log line that has them ([] for a run without ADR)."""
+    return [[m["step"], {k: v for k, v in m.items() if k.startswith("adr/")}] for m in metrics(run_dir)
+            if any(k.startswith("adr/") for k in m)]
+
+
 def last_adr_ranges(run_dir: Path) -> dict:
     """ADR's ranges as a run last logged them (its ``adr/...`` metrics), {} for a run without ADR."""
     return next(({k: v for k, v in m.items() if k.startswith("adr/")} for m in reversed(metrics(run_dir))

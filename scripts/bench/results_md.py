@@ -173,6 +173,24 @@ def section_variants_grid(d: dict) -> list[str]:
                 "| | " + " | ".join(f"{x:.3g}" for x in cols["values"]) + " |",
                 "|---|" + "---|" * len(cols["values"])]
         out += [f"| {r:.3g} | " + " | ".join(f"{x:.2f}" for x in row) + " |" for r, row in zip(rows["values"], mean)]
+    for name, v in d["variants"].items():
+        if v.get("adr_range_curves"):
+            out += [""] + adr_growth(name, v["adr_range_curves"])
+    return out
+
+
+def adr_growth(name: str, curves: dict, every: int = 10_000) -> list[str]:
+    """ADR's ranges over training, per seed: each parameter's [low, high] (scale factors) every ``every`` env
+    steps, and the boundary moves so far."""
+    params = sorted({k[4:-4] for c in curves.values() for _, r in c for k in r if k.endswith("_low")})
+    out = [f"{name}: ADR's ranges during training ([low, high] scale factors; moves: boundary changes so far)", "",
+           "| seed | env step | " + " | ".join(params) + " | moves |", "|---|---|" + "---|" * (len(params) + 1)]
+    for seed, curve in curves.items():
+        for step, r in curve:
+            if step % every == 0:
+                cells = " | ".join(f"[{r.get(f'adr/{p}_low', float('nan')):.3g}, {r.get(f'adr/{p}_high', float('nan')):.3g}]"
+                                   for p in params)
+                out.append(f"| {seed} | {step // 1000}k | {cells} | {r.get('adr/moves', '-')} |")
     return out
 
 

@@ -39,8 +39,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (  # noqa: E402
-    ROOT, collect_demos, fmt_row, last_adr_ranges, robustness_study, run_jobs, run_name, train_sps, variant_report,
-    write_result)
+    ROOT, adr_range_curve, collect_demos, fmt_row, last_adr_ranges, robustness_study, run_jobs, run_name, train_sps,
+    variant_report, write_result)
 
 
 VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos", "algo.q_weight=1"],
@@ -110,6 +110,8 @@ def main() -> None:
         adr = {seed: last_adr_ranges(r) for seed, r in runs.items()}
         results[v] = {"overrides": variant(v), "headline": headline, "first_step_at_0.9": firsts, "grids": grids,
                       "adr_ranges_last": adr if any(adr.values()) else {},
+                      "adr_range_curves": {seed: adr_range_curve(r) for seed, r in runs.items()} if any(adr.values())
+                      else {},
                       "train_sps_median": {seed: train_sps(r) for seed, r in runs.items()}, "curves": curves}
         print(f"{v:12s} {fmt_row(headline)}; first >= 0.9: {firsts}", flush=True)
     write_result(name, {"env": env, "demos": n_demos, "steps": steps, "seeds": seeds, "extra": extra, "pixels": pixels,
