@@ -75,8 +75,10 @@ REFERENCES = {
     "friction_contact": "MuJoCo's documentation: with equal geom priorities a contact takes the larger friction "
                         "of its two geoms; with `contact: own` the object's sampled friction should be its contacts'",
     "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe. MuJoCo gives "
-                         "a contact the larger friction of its two geoms, so friction factors below 1 on object0 "
-                         "(and table0) leave their contacts with the 1.0-friction fingers and object unchanged",
+                         "a contact the larger friction of its two geoms, so object0's friction below 1 changes "
+                         "its contacts only with `contact: own` (its sampled friction governs them: see README, "
+                         "randomisation); the command says whether training (env.dynamics.object_friction.contact) "
+                         "and the grid (grid_contact) used it",
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
     "exploration_mountain_car": "RL Zoo's tuned DQN reaches -100.8 at 120k steps; issue 16 found plain DQN here never "
                                 "within 10% of the scripted expert in 50k",
