@@ -280,7 +280,7 @@ def _check_pets(cfg) -> None:
 
 
 def _check_mbpo(cfg, spec: EnvSpec) -> None:
-    """MBPO: a probabilistic ensemble to roll out, the task's reward, flat observations, a uniform D_env."""
+    """MBPO: a probabilistic ensemble to roll out, flat observations, a uniform D_env, a model-row reward."""
     from lfd.algos.mbpo import TERMINATION_MODES, check_schedule, reward_for
 
     algo = cfg.algo

@@ -18,8 +18,8 @@ short rollouts from real states rather than simulating whole episodes. Rows stop
 env's termination from s' (:data:`TERMINATIONS`: the healthy checks of InvertedPendulum and Hopper);
 elsewhere rollouts run their k steps (no learned termination). A row's reward is the env's own where
 lfd knows it from (s, a, s') (``algo.reward=auto``: PETS' known rewards, so InvertedPendulum's row that
-terminates pays 0 as the env does), else the model's learned reward head. This module holds those parts; the loop
-that drives them is lfd/loops/mbpo.py.
+terminates pays 0 as the env does), else the model's learned reward head. This module holds those
+parts; the loop that drives them is lfd/loops/mbpo.py.
 """
 
 from __future__ import annotations
@@ -71,8 +71,8 @@ REWARD_SOURCES = ("auto", "known", "learned")
 
 def step_reward(env_id: str, env_kwargs: dict, action_low, action_high):
     """A model row's reward from (s, a, s') where lfd knows the env's reward (PETS' :func:`known_reward`:
-    InvertedPendulum's healthy reward, Pendulum's, Reacher's), as ``reward(obs, unit_action, next_obs) -> (R,)``
-    with actions in the networks' [-1, 1] units; and what it is. None where lfd does not know it."""
+    InvertedPendulum's healthy reward, Pendulum's, Reacher's), as ``reward(obs, unit_action, next_obs)
+    -> (R,)`` with actions in the networks' [-1, 1] units; and what it is. None where lfd does not know it."""
     from lfd.algos.pets import known_reward
 
     known = known_reward(env_id, env_kwargs)

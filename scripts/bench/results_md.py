@@ -190,8 +190,8 @@ def adr_growth(name: str, curves: dict, every: int = 10_000) -> list[str]:
     for seed, curve in curves.items():
         for step, r in curve:
             if step % every == 0:
-                cells = " | ".join(f"[{r.get(f'adr/{p}_low', float('nan')):.3g}, {r.get(f'adr/{p}_high', float('nan')):.3g}]"
-                                   for p in params)
+                bounds = [(r.get(f"adr/{p}_low", float("nan")), r.get(f"adr/{p}_high", float("nan"))) for p in params]
+                cells = " | ".join(f"[{low:.3g}, {high:.3g}]" for low, high in bounds)
                 out.append(f"| {seed} | {step // 1000}k | {cells} | {r.get('adr/moves', '-')} |")
     return out
 
