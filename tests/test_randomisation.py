@@ -287,6 +287,7 @@ def test_contact_own_makes_a_lowered_friction_the_contacts_friction_and_nominal_
         env = RandomisedEnv(gym.make("FetchPickAndPlace-v4"), DR, parse_params(spec))
     lines = [r.getMessage() for r in caplog.records]
     assert not [m for m in lines if "larger friction of its two geoms" in m]  # nothing is masked now
+    assert not [m for m in lines if "contact: own changes nothing" in m]  # the object has partners
     assert [m for m in lines if "take their own condim, solref and solimp" in m and "robot0:" in m]
     model, data = env.unwrapped.model, env.unwrapped.data
     nominal_priority = model.geom_priority.copy()
@@ -354,15 +355,16 @@ def test_lowering_one_geoms_friction_is_masked_by_mujocos_max_rule_and_lfd_says_
 
 def test_contact_own_on_every_geom_changes_nothing_and_lfd_says_so(caplog):
     """Raising every geom's priority leaves them equal, so MuJoCo's max rule still holds between them:
-    contact: own on Hopper's all-geoms friction is moot. lfd warns once and leaves the priorities alone."""
+    contact: own on Hopper's all-geoms friction is moot, and lfd warns once. (Not where the geoms have
+    partners: FetchPickAndPlace's object0, above.)"""
     import lfd.envs.randomise.dynamics as dynamics
 
     dynamics._WARNED.clear()
     with caplog.at_level("WARNING", logger="lfd"):
         env = hopper({"friction_all": {"field": "geom_friction", "range": [0.5, 1.5], "contact": "own"}})
+        hopper({"friction_all": {"field": "geom_friction", "range": [0.5, 1.5], "contact": "own"}})
     assert len([r for r in caplog.records if "contact: own changes nothing" in r.getMessage()]) == 1
     model = env.unwrapped.model
-    nominal_priority = model.geom_priority.copy()
     env.dynamics.apply(np.array([0.5]))
-    np.testing.assert_array_equal(model.geom_priority, nominal_priority)
+    assert len(set(model.geom_priority.tolist())) == 1  # all raised alike: no geom's friction governs another's
     np.testing.assert_allclose(model.geom_friction[:, 0], 0.5 * env.dynamics.nominal["geom_friction"][:, 0])

@@ -21,8 +21,9 @@ these geoms' own too (Fetch's object against the fingers: condim 3 instead of th
 differs from the nominal one even at a factor of 1; ``apply(None)`` restores the nominal priorities, and
 lfd logs once which partners' values it overrides. Two ``own`` geoms touching each other (object0 and
 table0) keep MuJoCo's rule between them: the larger of their two sampled frictions; so ``own`` on every geom
-(Hopper's friction) changes nothing, and lfd says so. Classic-control envs: their physical constants
-(CartPole's ``force_mag``, ``length``, ``masspole``, ...), with derived constants recomputed.
+(Hopper's friction), or on geoms that touch nothing, changes nothing, and lfd says so. Classic-control
+envs: their physical constants (CartPole's ``force_mag``, ``length``, ``masspole``, ...), with derived
+constants recomputed.
 """
 
 from __future__ import annotations
@@ -260,15 +261,12 @@ class Dynamics:
         collides = lambda o: any((model.geom_contype[o] & model.geom_conaffinity[g]) or  # noqa: E731
                                  (model.geom_contype[g] & model.geom_conaffinity[o]) for g in own)
         others = np.array([o for o in others if collides(o)], dtype=int)
-        if not len(others):  # raising every geom a contact can involve leaves their priorities equal
-            key = ("contact-own-moot", tuple(own.tolist()))
-            if key not in _WARNED:
-                _WARNED.add(key)
-                log.warning("randomisation contact: own changes nothing here: its %d geoms can touch no geom outside "
-                            "them, and a contact between two of them still takes the larger friction (MuJoCo's rule); "
-                            "name the geoms whose friction should govern (names:)", len(own))
-            self.own_contacts = None  # so the model stays the nominal one, priorities included
-            return
+        key = ("contact-own-moot", tuple(own.tolist()))
+        if not len(others) and key not in _WARNED:  # raised, they touch only each other: priorities stay equal
+            _WARNED.add(key)
+            log.warning("randomisation contact: own changes nothing here: its %d geoms can touch no geom outside "
+                        "them, and a contact between two of them still takes the larger friction (MuJoCo's rule); "
+                        "name the geoms whose friction should govern (names:)", len(own))
         differs = lambda field: np.array([not np.allclose(getattr(model, field)[o], getattr(model, field)[own])  # noqa: E731
                                           for o in others], dtype=bool)
         overridden = others[differs("geom_condim") | differs("geom_solref") | differs("geom_solimp")]
