@@ -29,11 +29,11 @@ import math
 import numpy as np
 import torch
 
+from lfd.algos.pets import KNOWN_REWARDS, POLE_LIMIT, known_reward  # POLE_LIMIT: InvertedPendulum's terminal |angle|
 from lfd.data.storage import Batch, concat_batches
 from lfd.errors import LfdError, one_of
 
 TERMINATION_MODES = ("auto", "none")
-POLE_LIMIT = 0.2  # InvertedPendulum: |pole angle| = |obs[1]| above this ends the episode
 
 
 def inverted_pendulum_done(next_obs: torch.Tensor) -> torch.Tensor:
@@ -73,8 +73,6 @@ def step_reward(env_id: str, env_kwargs: dict, action_low, action_high):
     """A model row's reward from (s, a, s') where lfd knows the env's reward (PETS' :func:`known_reward`:
     InvertedPendulum's healthy reward, Pendulum's, Reacher's), as ``reward(obs, unit_action, next_obs)
     -> (R,)`` with actions in the networks' [-1, 1] units; and what it is. None where lfd does not know it."""
-    from lfd.algos.pets import known_reward
-
     known = known_reward(env_id, env_kwargs)
     if known is None:
         return None
@@ -96,8 +94,6 @@ def reward_for(source: str, env_id: str, env_kwargs: dict, action_low, action_hi
         raise one_of("algo.reward", source, REWARD_SOURCES)
     known = step_reward(env_id, env_kwargs, action_low, action_high) if source != "learned" else None
     if source == "known" and known is None:
-        from lfd.algos.pets import KNOWN_REWARDS
-
         raise LfdError(f"algo.reward=known: lfd cannot compute {env_id}'s reward from (s, a, s'); it knows "
                        f"{', '.join(KNOWN_REWARDS)}: use algo.reward=learned (the model's reward head)")
     return known if known is not None else (None, "the model's learned reward head")

@@ -16,6 +16,7 @@ the elites' mean. Printed and written to bench/results/<name>-*.json:
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -55,8 +56,6 @@ def main() -> None:
                                                   sample_reward=True)
         mean = model.predict_mean(obs, action)
     mean_state, mean_reward = mean[:, :-1], mean[:, -1]
-    import json
-
     trained_by = portable(json.loads((run / "run.json").read_text()).get("command", "?"))  # how the run was made
     result = {"run": run_name(run), "run_command": trained_by, "checkpoint_step": read_meta(ckpt).get("step"),
               "rows": n, "next_obs_std": next_obs.std(0).tolist(),
