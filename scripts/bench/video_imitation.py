@@ -3,7 +3,8 @@ actions, no states. SAC+HER at equal env steps with the video reward alone (lam 
 sparse task reward (lam = 0.5), and the sparse task reward alone (lam = 0), over seeds.
 
     python scripts/bench/video_imitation.py [steps=50000] [seeds=0,1,2] [variants=lam1,lam0.5,lam0]
-        [form=checkpoint|dense] [size=48] [eval_every=5000] [name=video_imitation] [extra overrides ...]
+        [form=checkpoint|dense] [size=48] [eval_every=5000] [name=video_imitation] [work=<runs dir>]
+        [extra overrides ...]
 
 The script collects its demo video itself: one successful episode of lfd's scripted push expert with
 ``video=true`` at size x size (a close view of the table, ``env.kwargs.default_camera_config``: the
@@ -11,6 +12,9 @@ default Fetch view shows the block as a few pixels), kept under bench/work/<name
 Every run renders its own frames with the same camera beside the state observation (the policy sees
 the state). Extra `key=value` arguments that contain a dot go to every `lfd train`
 (e.g. reward.checkpoint.alpha=0.8 reward.embedding.steps=1000).
+The runs live under ``work`` (default bench/work/<name>/runs) and checkpoint every 5000 steps: the same
+command again, in a later session, keeps the finished runs and continues the stopped ones (`lfd train
+resume=`), so the 9 runs (about 4 core-hours here) may span sessions.
 Headline per variant: `lfd report`'s IQM over seeds of each seed's mean eval success over its last 3
 evaluations (20 episodes each), with a bootstrap 95% interval; the mean checkpoints reached per
 training episode (form=checkpoint) from the last log line beside it.
@@ -19,7 +23,6 @@ training episode (form=checkpoint) from the last log line beside it.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -62,9 +65,11 @@ def main() -> None:
             jobs[f"{v}/s{seed}"] = ["algo=sac_her", "env=fetch_push", *overrides, CAMERA, f"seed={seed}",
                                     f"trainer.total_steps={steps}", f"trainer.eval_every={args.get('eval_every', 5000)}",
                                     "trainer.eval_episodes=20", f"trainer.log_every={max(100, min(2500, steps // 4))}",
-                                    "trainer.checkpoint_every=25000", *extra]
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    done = run_jobs(jobs, work / stamp, environ)
+                                    "trainer.checkpoint_every=5000", *extra]
+    done = run_jobs(jobs, Path(args.get("work", work / "runs")).resolve(), environ, resume=True)
+    if unfinished := sorted(set(jobs) - set(done)):
+        raise SystemExit(f"no result: {', '.join(unfinished)} did not finish (see above); "
+                         "the same command again continues them")
     results = {}
     for v in names:
         if (report := variant_report(done, v)) is None:
