@@ -16,3 +16,51 @@ def test_a_results_command_names_no_machines_paths():
                                  "runs=paper/s0:bench/work/x/s0,paper/s1:bench/work/x/s1 replay_from=bench/work/c")
     assert portable("python scripts/bench/a.py demos=/data/demos seeds=0,1") == \
         "python scripts/bench/a.py demos=/data/demos seeds=0,1"  # a path outside any checkout's bench/ stays
+
+
+def _fake_lfd(calls: list, fail: set):
+    """A stand-in for common.run_lfd: records each call, makes the run directory a real `lfd train` would
+    (a resume continues its own), and stops the jobs named in ``fail`` at step 5 with a checkpoint."""
+    import json
+
+    def run(overrides, runs_root, env=None):
+        calls.append((runs_root.name, overrides))
+        resumed = [o.split("=", 1)[1] for o in overrides if o.startswith("resume=")]
+        run_dir = Path(resumed[0]) if resumed else runs_root / "sac" / "pendulum" / f"stamp{len(calls)}"
+        (run_dir / "checkpoints" / "latest").mkdir(parents=True, exist_ok=True)
+        stopped = runs_root.name in fail
+        steps = int(next(o.split("=")[1] for o in overrides if o.startswith("trainer.total_steps=")))
+        (run_dir / "run.json").write_text(json.dumps({"status": "interrupted" if stopped else "done",
+                                                      "step": 5 if stopped else steps}))
+        if stopped:
+            raise RuntimeError("killed")
+        return run_dir
+    return run
+
+
+def test_runs_with_a_work_dir_span_sessions(monkeypatch, tmp_path):
+    """compare_at_equal_steps(work=...): a call that leaves a job unfinished writes no result and says so;
+    the same call again keeps the finished runs and continues the stopped one with resume=."""
+    import pytest
+
+    import common
+
+    calls: list = []
+    monkeypatch.setattr(common, "run_lfd", _fake_lfd(calls, fail={"sac_pendulum_s1"}))
+    args = {"work": str(tmp_path / "runs"), "parallel": "1"}
+    variants = {"sac": lambda env, steps: ["algo=sac"]}
+    shared = lambda env, steps, seed: [f"env={env}", f"trainer.total_steps={steps}", f"seed={seed}"]  # noqa: E731
+    with pytest.raises(SystemExit, match="sac/pendulum/s1 did not finish"):
+        common.compare_at_equal_steps("t", args, variants, {"pendulum": 10}, {"pendulum": None}, [0, 1], shared)
+    assert [c[0] for c in calls] == ["sac_pendulum_s0", "sac_pendulum_s1"]
+
+    calls.clear()
+    monkeypatch.setattr(common, "run_lfd", _fake_lfd(calls, fail=set()))
+    monkeypatch.setattr(common, "write_result", lambda name, result: result)
+    monkeypatch.setattr(common, "seed_report", lambda dirs, last=1: {"runs": len(dirs)})
+    monkeypatch.setattr(common, "eval_curve", lambda d, key="eval/return": [(10, 1.0, -150.0)])
+    monkeypatch.setattr(common, "metrics", lambda d: [{"wall_time": 1.0}])
+    result = common.compare_at_equal_steps("t", args, variants, {"pendulum": 10}, {"pendulum": None}, [0, 1], shared)
+    assert len(calls) == 1 and calls[0][0] == "sac_pendulum_s1"  # s0 had finished: kept as it was
+    assert calls[0][1][0].startswith("resume=") and calls[0][1][1] == "trainer.total_steps=10"
+    assert result["envs"]["pendulum"]["sac"]["report"] == {"runs": 2}

@@ -298,13 +298,20 @@ def compare_at_equal_steps(name: str, args: dict, variants: dict, budgets: dict,
     (dict, text)`` of per-algo additions to its entry and its printed line. Jobs run through
     :func:`run_jobs` (``args['parallel']`` at a time); each (env, label) gets lfd report's row over the
     seeds (last evaluation), each seed's final return, curve, first step at the target and wall
-    seconds. Written with :func:`write_result` under ``name``; returned too."""
+    seconds. Written with :func:`write_result` under ``name``; returned too.
+    ``args['work']``: the runs' directory, and runs that may span sessions: the same command again keeps
+    its finished runs and continues stopped ones from their last checkpoint (:func:`continue_or_start`),
+    and no result is written until every job has finished."""
     extras = extras or {}
     jobs = {f"{label}/{env}/s{seed}": make(env, steps) + shared(env, steps, seed)
             for env, steps in budgets.items() for seed in seeds for label, make in variants.items()}
     # the runs stay under bench/work/<name>/<stamp> (git-ignored), so their curves and checkpoints can be read
-    work = ROOT / "bench" / "work" / name / time.strftime("%Y%m%d-%H%M%S")
-    runs = run_jobs(jobs, work, parallel=int(args.get("parallel", 2)))
+    resume = "work" in args
+    work = Path(args["work"]).resolve() if resume else ROOT / "bench" / "work" / name / time.strftime("%Y%m%d-%H%M%S")
+    runs = run_jobs(jobs, work, parallel=int(args.get("parallel", 2)), resume=resume)
+    if resume and (unfinished := sorted(set(jobs) - set(runs))):
+        raise SystemExit(f"no result: {', '.join(unfinished)} did not finish (see above); the same command again "
+                         "continues them")
     result = {"args": args, "envs": {}}
     for env, steps in budgets.items():
         target = targets[env]

@@ -3,6 +3,7 @@
     python scripts/bench/mbpo.py [seeds=0,1,2] [envs=inverted_pendulum,hopper] [ip_steps=5000]
         [hopper_steps=20000] [evals=4] [eval_episodes=5] [updates_per_step=5] [sac_updates_per_step=same]
         [batch_size=256] [real_ratio=0.05] [rollout_batch=20000] [k_max=15] [hidden=200] [layers=3] [parallel=2]
+        [checkpoint_every=5000] [work=<runs dir>]
 
 - InvertedPendulum-v5: the target is return 1000 (the time limit, always upright); rollouts stop at
   its known termination (|angle| > 0.2); k = 1 (the paper's schedule for it).
@@ -14,6 +15,9 @@
 Both algorithms get the same env steps, the same SAC settings (batch size, learning_starts, and
 updates_per_step unless ``sac_updates_per_step`` is given) and the same evaluation steps; MBPO differs
 only by its model and the batch mix.
+Long budgets (Hopper) span sessions with ``work=``: every run checkpoints every ``checkpoint_every`` env
+steps, and the same command again keeps the finished runs and continues the stopped ones (``lfd train
+resume=``); the result is written once all have finished.
 Reported per env and algorithm (scripts/bench/common.py's compare_at_equal_steps): lfd report's row
 over the seeds (IQM of each seed's last evaluation), each seed's final evaluation and curve, the first
 step a seed reached the target, wall seconds per run, and MBPO's last held-out model MSE.
@@ -54,7 +58,8 @@ def mbpo_overrides(env: str, steps: int, args: dict) -> list[str]:
 def schedule(steps: int, args: dict) -> list[str]:
     every = max(steps // int(args["evals"]), 1)
     return [f"trainer.total_steps={steps}", f"trainer.eval_every={every}", f"trainer.log_every={min(every, 500)}",
-            f"trainer.eval_episodes={args['eval_episodes']}", f"trainer.checkpoint_every={steps}"]
+            f"trainer.eval_episodes={args['eval_episodes']}",
+            f"trainer.checkpoint_every={min(steps, int(args['checkpoint_every']))}"]
 
 
 def mbpo_extra(dirs: list[Path]):
@@ -66,7 +71,7 @@ def main() -> None:
     args = {"seeds": "0,1,2", "envs": "inverted_pendulum,hopper", "ip_steps": "5000", "hopper_steps": "20000",
             "evals": "4", "eval_episodes": "5", "updates_per_step": "5", "sac_updates_per_step": "same",
             "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "20000", "k_max": "15", "hidden": "200",
-            "layers": "3", "parallel": "2"}
+            "layers": "3", "parallel": "2", "checkpoint_every": "5000"}
     args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
     seeds = [int(s) for s in args["seeds"].split(",")]
     steps_of = {"inverted_pendulum": int(args["ip_steps"]), "hopper": int(args["hopper_steps"])}
