@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import torch
 
-from lfd.algos.mbpo import (MixedSampler, ModelBuffer, inverted_pendulum_done, model_rollouts, rollout_length,
-                            termination_for)
+from lfd.algos.mbpo import MixedSampler, ModelBuffer, model_rollouts, rollout_length, termination_for
 from lfd.config import EnsembleDynamicsConfig
 from lfd.data.samplers import UniformSampler
 from lfd.data.storage import ReplayStorage
 from lfd.dynamics import build_dynamics
+from lfd.envs.known import inverted_pendulum_done
 
 SMALL_MODEL = ["dynamics.hidden=32", "dynamics.layers=2", "dynamics.epochs=15", "dynamics.members=3",
                "dynamics.elites=2"]

@@ -15,11 +15,11 @@ policy learner is lfd's SAC, unchanged; what MBPO adds is where its batches come
 
 Short rollouts are the point of the paper: the model's error compounds with k, so MBPO branches many
 short rollouts from real states rather than simulating whole episodes. Rows stop where lfd knows the
-env's termination from s' (:data:`TERMINATIONS`: the healthy checks of InvertedPendulum and Hopper);
+env's termination from s' (lfd/envs/known.py: the healthy checks of InvertedPendulum and Hopper);
 elsewhere rollouts run their k steps (no learned termination). A row's reward is the env's own where
-lfd knows it from (s, a, s') (``algo.reward=auto``: PETS' known rewards, so InvertedPendulum's row that
-terminates pays 0 as the env does), else the model's learned reward head. This module holds those
-parts; the loop that drives them is lfd/loops/mbpo.py.
+lfd knows it from (s, a, s') (``algo.reward=auto``, lfd/envs/known.py again: InvertedPendulum's row
+that terminates pays 0, as the env does), else the model's learned reward head. This module holds
+those parts; the loop that drives them is lfd/loops/mbpo.py.
 """
 
 from __future__ import annotations
@@ -29,32 +29,11 @@ import math
 import numpy as np
 import torch
 
-from lfd.algos.pets import KNOWN_REWARDS, POLE_LIMIT, known_reward  # POLE_LIMIT: InvertedPendulum's terminal |angle|
 from lfd.data.storage import Batch, concat_batches
+from lfd.envs.known import KNOWN_REWARDS, TERMINATIONS, known_reward
 from lfd.errors import LfdError, one_of
 
 TERMINATION_MODES = ("auto", "none")
-
-
-def inverted_pendulum_done(next_obs: torch.Tensor) -> torch.Tensor:
-    """InvertedPendulum-v4/v5: terminated unless every entry is finite and |angle| <= 0.2."""
-    healthy = torch.isfinite(next_obs).all(-1) & (next_obs[:, 1].abs() <= POLE_LIMIT)
-    return ~healthy
-
-
-def hopper_done(next_obs: torch.Tensor) -> torch.Tensor:
-    """Hopper-v4/v5 (positions after x in the observation): healthy while z = obs[0] > 0.7, the torso
-    angle obs[1] is in (-0.2, 0.2) and obs[1:] (the rest of qpos and qvel) is inside (-100, 100)."""
-    z, angle, rest = next_obs[:, 0], next_obs[:, 1], next_obs[:, 1:]
-    healthy = (torch.isfinite(next_obs).all(-1) & (z > 0.7) & (angle.abs() < 0.2)
-               & ((rest > -100) & (rest < 100)).all(-1))
-    return ~healthy
-
-
-TERMINATIONS = {  # env id -> terminated(s' (R, n)) -> (R,) bool, where lfd knows it from the observation
-    "InvertedPendulum-v5": inverted_pendulum_done, "InvertedPendulum-v4": inverted_pendulum_done,
-    "Hopper-v5": hopper_done, "Hopper-v4": hopper_done,
-}
 
 
 def termination_for(mode: str, env_id: str):
@@ -70,7 +49,7 @@ REWARD_SOURCES = ("auto", "known", "learned")
 
 
 def step_reward(env_id: str, env_kwargs: dict, action_low, action_high):
-    """A model row's reward from (s, a, s') where lfd knows the env's reward (PETS' :func:`known_reward`:
+    """A model row's reward from (s, a, s') where lfd knows the env's reward (lfd.envs.known's :func:`known_reward`:
     InvertedPendulum's healthy reward, Pendulum's, Reacher's), as ``reward(obs, unit_action, next_obs)
     -> (R,)`` with actions in the networks' [-1, 1] units; and what it is. None where lfd does not know it."""
     known = known_reward(env_id, env_kwargs)

@@ -11,7 +11,7 @@ action of the plan is taken; the next step starts from this plan shifted by one 
 repeated).
 
 The reward a plan is scored with (``algo.reward``): the env's own where lfd computes it from
-(s, a, s') (:func:`known_reward`), else the model's learned reward head.
+(s, a, s') (lfd/envs/known.py), else the model's learned reward head.
 
 ``dynamics=true`` plans on the simulator itself (lfd/dynamics/mujoco_sim.py's batched rollouts) with the
 env's own reward, and learns nothing: the same planner with a perfect model, which says how much of a
@@ -29,60 +29,10 @@ import torch
 
 from lfd.algos.planning import LearnsModel, Planner
 from lfd.algos.shooting import build_shooting
+from lfd.envs.known import KNOWN_REWARDS, known_reward
 from lfd.errors import LfdError, one_of
 
 REWARDS = ("auto", "known", "learned")
-POLE_LIMIT = 0.2  # InvertedPendulum's terminal |angle| (rad): gymnasium's healthy range is [-0.2, 0.2]
-
-
-def pendulum_reward(states: torch.Tensor, plans: torch.Tensor) -> torch.Tensor:
-    """Pendulum-v1's reward at the state before each step: obs = (cos theta, sin theta, theta_dot),
-    r = -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2), u clipped to +-2, theta in [-pi, pi)."""
-    theta = torch.atan2(states[..., :-1, 1], states[..., :-1, 0])
-    speed = states[..., :-1, 2]
-    torque = plans[:, None, :, 0].clamp(-2.0, 2.0)
-    return -(theta ** 2 + 0.1 * speed ** 2 + 0.001 * torque ** 2)
-
-
-def inverted_pendulum_reward(states: torch.Tensor, plans: torch.Tensor) -> torch.Tensor:
-    """InvertedPendulum-v4/v5's reward: 1 for a step whose s' is healthy (all finite, |pole angle| =
-    |obs[1]| <= 0.2), 0 for the one that is not, where the env terminates; so a particle earns 1 per
-    step up to its first unhealthy state and nothing after it (the episode would have ended)."""
-    after = states[..., 1:, :]
-    healthy = torch.isfinite(after).all(-1) & (after[..., 1].abs() <= POLE_LIMIT)
-    return torch.cumprod(healthy.float(), dim=-1)
-
-
-def reacher_reward(env_kwargs: dict):
-    """Reacher-v5's reward for the weights the env was made with (gymnasium's defaults 1 and 1), and its
-    description: r = -w_dist ||fingertip - target|| - w_ctrl ||a||^2, the distance read from s' (its
-    last two entries; the env computes it after the step, and the two bodies share a height)."""
-    dist = float(env_kwargs.get("reward_dist_weight", 1.0))
-    ctrl = float(env_kwargs.get("reward_control_weight", 1.0))
-
-    def reward(states: torch.Tensor, plans: torch.Tensor) -> torch.Tensor:
-        gap = states[..., 1:, 8:10].norm(dim=-1)
-        return -dist * gap - ctrl * plans.pow(2).sum(-1)[:, None]
-
-    return reward, f"Reacher-v5's reward -{dist:g} ||fingertip - target|| - {ctrl:g} ||a||^2"
-
-
-HEALTHY = ("InvertedPendulum's healthy reward (+1 per step while |angle| <= 0.2 and finite, 0 from the first "
-           "step that is not)")
-# env id -> (env kwargs -> (reward of (states (C, P, T + 1, n), plans (C, T, m)) -> (C, P, T), what it is))
-KNOWN_REWARDS = {
-    "Pendulum-v1": lambda kwargs: (pendulum_reward, "Pendulum-v1's reward -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2)"),
-    "InvertedPendulum-v5": lambda kwargs: (inverted_pendulum_reward, HEALTHY),
-    "InvertedPendulum-v4": lambda kwargs: (inverted_pendulum_reward, HEALTHY),
-    "Reacher-v5": reacher_reward,
-}
-
-
-def known_reward(env_id: str, env_kwargs: dict | None = None):
-    """(reward function, description) where lfd knows ``env_id``'s reward from (s, a, s') for an env made
-    with ``env_kwargs``; else None."""
-    make = KNOWN_REWARDS.get(env_id)
-    return None if make is None else make(env_kwargs or {})
 
 
 class PETS(LearnsModel, Planner):

@@ -10,7 +10,7 @@
   PETS plans with the env's healthy reward (+1 while |angle| <= 0.2).
 - Pendulum-v1: the target is >= -200 within 5k env steps; PETS plans with Pendulum's own reward.
 - Reacher-v5 (``reacher_steps`` > 0; issue 15's "one harder task ... as far as the CPU allows", with no
-  target): PETS plans with Reacher's own reward (lfd.algos.pets.reacher_reward), as Chua et al. plan
+  target): PETS plans with Reacher's own reward (lfd.envs.known.reacher_reward), as Chua et al. plan
   with each task's known cost (result files before this reward planned with the learned reward head).
 
 ``planner`` takes a comma-separated list (cem, icem, mppi, random): each is its own variant,
