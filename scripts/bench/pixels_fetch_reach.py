@@ -3,7 +3,8 @@ on the state, actor on frames) against SAC+HER on the state: eval success agains
 
     MUJOCO_GL=egl python scripts/bench/pixels_fetch_reach.py [steps=20000] [seeds=0,1,2] [size=84]
         [device=cpu|cuda] [variants=state,pixels,asymmetric] [eval_every=1000] [eval_episodes=20]
-        [learning_starts=1000] [hidden=1024,1024] [conv_layers=4] [conv_channels=32]
+        [learning_starts=1000] [hidden=1024,1024] [conv_layers=4] [conv_channels=32] [batch_size=256]
+        [checkpoint_every=2500] [work=bench/work/pixels_fetch_reach/runs]
 
 Variants (every one algo=sac_her with lfd's FetchReach recipe: gamma 0.95, lr 1e-3, future k=4, goals
 normalised from relabelled episodes):
@@ -20,17 +21,22 @@ The pixel runs use model=cnn's encoder (``conv_layers`` x ``conv_channels``) and
 thread; on a GPU machine give device=cuda (rendering stays on the CPU/EGL). A seed's score is the mean
 of its last 3 evaluations; the headline is the IQM over seeds (lfd report). Results go to
 bench/results/pixels_fetch_reach-*.json.
+
+On this 2-core CPU a pixel run at DrQ's size trains at about 0.2 env steps/s, so the runs may span
+sessions: they live under ``work`` and checkpoint (with their replay) every ``checkpoint_every`` env
+steps, and the same command again keeps the finished runs and continues the stopped ones (`lfd train
+resume=`); the result is written once every run has finished. Smaller ``size``, ``hidden``,
+``conv_*`` and ``batch_size`` make a CPU-sized run (its settings are in the result).
 """
 
 from __future__ import annotations
 
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import fmt_row, run_jobs, train_sps, variant_report, write_result  # noqa: E402
+from common import ROOT, fmt_row, run_jobs, train_sps, variant_report, write_result  # noqa: E402
 
 VARIANTS = ("state", "pixels", "asymmetric")
 
@@ -39,9 +45,10 @@ def overrides(variant: str, args: dict) -> list[str]:
     steps = int(args["steps"])
     common = ["algo=sac_her", "env=fetch_reach", f"trainer.total_steps={steps}",
               f"trainer.eval_every={args['eval_every']}", f"trainer.log_every={args['eval_every']}",
-              f"trainer.eval_episodes={args['eval_episodes']}", f"trainer.checkpoint_every={steps}",
-              "trainer.save_replay=false", f"algo.learning_starts={args['learning_starts']}", "threads=1",
-              f"device={args['device']}"]
+              f"trainer.eval_episodes={args['eval_episodes']}",
+              f"trainer.checkpoint_every={min(steps, int(args['checkpoint_every']))}",
+              f"algo.learning_starts={args['learning_starts']}", f"algo.batch_size={args['batch_size']}",
+              "threads=1", f"device={args['device']}"]
     if variant == "state":
         return [*common, "model=mlp_small"]
     size = int(args["size"])
@@ -54,7 +61,8 @@ def overrides(variant: str, args: dict) -> list[str]:
 def main(argv: list[str]) -> None:
     args = {"steps": "20000", "seeds": "0,1,2", "size": "84", "device": "cpu", "variants": ",".join(VARIANTS),
             "eval_every": "1000", "eval_episodes": "20", "learning_starts": "1000", "hidden": "1024,1024",
-            "conv_layers": "4", "conv_channels": "32", **dict(a.split("=", 1) for a in argv)}
+            "conv_layers": "4", "conv_channels": "32", "batch_size": "256", "checkpoint_every": "2500",
+            "work": "bench/work/pixels_fetch_reach/runs", **dict(a.split("=", 1) for a in argv)}
     seeds = [int(s) for s in args["seeds"].split(",")]
     variants = args["variants"].split(",")
     unknown = [v for v in variants if v not in VARIANTS]
@@ -63,25 +71,27 @@ def main(argv: list[str]) -> None:
     environ = {"WANDB_MODE": "disabled", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     jobs = {f"{v}/s{seed}": [*overrides(v, args), f"seed={seed}"] for v in variants for seed in seeds}
     headline, runs = {}, {}
-    with tempfile.TemporaryDirectory() as tmp:
-        done = run_jobs(jobs, Path(tmp), environ)
-        for variant in variants:
-            if (report := variant_report(done, variant)) is None:
-                continue
-            group, headline[variant], curves = report
-            headline[variant].pop("per_run")
-            for seed, run in group.items():
-                key, curve = f"{variant}/{seed}", curves[seed]
-                first = next((step for step, _, s in curve if s >= 0.95), None)
-                try:  # the median of the log lines' rates after learning starts (none in a tiny smoke run)
-                    sps = round(train_sps(run), 2)
-                except ValueError:
-                    sps = None
-                runs[key] = {"overrides": jobs[key], "curve": curve, "first_step_at_0.95": first,
-                             "final_success": curve[-1][2], "wall_time_s": curve[-1][1], "train_sps_median": sps}
-                print(f"{key}: success " + " ".join(f"{s}:{v:.2f}" for s, _, v in curve)
-                      + f" | first >= 0.95 at {first} | {sps} env steps/s", flush=True)
-            print(f"{variant}: final eval success {fmt_row(headline[variant])}", flush=True)
+    done = run_jobs(jobs, (ROOT / args["work"]).resolve(), environ, resume=True)  # ROOT / an absolute path: that path
+    if unfinished := sorted(set(jobs) - set(done)):
+        raise SystemExit(f"no result: {', '.join(unfinished)} did not finish (see above); the same command "
+                         "again continues them")
+    for variant in variants:
+        if (report := variant_report(done, variant)) is None:
+            continue
+        group, headline[variant], curves = report
+        headline[variant].pop("per_run")
+        for seed, run in group.items():
+            key, curve = f"{variant}/{seed}", curves[seed]
+            first = next((step for step, _, s in curve if s >= 0.95), None)
+            try:  # the median of the log lines' rates after learning starts (none in a tiny smoke run)
+                sps = round(train_sps(run), 2)
+            except ValueError:
+                sps = None
+            runs[key] = {"overrides": jobs[key], "curve": curve, "first_step_at_0.95": first,
+                         "final_success": curve[-1][2], "wall_time_s": curve[-1][1], "train_sps_median": sps}
+            print(f"{key}: success " + " ".join(f"{s}:{v:.2f}" for s, _, v in curve)
+                  + f" | first >= 0.95 at {first} | {sps} env steps/s", flush=True)
+        print(f"{variant}: final eval success {fmt_row(headline[variant])}", flush=True)
     write_result("pixels_fetch_reach", {"benchmark": "pixels_fetch_reach", "args": args, "seeds": seeds,
                                         "variants": variants, "headline": headline, "runs": runs})
 
