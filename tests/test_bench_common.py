@@ -64,3 +64,21 @@ def test_runs_with_a_work_dir_span_sessions(monkeypatch, tmp_path):
     assert len(calls) == 1 and calls[0][0] == "sac_pendulum_s1"  # s0 had finished: kept as it was
     assert calls[0][1][0].startswith("resume=") and calls[0][1][1] == "trainer.total_steps=10"
     assert result["envs"]["pendulum"]["sac"]["report"] == {"runs": 2}
+
+
+def test_benchmark_scripts_take_key_value_arguments_and_help(capsys):
+    """Every script reads its arguments through common.script_args: key=value pairs (a value may hold '='),
+    --help prints the script's docstring, a bare word is one line and exit status 2, not a traceback."""
+    import subprocess
+
+    import pytest
+
+    from common import script_args
+
+    assert script_args(["seeds=0,1", "extra=a=b"]) == {"seeds": "0,1", "extra": "a=b"}
+    with pytest.raises(SystemExit) as bad:
+        script_args(["seeds=0", "oops"])
+    assert bad.value.code == 2 and "not oops" in capsys.readouterr().err
+    script = Path(__file__).resolve().parents[1] / "scripts" / "bench" / "mbpo.py"
+    shown = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True)
+    assert shown.returncode == 0 and shown.stdout.startswith("MBPO (algo=mbpo") and not shown.stderr

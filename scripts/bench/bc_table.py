@@ -21,12 +21,12 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import lfd_eval  # noqa: E402
+from common import lfd_eval, script_args  # noqa: E402
 from gail_table import imitation_table  # noqa: E402
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     envs = args.get("envs", "cartpole,acrobot,mountain_car").split(",")
     sizes = [int(x) for x in args.get("trajectories", "1,4,7,10").split(",")]
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]

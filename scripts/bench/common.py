@@ -16,6 +16,19 @@ ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "bench" / "results"
 
 
+def script_args(argv: list[str] | None = None) -> dict[str, str]:
+    """A benchmark script's ``key=value`` arguments (default: the command line's). ``-h``/``--help``
+    prints the script's docstring; any other word without ``=`` is one line and exit status 2."""
+    argv = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in argv):
+        print((sys.modules["__main__"].__doc__ or "").strip())
+        raise SystemExit(0)
+    if bad := [a for a in argv if "=" not in a]:
+        print(f"error: arguments are key=value, not {' '.join(bad)} (--help lists them)", file=sys.stderr)
+        raise SystemExit(2)
+    return dict(a.split("=", 1) for a in argv)
+
+
 def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> Path:
     """Run `lfd train` with the given overrides; return the run directory it made."""
     runs_root.mkdir(parents=True, exist_ok=True)

@@ -22,7 +22,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, train_sps, write_result  # noqa: E402
+from common import ROOT, script_args, train_sps, write_result  # noqa: E402
 
 JOBS = {
     "dqn_cartpole": ["algo=dqn", "env=cartpole", "model=mlp_small"],
@@ -52,7 +52,7 @@ def run(tree: Path, overrides: list[str], runs_root: Path) -> float:
 
 
 def main(argv: list[str]) -> None:
-    args = dict(a.split("=", 1) for a in argv)
+    args = script_args(argv)
     rev, repeats = args.get("baseline", "a7c22e7"), int(args.get("repeats", 3))
     steps = {"dqn_cartpole": int(args.get("dqn_steps", 6000)), "sac_her_fetch_reach": int(args.get("sac_steps", 3000))}
     trees = {"baseline": export(rev), "current": ROOT}

@@ -19,11 +19,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import time
 
-from common import ROOT, collect_demos, eval_curve, fmt_row, run_jobs, seed_report, write_result  # noqa: E402
+from common import (ROOT, collect_demos, eval_curve, fmt_row, run_jobs, script_args, seed_report,  # noqa: E402
+                    write_result)
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     envs = args.get("envs", "mountain_car,acrobot").split(",")
     sizes = [int(x) for x in args.get("demos", "1,5,10").split(",")]
     steps = int(args.get("steps", 50_000))

@@ -36,7 +36,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (ROOT, eval_curve, finished, last_adr_ranges, made_with, newest_run, robustness_study,  # noqa: E402
-                    run_jobs, run_name, variant_runs, write_result)
+                    run_jobs, run_name, script_args, variant_runs, write_result)
 from td3_hopper_peers import LFD as MUJOCO_TD3  # noqa: E402
 
 # ADR's thresholds in return units (t_L, t_H), per env. CartPole: near the top of what a trained
@@ -83,7 +83,7 @@ def main() -> None:
     sys.path.insert(0, str(ROOT))
     from lfd.report.stats import bootstrap_ci, iqm
 
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     env, algo = args.get("env", "cartpole"), args.get("algo", "ppo")
     steps, episodes = int(args.get("steps", 50_000)), int(args.get("episodes", 20))
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]

@@ -37,7 +37,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from common import write_result  # noqa: E402
+from common import script_args, write_result  # noqa: E402
 from residual_physics import collect, k_step_mse, make_env  # noqa: E402
 
 from lfd.config import EnsembleDynamicsConfig, GNDynamicsConfig, MLPDynamicsConfig  # noqa: E402
@@ -94,7 +94,7 @@ def one_seed(env_id: str, args: dict, seed: int) -> dict:
 
 
 def main(argv: list[str]) -> None:
-    args = dict(DEFAULTS, **dict(a.split("=", 1) for a in argv))
+    args = dict(DEFAULTS, **script_args(argv))
     torch.set_num_threads(1)
     seeds = [int(s) for s in args["seeds"].split(",")]
     ks = [int(k) for k in args["ks"].split(",")]

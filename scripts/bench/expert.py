@@ -30,7 +30,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, lfd_eval, made_with, write_result  # noqa: E402
+from common import ROOT, lfd_eval, made_with, script_args, write_result  # noqa: E402
 
 SELECTION_SEED = 5_000_000
 D4RL = {"hopper": (20.272305, 3234.3), "halfcheetah": (-280.178953, 12135.0), "walker2d": (1.629008, 4592.3)}
@@ -69,7 +69,7 @@ def train(env: str, algo: str, steps: int, seed: int, start_from: Path | None = 
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     env, algo = args.get("env", "hopper"), args.get("algo", "td3")
     steps, seed = int(args.get("steps", 1_000_000)), int(args.get("seed", 0))
     start_from = Path(args["start_from"]).resolve() if "start_from" in args else None

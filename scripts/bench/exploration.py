@@ -39,7 +39,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, collect_demos, eval_curve, fmt_row, metrics, run_jobs, seed_report, write_result  # noqa: E402
+from common import (ROOT, collect_demos, eval_curve, fmt_row, metrics, run_jobs, script_args, seed_report,  # noqa: E402
+                    write_result)
 
 SUITES = {
     # suite: (env, algos, default variants, default steps, target return for "first step at target")
@@ -74,7 +75,7 @@ def tv_on_fraction(run_dir: Path) -> float | None:
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     suite = args.get("suite", "mountain_car")
     env, algos, variants, steps, target = SUITES[suite]
     algos = args["algos"].split(",") if "algos" in args else algos

@@ -13,11 +13,11 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import eval_curve, fmt_row, run_jobs, seed_report, train_sps, write_result  # noqa: E402
+from common import eval_curve, fmt_row, run_jobs, script_args, seed_report, train_sps, write_result  # noqa: E402
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     steps = int(args.get("steps", 5000))
     seeds = [int(s) for s in args.get("seeds", "0,1,2,3,4").split(",")]
     model = args.get("model", "mlp_small")

@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (SB3_TAG, best_seconds, metrics, raw_env_rate, run_lfd, sb3_child_result,  # noqa: E402
+from common import (SB3_TAG, best_seconds, metrics, raw_env_rate, run_lfd, sb3_child_result, script_args,  # noqa: E402
                     train_sps, write_result)
 
 ENV_ID = "FetchReach-v4"
@@ -224,7 +224,7 @@ def main() -> None:
         args = dict(a.split("=", 1) for a in sys.argv[2:])
         sb3_child(args["net"], int(args["steps"]))
         return
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     steps, repeats = int(args.get("steps", 3000)), int(args.get("repeats", 3))
     nets = args.get("nets", "64x64,256x256x256").split(",")
     modes = args.get("modes", "sync,async").split(",")

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, write_result  # noqa: E402
+from common import ROOT, script_args, write_result  # noqa: E402
 
 sys.path.insert(0, str(ROOT))
 
@@ -65,7 +65,7 @@ def main() -> None:
 
     torch.set_num_threads(1)
     register_robotics()
-    args = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a)
+    args = script_args()
     envs = args.get("envs", "FetchPickAndPlace-v4,FetchPush-v4").split(",")
     episodes = int(args.get("episodes", 20))
     factors = [float(f) for f in args.get("factors", "0.05,0.1,0.25,0.5,1.0,1.5").split(",")]

@@ -25,11 +25,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (ROOT, baseline_return, best_checkpoint, collect_demos, eval_curve, lfd_eval, run_lfd,  # noqa: E402
-                    write_result)
+                    script_args, write_result)
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     env, n = args.get("env", "halfcheetah"), int(args.get("trajectories", 4))
     steps, seed = int(args.get("steps", 1_000_000)), int(args.get("seed", 0))
     algos = args.get("algos", "gail_sac,gail").split(",")

@@ -18,8 +18,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (ROOT, baseline_return, collect_demos, eval_curve, fmt_row, run_jobs, seed_report,  # noqa: E402
-                    write_result)
+from common import (ROOT, baseline_return, collect_demos, eval_curve, fmt_row, run_jobs, script_args,  # noqa: E402
+                    seed_report, write_result)
 
 DEFAULT_STEPS = {"cartpole": 30_000, "acrobot": 50_000, "mountain_car": 100_000, "pendulum": 20_000}
 
@@ -73,7 +73,7 @@ def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, s
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     envs = args.get("envs", "cartpole,acrobot,mountain_car").split(",")
     sizes = [int(x) for x in args.get("trajectories", "1,4,7,10").split(",")]
     algo, evals = args.get("algo", "gail"), int(args.get("eval_episodes", 10))

@@ -21,11 +21,11 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, collect_demos, fmt_row, run_jobs, seed_report, write_result  # noqa: E402
+from common import ROOT, collect_demos, fmt_row, run_jobs, script_args, seed_report, write_result  # noqa: E402
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     env = args.get("env", "fetch_pick_and_place")
     sizes = [int(x) for x in args.get("demos", "100,1000").split(",")]
     algos = args.get("algos", "hbc,bc,bc_rnn").split(",")

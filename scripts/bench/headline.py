@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, eval_curve, write_result  # noqa: E402
+from common import ROOT, eval_curve, script_args, write_result  # noqa: E402
 
 COMMANDS = {
     "default": [],  # `lfd train`: SAC+HER on FetchReach
@@ -32,7 +32,7 @@ COMMANDS = {
 
 
 def main(argv: list[str]) -> None:
-    args = dict(a.split("=", 1) for a in argv)
+    args = script_args(argv)
     names = args.get("commands", ",".join(COMMANDS)).split(",")
     rows = {}
     for name in names:

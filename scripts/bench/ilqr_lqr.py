@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, write_result  # noqa: E402
+from common import ROOT, script_args, write_result  # noqa: E402
 
 sys.path.insert(0, str(ROOT))
 REFERENCE = {"source": "anassinator/ilqr examples/pendulum (as quoted in issue 15)", "iterations": 166,
@@ -152,7 +152,7 @@ def lqr_region_of_attraction(scales: list[float], states: int, steps: int, seed:
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     seed = int(args.get("seed", 0))
     open_loop = open_loop_swing_up(int(args.get("horizon", 120)), seed)
     print(f"iLQR open loop, Pendulum-v1 from hanging, {open_loop['horizon']} steps ({open_loop['seconds']:.1f} s): "

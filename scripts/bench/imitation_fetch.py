@@ -18,11 +18,11 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, collect_demos, lfd_eval, raw_env_rate, run_lfd, write_result  # noqa: E402
+from common import ROOT, collect_demos, lfd_eval, raw_env_rate, run_lfd, script_args, write_result  # noqa: E402
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     env = args.get("env", "fetch_pick_and_place")
     sizes = [int(x) for x in args.get("demos", "10,50,100").split(",")]
     seed = int(args.get("seed", 0))

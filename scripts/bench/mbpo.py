@@ -29,7 +29,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import compare_at_equal_steps, last_metric  # noqa: E402
+from common import compare_at_equal_steps, last_metric, script_args  # noqa: E402
 
 TARGETS = {"inverted_pendulum": 1000.0, "hopper": 3000.0}
 
@@ -72,7 +72,7 @@ def main() -> None:
             "evals": "4", "eval_episodes": "5", "updates_per_step": "5", "sac_updates_per_step": "same",
             "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "20000", "k_max": "15", "hidden": "200",
             "layers": "3", "parallel": "2", "checkpoint_every": "5000"}
-    args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
+    args.update(script_args())
     seeds = [int(s) for s in args["seeds"].split(",")]
     steps_of = {"inverted_pendulum": int(args["ip_steps"]), "hopper": int(args["hopper_steps"])}
     budgets = {env: steps_of[env] for env in args["envs"].split(",")}

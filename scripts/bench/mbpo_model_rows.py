@@ -21,11 +21,11 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, portable, run_name, write_result  # noqa: E402
+from common import ROOT, portable, run_name, script_args, write_result  # noqa: E402
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     if "run" not in args:
         raise SystemExit("usage: mbpo_model_rows.py run=<an algo=mbpo run directory> [rows=3000] [seed=0]")
     sys.path.insert(0, str(ROOT))

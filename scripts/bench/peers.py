@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import SB3_TAG, eval_curve, run_lfd, sb3_child_result, write_result  # noqa: E402
+from common import SB3_TAG, eval_curve, run_lfd, sb3_child_result, script_args, write_result  # noqa: E402
 
 EVAL_SEED_OFFSET = 1_000_000  # lfd.loops.base.EVAL_SEED_OFFSET
 TASKS = {
@@ -119,7 +119,7 @@ def sb3_child(task: str, seed: int, episodes: int) -> None:
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a)
+    args = script_args([a for a in sys.argv[1:] if a != "_sb3"])
     if sys.argv[1:2] == ["_sb3"]:
         sb3_child(args["task"], int(args["seed"]), int(args["eval_episodes"]))
         return

@@ -4,7 +4,7 @@
         [eval_episodes=3] [planner=cem|mppi|cem,mppi|...] [population=200] [elites=20] [particles=20]
         [horizon=25] [iterations=5] [temperature=1.0] [noise_std=0.3] [smoothing=0.0] [hidden=200]
         [layers=3] [parallel=2] [name=pets] [ilqr=ensemble,...] [ilqr_horizon=15] [ilqr_iterations=3]
-        [ilqr_first_iterations=10] [sac=true]
+        [ilqr_first_iterations=10] [sac=true] [checkpoint_every=5000] [work=<runs dir>]
 
 - InvertedPendulum-v5: the target is return 1000 (the time limit, always upright) within 2k env steps;
   PETS plans with the env's healthy reward (+1 while |angle| <= 0.2).
@@ -28,6 +28,8 @@ learnt as PETS learns its model (the same random steps, refits and network) and 
 env's -reward as a quadratic (Reacher: its distance squared); ``planner=`` empty and ``sac=false`` leave out
 PETS and SAC, for a run that only adds a variant beside an earlier file's.
 The result file is named ``name`` (pets-reacher for a Reacher-only run keeps the full pets file beside it).
+``work=`` keeps the runs in that directory, checkpointed every ``checkpoint_every`` env steps, so a long
+budget (HalfCheetah, Reacher) spans sessions: the same command again continues them.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import compare_at_equal_steps, last_metric, metrics  # noqa: E402
+from common import compare_at_equal_steps, last_metric, metrics, script_args  # noqa: E402
 
 TARGETS = {"inverted_pendulum": 1000.0, "pendulum": -200.0, "reacher": None}
 RANDOM_STEPS = {"pendulum": 200, "inverted_pendulum": 100, "reacher": 200}  # one Pendulum episode; a few IP ones; 4 Reacher ones
@@ -64,7 +66,8 @@ def sac_overrides(env: str, steps: int) -> list[str]:
 def schedule(steps: int, args: dict) -> list[str]:
     every = max(steps // int(args["evals"]), 1)
     return [f"trainer.total_steps={steps}", f"trainer.eval_every={every}", f"trainer.log_every={min(every, 200)}",
-            f"trainer.eval_episodes={args['eval_episodes']}", f"trainer.checkpoint_every={steps}"]
+            f"trainer.eval_episodes={args['eval_episodes']}",
+            f"trainer.checkpoint_every={min(steps, int(args['checkpoint_every']))}"]
 
 
 def plan_ms(run_dir: Path) -> float:
@@ -84,8 +87,8 @@ def main() -> None:
             "population": "200", "elites": "20", "particles": "20", "horizon": "25", "iterations": "5",
             "planner": "cem", "temperature": "1.0", "noise_std": "0.3", "smoothing": "0.0", "hidden": "200",
             "layers": "3", "parallel": "2", "name": "pets", "ilqr": "", "ilqr_horizon": "15", "ilqr_iterations": "3",
-            "ilqr_first_iterations": "10", "sac": "true"}
-    args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
+            "ilqr_first_iterations": "10", "sac": "true", "checkpoint_every": "5000"}
+    args.update(script_args())
     seeds = [int(s) for s in args["seeds"].split(",")]
     budgets = {"inverted_pendulum": int(args["ip_steps"]), "pendulum": int(args["pendulum_steps"]),
                "reacher": int(args["reacher_steps"])}

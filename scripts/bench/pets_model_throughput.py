@@ -43,7 +43,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, best_seconds, write_result  # noqa: E402
+from common import ROOT, best_seconds, script_args, write_result  # noqa: E402
 
 WORK = ROOT / "bench" / "work" / "pets_model_throughput"
 
@@ -153,7 +153,7 @@ def main() -> None:
         return
     args = {"envs": "inverted_pendulum,pendulum,halfcheetah", "configs": "default,small", "calls": "3",
             "rounds": "3", "pairs": "3"}
-    args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
+    args.update(script_args())
     known = set(ENV_IDS) | set(CONFIGS)
     for name in args["envs"].split(",") + args["configs"].split(","):
         if name not in known:

@@ -25,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's lfd first
-from common import write_result  # noqa: E402
+from common import script_args, write_result  # noqa: E402
 
 EVAL_SEED_OFFSET = 1_000_000  # lfd.loops.base.EVAL_SEED_OFFSET
 RAIL = 1.0  # InvertedPendulum's slider range is [-1, 1]
@@ -68,7 +68,7 @@ def main() -> None:
 
     args = {"episodes": "3", "horizons": "20,40", "population": "100", "elites": "10", "iterations": "3",
             "planner": "cem", "seed": "0"}
-    args.update(dict(a.split("=", 1) for a in sys.argv[1:]))
+    args.update(script_args())
     torch.set_num_threads(1)
     result = {"args": args, "env": "InvertedPendulum-v5", "horizons": {}}
     for horizon in (int(h) for h in args["horizons"].split(",")):

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import write_result  # noqa: E402
+from common import script_args, write_result  # noqa: E402
 
 
 def fill(storage, rows: int, k: int, frame: tuple, episode: int, rng) -> list[float]:
@@ -66,7 +66,7 @@ def main(argv: list[str]) -> None:
 
     from lfd.data.storage import ReplayStorage, to_batch
 
-    args = dict(a.split("=", 1) for a in argv)
+    args = script_args(argv)
     size, k = int(args.get("size", 84)), int(args.get("frame_stack", 3))
     n, episode, batch = int(args.get("fill", 2000)), int(args.get("episode", 200)), int(args.get("batch", 256))
     repeats, capacity = int(args.get("repeats", 50)), int(args.get("capacity", 100_000))

@@ -26,7 +26,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import collect_demos, fmt_row, run_jobs, variant_report, write_result  # noqa: E402
+from common import collect_demos, fmt_row, run_jobs, script_args, variant_report, write_result  # noqa: E402
 
 VARIANTS = ("state", "pixels")
 
@@ -50,7 +50,7 @@ def overrides(variant: str, args: dict) -> list[str]:
 def main(argv: list[str]) -> None:
     args = {"episodes": "50", "updates": "5000", "seeds": "0,1,2", "size": "84", "device": "cpu",
             "variants": ",".join(VARIANTS), "eval_every": "1000", "eval_episodes": "20", "hidden": "256,256",
-            "conv_layers": "4", "conv_channels": "32", **dict(a.split("=", 1) for a in argv)}
+            "conv_layers": "4", "conv_channels": "32", **script_args(argv)}
     seeds = [int(s) for s in args["seeds"].split(",")]
     variants = args["variants"].split(",")
     unknown = [v for v in variants if v not in VARIANTS]

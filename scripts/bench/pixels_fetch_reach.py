@@ -36,7 +36,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, fmt_row, run_jobs, train_sps, variant_report, write_result  # noqa: E402
+from common import ROOT, fmt_row, run_jobs, script_args, train_sps, variant_report, write_result  # noqa: E402
 
 VARIANTS = ("state", "pixels", "asymmetric")
 
@@ -62,7 +62,7 @@ def main(argv: list[str]) -> None:
     args = {"steps": "20000", "seeds": "0,1,2", "size": "84", "device": "cpu", "variants": ",".join(VARIANTS),
             "eval_every": "1000", "eval_episodes": "20", "learning_starts": "1000", "hidden": "1024,1024",
             "conv_layers": "4", "conv_channels": "32", "batch_size": "256", "checkpoint_every": "2500",
-            "work": "bench/work/pixels_fetch_reach/runs", **dict(a.split("=", 1) for a in argv)}
+            "work": "bench/work/pixels_fetch_reach/runs", **script_args(argv)}
     seeds = [int(s) for s in args["seeds"].split(",")]
     variants = args["variants"].split(",")
     unknown = [v for v in variants if v not in VARIANTS]

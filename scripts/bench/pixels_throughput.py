@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, run_lfd, train_sps, write_result  # noqa: E402
+from common import ROOT, run_lfd, script_args, train_sps, write_result  # noqa: E402
 
 # env group -> (gymnasium id, algo, the state side's model)
 ENVS = {"inverted_pendulum": ("InvertedPendulum-v5", "sac", "mlp"),
@@ -70,7 +70,7 @@ def train_rate(env: str, obs: str, steps: int, size: int, device: str, runs_root
 
 
 def main(argv: list[str]) -> None:
-    args = dict(a.split("=", 1) for a in argv)
+    args = script_args(argv)
     steps, render_steps = int(args.get("steps", 3000)), int(args.get("render_steps", 2000))
     size, device = int(args.get("size", 84)), args.get("device", "cpu")
     env = args.get("env", "inverted_pendulum")

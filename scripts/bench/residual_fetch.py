@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, fmt_row, last_metric, run_jobs, variant_report, write_result  # noqa: E402
+from common import ROOT, fmt_row, last_metric, run_jobs, script_args, variant_report, write_result  # noqa: E402
 
 
 PREFIXES = {"scale": "algo.residual_scale", "l2_": "algo.residual_l2", "burnin": "algo.residual_burn_in"}
@@ -40,7 +40,7 @@ def variant(name: str, steps: int) -> list[str]:
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     env, steps = args.get("env", "fetch_pick_and_place"), int(args.get("steps", 20_000))
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
     noise = float(args.get("noise", 0.004))

@@ -27,7 +27,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from common import write_result  # noqa: E402
+from common import script_args, write_result  # noqa: E402
 
 from lfd.config import EnsembleDynamicsConfig, MLPDynamicsConfig, ResidualDynamicsConfig  # noqa: E402
 from lfd.dynamics import build_dynamics  # noqa: E402
@@ -88,7 +88,7 @@ def one_seed(args: dict, seed: int) -> dict:
 
 
 def main(argv: list[str]) -> None:
-    args = dict(DEFAULTS, **dict(a.split("=", 1) for a in argv))
+    args = dict(DEFAULTS, **script_args(argv))
     torch.set_num_threads(1)
     seeds = [int(s) for s in args["seeds"].split(",")]
     runs = {seed: one_seed(args, seed) for seed in seeds}

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, ROOT, portable  # noqa: E402
+from common import RESULTS, ROOT, portable, script_args  # noqa: E402
 STAMP = re.compile(r"^(?P<name>.+)-(?P<stamp>\d{8}-\d{6})(?P<rest>.*)$")
 
 # The figure each benchmark is compared against: the paper's or the peer's, as their authors report it.
@@ -576,7 +576,7 @@ def render(found: dict[str, list[Path]]) -> str:
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a)
+    args = script_args()
     found = latest_files()
     if args.get("prune", "false") == "true":
         prune(found)

@@ -38,9 +38,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (  # noqa: E402
-    ROOT, adr_range_curve, collect_demos, fmt_row, last_adr_ranges, robustness_study, run_jobs, run_name, train_sps,
-    variant_report, write_result)
+from common import (ROOT, adr_range_curve, collect_demos, fmt_row, last_adr_ranges, robustness_study,  # noqa: E402
+                    run_jobs, run_name, script_args, train_sps, variant_report, write_result)
 
 
 VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos", "algo.q_weight=1"],
@@ -64,7 +63,7 @@ def variant(name: str) -> list[str]:
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     env, name = args.get("env", "fetch_pick_and_place"), args.get("name", "rl_demos_fetch")
     steps, n_demos = int(args.get("steps", 40_000)), int(args.get("demos", 100))
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS, ROOT, machine  # noqa: E402
+from common import RESULTS, ROOT, machine, script_args  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 SUITES = {
@@ -78,7 +78,7 @@ def headline(name: str, result: dict) -> str:
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     suite = args.get("suite", "quick")
     if suite not in SUITES:
         raise SystemExit(f"error: unknown suite '{suite}'; valid: {', '.join(SUITES)}")

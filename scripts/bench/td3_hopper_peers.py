@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, eval_curve, write_result  # noqa: E402
+from common import ROOT, eval_curve, script_args, write_result  # noqa: E402
 
 EVAL_SEED_OFFSET = 1_000_000  # lfd.loops.base.EVAL_SEED_OFFSET
 WORK = ROOT / "bench" / "work" / "td3_hopper_peers"
@@ -192,7 +192,7 @@ def one_sided_p(summary: dict, key: str, lower_is_worse: bool) -> float:
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a)
+    args = script_args([a for a in sys.argv[1:] if a != "_sb3"])
     steps, eval_every = int(args.get("steps", 300_000)), int(args.get("eval_every", 10_000))
     episodes = int(args.get("eval_episodes", 10))
     if sys.argv[1:2] == ["_sb3"]:

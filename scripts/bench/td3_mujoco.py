@@ -13,11 +13,11 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import eval_curve, run_lfd, train_sps, write_result  # noqa: E402
+from common import eval_curve, run_lfd, script_args, train_sps, write_result  # noqa: E402
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     steps, seed = int(args.get("steps", 100_000)), int(args.get("seed", 0))
     envs = args.get("envs", "halfcheetah,hopper").split(",")
     out = {}

@@ -38,7 +38,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's lfd first
-from common import write_result  # noqa: E402
+from common import script_args, write_result  # noqa: E402
 
 RECIPE = dict(learning_rate=3e-4, batch_size=256, tau=0.005, gamma=0.99, policy_delay=2,
               target_policy_noise=0.2, target_noise_clip=0.5, hidden=[256, 256])
@@ -167,7 +167,7 @@ def replay(args: dict, seed: int) -> dict[str, np.ndarray]:
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     updates, seed = int(args.get("updates", 5000)), int(args.get("seed", 0))
     torch.set_num_threads(1)
     torch.manual_seed(seed)

@@ -26,8 +26,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (  # noqa: E402
-    ROOT, collect_demos, fmt_row, metrics, run_jobs, variant_report, write_result)
+from common import (ROOT, collect_demos, fmt_row, metrics, run_jobs, script_args, variant_report,  # noqa: E402
+                    write_result)
 
 # A close view of the table (the block and the goal are visible at 48x48); Fetch's own default is 2.5 m away.
 CAMERA = "+env.kwargs.default_camera_config={distance:1.0,azimuth:150.0,elevation:-35.0,lookat:[1.3,0.75,0.45]}"
@@ -46,7 +46,7 @@ def last_logged(run: Path, key: str):
 
 
 def main() -> None:
-    args = dict(a.split("=", 1) for a in sys.argv[1:])
+    args = script_args()
     name, form, size = args.get("name", "video_imitation"), args.get("form", "checkpoint"), int(args.get("size", 48))
     steps = int(args.get("steps", 50_000))
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
