@@ -89,6 +89,11 @@ REFERENCES = {
                               "paper's FetchPush curves use 2 CPUs x 50 episodes per epoch for hundreds of epochs)",
     "exploration_noisy_tv": "Burda et al. (2018), Savinov et al. (2018): prediction-error curiosity is drawn to a "
                             "noisy TV; RND and episodic curiosity less so",
+    "video_imitation": "Aytar et al. (2018) learn Montezuma's Revenge from one YouTube video with checkpoint "
+                       "rewards alone; issue 17 asks for the video reward alone, mixed (lam 0.5) and the task reward "
+                       "alone at equal env steps",
+    "pixels_fetch_reach": "Pinto et al. (2018): the asymmetric critic (state) with a pixel actor learns about as fast "
+                          "as from the state; DrQ (Kostrikov et al. 2020) closes most of the pixel gap by shifts",
     "ilqr_lqr": "anassinator/ilqr's pendulum example: 166 iterations, cost 1632 -> 706, final angle 0.043 rad "
                 "(dt 0.02, N 300, torque squashed to [-1, 1], its own cost: only iterations and angle compare)",
 }
@@ -506,7 +511,48 @@ def section_pets_model_throughput(d: dict) -> list[str]:
     return out
 
 
+def section_video_imitation(d: dict) -> list[str]:
+    out = [f"FetchPush-v4 from one demo video ({d['frame_size']}x{d['frame_size']} frames, form={d['form']}), "
+           f"SAC+HER, {d['steps']} env steps; the policy sees the state, only the reward reads frames.", "",
+           "| variant | eval success, IQM [95% CI] (mean of last 3 evals) | at step | checkpoints reached per "
+           "training episode, per seed (last 100 episodes) |", "|---|---|---|---|"]
+    for name, v in d["variants"].items():
+        h = v["headline"]
+        reached = ", ".join("-" if x is None else f"{x:.2f}" for x in v["checkpoints_per_episode"].values())
+        out.append(f"| {name} (`{' '.join(v['overrides'][2:])}`) | {iqm_cell(h)} | {h['final_step']} | {reached} |")
+    curves = {name: v["checkpoint_curves"] for name, v in d["variants"].items() if v.get("checkpoint_curves")}
+    if curves:
+        steps = sorted({s for c in curves.values() for rows in c.values() for s, _ in rows
+                        if s % max(d["steps"] // 5, 1) == 0})
+        out += ["", "Checkpoints reached per training episode (mean over seeds) as training goes:", "",
+                "| variant | " + " | ".join(f"{s // 1000}k" for s in steps) + " |", "|---|" + "---|" * len(steps)]
+        for name, c in curves.items():
+            cells = []
+            for s in steps:
+                values = [v for rows in c.values() for step, v in rows if step == s]
+                cells.append(f"{np.mean(values):.2f}" if values else "-")
+            out.append(f"| {name} | " + " | ".join(cells) + " |")
+    return out
+
+
+def section_pixels_fetch_reach(d: dict) -> list[str]:
+    a = d["args"]
+    out = [f"FetchReach-v4, SAC+HER; pixel variants at {a['size']}x{a['size']}, {a['conv_layers']} convs x "
+           f"{a['conv_channels']} channels, heads {a['hidden']}, batch {a.get('batch_size', 256)}, on {a['device']}.", "",
+           "| variant | eval success, IQM [95% CI] (mean of last 3 evals) | at step | first step >= 0.95 per seed | "
+           "env steps/s (median) |", "|---|---|---|---|---|"]
+    for name in d["variants"]:
+        h = d["headline"].get(name)
+        if h is None:
+            continue
+        runs = [r for k, r in d["runs"].items() if k.split("/")[0] == name]
+        out.append(f"| {name} | {iqm_cell(h)} | {h['final_step']} | {[r['first_step_at_0.95'] for r in runs]} | "
+                   f"{[r['train_sps_median'] for r in runs]} |")
+    return out
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
+            "video_imitation": section_video_imitation, "pixels_fetch_reach": section_pixels_fetch_reach,
             "friction_contact": section_friction_contact,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,

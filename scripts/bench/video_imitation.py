@@ -17,7 +17,7 @@ command again, in a later session, keeps the finished runs and continues the sto
 resume=`), so the 9 runs (about 4 core-hours here) may span sessions.
 Headline per variant: `lfd report`'s IQM over seeds of each seed's mean eval success over its last 3
 evaluations (20 episodes each), with a bootstrap 95% interval; the mean checkpoints reached per
-training episode (form=checkpoint) from the last log line beside it.
+training episode (form=checkpoint, over the last 100 episodes) beside it, at the end and at every log line.
 """
 
 from __future__ import annotations
@@ -40,9 +40,14 @@ def variant(name: str, form: str) -> list[str]:
     return ["reward=video", f"reward.video={DATASET}", f"reward.form={form}", f"reward.lam={float(name[3:])}"]
 
 
+def logged(run: Path, key: str) -> list[list]:
+    """[step, value] of every log line of the run that has ``key``."""
+    return [[m["step"], m[key]] for m in metrics(run) if key in m]
+
+
 def last_logged(run: Path, key: str):
-    values = [m[key] for m in metrics(run) if key in m]
-    return values[-1] if values else None
+    values = logged(run, key)
+    return values[-1][1] if values else None
 
 
 def main() -> None:
@@ -78,6 +83,8 @@ def main() -> None:
         reached = {seed: last_logged(r, "train/video/checkpoints_per_episode") for seed, r in runs.items()}
         results[v] = {"overrides": variant(v, form), "headline": headline, "checkpoints_per_episode": reached,
                       "video_reward_mean": {seed: last_logged(r, "train/video/reward_mean") for seed, r in runs.items()},
+                      "checkpoint_curves": {seed: logged(r, "train/video/checkpoints_per_episode")
+                                            for seed, r in runs.items()},
                       "curves": curves}
         print(f"{v:8s} {fmt_row(headline)}; checkpoints per episode (last log): {reached}", flush=True)
     write_result(name, {"env": "fetch_push", "algo": "sac_her", "form": form, "frame_size": size, "steps": steps,
