@@ -94,6 +94,7 @@ REFERENCES = {
                        "alone at equal env steps",
     "pixels_fetch_reach": "Pinto et al. (2018): the asymmetric critic (state) with a pixel actor learns about as fast "
                           "as from the state; DrQ (Kostrikov et al. 2020) closes most of the pixel gap by shifts",
+    "shift_speed": "the gather it replaced (86d75ab), in the same run: the same crops, so the same training",
     "ilqr_lqr": "anassinator/ilqr's pendulum example: 166 iterations, cost 1632 -> 706, final angle 0.043 rad "
                 "(dt 0.02, N 300, torque squashed to [-1, 1], its own cost: only iterations and angle compare)",
 }
@@ -535,6 +536,14 @@ def section_video_imitation(d: dict) -> list[str]:
     return out
 
 
+def section_shift_speed(d: dict) -> list[str]:
+    out = [f"One CPU thread, median of {d['repeats']} calls on a float32 batch:", "",
+           "| batch (B x C x H x W) | same output | gather ms | slices ms | speed-up |", "|---|---|---|---|---|"]
+    out += [f"| {shape} | {r['same_output']} | {r['gather_ms']} | {r['slice_ms']} | {r['speedup']}x |"
+            for shape, r in d["shapes"].items()]
+    return out
+
+
 def section_pixels_fetch_reach(d: dict) -> list[str]:
     a = d["args"]
     out = [f"FetchReach-v4, SAC+HER; pixel variants at {a['size']}x{a['size']}, {a['conv_layers']} convs x "
@@ -553,6 +562,7 @@ def section_pixels_fetch_reach(d: dict) -> list[str]:
 
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "video_imitation": section_video_imitation, "pixels_fetch_reach": section_pixels_fetch_reach,
+            "shift_speed": section_shift_speed,
             "friction_contact": section_friction_contact,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
