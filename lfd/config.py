@@ -197,7 +197,7 @@ class MBPOConfig(SACConfig):
     # none: rollouts never terminate (they are k steps long; Pendulum-v1 never terminates anyway)
     termination: str = "auto"
     # A model row's reward: auto -- the env's own from (s, a, s') where lfd knows it (InvertedPendulum's healthy
-    # reward, Pendulum's, Reacher's; PETS' known rewards), else the model's reward head | known (refused where
+    # reward, Pendulum's, Reacher's: lfd/envs/known.py), else the model's reward head | known (refused where
     # lfd does not know it) | learned: the model's reward head everywhere (the paper's)
     reward: str = "auto"
 
