@@ -3,7 +3,7 @@
     python scripts/bench/mbpo.py [seeds=0,1,2] [envs=inverted_pendulum,hopper] [ip_steps=5000]
         [hopper_steps=20000] [evals=4] [eval_episodes=5] [updates_per_step=5] [sac_updates_per_step=same]
         [batch_size=256] [real_ratio=0.05] [rollout_batch=20000] [k_max=15] [hidden=200] [layers=3] [parallel=2]
-        [checkpoint_every=5000] [work=<runs dir>]
+        [checkpoint_every=5000] [work=<runs dir>] [sac=true] [name=mbpo] [algo.<key>=<value> ...]
 
 - InvertedPendulum-v5: the target is return 1000 (the time limit, always upright); rollouts stop at
   its known termination (|angle| > 0.2); k = 1 (the paper's schedule for it).
@@ -15,6 +15,9 @@
 Both algorithms get the same env steps, the same SAC settings (batch size, learning_starts, and
 updates_per_step unless ``sac_updates_per_step`` is given) and the same evaluation steps; MBPO differs
 only by its model and the batch mix.
+Arguments with a dot go to MBPO's runs alone (e.g. the paper's InvertedPendulum settings
+``algo.epoch_length=250 algo.target_entropy=-0.05``); ``sac=false`` leaves SAC out, for a run that
+only adds an MBPO variant beside an earlier file's (``name=`` names the result file).
 Long budgets (Hopper) span sessions with ``work=``: every run checkpoints every ``checkpoint_every`` env
 steps, and the same command again keeps the finished runs and continues the stopped ones (``lfd train
 resume=``); the result is written once all have finished.
@@ -71,14 +74,16 @@ def main() -> None:
     args = {"seeds": "0,1,2", "envs": "inverted_pendulum,hopper", "ip_steps": "5000", "hopper_steps": "20000",
             "evals": "4", "eval_episodes": "5", "updates_per_step": "5", "sac_updates_per_step": "same",
             "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "20000", "k_max": "15", "hidden": "200",
-            "layers": "3", "parallel": "2", "checkpoint_every": "5000"}
+            "layers": "3", "parallel": "2", "checkpoint_every": "5000", "sac": "true", "name": "mbpo"}
     args.update(script_args())
     seeds = [int(s) for s in args["seeds"].split(",")]
     steps_of = {"inverted_pendulum": int(args["ip_steps"]), "hopper": int(args["hopper_steps"])}
     budgets = {env: steps_of[env] for env in args["envs"].split(",")}
-    variants = {"mbpo": lambda env, steps: mbpo_overrides(env, steps, args) + updates("mbpo", args),
-                "sac": lambda env, steps: ["algo=sac"] + updates("sac", args)}
-    compare_at_equal_steps("mbpo", args, variants, budgets, TARGETS, seeds,
+    extra = [f"{k}={v}" for k, v in args.items() if "." in k]
+    variants = {"mbpo": lambda env, steps: mbpo_overrides(env, steps, args) + updates("mbpo", args) + extra}
+    if args["sac"] == "true":
+        variants["sac"] = lambda env, steps: ["algo=sac"] + updates("sac", args)
+    compare_at_equal_steps(args["name"], args, variants, budgets, TARGETS, seeds,
                            lambda env, steps, seed: [*shared_overrides(env, steps, args), *schedule(steps, args),
                                                      f"seed={seed}"],
                            {"mbpo": mbpo_extra})

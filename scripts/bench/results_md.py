@@ -58,6 +58,8 @@ REFERENCES = {
                     "issue 15 sets no target for the harder task",
     "mbpo": "Janner et al. (2019): MBPO solves InvertedPendulum within a few thousand env steps and reaches "
             "Hopper ~3,000 by 75-125k, where model-free SAC is far lower at equal steps",
+    "mbpo-paper_ip": "Janner et al. (2019)'s InvertedPendulum settings (10 updates per step, 100k rollouts per "
+                     "250-step epoch, target entropy -0.05); the mbpo table above has SAC at equal steps",
     "residual_physics": "Ajay et al. (2018), Zeng et al. (2019): a learned residual on an analytical simulator "
                         "predicts the real system better than either alone",
     "dynamics_kstep-train_mass": "Sanchez-Gonzalez et al. (2018): trained across systems with different "
@@ -574,7 +576,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "residual_fetch_why": section_residual_fetch,
             "td3_sb3_parity": section_td3_sb3_parity, "pets_oracle": section_pets_oracle, "ilqr-reacher": section_pets,
-            "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets,
+            "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets, "mbpo-paper_ip": section_pets,
             "mbpo_model_rows-defaults": section_mbpo_model_rows, "mbpo_model_rows-paper_ip": section_mbpo_model_rows, "pets_model_throughput": section_pets_model_throughput,
             "rl_demos_fetch_dr": section_variants_grid,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
