@@ -55,5 +55,6 @@ def random_shift(obs: torch.Tensor, pad: int = 4) -> torch.Tensor:
     padded = torch.nn.functional.pad(obs, (pad, pad, pad, pad), mode="replicate")
     dy = torch.randint(0, 2 * pad + 1, (n,), device=obs.device).tolist()
     dx = torch.randint(0, 2 * pad + 1, (n,), device=obs.device).tolist()
-    # one crop (a view) per sample, copied once by stack: 4x faster on a CPU than a gather over every pixel
+    # one crop (a view) per sample, copied once by stack: 2-12x faster on a CPU than gathering every pixel
+    # (scripts/bench/shift_speed.py), with the same crops
     return torch.stack([padded[i, :, y:y + h, x:x + w] for i, (y, x) in enumerate(zip(dy, dx))])
