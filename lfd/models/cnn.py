@@ -51,7 +51,7 @@ def random_shift(obs: torch.Tensor, pad: int = 4) -> torch.Tensor:
     """DrQ's image augmentation (Kostrikov, Yarats, Fergus 2020): pad each frame by ``pad`` pixels,
     repeating the border (replicate), and crop it back to (H, W) at a random integer offset in
     [0, 2 pad] per sample (the same offset for every channel, so a stack shifts as one). (B, C, H, W)."""
-    n, c, h, w = obs.shape
+    n, _, h, w = obs.shape
     padded = torch.nn.functional.pad(obs, (pad, pad, pad, pad), mode="replicate")
     dy = torch.randint(0, 2 * pad + 1, (n,), device=obs.device).tolist()
     dx = torch.randint(0, 2 * pad + 1, (n,), device=obs.device).tolist()

@@ -29,6 +29,11 @@ def script_args(argv: list[str] | None = None) -> dict[str, str]:
     return dict(a.split("=", 1) for a in argv)
 
 
+def lfd_overrides(args: dict[str, str]) -> list[str]:
+    """The script arguments that are `lfd train` overrides: those whose key has a dot (``algo.tau=0.01``)."""
+    return [f"{k}={v}" for k, v in args.items() if "." in k]
+
+
 def run_lfd(overrides: list[str], runs_root: Path, env: dict | None = None) -> Path:
     """Run `lfd train` with the given overrides; return the run directory it made."""
     runs_root.mkdir(parents=True, exist_ok=True)
@@ -106,6 +111,17 @@ def run_jobs(jobs: dict[str, list[str]], work: Path, env: dict | None = None, pa
     with ThreadPoolExecutor(max_workers=parallel) as pool:
         done = dict(pool.map(one, jobs.items()))
     return {k: v for k, v in done.items() if v is not None}
+
+
+def continue_jobs(jobs: dict[str, list[str]], work: Path, env: dict | None = None,
+                  parallel: int | None = None) -> dict[str, Path]:
+    """:func:`run_jobs` with ``resume``, for runs that span sessions: every job's run, or (no result
+    this time) a one-line exit naming the jobs that did not finish, which the same call again continues."""
+    done = run_jobs(jobs, work, env, parallel, resume=True)
+    if unfinished := sorted(set(jobs) - set(done)):
+        raise SystemExit(f"no result: {', '.join(unfinished)} did not finish (see above); the same command again "
+                         "continues them")
+    return done
 
 
 def variant_runs(done: dict[str, Path], variant: str) -> dict[str, Path]:
@@ -319,12 +335,11 @@ def compare_at_equal_steps(name: str, args: dict, variants: dict, budgets: dict,
     jobs = {f"{label}/{env}/s{seed}": make(env, steps) + shared(env, steps, seed)
             for env, steps in budgets.items() for seed in seeds for label, make in variants.items()}
     # the runs stay under bench/work/<name>/<stamp> (git-ignored), so their curves and checkpoints can be read
-    resume = "work" in args
-    work = Path(args["work"]).resolve() if resume else ROOT / "bench" / "work" / name / time.strftime("%Y%m%d-%H%M%S")
-    runs = run_jobs(jobs, work, parallel=int(args.get("parallel", 2)), resume=resume)
-    if resume and (unfinished := sorted(set(jobs) - set(runs))):
-        raise SystemExit(f"no result: {', '.join(unfinished)} did not finish (see above); the same command again "
-                         "continues them")
+    parallel = int(args.get("parallel", 2))
+    if "work" in args:
+        runs = continue_jobs(jobs, Path(args["work"]).resolve(), parallel=parallel)
+    else:
+        runs = run_jobs(jobs, ROOT / "bench" / "work" / name / time.strftime("%Y%m%d-%H%M%S"), parallel=parallel)
     result = {"args": args, "envs": {}}
     for env, steps in budgets.items():
         target = targets[env]

@@ -32,7 +32,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import compare_at_equal_steps, last_metric, script_args  # noqa: E402
+from common import compare_at_equal_steps, last_metric, lfd_overrides, script_args  # noqa: E402
 
 TARGETS = {"inverted_pendulum": 1000.0, "hopper": 3000.0}
 
@@ -79,7 +79,7 @@ def main() -> None:
     seeds = [int(s) for s in args["seeds"].split(",")]
     steps_of = {"inverted_pendulum": int(args["ip_steps"]), "hopper": int(args["hopper_steps"])}
     budgets = {env: steps_of[env] for env in args["envs"].split(",")}
-    extra = [f"{k}={v}" for k, v in args.items() if "." in k]
+    extra = lfd_overrides(args)
     variants = {"mbpo": lambda env, steps: mbpo_overrides(env, steps, args) + updates("mbpo", args) + extra}
     if args["sac"] == "true":
         variants["sac"] = lambda env, steps: ["algo=sac"] + updates("sac", args)

@@ -36,7 +36,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, fmt_row, run_jobs, script_args, train_sps, variant_report, write_result  # noqa: E402
+from common import ROOT, continue_jobs, fmt_row, script_args, train_sps, variant_report, write_result  # noqa: E402
 
 VARIANTS = ("state", "pixels", "asymmetric")
 
@@ -71,10 +71,7 @@ def main(argv: list[str]) -> None:
     environ = {"WANDB_MODE": "disabled", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     jobs = {f"{v}/s{seed}": [*overrides(v, args), f"seed={seed}"] for v in variants for seed in seeds}
     headline, runs = {}, {}
-    done = run_jobs(jobs, (ROOT / args["work"]).resolve(), environ, resume=True)  # ROOT / an absolute path: that path
-    if unfinished := sorted(set(jobs) - set(done)):
-        raise SystemExit(f"no result: {', '.join(unfinished)} did not finish (see above); the same command "
-                         "again continues them")
+    done = continue_jobs(jobs, (ROOT / args["work"]).resolve(), environ)  # ROOT / an absolute path: that path
     for variant in variants:
         if (report := variant_report(done, variant)) is None:
             continue

@@ -39,7 +39,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (ROOT, adr_range_curve, collect_demos, fmt_row, last_adr_ranges, robustness_study,  # noqa: E402
-                    run_jobs, run_name, script_args, train_sps, variant_report, write_result)
+                    lfd_overrides, run_jobs, run_name, script_args, train_sps, variant_report, write_result)
 
 
 VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos", "algo.q_weight=1"],
@@ -68,7 +68,7 @@ def main() -> None:
     steps, n_demos = int(args.get("steps", 40_000)), int(args.get("demos", 100))
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
     names = args.get("variants", "paper,q_weight1").split(",")
-    extra = [f"{k}={v}" for k, v in args.items() if "." in k]  # passed to every lfd train
+    extra = lfd_overrides(args)  # passed to every lfd train
     work = ROOT / "bench" / "work" / name
     work.mkdir(parents=True, exist_ok=True)
     environ = {"MINARI_DATASETS_PATH": str(work / "minari")}

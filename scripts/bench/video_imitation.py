@@ -26,8 +26,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (ROOT, collect_demos, fmt_row, metrics, run_jobs, script_args, variant_report,  # noqa: E402
-                    write_result)
+from common import (ROOT, collect_demos, continue_jobs, fmt_row, lfd_overrides, metrics, script_args,  # noqa: E402
+                    variant_report, write_result)
 
 # A close view of the table (the block and the goal are visible at 48x48); Fetch's own default is 2.5 m away.
 CAMERA = "+env.kwargs.default_camera_config={distance:1.0,azimuth:150.0,elevation:-35.0,lookat:[1.3,0.75,0.45]}"
@@ -56,7 +56,7 @@ def main() -> None:
     steps = int(args.get("steps", 50_000))
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
     names = args.get("variants", "lam1,lam0.5,lam0").split(",")
-    extra = [f"{k}={v}" for k, v in args.items() if "." in k]
+    extra = lfd_overrides(args)
     work = ROOT / "bench" / "work" / name
     work.mkdir(parents=True, exist_ok=True)
     environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
@@ -71,10 +71,7 @@ def main() -> None:
                                     f"trainer.total_steps={steps}", f"trainer.eval_every={args.get('eval_every', 5000)}",
                                     "trainer.eval_episodes=20", f"trainer.log_every={max(100, min(2500, steps // 4))}",
                                     "trainer.checkpoint_every=5000", *extra]
-    done = run_jobs(jobs, Path(args.get("work", work / "runs")).resolve(), environ, resume=True)
-    if unfinished := sorted(set(jobs) - set(done)):
-        raise SystemExit(f"no result: {', '.join(unfinished)} did not finish (see above); "
-                         "the same command again continues them")
+    done = continue_jobs(jobs, Path(args.get("work", work / "runs")).resolve(), environ)
     results = {}
     for v in names:
         if (report := variant_report(done, v)) is None:
