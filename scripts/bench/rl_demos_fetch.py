@@ -3,7 +3,7 @@ over seeds, and its ablations side by side.
 
     python scripts/bench/rl_demos_fetch.py [env=fetch_pick_and_place] [steps=40000] [demos=100]
         [variants=paper,q_weight1] [seeds=0,1,2] [eval_every=5000] [name=rl_demos_fetch] [pixels=<size>]
-        [asymmetric=true] [extra overrides ...]
+        [asymmetric=true] [checkpoint_every=20000] [work=<runs dir>] [extra overrides ...]
 
 Variants (each run for every seed; at most two runs at once, this machine's two cores):
   paper         algo=td3_her_demos: Nair et al.'s actor loss (lambda1 = q_weight = 0.001, BC summed over
@@ -21,13 +21,18 @@ Variants (each run for every seed; at most two runs at once, this machine's two 
 those variant/seed pairs instead of training them. Extra `key=value` arguments that contain a dot are passed to every `lfd train` (e.g. algo.batch_size=256).
 Headline per variant: `lfd report`'s IQM over seeds of each seed's mean eval success over its last 3
 evaluations (20 episodes each), with a bootstrap 95% interval; the first step at >= 0.9 beside it.
-Runs are kept under bench/work/rl_demos_fetch/ (git-ignored) so a long run's curve can be read.
+Runs are kept under bench/work/<name>/<stamp>/ (git-ignored) so a long run's curve can be read.
+Long budgets (pixels on a CPU) span sessions with ``work=<runs dir>``: every run lives there and checkpoints
+(with its replay) every ``checkpoint_every`` env steps, and the same command again keeps the finished runs
+and continues the stopped ones (`lfd train resume=`); the result is written once all have finished.
 
 `pixels=<size>` (issue 17; Pinto et al. 2018's setup): the demos are collected from pixels (`lfd demos collect
 env.obs=pixels`, size x size, 3 stacked RGB frames from Fetch's external_camera_0, the state vector recorded
 beside them) and every run observes pixels with model=cnn and, unless `asymmetric=false`, algo.asymmetric=true
 (critics on the state, the actor on frames). A pixel update at model=cnn's DrQ sizes takes seconds on a CPU:
 give device=cuda on a GPU machine, e.g. `name=pixels_pick_and_place pixels=84 variants=paper device=cuda`.
+A CPU-sized pixel run passes smaller model sizes through, e.g. `pixels=48 model.conv_layers=2
+model.conv_channels=16 model.hidden=[256,256] work=bench/work/pixels_pick_and_place/runs`.
 """
 
 from __future__ import annotations
@@ -38,8 +43,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (ROOT, adr_range_curve, collect_demos, fmt_row, last_adr_ranges, robustness_study,  # noqa: E402
-                    lfd_overrides, run_jobs, run_name, script_args, train_sps, variant_report, write_result)
+from common import (ROOT, adr_range_curve, collect_demos, continue_jobs, fmt_row, last_adr_ranges,  # noqa: E402
+                    robustness_study, lfd_overrides, run_jobs, run_name, script_args, train_sps, variant_report, write_result)
 
 
 VARIANTS = {"paper": ["algo=td3_her_demos"], "q_weight1": ["algo=td3_her_demos", "algo.q_weight=1"],
@@ -86,7 +91,9 @@ def main() -> None:
         for seed in seeds:
             jobs[f"{v}/s{seed}"] = [*overrides, f"env={env}", f"seed={seed}", *demos, f"trainer.total_steps={steps}",
                                     f"trainer.eval_every={args.get('eval_every', 5000)}", "trainer.eval_episodes=20",
-                                    "trainer.log_every=5000", "trainer.checkpoint_every=20000", *extra]
+                                    "trainer.log_every=5000",
+                                    f"trainer.checkpoint_every={min(steps, int(args.get('checkpoint_every', 20000)))}",
+                                    *extra]
     given = dict(kv.split(":", 1) for kv in args["runs"].split(",")) if args.get("runs") else {}
     for key, path in given.items():  # already trained: check it is what this job would have run
         if key not in jobs:
@@ -94,8 +101,11 @@ def main() -> None:
         status = json.loads((Path(path) / "run.json").read_text())
         if status.get("status") != "done" or status.get("step") != steps:
             raise SystemExit(f"{path}: not a finished {steps}-step run ({status.get('status')}, step {status.get('step')})")
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    done = run_jobs({k: v for k, v in jobs.items() if k not in given}, work / stamp, environ)
+    todo = {k: v for k, v in jobs.items() if k not in given}
+    if args.get("work"):  # runs that span sessions: the same command continues them
+        done = continue_jobs(todo, (ROOT / args["work"]).resolve(), environ)  # ROOT / an absolute path: that path
+    else:
+        done = run_jobs(todo, work / time.strftime("%Y%m%d-%H%M%S"), environ)
     done.update({k: Path(v).resolve() for k, v in given.items()})
     results = {}
     for v in names:
