@@ -82,3 +82,30 @@ def test_benchmark_scripts_take_key_value_arguments_and_help(capsys):
     script = Path(__file__).resolve().parents[1] / "scripts" / "bench" / "mbpo.py"
     shown = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True)
     assert shown.returncode == 0 and shown.stdout.startswith("MBPO (algo=mbpo") and not shown.stderr
+
+
+def _mbpo_result(path: Path, name: str, finals: list[float], commit: str) -> Path:
+    """A result file as mbpo.py writes it, reduced to what results_md reads."""
+    import json
+
+    iqm = sorted(finals)[len(finals) // 2]
+    report = {"iqm": iqm, "iqm_ci_low": min(finals), "iqm_ci_high": max(finals)}
+    mbpo = {"report": report, "final_returns": finals, "first_step_at_target": [None] * len(finals)}
+    out = path / f"{name}-20261222-000000.json"
+    out.write_text(json.dumps({"commit": commit, "envs": {"inverted_pendulum": {
+        "steps": 3000, "target": 1000.0, "mbpo": mbpo}}}))
+    return out
+
+
+def test_the_mbpo_leave_one_out_table_scores_each_variant_against_the_papers_settings(tmp_path):
+    import results_md
+
+    paper = _mbpo_result(tmp_path, "mbpo-paper_ip", [1000.0, 1000.0, 1000.0], "aaa")
+    entropy = _mbpo_result(tmp_path, "mbpo-ip_paper_entropy_default", [250.0, 1000.0, 500.0], "bbb")
+    table = results_md.section_mbpo_leave_one_out({"mbpo-paper_ip": [paper],
+                                                   "mbpo-ip_paper_entropy_default": [entropy]})
+    rows = [line for line in table if line.startswith("| ") and "reverted" not in line]
+    assert len(rows) == 2 and rows[0].startswith("| none: the paper's four settings")
+    assert "| 1 of 3 |" in rows[1] and "| 0.50 | bbb |" in rows[1]  # IQM 500 against the paper's 1000
+    assert "[250, 1000]" in rows[1]  # large returns in full, not 1e+03
+    assert results_md.section_mbpo_leave_one_out({"mbpo-paper_ip": [paper]}) == []  # nothing to compare

@@ -132,8 +132,8 @@ def prune(found: dict[str, list[Path]]) -> None:
 def fmt(x, digits: int = 3) -> str:
     if x is None:
         return "-"
-    if isinstance(x, float):
-        return f"{x:.{digits}g}"
+    if isinstance(x, float):  # large values in full (1000, not 1e+03): returns are read at a glance
+        return f"{x:.0f}" if abs(x) >= 10 ** digits else f"{x:.{digits}g}"
     return str(x)
 
 
@@ -562,6 +562,44 @@ def section_pixels_fetch_reach(d: dict) -> list[str]:
     return out
 
 
+# MBPO on InvertedPendulum, one of Janner et al.'s four settings at a time reverted to lfd's default
+# (each file's command names its mbpo.py arguments). Keyed by result name; the first is the baseline.
+MBPO_LEAVE_ONE_OUT = {
+    "mbpo-paper_ip": "none: the paper's four settings",
+    "mbpo-ip_paper_entropy_default": "SAC's target entropy: -dim(a) = -1 (lfd's default), not -0.05",
+    "mbpo-ip_paper_updates5": "SAC updates per env step: 5, not 10",
+    "mbpo-ip_paper_rollouts20k": "model rollouts per 250 env steps: 20k, not 100k",
+    "mbpo-ip_paper_epoch1000": "epoch length (D_model keeps one epoch of rollouts): 1000 env steps, not 250",
+}
+
+
+def section_mbpo_leave_one_out(found: dict[str, list[Path]]) -> list[str]:
+    """One table over the MBPO_LEAVE_ONE_OUT files present: each variant's final return against the
+    paper's settings (the ratio of IQMs), so which setting matters reads off one column."""
+    rows = {}
+    for name in MBPO_LEAVE_ONE_OUT:
+        jsons = [p for p in found.get(name, []) if p.suffix == ".json"]
+        if jsons:
+            d = json.loads(jsons[-1].read_text())
+            rows[name] = (d["envs"]["inverted_pendulum"], d.get("commit"))
+    base = rows.get("mbpo-paper_ip")
+    if base is None or len(rows) < 2:
+        return []
+    base_iqm = base[0]["mbpo"]["report"]["iqm"]
+    out = ["## mbpo InvertedPendulum: the paper's settings, one reverted at a time", "",
+           "Each row is one result file above (its own section has the command); a seed's score is its last "
+           "evaluation, as in those tables.", "",
+           "| setting reverted to lfd's default | env steps | final return, IQM [95% CI] | seeds at 1000 | "
+           "first step at 1000 per seed | IQM / paper's | commit |", "|---|---|---|---|---|---|---|"]
+    for name, (e, commit) in rows.items():
+        r = e["mbpo"]
+        solved = sum(v >= e["target"] for v in r["final_returns"])
+        out.append(f"| {MBPO_LEAVE_ONE_OUT[name]} | {e['steps']} | {iqm_cell(r['report'])} | "
+                   f"{solved} of {len(r['final_returns'])} | {r['first_step_at_target']} | "
+                   f"{r['report']['iqm'] / base_iqm:.2f} | {commit} |")
+    return [*out, ""]
+
+
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "video_imitation": section_video_imitation, "pixels_fetch_reach": section_pixels_fetch_reach,
             "shift_speed": section_shift_speed,
@@ -576,7 +614,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
             "residual_fetch_why": section_residual_fetch,
             "td3_sb3_parity": section_td3_sb3_parity, "pets_oracle": section_pets_oracle, "ilqr-reacher": section_pets,
-            "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets, "mbpo-paper_ip": section_pets,
+            "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets, **{name: section_pets for name in MBPO_LEAVE_ONE_OUT},
             "mbpo_model_rows-defaults": section_mbpo_model_rows, "mbpo_model_rows-paper_ip": section_mbpo_model_rows, "pets_model_throughput": section_pets_model_throughput,
             "rl_demos_fetch_dr": section_variants_grid,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
@@ -624,6 +662,7 @@ def render(found: dict[str, list[Path]]) -> str:
                   + (", uncommitted changes" if d.get("tree_dirty") else "")
                   + f"; {machine.get('date', '?')}, {machine.get('cpus', '?')} CPUs, load average "
                   f"{machine.get('load_average', '?')}; file `{latest.relative_to(ROOT)}`)", ""]
+    lines += section_mbpo_leave_one_out(found)
     if untabled:
         lines += ["## Other results", "", "Written with provenance; no table in this file yet (read the JSON).", "",
                   *untabled, ""]
