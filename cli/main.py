@@ -50,6 +50,25 @@ examples:
   lfd eval runs/td3/hopper/<stamp> robustness=density:0.5:1.5:5,friction:0.25:3:5 episodes=10
 """
 
+
+
+def command_usage(command: str) -> str:
+    """USAGE cut to one command (``eval``, ``demos``, ``demos collect``...): its lines, then the examples
+    that use it, so ``lfd <command> --help`` answers about that command."""
+    lines = USAGE.splitlines()
+    start, end = lines.index("commands:") + 1, lines.index("examples:")
+    entries: list[list[str]] = []
+    for line in lines[start:end]:  # an entry starts two spaces in; its continuation lines further in
+        if line.startswith("  ") and not line.startswith("   "):
+            entries.append([line])
+        elif entries and line.strip():
+            entries[-1].append(line)
+    mine = [line for e in entries if (e[0].strip() + " ").startswith(command + " ") for line in e]
+    examples = [line for line in lines[end + 1:] if line.strip().startswith(f"lfd {command} ")]
+    out = [f"lfd {command} (lfd --help lists every command):", "", *mine]
+    return "\n".join(out + (["", "examples:", *examples] if examples else []))
+
+
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
 
@@ -401,9 +420,18 @@ def demos_command(args: list[str]) -> int:
 
     console = console_out()
     if not args or args[0] in ("-h", "--help"):
-        print(USAGE)
+        print(command_usage("demos"))
         return 0
     verb, rest = args[0], args[1:]
+    if any(a in ("-h", "--help") for a in rest):
+        if verb == "collect":  # its usage, and every key of the config these overrides compose
+            from cli.train_help import collect_help
+
+            overrides = [a for a in rest if a not in ("-h", "--help")]
+            print(collect_help(_compose("demos_collect", open_dict_overrides(overrides)), command_usage("demos collect")))
+        else:
+            print(command_usage(f"demos {verb}" if verb in ("info", "validate") else "demos"))
+        return 0
     positional = [a for a in rest if "=" not in a]
     options = dict(a.split("=", 1) for a in rest if "=" in a)
     if verb == "collect":
@@ -478,7 +506,7 @@ def _print_summary(console, title: str, summary: dict) -> None:
 # ------------------------------------------------------------------------------------------ eval
 def eval_command(args: list[str]) -> int:
     if any(a in ("-h", "--help") for a in args):
-        print(USAGE)
+        print(command_usage("eval"))
         return 0
     from lfd.eval_run import evaluate_checkpoint, parse_eval_args
 
@@ -508,7 +536,7 @@ def dynamics_command(args: list[str]) -> int:
     from lfd.errors import LfdError
 
     if not args or any(a in ("-h", "--help") for a in args):
-        print(USAGE)
+        print(command_usage("dynamics eval"))
         return 0
     if args[0] != "eval":
         raise LfdError(f"unknown dynamics command '{args[0]}'; valid: eval (lfd dynamics eval <run_dir> horizon=1,5,20)")
@@ -562,7 +590,7 @@ def print_robustness(record: dict) -> int:
 # ---------------------------------------------------------------------------------- report, sweep
 def report_command(args: list[str]) -> int:
     if not args or any(a in ("-h", "--help") for a in args):
-        print(USAGE)
+        print(command_usage("report"))
         return 0
     from rich.table import Table
 
@@ -614,6 +642,9 @@ def sweep_command(args: list[str]) -> int:
     from lfd.errors import LfdError
     from lfd.report.report import sweep_status
 
+    if any(a in ("-h", "--help") for a in args):
+        print(command_usage("sweep"))
+        return 0
     if len(args) != 2 or args[0] != "status":
         raise LfdError("usage: lfd sweep status <sweep dir>")
     jobs = sweep_status([Path(args[1])])

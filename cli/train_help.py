@@ -121,14 +121,39 @@ def render(conf: Path, cfg, choices: dict[str, str]) -> str:
     table += [r for r in rows(cfg, TrainConfig, "") if "." not in r[0] and r[0] not in SECTIONS]
     picked = " ".join(f"{g}={choices[g]}" for g in ("algo", "env", "reward", "dynamics") if g in choices)
     out += ["", f"keys for {picked} (set any with key=value; values shown are this choice's):"]
+    return "\n".join(out + key_lines(table, width))
+
+
+def key_lines(table: list[tuple[str, str, str]], width: int) -> list[str]:
+    """(key, value, meaning) rows as aligned lines, each meaning wrapped to the terminal's ``width``."""
     key_w = min(max(len(k) for k, _, _ in table) + 2, 40)
     val_w = min(max(len(v) for _, v, _ in table) + 2, 16)
+    out = []
+    indent = " " * (2 + key_w + val_w)
     for key, value, text in table:
         lead = f"  {key:<{key_w}}{value:<{val_w}}" if len(value) < val_w else f"  {key:<{key_w}}{value}  "
+        if len(lead) > len(indent) + 12:  # a long value (a dict, a list) on its own line, the meaning below
+            out.append(lead.rstrip())
+            lead = indent
         wrapped = textwrap.wrap(text, max(width - len(lead), 30)) or [""]
         out.append((lead + wrapped[0]).rstrip())
         out += [" " * len(lead) + line for line in wrapped[1:]]
-    return "\n".join(out)
+    return out
+
+
+def collect_help(cfg, usage: str) -> str:
+    """``lfd demos collect --help [overrides]``: its usage, then every key of the composed ``cfg`` (a
+    demos_collect config) with its value and meaning, as ``lfd train --help`` shows a run's."""
+    from lfd.config import CollectConfig, EnvConfig, ExpertConfig, RandomisationConfig
+
+    width = max(shutil.get_terminal_size((100, 24)).columns, 80)
+    table = []  # env, expert and randomisation are MISSING or Any in CollectConfig: their schemas by name
+    for section, schema in (("env", EnvConfig), ("expert", ExpertConfig), ("randomisation", RandomisationConfig)):
+        table += rows(cfg, schema, section)
+    skip = ("env", "expert", "randomisation")
+    table += [r for r in rows(cfg, CollectConfig, "") if r[0].split(".")[0] not in skip]
+    head = [usage, "", "keys (set any with key=value; values shown are these overrides'):"]
+    return "\n".join(head + key_lines(table, width))
 
 
 def train_help(conf: Path, overrides: list[str]) -> str:

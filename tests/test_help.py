@@ -51,3 +51,31 @@ def test_train_help_errors_and_hydra_help(lfd, capsys):
     assert main(["train", "--hydra-help"]) == 0  # (without the fixture's overrides) still Hydra's
     out = capsys.readouterr().out
     assert "Hydra" in out and "--multirun" in out and "algo.batch_size" not in out
+
+
+def test_each_command_answers_help_about_itself(lfd):
+    for command, own, other in ((["eval"], "robustness=", "dynamics eval"), (["report"], "group_by=", "robustness="),
+                                (["dynamics", "eval"], "horizon=1,5,20", "group_by="),
+                                (["demos", "info"], "demos info <dataset_id>", "demos validate"),
+                                (["sweep"], "sweep status <dir>", "robustness=")):
+        result = lfd(*command, "--help")
+        assert result.code == 0 and result.err == "", (command, result.err)
+        assert own in result.out and other not in result.out, command
+        assert result.out.startswith(f"lfd {' '.join(command)} (lfd --help lists every command)")
+    assert "lfd eval runs/sac_her/fetch_reach/<stamp> episodes=50" in lfd("eval", "--help").out  # its examples
+
+
+def test_demos_collect_help_lists_every_key_with_its_value_and_meaning(lfd, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "120")
+    result = lfd("demos", "collect", "--help", "env=pendulum", "expert=random", "episodes=7")
+    assert result.code == 0, result.err  # before: a Hydra lexer error on "--help"
+    out = result.out
+    assert re.search(r"^  episodes +7 +episodes to keep", out, re.M)  # the overrides' values
+    assert re.search(r"^  expert\.name +random +scripted \| checkpoint \| random", out, re.M)
+    assert re.search(r"^  env\.id +Pendulum-v1 ", out, re.M)
+    assert re.search(r"^  randomisation\.observation\.latency +0 +the policy sees", out, re.M)
+    assert re.search(r"^  frames\.width +64 +frame width in pixels", out, re.M)
+    # a value too long for its column stands on its own line, its meaning below in the meanings' column
+    line = next(i for i, text in enumerate(out.splitlines()) if text.startswith("  env.dynamics "))
+    below = out.splitlines()[line + 1]
+    assert below.strip().startswith("What randomisation=dynamics") and len(below) - len(below.lstrip()) > 30

@@ -21,7 +21,10 @@ def script_args(argv: list[str] | None = None) -> dict[str, str]:
     prints the script's docstring; any other word without ``=`` is one line and exit status 2."""
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help") for a in argv):
-        print((sys.modules["__main__"].__doc__ or "").strip())
+        try:
+            print((sys.modules["__main__"].__doc__ or "").strip(), flush=True)
+        except BrokenPipeError:  # `--help | head` closed the pipe: done, without a traceback at exit
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         raise SystemExit(0)
     if bad := [a for a in argv if "=" not in a]:
         print(f"error: arguments are key=value, not {' '.join(bad)} (--help lists them)", file=sys.stderr)
