@@ -8,7 +8,7 @@ import torch
 from lfd.algos.common import aux_range, aux_target
 from lfd.algos.residual import PolicyBase, ResidualAgent, ScriptedBase, saved_base
 from lfd.config import (ActorCriticConfig, BCRNNConfig, HBCConfig, EnsembleDynamicsConfig, OffPolicyConfig, OnPolicyConfig,
-                        ILQRConfig, PETSConfig, as_dict, from_saved)
+                        ILQRConfig, PETSConfig, as_dict, extra_n_step, from_saved)
 from lfd.envs.experts import has_continuous_scripted_expert
 from lfd.envs.make import EnvSpec
 from lfd.errors import LfdError, one_of
@@ -182,12 +182,31 @@ def _check_off_policy(cfg, spec: EnvSpec) -> None:
     if sampler == "her" and not spec.goal:
         raise LfdError(f"algo {algo.name} uses HER, which needs a goal-conditioned env; "
                        f"{cfg.env.id} has no achieved/desired goal: use algo={algo.name.removesuffix('_her')}")
+    _check_rescored_n_step(cfg)
     if isinstance(algo, ActorCriticConfig):
         _check_residual(cfg, spec)
     if algo.name == "bootstrapped_dqn":
         from lfd.algos.bootstrapped_dqn import check_config
 
         check_config(cfg)
+
+
+def _check_rescored_n_step(cfg) -> None:
+    """A reward other than the env's own (an imitation term, a mix, a video reward, a bonus) rescores each sampled
+    transition's one-step reward. An n-step return sums the stored task rewards along its path, so it would
+    keep the task reward (and a mix would add a one-step term to a k-step sum): refuse the pair until the
+    path's steps are rescored one by one."""
+    algo = cfg.algo
+    if cfg.reward.name == "task" and cfg.reward.bonus == "none":
+        return
+    views = [f"algo.replay.n_step={algo.replay.n_step}"] if algo.replay.n_step > 1 else []
+    if extra_n_step(algo) > 1:
+        views.append(f"algo.n_step_loss={algo.n_step_loss} ({algo.name}'s J_n)")
+    if views:
+        reward = f"reward={cfg.reward.name}" + (f" reward.bonus={cfg.reward.bonus}" if cfg.reward.bonus != "none" else "")
+        raise LfdError(f"{reward} rescores one-step rewards, but {' and '.join(views)} sums the stored task rewards "
+                       f"over n steps, which would keep the task reward in them: set "
+                       f"{' '.join(v.split(' ')[0].split('=')[0] + '=1' for v in views)}, or reward=task reward.bonus=none")
 
 
 def _check_residual(cfg, spec: EnvSpec) -> None:

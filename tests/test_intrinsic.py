@@ -178,3 +178,45 @@ def test_bad_bonus_settings_are_one_line_errors(lfd, args, message):
     result = lfd("train", "algo=ppo", "env=cartpole", *args)
     assert result.code != 0
     assert message in result.err and "Traceback" not in result.err
+
+
+class _Rollout:
+    """What RewardMix.on_rollout reads of an on-policy rollout: flat fields, collected values, task rewards."""
+
+    def __init__(self, states: np.ndarray):
+        self.rows = {k: v.numpy() for k, v in rows_at(states).items()}
+        self.collected, self.task_reward = {}, np.zeros((len(states) // 2, 2), np.float32)
+
+    def flat(self, key):
+        return self.rows[key]
+
+
+def test_an_on_policy_rollout_is_scored_by_the_bonus_as_it_was_when_visited_then_trained_on():
+    import copy
+
+    from lfd.rewards.mix import RewardMix
+
+    rng = np.random.default_rng(0)
+    familiar, novel = familiar_and_novel(rng)
+    term = make_term()
+    term._train(term.states(rows_at(familiar)), 300)  # earlier rollouts visited the familiar states
+    rollout_states = np.concatenate([familiar[:256], novel])
+    as_visited = copy.deepcopy(term).score(rows_at(rollout_states))[0]
+    mix = RewardMix({}, {"task": 1.0}, False, torch.device("cpu"))
+    mix.add_term("intrinsic", term, 1.0, self_normalised=True)
+    total, _ = mix.on_rollout(_Rollout(rollout_states), agent=None)
+    np.testing.assert_allclose(total.reshape(-1), as_visited, rtol=1e-5)  # task reward 0: the bonus alone
+    assert total.reshape(-1)[256:].mean() > 3 * total.reshape(-1)[:256].mean()  # the novel half still stands out
+    after = term.score(rows_at(rollout_states))[0]
+    assert after[256:].mean() < 0.5 * as_visited[256:].mean()  # and then the predictor trained on them
+
+
+@pytest.mark.parametrize("args, message", [
+    (["algo=dqfd", "env=cartpole", "reward.bonus=rnd"], "algo.n_step_loss=10 (dqfd's J_n) sums the stored task"),
+    (["algo=sac", "env=pendulum", "reward.bonus=count", "algo.replay.n_step=3"], "set algo.replay.n_step=1"),
+    (["algo=ddpgfd", "env=pendulum", "reward=mix", "demos=pendulum/x-v0"], "set algo.n_step_loss=1, or reward=task"),
+])
+def test_a_rescored_reward_with_n_step_returns_is_refused_in_one_line(lfd, args, message):
+    """An n-step return sums the stored task rewards; a bonus or a mix rescores one step only."""
+    result = lfd("train", *args)
+    assert result.code == 2 and message in result.err and result.err.strip().count("\n") == 0, result.err

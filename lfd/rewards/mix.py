@@ -122,17 +122,25 @@ class RewardMix:
 
     # --------------------------------------------------------------------- on-policy seam
     def on_rollout(self, rollout, agent) -> tuple[np.ndarray, dict]:
-        """Train each learning term on this rollout, then score it."""
+        """Score this rollout and train each learning term on it. A discriminator is trained first and then
+        scores (Ho & Ermon 2016, Algorithm 1); a novelty bonus scores first (``scores_before_training``), as the
+        rollout's states were when visited (Burda et al. 2018): trained on them first, it would have learnt the
+        novelty away (a novel-to-familiar bonus ratio of 3.2 fell to 0.9 after one rollout's updates)."""
         rows = {k: torch.as_tensor(rollout.flat(k), device=self.device)
                 for k in ("obs", "action", "next_obs", "terminated")}
         for name, values in rollout.collected.items():  # fixed at collection (reward=video)
             rows[name] = torch.as_tensor(values.reshape(-1), device=self.device)
         if any(t.needs_log_prob for t in self.terms.values()):  # sampled by this policy: no need to recompute it
             rows["log_pi"] = torch.as_tensor(rollout.flat("log_prob"), device=self.device)
-        metrics = {}
-        for term in self.terms.values():
-            metrics.update(term.train_on_rollout(rows, agent))
-        scored, score_metrics = self._score(rows, agent)
+        metrics, scored, score_metrics = {}, {}, {}
+        for name, term in self.terms.items():
+            first = getattr(term, "scores_before_training", False)
+            if not first:
+                metrics.update(term.train_on_rollout(rows, agent))
+            scored[name], term_metrics = term.score(term.with_log_pi(rows, agent))
+            score_metrics.update(term_metrics)
+            if first:
+                metrics.update(term.train_on_rollout(rows, agent))
         shape = rollout.task_reward.shape
         total, reward_metrics = self.total(rollout.task_reward, {k: v.reshape(shape) for k, v in scored.items()})
         return total, {**metrics, **score_metrics, **reward_metrics}

@@ -30,6 +30,9 @@ from lfd.rewards.mix import RunningScale
 
 class IntrinsicTerm:
     needs_log_prob = False
+    # on-policy: a rollout is scored by the bonus as it was while the rollout was collected, then trained on
+    # (RewardMix.on_rollout); the normaliser's returns were extended with those same values in observe()
+    scores_before_training = True
 
     def __init__(self, bonus, icfg, num_envs: int, state_dim: int, device, seed: int):
         self.bonus, self.icfg, self.device, self.state_dim = bonus, icfg, device, state_dim
