@@ -724,7 +724,7 @@ class ActionNoiseConfig:
 
     noise_std: float = 0.0  # std of Gaussian noise, as a fraction of each dimension's range
     latency: int = 0  # the env applies the action of k steps ago (zeros, or action 0, at first)
-    repeat_prob: float = 0.0  # probability the previous action is applied again ("sticky" actions)
+    repeat_prob: float = 0.0  # probability the env executes last step's executed action again ("sticky" actions)
     gain_error: float = 0.0  # per episode, each dimension is scaled by U(1 - g, 1 + g)
 
 

@@ -368,3 +368,28 @@ def test_contact_own_on_every_geom_changes_nothing_and_lfd_says_so(caplog):
     env.dynamics.apply(np.array([0.5]))
     assert len(set(model.geom_priority.tolist())) == 1  # all raised alike: no geom's friction governs another's
     np.testing.assert_allclose(model.geom_friction[:, 0], 0.5 * env.dynamics.nominal["geom_friction"][:, 0])
+
+
+def test_a_sticky_action_is_last_steps_executed_action_exactly_with_gain_noise_and_latency():
+    """Repeats neither compound the gain (a * g^k) nor re-add noise, and latency still delays the agent's actions."""
+    cfg = replace(DR, dynamics=False, action=ActionNoiseConfig(repeat_prob=0.5, gain_error=0.2, noise_std=0.05,
+                                                                latency=2))
+    inner = gym.make("Pendulum-v1")
+    env = RandomisedEnv(inner, cfg, [])
+    env.reset(seed=0)
+    applied = []
+    original = inner.step
+    inner.step = lambda a: (applied.append(float(np.asarray(a).reshape(-1)[0])), original(a))[1]
+    commands = [0.1 * (k + 1) for k in range(40)]
+    for c in commands:
+        env.step(np.array([c], dtype=np.float32))
+    gain = float(env.gain[0])
+    fresh, repeats = 0, 0
+    for t, a in enumerate(applied):
+        delayed = commands[t - 2] if t >= 2 else 0.0
+        if t > 0 and a == applied[t - 1]:
+            repeats += 1  # exactly equal: executed again as it was
+        else:  # a new execution: the action of 2 steps ago, with gain and a little noise (std 0.05 * 2 / 2)
+            fresh += 1
+            assert abs(a - np.clip(delayed * gain, -2.0, 2.0)) < 0.25, (t, a, delayed)
+    assert repeats > 8 and fresh > 8

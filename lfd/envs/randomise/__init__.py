@@ -192,12 +192,14 @@ class RandomisedEnv(gym.Wrapper):
         if not self.active:
             return action
         space = self.env.action_space
-        if a.repeat_prob and self.rng.random() < a.repeat_prob:
-            action = self.applied
-        if self.act_queue is not None:  # apply the action of `latency` steps ago
+        if self.act_queue is not None:  # the agent's action enters the pipe; the one of `latency` steps ago leaves it
             oldest = self.act_queue[0]
             self.act_queue.append(action)
             action = oldest
+        if a.repeat_prob and self.rng.random() < a.repeat_prob:
+            # sticky actions (Machado et al. 2018): the env executes last step's executed action again, as it was
+            # (its gain and noise already applied: not compounded into gain^k, noise summed over k repeats)
+            return self.applied
         if isinstance(space, gym.spaces.Box):
             action = np.asarray(action, dtype=np.float64)
             if self.gain is not None:
