@@ -142,6 +142,36 @@ def test_the_model_buffer_is_a_ring():
     assert len(buffer) == 10 and sorted(buffer.fields["obs"][:, 0].tolist()) == list(range(8, 18))
 
 
+def rows_from(start: int, n: int) -> dict:
+    return {"obs": np.arange(start, start + n, dtype=np.float32)[:, None], "next_obs": np.zeros((n, 1)),
+            "action": np.zeros((n, 1)), "reward": np.zeros(n), "terminated": np.zeros(n)}
+
+
+def test_d_model_keeps_the_epochs_of_the_current_rollout_length_only():
+    """Janner et al.'s code resizes D_model with k: at k = 1 of a 1-to-15 schedule it holds one epoch of
+    rows, not the 15 a ring sized for k = 15 would keep; rows dropped stay dropped when k grows."""
+    from types import SimpleNamespace
+
+    from lfd.loops.mbpo import model_buffer_capacity, model_buffer_rows
+
+    hopper = SimpleNamespace(rollout_batch=400, rollout_length=[20_000, 100_000, 1, 15], epoch_length=1000,
+                             rollout_every=250, model_retain_epochs=1)
+    assert model_buffer_rows(hopper, 1) == 1600 and model_buffer_capacity(hopper) == 24_000
+    buffer = ModelBuffer(100, 1, 1)
+    buffer.set_keep(10)
+    for start in range(0, 40, 8):  # five rounds of 8 rows: 0..39
+        buffer.add(rows_from(start, 8))
+    rng = np.random.default_rng(0)
+    drawn = buffer.sample(rng, 2000, "cpu").obs[:, 0].numpy()
+    assert len(buffer) == 10 and set(drawn.tolist()) == set(range(30, 40))  # the newest 10 rows only
+    buffer.set_keep(30)  # k grew: the ring keeps more from now on, but not the rows it had dropped
+    buffer.add(rows_from(40, 8))
+    assert len(buffer) == 18 and set(buffer.sample(rng, 4000, "cpu").obs[:, 0].numpy().tolist()) == set(range(30, 48))
+    for start in range(48, 160, 8):  # past the capacity: the ring wraps and the newest 30 are kept
+        buffer.add(rows_from(start, 8))
+    assert len(buffer) == 30 and set(buffer.sample(rng, 4000, "cpu").obs[:, 0].numpy().tolist()) == set(range(130, 160))
+
+
 def test_a_discriminator_learns_from_real_rows_while_sac_learns_from_model_rows():
     """reward=imitation|mix under MBPO: with real_ratio 0 SAC's batches are all model rows (reward 0 here),
     but the rows the discriminator is handed as the policy's are all real (reward 1)."""

@@ -133,18 +133,25 @@ def model_rollouts(model, act, start: torch.Tensor, steps: int, terminated_fn=No
 
 
 class ModelBuffer:
-    """D_model: a flat ring of model transitions (no episodes: rollouts are a few steps from real states)."""
+    """D_model: a flat ring of model transitions (no episodes: rollouts are a few steps from real states).
+    Of its ``capacity`` rows it keeps (samples from) the newest ``keep``, which :meth:`set_keep` changes with the
+    rollout length; a row once dropped stays dropped when ``keep`` grows again, as in MBPO's resized buffer."""
 
     def __init__(self, capacity: int, obs_dim: int, act_dim: int):
-        self.capacity = capacity
+        self.capacity = self.keep = capacity
         self.fields = {"obs": np.zeros((capacity, obs_dim), np.float32),
                        "next_obs": np.zeros((capacity, obs_dim), np.float32),
                        "action": np.zeros((capacity, act_dim), np.float32),
                        "reward": np.zeros(capacity, np.float32), "terminated": np.zeros(capacity, np.float32)}
         self.written = 0  # unwrapped: the next row is written % capacity
+        self.first_kept = 0  # unwrapped index of the oldest row kept
 
     def __len__(self) -> int:
-        return min(self.written, self.capacity)
+        return self.written - self.first_kept
+
+    def set_keep(self, rows: int) -> None:
+        self.keep = max(1, min(int(rows), self.capacity))
+        self.first_kept = max(self.first_kept, self.written - self.keep)
 
     def add(self, rows: dict) -> None:
         n = len(rows["obs"])
@@ -156,9 +163,12 @@ class ModelBuffer:
         for key, value in self.fields.items():
             value[index] = rows[key]
         self.written += n
+        self.first_kept = max(self.first_kept, self.written - self.keep)
 
     def sample(self, rng: np.random.Generator, n: int, device) -> Batch:
         index = rng.integers(0, len(self), size=n)
+        if len(self) < self.capacity:  # (a full ring: every row is kept, in any order)
+            index = (self.first_kept + index) % self.capacity
 
         def t(key):
             return torch.from_numpy(np.ascontiguousarray(self.fields[key][index])).to(device)

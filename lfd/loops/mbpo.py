@@ -35,11 +35,16 @@ def draws_per_model_row(algo, k: int) -> float:
     return drawn_per_round / max(algo.rollout_batch * k, 1)
 
 
-def model_buffer_capacity(algo) -> int:
-    """The paper's D_model size: rows of one round (rollout_batch x k_max) x rounds per epoch x epochs kept."""
-    k_max = max(int(algo.rollout_length[2]), int(algo.rollout_length[3]))
+def model_buffer_rows(algo, k: int) -> int:
+    """The paper's D_model size at rollout length k: rows of one round (rollout_batch x k) x rounds per epoch x
+    epochs kept. MBPO's code resizes D_model whenever k changes, so it always keeps model_retain_epochs epochs."""
     rounds_per_epoch = math.ceil(algo.epoch_length / algo.rollout_every)
-    return algo.rollout_batch * k_max * rounds_per_epoch * algo.model_retain_epochs
+    return algo.rollout_batch * k * rounds_per_epoch * algo.model_retain_epochs
+
+
+def model_buffer_capacity(algo) -> int:
+    """The rows D_model allocates: its size at the longest rollouts of the schedule."""
+    return model_buffer_rows(algo, max(int(algo.rollout_length[2]), int(algo.rollout_length[3])))
 
 
 class MBPOLoop(OffPolicyLoop):
@@ -60,7 +65,7 @@ class MBPOLoop(OffPolicyLoop):
         reward = (f"model rows: {model_reward}" if self.reward is None else
                   f"reward={self.cfg.reward.name}'s terms on every batch, the task's for model rows: {model_reward}")
         log.info("mbpo: %s, rolled out TS1; rollouts terminate by %s; reward: %s; "
-                 "D_model holds %d rows; SAC draws each model row about %.3g times (k=%d%s; the paper: 6-12 at k=1)",
+                 "D_model holds up to %d rows; SAC draws each model row about %.3g times (k=%d%s; the paper: 6-12 at k=1)",
                  model.describe().split(",")[0] + f", {model.elite_count} elites", termination, reward,
                  model_buffer.capacity, draws_per_model_row(self.algo, k_min), k_min,
                  "" if k_max == k_min else f", %.3g at k=%d" % (draws_per_model_row(self.algo, k_max), k_max))
@@ -106,6 +111,9 @@ class MBPOLoop(OffPolicyLoop):
         if self.counters.step < self.next_rollout or not self.model.fitted:
             return
         self.rollout_k = rollout_length(self.algo.rollout_length, self.counters.step)
+        # D_model keeps model_retain_epochs epochs of rollouts of the current length: at k = 1 of a 1-to-15
+        # schedule, the k_max-sized ring would hold 15 epochs of rows from older models and policies
+        self.model_buffer.set_keep(model_buffer_rows(self.algo, self.rollout_k))
         rows, envs = self.storage.sample_rows(self.rng, self.algo.rollout_batch)
         start = torch.from_numpy(self.storage.fields["obs"][rows % self.storage.rows, envs].reshape(len(rows), -1))
 
