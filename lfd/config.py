@@ -396,7 +396,7 @@ class PETSConfig:
     smoothing: float = 0.0
     particles: int = 20  # samples of the model's randomness per candidate (PETS: 20; dynamics=mlp: use 1)
     # What the plan maximises. auto: the env's reward where lfd computes it from (s, a, s') -- Pendulum-v1:
-    # -(angle^2 + 0.1 theta_dot^2 + 0.001 u^2) at s; InvertedPendulum-v4/v5: +1 for every step whose s'
+    # -(angle^2 + 0.1 theta_dot^2 + 0.001 u^2) at s; InvertedPendulum-v5: +1 for every step whose s'
     # is finite with |pole angle| <= 0.2 rad, up to the first that is not (the env ends there); Reacher-v5:
     # -w_dist ||fingertip - target|| - w_ctrl ||a||^2 at s' (the env's weights) -- else the model's
     # learned reward head | known: that reward (an error where lfd has none) | learned.

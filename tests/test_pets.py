@@ -262,6 +262,21 @@ def test_icem_noise_is_coloured_and_its_elites_are_kept_into_the_next_step():
     torch.testing.assert_close(carried[:, :-1], kept[:, 1:])
 
 
+def test_icem_acts_with_its_best_sample_and_pets_warm_starts_from_the_shifted_mean():
+    """Pinneri et al. (2020), Algorithm 1: the best elite is executed, the distribution's mean is shifted on."""
+    from lfd.algos.pets import PETS
+
+    torch.manual_seed(0)
+    shooting = ICEM(planner_cfg("icem", population=40, elites=5, iterations=2), -torch.ones(1), torch.ones(1))
+    agent = SimpleNamespace(shooting=shooting, cfg=SimpleNamespace(horizon=4), last_plan=None,
+                            returns=lambda x, plans: -((plans - 0.3) ** 2).sum((1, 2)))
+    agent.warm_start = lambda: PETS.warm_start(agent)
+    action = PETS.plan(agent, np.zeros(1))
+    assert not torch.allclose(shooting.search_mean[0].double(), torch.as_tensor(action))  # acted: the best sample
+    torch.testing.assert_close(agent.last_plan, shooting.search_mean)  # kept for the warm start: the mean
+    torch.testing.assert_close(PETS.warm_start(agent), torch.cat([shooting.search_mean[1:], shooting.search_mean[-1:]]))
+
+
 # ------------------------------------------------------------------------------- through the CLI
 def test_pets_learns_pendulum_in_a_few_hundred_steps(lfd):
     result = lfd("train", "algo=pets", "env=pendulum", "trainer.total_steps=600", "algo.random_steps=200",

@@ -89,7 +89,8 @@ class PETS(LearnsModel, Planner):
     def plan(self, x: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             plan, metrics = self.shooting.optimise(lambda plans: self.returns(x, plans), self.warm_start())
-        self.last_plan = plan
+        searched = self.shooting.search_mean
+        self.last_plan = plan if searched is None else searched
         self.metrics = dict(metrics)
         return plan[0].double().numpy()
 

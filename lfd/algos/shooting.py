@@ -10,13 +10,14 @@ metrics of the search.
   with Model-Free Fine-Tuning"): ``population`` uniform sequences, the best one.
 - ``cem``: the cross-entropy method as PETS uses it (Chua et al. 2018; Botev et al. 2013): sample from
   a diagonal Gaussian, refit it to the ``elites`` best, smoothed by ``alpha`` (the weight kept of the
-  old mean and std), for ``iterations`` rounds; act with the final mean. Samples are clipped to the
+  old mean and variance), for ``iterations`` rounds; act with the final mean. Samples are clipped to the
   bounds (PETS' code truncates the Gaussian instead; clipping keeps every sample at the same cost).
 - ``icem``: improved CEM (Pinneri et al. 2020, "Sample-efficient Cross-Entropy Method for Real-time
   Planning"): temporally correlated (coloured, power spectrum 1/f^beta) noise, a population that
   shrinks by ``population_decay`` each iteration, a ``keep_fraction`` of the elites carried into the
   next iteration (and, shifted one step, into the next env step's first), the mean itself added to the
-  last iteration's samples, and the best sequence ever seen as the plan.
+  last iteration's samples, and the best sequence ever seen as the plan; the next env step starts from the
+  shifted mean, not from that plan.
 - ``mppi``: model-predictive path integral control (Williams, Aldrich & Theodorou 2017, "Information
   Theoretic MPC for Model-Based Reinforcement Learning"), in the form mbrl-lib gives PETS: ``population``
   Gaussian perturbations (std ``noise_std`` times the action half-range) around the warm-started mean,
@@ -62,11 +63,15 @@ def coloured_noise(beta: float, shape: tuple, generator: torch.Generator | None 
 
 
 class Shooting:
-    """The seam: ``optimise(objective, mean) -> (plan (T, m), metrics)``; ``reset()`` at episode ends."""
+    """The seam: ``optimise(objective, mean) -> (plan (T, m), metrics)``; ``reset()`` at episode ends.
+    After a search, ``search_mean`` is what the next env step's warm start shifts: the sampling distribution's
+    mean (iCEM acts with its best sample but shifts the mean, Pinneri et al. 2020, Algorithm 1), or None to
+    shift the plan acted with."""
 
     def __init__(self, cfg, low: torch.Tensor, high: torch.Tensor, generator: torch.Generator | None = None):
         self.cfg, self.low, self.high, self.generator = cfg, low, high, generator
         self.init_std = (high - low) / 4.0  # PETS' initial variance (ub - lb)^2 / 16
+        self.search_mean: torch.Tensor | None = None
 
     def reset(self) -> None:
         pass
@@ -98,7 +103,8 @@ class CEM(Shooting):
             returns = objective(plans)
             elites = plans[torch.topk(returns, cfg.elites).indices]
             mean = cfg.alpha * mean + (1 - cfg.alpha) * elites.mean(0)
-            std = cfg.alpha * std + (1 - cfg.alpha) * elites.std(0, unbiased=False)
+            # PETS smooths the variance, not the standard deviation
+            std = torch.sqrt(cfg.alpha * std ** 2 + (1 - cfg.alpha) * elites.var(0, unbiased=False))
             best_return = max(best_return, float(returns.max()))
         return mean, {"plan_return": best_return}
 
@@ -138,6 +144,7 @@ class ICEM(Shooting):
             std = cfg.alpha * std + (1 - cfg.alpha) * elites.std(0, unbiased=False)
             carried = elites[:keep] if keep else None
         self.kept = elites[:keep] if keep else None
+        self.search_mean = mean  # shifted into the next step's search; the best sample is only acted with
         return best_plan, {"plan_return": best_return}
 
     def _shifted_kept(self, keep: int):

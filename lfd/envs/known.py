@@ -28,7 +28,7 @@ def pendulum_reward(states: torch.Tensor, plans: torch.Tensor) -> torch.Tensor:
 
 
 def inverted_pendulum_reward(states: torch.Tensor, plans: torch.Tensor) -> torch.Tensor:
-    """InvertedPendulum-v4/v5's reward: 1 for a step whose s' is healthy (all finite, |pole angle| =
+    """InvertedPendulum-v5's reward: 1 for a step whose s' is healthy (all finite, |pole angle| =
     |obs[1]| <= 0.2), 0 for the one that is not, where the env terminates; so a particle earns 1 per
     step up to its first unhealthy state and nothing after it (the episode would have ended)."""
     return torch.cumprod(inverted_pendulum_healthy(states[..., 1:, :]).float(), dim=-1)
@@ -54,7 +54,7 @@ HEALTHY = ("InvertedPendulum's healthy reward (+1 per step while |angle| <= 0.2 
 KNOWN_REWARDS = {
     "Pendulum-v1": lambda kwargs: (pendulum_reward, "Pendulum-v1's reward -(theta^2 + 0.1 theta_dot^2 + 0.001 u^2)"),
     "InvertedPendulum-v5": lambda kwargs: (inverted_pendulum_reward, HEALTHY),
-    "InvertedPendulum-v4": lambda kwargs: (inverted_pendulum_reward, HEALTHY),
+    # (not InvertedPendulum-v4: it pays 1 on its terminating step too; its reward is learned)
     "Reacher-v5": reacher_reward,
 }
 
