@@ -78,6 +78,34 @@ def test_demo_resets_start_episodes_from_recorded_states(reach_demos):
     np.testing.assert_array_equal(envs.envs[1].unwrapped.goal, out["desired_goal"][1])
 
 
+def test_a_demo_state_reset_restarts_the_randomisation_wrappers_memory_and_tests_no_adr_boundary(reach_demos):
+    """Observation latency shows the restored state (not the discarded reset's), observe=true appends the
+    factors to it, and an ADR episode started from a demo state reports to no boundary buffer."""
+    from dataclasses import replace
+
+    from lfd.config import ObservationNoiseConfig, RandomisationConfig
+    from lfd.envs.randomise import RandomisedEnv
+    from lfd.envs.randomise.dynamics import parse_params
+    from lfd.loops.demo_resets import DemoResets
+
+    demos, _ = reach_demos
+    cfg = replace(RandomisationConfig(name="observation"), observe=True,
+                  observation=ObservationNoiseConfig(latency=2))
+    params = parse_params({"gripper_mass": {"field": "body_mass", "names": ["robot0:r_gripper_finger_link"],
+                                            "range": [1.0, 1.0]}})
+    envs = gym.vector.SyncVectorEnv([lambda: RandomisedEnv(gym.make("FetchReach-v4"), cfg, params)] * 2)
+    obs, _ = envs.reset(seed=0)
+    wrapper = envs.envs[1]
+    wrapper.pin = (0, 1)  # as if ADR had pinned this episode to a boundary
+    out = DemoResets(demos, prob=1.0, rng=np.random.default_rng(0)).apply(
+        envs, {k: v.copy() for k, v in obs.items()}, np.array([False, True]))
+    restored = wrapper.unwrapped._get_obs()["observation"]
+    np.testing.assert_allclose(out["observation"][1], np.concatenate([restored, [1.0]]), rtol=1e-6)  # + the factor
+    assert wrapper.pin is None
+    step = envs.step(np.zeros((2, 4)))[0]  # latency 2: the first steps still show the restored state
+    np.testing.assert_allclose(step["observation"][1][:-1], restored, rtol=1e-6)
+
+
 def test_td3_her_demos_through_the_cli_logs_each_component(lfd, reach_demos):
     result = lfd("train", "algo=td3_her_demos", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "preset=smoke",
                  "algo.demo_reset_prob=0.5")

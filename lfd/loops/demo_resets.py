@@ -13,6 +13,19 @@ from lfd.envs.sim_state import has_states, restore_sim_state
 from lfd.errors import LfdError
 
 
+def randomised_env(env):
+    """The env's RandomisedEnv wrapper (any randomisation, dynamics or not), or None."""
+    import gymnasium as gym
+
+    from lfd.envs.randomise import RandomisedEnv
+
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, RandomisedEnv):
+            return env
+        env = env.env
+    return None
+
+
 class DemoResets:
     """Start a fraction of training episodes from a state of a demonstration (Nair et al. 2018).
 
@@ -42,6 +55,8 @@ class DemoResets:
             if self.demos.raw_obs is not None:  # the goal: where this demonstration ended up
                 state["goal"] = self.demos.raw_obs["achieved_goal"][self.state_starts[e] + length]
             obs = restore_sim_state(envs.envs[i], state, elapsed_steps=0)
+            if (randomised := randomised_env(envs.envs[i])) is not None:  # its perturbations restart from here
+                obs = randomised.restart_from(obs)
             if self.demos.pixels:  # (pixel demos load only into pixel envs) the restored state's frames and vector
                 obs, state_vector = envs.envs[i].get_wrapper_attr("restart_from")(obs)
                 if info is not None and "state" in info:

@@ -144,6 +144,28 @@ class RandomisedEnv(gym.Wrapper):
                           if self.pin is not None else {})})
         return self._observe(obs), info
 
+    def restart_from(self, obs):
+        """The episode restarts at a restored state (a demo-state reset) whose raw observation is ``obs``: the
+        latency and dropped-frame memories start from it, not from the discarded reset's, and the observation
+        the agent gets is perturbed (and extended with the factors) as every other. The episode's noise bias and
+        gain stay; it no longer tests an ADR boundary (a start part-way through a demo is easier than the
+        boundary's episodes, and its parameters may be the demo's), so it reports to no buffer."""
+        o = self.cfg.observation
+        self.pin = None
+        self.ep_return, self.last_good, self.seen = 0.0, obs, obs
+        if self.obs_queue is not None:
+            self.obs_queue = deque([obs] * (o.latency + 1), maxlen=o.latency + 1)
+        zero = self._zero_action()
+        if self.act_queue is not None:
+            self.act_queue = deque([zero] * len(self.act_queue), maxlen=len(self.act_queue))
+        self.applied = zero
+        return self._observe(obs)
+
+    def _zero_action(self):
+        """What the latency pipe and a first sticky step execute before the agent's first action: zeros, or action 0."""
+        space = self.env.action_space
+        return np.zeros(space.shape, dtype=space.dtype) if isinstance(space, gym.spaces.Box) else 0
+
     def _reset_signals(self, obs) -> None:
         o, a = self.cfg.observation, self.cfg.action
         shape = np.shape(obs["observation"] if isinstance(obs, dict) else obs)
@@ -153,9 +175,9 @@ class RandomisedEnv(gym.Wrapper):
         space = self.env.action_space
         if isinstance(space, gym.spaces.Box):
             self.gain = self.rng.uniform(1 - a.gain_error, 1 + a.gain_error, space.shape) if self.active and a.gain_error else None
-            zero = np.zeros(space.shape, dtype=space.dtype)
         else:
-            self.gain, zero = None, 0
+            self.gain = None
+        zero = self._zero_action()
         self.act_queue = deque([zero] * a.latency, maxlen=a.latency) if self.active and a.latency else None
         self.applied = zero
 
