@@ -215,6 +215,7 @@ def test_a_dataset_without_frames_is_one_line(lfd, tmp_path):
     (["reward.video=NPY", "reward.width=24"], "the demo video's frames are 32x32, the agent's 24x32"),
     ([], "reward=video imitates a demo video: give reward.video="),
     (["reward.video=NPY", "reward.form=sparse"], "unknown reward.form 'sparse'; valid: checkpoint, dense"),
+    (["reward.video=NPY", "algo.demo_reset_prob=0.5"], "starts at the video's beginning: use algo.demo_reset_prob=0"),
 ])
 def test_bad_video_settings_are_one_line_errors(lfd, reacher_npy, overrides, message):
     overrides = [o.replace("NPY", str(reacher_npy)) for o in overrides]
@@ -264,3 +265,24 @@ def test_the_embedding_is_deterministic_from_the_seed():
     for term in terms:
         term.ensure_trained()
     assert torch.equal(terms[0].demo_emb, terms[1].demo_emb) and not torch.equal(terms[0].demo_emb, terms[2].demo_emb)
+
+
+def test_every_env_step_advances_the_video_reward_a_step_that_blew_up_too(lfd, tmp_path, monkeypatch):
+    """A randomised sample that blows the simulator up keeps its step out of replay, but the video's progress
+    must still move on (and reset at the episode's end), or the next episode starts at the old one's place."""
+    from lfd.rewards.mix import RewardMix
+
+    path = tmp_path / "pendulum.npy"
+    np.save(path, random_frames("InvertedPendulum-v5", 30, seed=3))
+    calls = []
+    original = RewardMix.collect
+    monkeypatch.setattr(RewardMix, "collect", lambda self, *a: (calls.append(a[2].copy()), original(self, *a))[1])
+    result = lfd("train", "algo=sac", "env=inverted_pendulum", "reward=video", f"reward.video={path}",
+                 "randomisation=dynamics", "randomisation.params.body_mass=[1e-9,1e-9]", "trainer.total_steps=120",
+                 "algo.learning_starts=100", "algo.batch_size=16", "trainer.log_every=120",
+                 *[f for f in FAST if not f.startswith("trainer.log_every")])
+    assert result.code == 0, result.err
+    unstable = [m["train/unstable_episodes"] for m in read_jsonl(result.run_dir / "metrics.jsonl")
+                if "train/unstable_episodes" in m]
+    assert unstable and unstable[-1] > 0  # the tiny masses blew up
+    assert len(calls) == 120  # every env step, the unstable ones included

@@ -118,6 +118,10 @@ class OffPolicyLoop(EnvLoop):
             self.unstable_episodes += int(unstable.sum())
             for i in np.flatnonzero(done):
                 self.storage._end_episode(i)
+            if self.reward is not None:  # still advanced: per-env progress (reward=video's place along the video)
+                # and memories (episodic) must move on with every env and reset where an episode ended
+                self.reward.collect(final_obs, info, done)
+                self.reward.observe(policy_input(obs), unit_action, policy_input(final_obs), terminated, done)
         else:
             row = self._transition(obs, unit_action, reward, final_obs, terminated)
             if self.keeps_state:  # the final state where an episode ended, as final_obs

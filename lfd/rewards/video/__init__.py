@@ -25,6 +25,9 @@ def check_video_config(cfg) -> None:
     if getattr(cfg.algo, "demo_share", 0) > 0 or getattr(cfg.algo, "bc_weight", 0) > 0:
         raise LfdError("reward=video scores transitions by the agent's own frames; demo rows in replay batches have "
                        "none: use algo.demo_share=0 algo.bc_weight=0")
+    if getattr(cfg.algo, "demo_reset_prob", 0) > 0:
+        raise LfdError("reward=video pays the agent's progress along the video from the episode's start; an episode "
+                       "restored part-way through a demo starts at the video's beginning: use algo.demo_reset_prob=0")
 
 
 def agent_frame_size(cfg, video_shape: tuple) -> tuple[int, int]:
