@@ -11,11 +11,11 @@ x = clip((s - mu) / sigma, -c, c) (running statistics of visited states, updated
 
     r_int(s, a, s') = || f(phi(x), a) - phi(x') ||^2 / 2      (no gradient)
 
-Discrete actions enter f one-hot. The features learn only what the inverse model needs (what the
-agent's action changes), so noise the agent cannot affect does not look novel. The forward loss's
-target phi(x') is detached (stop-gradient, as in Burda et al.'s large-scale study of curiosity), so
-the forward loss cannot shrink itself by collapsing the features; phi(x) as f's input does receive
-its gradient. Normalising the bonus by its return's std is done by :class:`IntrinsicTerm`.
+Discrete actions enter f one-hot. The features are shaped mainly by the inverse model (what the
+agent's action changes), so noise the agent cannot affect should not look novel. The forward loss's
+target phi(x') is detached (stop-gradient), so the forward loss cannot shrink itself by collapsing
+the features; phi(x) as f's input does receive the forward loss's gradient (weight beta), as in the
+paper's loss, so the features are not trained by the inverse loss alone. Normalising the bonus by its return's std is done by :class:`IntrinsicTerm`.
 """
 
 from __future__ import annotations
