@@ -104,6 +104,25 @@ def test_termination_is_known_for_inverted_pendulum_and_hopper_and_none_elsewher
     assert termination_for("auto", "Hopper-v5")[0](healthy_hopper).tolist() == [False, True, True]
 
 
+def test_hoppers_termination_follows_the_kwargs_the_env_was_made_with():
+    import gymnasium as gym
+
+    assert termination_for("auto", "Hopper-v5", {"terminate_when_unhealthy": False})[0] is None
+    wide = termination_for("auto", "Hopper-v5", {"healthy_angle_range": [-0.5, 0.5]})[0]
+    tilted = torch.tensor([[1.25, 0.3] + [0.0] * 9])
+    assert wide(tilted).tolist() == [False] and termination_for("auto", "Hopper-v5")[0](tilted).tolist() == [True]
+    # with x in the observation, the termination agrees with the env's own on the states it visits
+    kwargs = {"exclude_current_positions_from_observation": False}
+    done_fn = termination_for("auto", "Hopper-v5", kwargs)[0]
+    env = gym.make("Hopper-v5", **kwargs)
+    env.reset(seed=0)
+    for _ in range(200):
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert done_fn(torch.as_tensor(obs, dtype=torch.float32)[None]).item() == terminated
+        if terminated or truncated:
+            env.reset()
+
+
 def test_rollout_length_follows_the_linear_schedule():
     schedule = [20_000, 100_000, 1, 15]
     assert [rollout_length(schedule, s) for s in (0, 20_000, 60_000, 100_000, 500_000)] == [1, 1, 8, 15, 15]

@@ -36,12 +36,16 @@ from lfd.errors import LfdError, one_of
 TERMINATION_MODES = ("auto", "none")
 
 
-def termination_for(mode: str, env_id: str):
-    """The rollouts' termination function (None: rows never terminate) and what it is, for the log."""
+def termination_for(mode: str, env_id: str, env_kwargs: dict | None = None):
+    """The rollouts' termination function (None: rows never terminate) and what it is, for the log; for an
+    env made with ``env_kwargs`` (Hopper's healthy ranges and terminate_when_unhealthy)."""
     if mode not in TERMINATION_MODES:
         raise one_of("algo.termination", mode, TERMINATION_MODES)
     if mode == "auto" and env_id in TERMINATIONS:
-        return TERMINATIONS[env_id], f"{env_id}'s own termination (from s')"
+        done = TERMINATIONS[env_id](dict(env_kwargs or {}))
+        if done is None:
+            return None, f"none ({env_id} made with terminate_when_unhealthy=False never terminates)"
+        return done, f"{env_id}'s own termination (from s')"
     return None, "none (rollouts run k steps)"
 
 

@@ -72,16 +72,31 @@ def inverted_pendulum_done(next_obs: torch.Tensor) -> torch.Tensor:
     return ~inverted_pendulum_healthy(next_obs)
 
 
-def hopper_done(next_obs: torch.Tensor) -> torch.Tensor:
-    """Hopper-v4/v5 (positions after x in the observation): healthy while z = obs[0] > 0.7, the torso
-    angle obs[1] is in (-0.2, 0.2) and obs[1:] (the rest of qpos and qvel) is inside (-100, 100)."""
-    z, angle, rest = next_obs[:, 0], next_obs[:, 1], next_obs[:, 1:]
-    healthy = (torch.isfinite(next_obs).all(-1) & (z > 0.7) & (angle.abs() < 0.2)
-               & ((rest > -100) & (rest < 100)).all(-1))
-    return ~healthy
+def hopper_termination(env_kwargs: dict | None = None):
+    """Hopper-v4/v5's termination for an env made with ``env_kwargs`` (gymnasium's defaults: healthy while
+    z > 0.7, the torso angle in (-0.2, 0.2) and the rest of qpos and qvel inside (-100, 100)), read from the
+    observation, whose positions start after x unless exclude_current_positions_from_observation=False; None
+    with terminate_when_unhealthy=False (the env never terminates)."""
+    kw = env_kwargs or {}
+    if not kw.get("terminate_when_unhealthy", True):
+        return None
+    z_low, z_high = kw.get("healthy_z_range", (0.7, float("inf")))
+    a_low, a_high = kw.get("healthy_angle_range", (-0.2, 0.2))
+    s_low, s_high = kw.get("healthy_state_range", (-100.0, 100.0))
+    skip = 0 if kw.get("exclude_current_positions_from_observation", True) else 1  # x leads the observation
+
+    def hopper_done(next_obs: torch.Tensor) -> torch.Tensor:
+        obs = next_obs[:, skip:]
+        z, angle, rest = obs[:, 0], obs[:, 1], obs[:, 1:]
+        healthy = (torch.isfinite(next_obs).all(-1) & (z > z_low) & (z < z_high) & (angle > a_low) & (angle < a_high)
+                   & ((rest > s_low) & (rest < s_high)).all(-1))
+        return ~healthy
+
+    return hopper_done
 
 
-TERMINATIONS = {  # env id -> terminated(s' (R, n)) -> (R,) bool, where lfd knows it from the observation
-    "InvertedPendulum-v5": inverted_pendulum_done, "InvertedPendulum-v4": inverted_pendulum_done,
-    "Hopper-v5": hopper_done, "Hopper-v4": hopper_done,
+# env id -> (env kwargs -> terminated(s' (R, n)) -> (R,) bool, or None), where lfd knows it from the observation
+TERMINATIONS = {
+    "InvertedPendulum-v5": lambda kwargs: inverted_pendulum_done, "InvertedPendulum-v4": lambda kwargs: inverted_pendulum_done,
+    "Hopper-v5": hopper_termination, "Hopper-v4": hopper_termination,
 }

@@ -51,7 +51,7 @@ class MBPOLoop(OffPolicyLoop):
     def __init__(self, *args, model, model_buffer: ModelBuffer, **kwargs):
         super().__init__(*args, **kwargs)
         self.model, self.model_buffer = model, model_buffer
-        self.terminated_fn, termination = termination_for(self.algo.termination, model.env_id)
+        self.terminated_fn, termination = termination_for(self.algo.termination, model.env_id, model.env_kwargs)
         self.reward_fn, model_reward = reward_for(self.algo.reward, model.env_id, model.env_kwargs,
                                                   model.action_low, model.action_high)
         # a known reward: the fits are judged on the state alone (InvertedPendulum's 0 at a termination, which

@@ -46,7 +46,7 @@ def main() -> None:
         raise SystemExit(f"{run}: needs an algo=mbpo run whose checkpoint holds its replay")
     model = build_dynamics(cfg.dynamics, gym.make(cfg.env.id, **dict(cfg.env.kwargs)))
     model.load_state_dict(state["model"])
-    done_fn, _ = termination_for(cfg.algo.termination, model.env_id)
+    done_fn, _ = termination_for(cfg.algo.termination, model.env_id, model.env_kwargs)
     n = min(int(args.get("rows", 3000)), replay["obs"].shape[0])
     obs, action, next_obs = (replay[k][:n, 0].float() for k in ("obs", "action", "next_obs"))
     reward, terminated = replay["reward"][:n, 0].float(), replay["terminated"][:n, 0].float()
