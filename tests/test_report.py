@@ -132,3 +132,17 @@ def test_runs_with_the_same_overrides_but_different_configs_are_noted(tmp_path):
     assert [r["group"] for r in report["rows"]] == ["algo=sac env=pendulum"]
     assert any("mixes runs" in n and "algo.alpha_lr" in n for n in report["notes"])
     assert not any("mixes" in n for n in build_report([tmp_path], group_by=["algo"])["notes"])
+
+
+def test_group_by_never_pools_the_returns_of_two_envs(tmp_path):
+    """group_by=algo over Pendulum and CartPole runs: one row per env (their return scales differ), each
+    normalised by its own env."""
+    cartpole = {"name": "cartpole", "id": "CartPole-v1"}
+    fake_run(tmp_path, "a", cfg(SAC), -150.0)
+    fake_run(tmp_path, "b", cfg(SAC, seed=1), -160.0)
+    fake_run(tmp_path, "c", {"algo": SAC, "env": cartpole, "seed": 0}, 490.0)
+    rows = {r["group"]: r for r in build_report([tmp_path], group_by=["algo"])["rows"]}
+    assert set(rows) == {"algo=sac env.id=Pendulum-v1", "algo=sac env.id=CartPole-v1"}
+    assert rows["algo=sac env.id=Pendulum-v1"]["runs"] == 2 and rows["algo=sac env.id=CartPole-v1"]["iqm"] == 490.0
+    assert rows["algo=sac env.id=CartPole-v1"]["env_id"] == "CartPole-v1"
+    assert labels([tmp_path / "a", tmp_path / "b"], group_by=["algo"]) == {"algo=sac": 2}  # one env: as before

@@ -256,6 +256,14 @@ def group_runs(runs: list[RunRecord], group_by: list[str] | None = None) -> dict
     for run, f, label in zip(runs, flat, labels):
         label = label or f"algo={f.get('algo.name')} env={f.get('env.name')}"  # nothing differs
         groups.setdefault(label, []).append(run)
+    if group_by:  # returns of different envs never pool (their scales differ): a group_by group splits by env
+        split: dict[str, list[RunRecord]] = {}
+        for label, members in groups.items():
+            ids = {m.config.get("env", {}).get("id") for m in members}
+            for m in members:
+                env_id = m.config.get("env", {}).get("id")
+                split.setdefault(label if len(ids) == 1 else f"{label} env.id={env_id}", []).append(m)
+        groups = split
     return groups
 
 
