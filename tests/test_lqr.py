@@ -95,6 +95,23 @@ def test_linearised_env_step_matches_finite_differences_of_the_real_step(env_id,
     assert np.abs(b).max() > 1e-3  # the action moves the state: not a trivially zero comparison
 
 
+@pytest.mark.parametrize("integrator", [None, mujoco.mjtIntegrator.mjINT_EULER])
+def test_a_control_at_its_bound_is_differenced_one_sided_by_both_routes(integrator):
+    """At u = high a centred difference would clip u + eps back to u and halve B's column; both routes agree
+    with the one-sided derivative inside the bounds, as mjd_transitionFD gives at ctrl limits."""
+    env = gym.make("InvertedPendulum-v5")
+    env.reset(seed=3)
+    if integrator is not None:
+        env.unwrapped.model.opt.integrator = integrator
+    dynamics = build_dynamics(TRUE, env)
+    x = dynamics.read_state(env, None)
+    for u in (dynamics.action_high, dynamics.action_low):
+        _, b = dynamics.linearise(x, u)
+        inside = u - 1e-6 * np.sign(u)  # one step inside the bound: the derivative there
+        one_sided = (real_env_step(env, dynamics, x, u) - real_env_step(env, dynamics, x, inside)) / (u - inside)
+        np.testing.assert_allclose(b[:, 0], one_sided, rtol=1e-4, atol=1e-7)
+
+
 def test_unknown_dynamics_and_setpoint_sizes_are_refused_with_one_line():
     from lfd.errors import LfdError
 

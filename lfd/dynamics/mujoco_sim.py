@@ -7,7 +7,8 @@ randomised model's current parameters are the ones it plans with). The planning 
 x = (qpos, qvel, act) of size nq + nv + na; its tangent space (MuJoCo's 2 nv + na) is the same
 coordinates for hinge and slide joints.
 
-Jacobians, in MuJoCo's tangent space, by one of two routes that give the same matrices:
+Jacobians, in MuJoCo's tangent space, by one of two routes that give the same matrices (one-sided in the
+feasible direction for a control at its bound, in both):
 
 - ``mujoco.mjd_transitionFD`` where the model's integrator allows it (Euler, implicit,
   implicitfast: HalfCheetah, Pusher). It linearises one ``mj_step``; the env step chains the
@@ -146,14 +147,24 @@ class MujocoDynamics(Dynamics):
             return self.step(self._perturbed(x, dx), u + du)
 
         n, m = self.tangent_size, self.action_size
-        base = None if centred else step_from(np.zeros(n), np.zeros(m))
+        low, high = np.broadcast_to(self.action_low, (m,)), np.broadcast_to(self.action_high, (m,))
+        base = None
         columns = []
         for i in range(n + m):  # one column of [A B] per tangent direction and per action
             delta = np.zeros(n + m)
             delta[i] = eps
-            plus = step_from(delta[:n], delta[n:])
-            minus = step_from(-delta[:n], -delta[n:]) if centred else base
-            columns.append(self.difference(plus, minus) / (2 * eps if centred else eps))
+            # an action at its bound: one-sided, inside the bounds, as mjd_transitionFD does at ctrl limits (a
+            # centred difference would clip u + eps back to u and halve that column of B)
+            up = i < n or u[i - n] + eps <= high[i - n]
+            down = i < n or u[i - n] - eps >= low[i - n]
+            if centred and up and down:
+                plus, minus, width = step_from(delta[:n], delta[n:]), step_from(-delta[:n], -delta[n:]), 2 * eps
+            else:
+                if base is None:
+                    base = step_from(np.zeros(n), np.zeros(m))
+                plus, minus, width = (step_from(delta[:n], delta[n:]), base, eps) if up else \
+                    (base, step_from(-delta[:n], -delta[n:]), eps)
+            columns.append(self.difference(plus, minus) / width)
         jac = np.stack(columns, axis=1)
         return jac[:, :n], jac[:, n:]
 
