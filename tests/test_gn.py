@@ -57,6 +57,22 @@ def test_the_torch_kinematics_are_mujocos(env_id, kwargs):
     np.testing.assert_allclose(graph.integrate(q, v, delta)[0][0].numpy(), moved, atol=1e-9)
 
 
+def test_where_the_body_stands_on_the_floor_is_no_node_feature():
+    """HalfCheetah moved 5 m along x: every node's features (the world node's too) are the same."""
+    env = gym.make("HalfCheetah-v5")
+    env.reset(seed=0)
+    m, d = env.unwrapped.model, env.unwrapped.data
+    graph = MujocoGraph(m, env.unwrapped.frame_skip)
+    q, v = torch.tensor(d.qpos)[None], torch.tensor(d.qvel)[None]
+    moved = q.clone()
+    moved[0, 0] += 5.0  # rootx
+    ctrl = torch.zeros(1, m.nu)
+    nodes, _, globals_ = graph.features(q, v, ctrl)
+    moved_nodes, _, moved_globals = graph.features(moved, v, ctrl)
+    torch.testing.assert_close(moved_nodes, nodes, rtol=0, atol=1e-5)
+    torch.testing.assert_close(moved_globals, globals_)
+
+
 def test_on_held_out_data_the_gn_predicts_the_cart_and_pole_far_better_than_no_motion():
     env = gym.make("InvertedPendulum-v5")  # world, cart (slide), pole (hinge): a 2-body chain
     model = gn_model(env, epochs=25, patience=25)

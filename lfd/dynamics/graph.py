@@ -217,8 +217,11 @@ class MujocoGraph:
         the system that differ in mass, e.g. under dynamics randomisation)."""
         rows = qpos.shape[0]
         xpos, xquat, lin, ang = self.kinematics(qpos.double(), qvel.double())
-        centre = xpos[:, 1:, :2].mean(1, keepdim=True) if self.nbody > 1 else 0.0
-        xpos = torch.cat([xpos[..., :2] - centre, xpos[..., 2:]], -1)
+        # the bodies' xy relative to their mean: where the system stands on the floor says nothing of how it moves;
+        # the world body stays at 0 (centred too, it would carry -mean: the absolute position, back again)
+        if self.nbody > 1:
+            xy = torch.cat([xpos[:, :1, :2], xpos[:, 1:, :2] - xpos[:, 1:, :2].mean(1, keepdim=True)], 1)
+            xpos = torch.cat([xy, xpos[..., 2:]], -1)
         static = self.static_nodes.expand(rows, -1, -1)
         if body_mass is not None:
             static = torch.cat([body_mass.float()[..., None], static[..., 1:]], -1)
