@@ -242,6 +242,19 @@ def test_pixel_observations_give_the_agent_frames_and_a_size_mismatch_is_one_lin
     assert wrong.code == 2 and "the agent's 24x24 (env.pixels.width/height)" in wrong.err, wrong.err
 
 
+def test_the_video_reward_reads_the_frames_of_a_dict_pixel_observation(lfd, tmp_path):
+    """env.pixels.proprio=true (and Fetch from pixels) observe {observation: frames, ...}: the reward reads the
+    frames (before: an IndexError traceback on the dict)."""
+    path = tmp_path / "pendulum.npy"
+    np.save(path, random_frames("InvertedPendulum-v5", 20))
+    result = lfd("train", "algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.width=32",
+                 "env.pixels.height=32", "env.pixels.proprio=true", "reward=video", f"reward.video={path}",
+                 "algo.batch_size=16", "trainer.total_steps=200", "algo.learning_starts=100", *FAST)
+    assert result.code == 0, result.err
+    rows = [m for m in read_jsonl(result.run_dir / "metrics.jsonl") if "train/reward/imitation" in m]
+    assert rows and rows[-1]["train/reward/imitation"] >= 0.0
+
+
 def test_demos_collect_video_on_a_mujoco_env_and_info_shows_the_frames(lfd, tmp_path):
     collected = lfd("demos", "collect", "env=reacher", "expert=random", "episodes=1", "video=true", "frames.width=16",
                     "frames.height=16", "dataset=reacher/video-v0")

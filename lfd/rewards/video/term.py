@@ -126,8 +126,9 @@ class VideoTerm:
     # ------------------------------------------------------------------------------ collect
     def agent_frames(self, next_obs, info: dict, done: np.ndarray) -> torch.Tensor:
         """The frames (N, C, H, W) of the observations each env's step reached (the final ones where episodes ended)."""
-        if self.pixel_channels:
-            frames = np.asarray(next_obs)[:, -self.pixel_channels:]
+        if self.pixel_channels:  # the newest frame of each stack (goal envs and proprio: the dict's frames)
+            stacks = next_obs["observation"] if isinstance(next_obs, dict) else next_obs
+            frames = np.asarray(stacks)[:, -self.pixel_channels:]
         else:
             if FRAME_KEY not in info:
                 raise LfdError("reward=video: the env's info has no rendered frame (info['frame'])")
