@@ -88,9 +88,36 @@ def test_off_policy_loop_anneals_beta_on_env_steps_through_a_resume(lfd, monkeyp
     seen.clear()
     resumed = lfd("train", f"resume={first.run_dir}", "trainer.total_steps=600")
     assert resumed.code == 0, resumed.err
-    # the sampler is rebuilt on resume (its state is not checkpointed); beta follows the restored step count
+    # the sampler is rebuilt on resume (its priorities come back with the replay); beta follows the restored
+    # step count, against the run's new total
     assert len(seen) == 75
     np.testing.assert_allclose(seen, 0.4 + 0.6 * np.arange(300, 600, 4) / 600)
+
+
+def test_a_resumed_run_samples_with_the_priorities_the_checkpoint_saved(lfd, monkeypatch):
+    from lfd.data import priority as priority_module
+    from lfd.runs.checkpoint import load_checkpoint, resolve_checkpoint
+
+    built = []
+
+    class Recorded(PrioritizedSampler):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            built.append(self)
+
+    monkeypatch.setattr(priority_module, "PrioritizedSampler", Recorded)
+    first = lfd("train", "algo=dqn", "env=cartpole", "algo.replay.sampler=per", "preset=smoke")
+    assert first.code == 0, first.err
+    saved_tree = built[-1].tree.tree.copy()
+    _, _, replay = load_checkpoint(resolve_checkpoint(first.run_dir), with_replay=True)
+    np.testing.assert_array_equal(replay["sampler.tree"].numpy(), saved_tree)
+    assert len(np.unique(saved_tree[built[-1].tree.size:][:300])) > 10  # learned priorities, not all equal
+    resumed = lfd("train", f"resume={first.run_dir}", "trainer.total_steps=301")
+    assert resumed.code == 0, resumed.err
+    restored = built[-1]
+    assert restored.max_priority == built[0].max_priority and restored.seen_rows >= 300
+    leaves = restored.tree.size + np.arange(300)
+    assert np.mean(restored.tree.tree[leaves] == saved_tree[leaves]) > 0.8  # (one batch updated since)
 
 
 def test_new_transitions_enter_with_the_largest_priority():

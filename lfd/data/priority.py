@@ -82,6 +82,19 @@ class PrioritizedSampler:
         self.tree.update(leaves, np.full(len(leaves), self.max_priority ** self.alpha))
         self.seen_rows = s.rows_written
 
+    def state_dict(self) -> dict:
+        """The priorities (every leaf of the sum tree), the largest seen and the rows admitted: saved with the
+        replay, so a resumed run samples as the stopped one would have (not every row back at priority 1)."""
+        return {"tree": torch.from_numpy(self.tree.tree.copy()), "max_priority": torch.tensor(self.max_priority, dtype=torch.float64),
+                "seen_rows": torch.tensor(self.seen_rows)}
+
+    def load_state_dict(self, state: dict) -> None:
+        if tuple(state["tree"].shape) != self.tree.tree.shape:
+            raise LfdError("the checkpoint's replay priorities are for another buffer size (algo.replay.capacity, "
+                           "env.num_envs or the demos changed)")
+        self.tree.tree[:] = state["tree"].numpy()
+        self.max_priority, self.seen_rows = float(state["max_priority"]), int(state["seen_rows"])
+
     def set_env_step(self, step: int) -> None:
         """The loop's env step count (all envs), before it samples.
 
@@ -89,7 +102,7 @@ class PrioritizedSampler:
         sample() calls: those are updates, updates_per_step * num_envs per step (and the
         discriminator's batches too), and agree with env steps only for one env and one update per
         step. Schaul et al. (2016) anneal beta to 1 by the end of learning. The step is also what a
-        resumed run restores (the sampler's own state is not checkpointed), so beta carries on.
+        resumed run restores, so beta carries on (the priorities come back with the replay: state_dict).
         """
         self.env_step = int(step)
 

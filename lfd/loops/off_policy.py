@@ -19,6 +19,9 @@ from lfd.loops.base import EnvLoop, final_observations, final_states, info_state
 from lfd.loops.guard import check_actions, check_state
 
 
+SAMPLER_KEY = "sampler."  # the replay checkpoint's entries that are the sampler's (PER's priorities)
+
+
 class OffPolicyLoop(EnvLoop):
     def __init__(self, cfg, run, envs, eval_env, spec, agent, policy, normalizer, storage,
                  sampler, rng: np.random.Generator, logger, display, demo_resets=None, reward=None):
@@ -40,7 +43,11 @@ class OffPolicyLoop(EnvLoop):
     def load_state_dict(self, state: dict, replay: dict | None) -> None:
         super().load_state_dict(state, replay)
         if replay is not None:
+            replay = dict(replay)
+            sampler = {k.removeprefix(SAMPLER_KEY): replay.pop(k) for k in list(replay) if k.startswith(SAMPLER_KEY)}
             self.storage.load_state_dict(replay)
+            if sampler and hasattr(self.sampler, "load_state_dict"):  # PER's priorities (older checkpoints: none)
+                self.sampler.load_state_dict(sampler)
             # Episodes running at the checkpoint are not continued (env state is not saved):
             # they end here, without a terminal flag, so their values still bootstrap.
             self.storage.close_episodes()
@@ -49,6 +56,8 @@ class OffPolicyLoop(EnvLoop):
         state = self.state_dict()
         check_state(state, self.counters.step)  # never a non-finite checkpoint: the last finite one stays latest
         replay = self.storage.state_dict() if self.trainer.save_replay else None
+        if replay is not None and hasattr(self.sampler, "state_dict"):
+            replay.update({SAMPLER_KEY + k: v for k, v in self.sampler.state_dict().items()})
         self.run.save_checkpoint(self.counters.step, state, replay)
 
     # ----------------------------------------------------------------------------------- loop
