@@ -88,8 +88,10 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         loop = LOOP_BUILDERS[entry.loop](**parts)
         if checkpoint is not None:
             restore(loop, checkpoint, cfg)
-        else:
-            run.write_config()
+            run.record_resume(read_meta(checkpoint)["step"])
+        # a resume rewrites it too: config.yaml says what the run is now (trainer.total_steps=400 when a 200-step
+        # run was continued to 400), so lfd report labels and groups it by what it did
+        run.write_config()
         # From here the run has started: it records how it ends (a failure while building it, e.g. a
         # dataset without simulator states, leaves no run.json, and the CLI removes the directory).
         run.write_status("running")

@@ -9,6 +9,7 @@ import sys
 
 import pytest
 import torch
+import yaml
 
 from conftest import read_jsonl
 from lfd.registry import ALGORITHMS
@@ -112,6 +113,13 @@ def test_resume_continues_the_same_run(lfd):
     assert json.loads((run / "run.json").read_text())["step"] == 500
     state, _, replay = load_checkpoint(resolve_checkpoint(run), with_replay=True)
     assert int(replay["rows_written"]) == 500 and state["counters"]["step"] == 500
+    # the run directory says what the run now is: its config the new length, run.json the resume
+    assert yaml.safe_load((run / "config.yaml").read_text())["trainer"]["total_steps"] == 500
+    record = json.loads((run / "run.json").read_text())
+    assert [r["from_step"] for r in record["resumes"]] == [300]
+    from lfd.report.report import build_report
+
+    assert build_report([run], group_by=["trainer.total_steps"])["rows"][0]["group"] == "trainer.total_steps=500"
 
 
 def test_resume_refuses_a_conflicting_override(lfd):

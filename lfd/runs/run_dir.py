@@ -89,6 +89,17 @@ class Run:
             # Recording how a run ended must not hide why it ended (a full disk, typically).
             log.warning("could not record status %s in %s: %s", status, record_path, exc.strerror or exc)
 
+    def record_resume(self, step: int) -> None:
+        """Append this resume (the checkpoint's step, the command) to run.json's ``resumes``; ``command`` stays
+        the run's first."""
+        record_path = self.path / "run.json"
+        if not record_path.exists():
+            return
+        record = json.loads(record_path.read_text())
+        record.setdefault("resumes", []).append({"from_step": int(step), "command": " ".join(sys.argv),
+                                                 "time": time.strftime("%Y-%m-%dT%H:%M:%S")})
+        write_atomic(record_path, json.dumps(record, indent=2))
+
     def final_eval(self) -> dict | None:
         """The final evaluation run.json recorded when the run finished, or None."""
         try:
