@@ -253,3 +253,23 @@ def test_two_simultaneous_trains_write_two_run_directories(tmp_path):
     done = sorted((tmp_path / "ppo" / "cartpole").glob("*/run.json"))
     assert len(done) == 2
     assert all(json.loads(p.read_text())["status"] == "done" for p in done)
+
+
+def test_the_envs_of_runs_with_neighbouring_seeds_start_from_different_states():
+    """A vector env seeds env i with seed + i by default, so run seed=1's env 0 would be run seed=0's env 1."""
+    from types import SimpleNamespace
+
+    import gymnasium as gym
+    import numpy as np
+
+    from lfd.loops.base import EnvLoop
+
+    starts = {}
+    for seed in (0, 1):
+        loop = SimpleNamespace(envs=gym.vector.SyncVectorEnv([lambda: gym.make("Pendulum-v1")] * 3), n=3,
+                               cfg=SimpleNamespace(seed=seed), counters=SimpleNamespace(step=0))
+        EnvLoop._begin(loop)
+        starts[seed] = loop.obs
+    assert len({tuple(row) for rows in starts.values() for row in rows.round(6)}) == 6  # six distinct starts
+    single = gym.make("Pendulum-v1")
+    np.testing.assert_array_equal(starts[0][0], single.reset(seed=0)[0])  # env 0 keeps the run's seed

@@ -24,6 +24,10 @@ from lfd.runs.metrics import MeanAccumulator
 from lfd.seeding import rng_state, set_rng_state
 
 EVAL_SEED_OFFSET = 1_000_000  # evaluation episodes never share seeds with training episodes
+# Training env i of a vector env resets with seed + i * ENV_SEED_SPREAD: with gymnasium's seed + i, run seed=1's
+# env 0 would be run seed=0's env 1, so the runs of a sweep would share num_envs - 1 of their reset streams.
+# (Env 0 keeps seed itself: one-env runs are unchanged.) The spread also stays clear of the evaluation seeds.
+ENV_SEED_SPREAD = 10_000_019
 # Ctrl-C, and SIGTERM: what Slurm (and most schedulers) send on preemption or at the time limit.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -124,7 +128,8 @@ class EnvLoop:
     # ----------------------------------------------------------------------------------- loop
     def _begin(self) -> None:
         """Reset the envs (a resumed run starts new episodes with seeds it has not used before)."""
-        self.obs, self.reset_info = self.envs.reset(seed=self.cfg.seed + self.counters.step)
+        first = self.cfg.seed + self.counters.step
+        self.obs, self.reset_info = self.envs.reset(seed=[first + i * ENV_SEED_SPREAD for i in range(self.n)])
 
     def _iteration(self) -> None:
         raise NotImplementedError
