@@ -3,7 +3,7 @@
 A short DQN run on CartPole with a 15-step TimeLimit has both kinds of episode end: poles that
 fall (terminated) and episodes cut at 15 steps (truncated). The run's replay (saved with
 ``trainer.save_replay=true``) is then replayed action by action in fresh envs seeded as the loop
-seeds them (vector env copy i resets with ``seed + i``, later episodes autoreset unseeded), so
+seeds them (vector env copy i resets with ``seed + i * ENV_SEED_SPREAD``, later episodes autoreset unseeded), so
 every stored observation, flag and episode bound can be compared with what the env produced.
 Bootstrapping must stop only at real terminations (Pardo et al. 2018, "Time limits in
 reinforcement learning"), and the last transition's next observation must be the final one, not
@@ -16,6 +16,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+
+from lfd.loops.base import ENV_SEED_SPREAD
 
 LIMIT = 15
 
@@ -36,7 +38,7 @@ def test_replay_matches_what_the_env_produced(lfd, num_envs):
     kinds = {"terminated": 0, "truncated": 0}
     for i in range(num_envs):
         env = gym.make("CartPole-v1", max_episode_steps=LIMIT)
-        o, _ = env.reset(seed=3 + i)
+        o, _ = env.reset(seed=3 + i * ENV_SEED_SPREAD)
         start = 0
         for r in range(rows):
             np.testing.assert_array_equal(obs[r, i], o, err_msg=f"env {i} row {r}: stored obs")
