@@ -83,14 +83,19 @@ def test_observation_latency_delays_by_exactly_k_steps():
         np.testing.assert_array_equal(seen[t], true[max(t - 3, 0)])
 
 
-def test_action_latency_applies_the_action_of_k_steps_ago():
-    cfg = replace(DR, dynamics=False, action=ActionNoiseConfig(latency=2))
+def pendulum_recording_actions(action_cfg: ActionNoiseConfig) -> tuple[RandomisedEnv, list]:
+    """Pendulum under these action perturbations, reset, and the list each action the env executes goes to."""
     inner = gym.make("Pendulum-v1")
-    env = RandomisedEnv(inner, cfg, [])
+    env = RandomisedEnv(inner, replace(DR, dynamics=False, action=action_cfg), [])
     env.reset(seed=0)
     applied = []
     original = inner.step
     inner.step = lambda a: (applied.append(float(np.asarray(a).reshape(-1)[0])), original(a))[1]
+    return env, applied
+
+
+def test_action_latency_applies_the_action_of_k_steps_ago():
+    env, applied = pendulum_recording_actions(ActionNoiseConfig(latency=2))
     for k in range(5):
         env.step(np.array([0.1 * (k + 1)], dtype=np.float32))
     assert applied == pytest.approx([0.0, 0.0, 0.1, 0.2, 0.3])
@@ -372,14 +377,8 @@ def test_contact_own_on_every_geom_changes_nothing_and_lfd_says_so(caplog):
 
 def test_a_sticky_action_is_last_steps_executed_action_exactly_with_gain_noise_and_latency():
     """Repeats neither compound the gain (a * g^k) nor re-add noise, and latency still delays the agent's actions."""
-    cfg = replace(DR, dynamics=False, action=ActionNoiseConfig(repeat_prob=0.5, gain_error=0.2, noise_std=0.05,
+    env, applied = pendulum_recording_actions(ActionNoiseConfig(repeat_prob=0.5, gain_error=0.2, noise_std=0.05,
                                                                 latency=2))
-    inner = gym.make("Pendulum-v1")
-    env = RandomisedEnv(inner, cfg, [])
-    env.reset(seed=0)
-    applied = []
-    original = inner.step
-    inner.step = lambda a: (applied.append(float(np.asarray(a).reshape(-1)[0])), original(a))[1]
     commands = [0.1 * (k + 1) for k in range(40)]
     for c in commands:
         env.step(np.array([c], dtype=np.float32))
