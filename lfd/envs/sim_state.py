@@ -24,12 +24,13 @@ def has_states(infos) -> bool:
     return bool(infos) and any(k in infos for k in STATE_KEYS)
 
 
-def randomiser(env: gym.Env):
-    """The env's RandomisedEnv wrapper (lfd.envs.randomise) when it samples parameters, else None."""
+def randomiser(env: gym.Env, sampling_params: bool = True):
+    """The env's RandomisedEnv wrapper (lfd.envs.randomise) when it samples parameters, else None;
+    ``sampling_params=False``: the wrapper whatever it randomises (observations and actions too)."""
     from lfd.envs.randomise import RandomisedEnv
 
     while isinstance(env, gym.Wrapper):
-        if isinstance(env, RandomisedEnv) and env.params:
+        if isinstance(env, RandomisedEnv) and (env.params or not sampling_params):
             return env
         env = env.env
     return None

@@ -9,21 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfd.envs.sim_state import has_states, restore_sim_state
+from lfd.envs.sim_state import has_states, randomiser, restore_sim_state
 from lfd.errors import LfdError
-
-
-def randomised_env(env):
-    """The env's RandomisedEnv wrapper (any randomisation, dynamics or not), or None."""
-    import gymnasium as gym
-
-    from lfd.envs.randomise import RandomisedEnv
-
-    while isinstance(env, gym.Wrapper):
-        if isinstance(env, RandomisedEnv):
-            return env
-        env = env.env
-    return None
 
 
 class DemoResets:
@@ -55,7 +42,8 @@ class DemoResets:
             if self.demos.raw_obs is not None:  # the goal: where this demonstration ended up
                 state["goal"] = self.demos.raw_obs["achieved_goal"][self.state_starts[e] + length]
             obs = restore_sim_state(envs.envs[i], state, elapsed_steps=0)
-            if (randomised := randomised_env(envs.envs[i])) is not None:  # its perturbations restart from here
+            randomised = randomiser(envs.envs[i], sampling_params=False)
+            if randomised is not None:  # its perturbations restart from the restored state
                 obs = randomised.restart_from(obs)
             if self.demos.pixels:  # (pixel demos load only into pixel envs) the restored state's frames and vector
                 obs, state_vector = envs.envs[i].get_wrapper_attr("restart_from")(obs)

@@ -122,24 +122,22 @@ class OffPolicyLoop(EnvLoop):
         done = np.logical_or(terminated, truncated)
         final_obs = final_observations(next_obs, info, done)
         unstable = unstable_envs(info, self.n)
+        # values fixed now (reward=video's, by the episode's progress), on every step: per-env progress must move on
+        # with every env and reset where an episode ended, also on a step that is not stored
+        collected = self.reward.collect(final_obs, info, done) if self.reward is not None else {}
         if unstable.any():  # a randomised sample blew the simulator up: nothing of this step is learnt from
             # (the row holds every env's transition, so the other envs' transitions of this step go too)
             self.unstable_episodes += int(unstable.sum())
             for i in np.flatnonzero(done):
                 self.storage._end_episode(i)
-            if self.reward is not None:  # still advanced: per-env progress (reward=video's place along the video)
-                # and memories (episodic) must move on with every env and reset where an episode ended
-                self.reward.collect(final_obs, info, done)
-                self.reward.observe(policy_input(obs), unit_action, policy_input(final_obs), terminated, done)
         else:
             row = self._transition(obs, unit_action, reward, final_obs, terminated)
             if self.keeps_state:  # the final state where an episode ended, as final_obs
                 row.update(state=self.state, next_state=final_states(info, done))
-            if self.reward is not None:  # values fixed now (reward=video's, by the episode's progress)
-                row.update(self.reward.collect(final_obs, info, done))
+            row.update(collected)
             self.storage.add(row, done)
-            if self.reward is not None:  # counts, memories and statistics of exploration bonuses
-                self.reward.observe(policy_input(obs), unit_action, policy_input(final_obs), terminated, done)
+        if self.reward is not None:  # counts, memories and statistics of exploration bonuses (every step, as above)
+            self.reward.observe(policy_input(obs), unit_action, policy_input(final_obs), terminated, done)
         if self.demo_resets is not None:
             next_obs = self.demo_resets.apply(self.envs, next_obs, done, info)
         if self.relabel_for_normalizer is None:  # (pixels: the vectors beside the frames, never the frames)
