@@ -125,7 +125,7 @@ def _pixel_batch(n=8, shape=(9, 32, 32)):
 
 
 @pytest.mark.parametrize("cls, cfg", [("sac", SACConfig), ("td3", TD3Config)])
-def test_the_encoder_learns_from_the_critic_loss_and_not_from_the_actor_loss(cls, cfg):
+def test_the_convolutions_learn_from_the_critic_loss_and_the_actors_trunk_from_the_actor_loss(cls, cfg):
     from lfd.algos.sac import SAC
     from lfd.algos.td3 import TD3
 
@@ -134,31 +134,42 @@ def test_the_encoder_learns_from_the_critic_loss_and_not_from_the_actor_loss(cls
     batch = _pixel_batch()
     agent = _agent(cls, cfg(batch_size=8, policy_delay=1) if cfg is TD3Config else cfg(batch_size=8))
     encoder_ids = {id(p) for p in agent.encoder.parameters()}
+    trunk_ids = {id(p) for p in agent.actor_trunk.parameters()}
     assert encoder_ids <= {id(p) for p in agent.critic_params}  # the critic's optimiser steps the encoder
     assert not encoder_ids & {id(p) for p in agent.actor_params}  # the actor's never does
+    assert trunk_ids <= {id(p) for p in agent.actor_params} and not trunk_ids & {id(p) for p in agent.critic_params}
+    assert (agent.actor_trunk_target is not None) == (cls is TD3)  # a target trunk only beside a target actor
 
-    # The actor's features are detached: its loss has no path to the encoder at all.
-    _, actor_obs, _, _ = encode_batch(agent, batch)
-    assert not actor_obs.requires_grad
-    action = agent.actor(actor_obs)[0] if cls is SAC else agent.actor(actor_obs)
-    actor_loss = -agent.critic(actor_obs, action).min(0).values.mean()
+    # The actor's loss reaches its trunk and never the encoder (convolutions or the critic's head).
+    features = encode_batch(agent, batch)
+    action = agent.actor(features.actor)[0] if cls is SAC else agent.actor(features.actor)
+    actor_loss = -agent.critic(features.q_input, action).min(0).values.mean()
     grads = torch.autograd.grad(actor_loss, list(agent.encoder.parameters()), allow_unused=True)
     assert all(g is None for g in grads)
-    critic_obs, _, _, _ = encode_batch(agent, batch)
-    critic_loss = (agent.critic(critic_obs, batch.action) - batch.reward).pow(2).mean()
+    grads = torch.autograd.grad(actor_loss, list(agent.actor_trunk.parameters()))
+    assert sum(g.abs().sum() for g in grads) > 0
+    critic_loss = (agent.critic(features.critic, batch.action) - batch.reward).pow(2).mean()
     grads = torch.autograd.grad(critic_loss, list(agent.encoder.parameters()))
     assert all(g is not None for g in grads) and sum(g.abs().sum() for g in grads) > 0
+    # act() reads the actor's trunk, as the update does
+    obs = batch.obs[:3]
+    x = agent.actor_trunk(agent.encoder.conv_features(obs))
+    expected = agent.actor(x, True)[0] if cls is SAC else agent.actor(x)
+    torch.testing.assert_close(agent.act(obs, deterministic=True), expected)
 
-    # Whole updates: with the critic's step size 0 the encoder does not move; with the actor's 0 it does.
+    # Whole updates: with the critic's step size 0 the encoder does not move and the trunk does; with
+    # the actor's 0, the other way round.
     def moved(actor_lr, critic_lr):
         a = _agent(cls, cfg(batch_size=8, actor_lr=actor_lr, critic_lr=critic_lr,
                             **({"policy_delay": 1} if cfg is TD3Config else {})))
-        before = [p.detach().clone() for p in a.encoder.parameters()]
+        encoder = [p.detach().clone() for p in a.encoder.parameters()]
+        trunk = [p.detach().clone() for p in a.actor_trunk.parameters()]
         a.update(batch)
-        return any(not torch.equal(b, p) for b, p in zip(before, a.encoder.parameters()))
+        return (any(not torch.equal(b, p) for b, p in zip(encoder, a.encoder.parameters())),
+                any(not torch.equal(b, p) for b, p in zip(trunk, a.actor_trunk.parameters())))
 
-    assert not moved(actor_lr=1e-2, critic_lr=0.0)
-    assert moved(actor_lr=0.0, critic_lr=1e-2)
+    assert moved(actor_lr=1e-2, critic_lr=0.0) == (False, True)
+    assert moved(actor_lr=0.0, critic_lr=1e-2) == (True, False)
 
 
 def test_the_target_encoder_follows_slowly_and_the_agent_state_round_trips():
@@ -171,8 +182,11 @@ def test_the_target_encoder_follows_slowly_and_the_agent_state_round_trips():
     target = torch.cat([p.flatten() for p in agent.encoder_target.parameters()])
     assert not torch.equal(online, target)
     state = agent.state_dict()
-    assert "encoder" in state and "encoder_target" in state
+    assert "encoder" in state and "encoder_target" in state and "actor_trunk" in state
     other = _agent(SAC, SACConfig(batch_size=8))
+    older = {k: v for k, v in state.items() if k != "actor_trunk"}  # written before the actor had its trunk
+    with pytest.raises(LfdError, match="no actor_trunk"):
+        other.load_state_dict(older)
     other.load_state_dict(state)
     obs = _pixel_batch().obs[:2]
     torch.testing.assert_close(other.act(obs, deterministic=True), agent.act(obs, deterministic=True))

@@ -157,8 +157,9 @@ def test_a_pixel_agent_reads_the_goal_beside_the_features_and_normalises_only_th
     frames, vector = split_input(agent, batch.obs)
     assert frames.shape == (8, *SHAPE)
     torch.testing.assert_close(vector, normalizer(batch.obs[:, -GOAL:]))
-    critic_obs, _, _, _ = encode_batch(agent, batch)
-    assert critic_obs.shape == (8, agent.encoder.features + GOAL)
+    features = encode_batch(agent, batch)
+    assert features.critic.shape == features.actor.shape == (8, agent.encoder.features + GOAL)
+    torch.testing.assert_close(features.actor[:, -GOAL:], vector)  # the actor's trunk reads the goal beside it too
     assert agent.act(batch.obs[:2]).shape == (2, 4)
     metrics = agent.update(batch)
     assert all(torch.isfinite(v) for v in metrics.values())

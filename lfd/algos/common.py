@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import Iterable
+from typing import Iterable, NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -199,7 +199,8 @@ def bc_term(batch, policy_action: torch.Tensor, q_demo: torch.Tensor, q_policy: 
     return loss, {"bc_loss": loss.detach(), "q_filter_pass": (mask.sum() / n_demo).detach()}
 
 
-# -- pixel observations (model=cnn): one encoder, trained by the critic (SAC-AE, DrQ). The policy input is
+# -- pixel observations (model=cnn): one set of convolutions, trained by the critic (SAC-AE, DrQ), each of
+# actor and critic with its own head on them (the critic's is the encoder's; the actor's, its trunk). The policy input is
 # the frames (B, C, H, W), or [frames flattened, proprio, desired goal] (lfd.envs.make.policy_input) when
 # vectors sit beside them: the heads then read [f(frames), normalised vectors], the goal-conditioned pixel
 # agents' way of giving the goal (beside the image features, not drawn into the image).
@@ -208,6 +209,7 @@ def build_encoder(agent, model_cfg, obs_shape: tuple | None, device: torch.devic
     observations); returns the width the actor and critic heads read (None: keep obs_dim): the encoder's
     features plus ``vector_dim``, the vectors beside the frames (proprio, goal)."""
     agent.encoder = agent.encoder_target = agent.aux_head = agent.state_normalizer = None
+    agent.actor_trunk = agent.actor_trunk_target = None
     agent.asymmetric, agent.vector_dim, agent.goal_dim, agent.aux_range = False, int(vector_dim), 0, None
     if obs_shape is None:
         return None
@@ -222,7 +224,10 @@ def build_encoder(agent, model_cfg, obs_shape: tuple | None, device: torch.devic
 def attach_encoder(agent, cfg, state_dim: int | None = None, model_cfg=None, target: bool = True, goal_dim: int = 0,
                    aux_range: tuple[int, int] | None = None) -> None:
     """Give the encoder to the critic: its parameters join the critic's optimiser (only the critic's
-    loss trains it; the actor reads detached features) and a target copy sits beside the target critic.
+    loss trains it) and a target copy sits beside the target critic. The actor gets its own trunk
+    (``agent.actor_trunk``: Linear, LayerNorm, tanh, as the encoder's head) on the encoder's detached
+    convolutions, trained by the actor's loss: SAC-AE's and DrQ's actor, whose encoder shares only the
+    critic's convolutions. Where a target actor reads s' (TD3) a target trunk sits beside it.
 
     With ``state_dim`` (algo.asymmetric: the critics read the state, not the encoder) it goes to the
     actor instead: its parameters, and those of algo.aux's head (an MLP of ``model.hidden`` from the
@@ -250,9 +255,17 @@ def attach_encoder(agent, cfg, state_dim: int | None = None, model_cfg=None, tar
                               + (list(agent.aux_head.parameters()) if agent.aux_head is not None else []))
         agent.actor_opt = adam(agent.actor_params, cfg.actor_lr)
         return
+    from lfd.models.cnn import feature_head
+
     agent.encoder_target = copy.deepcopy(agent.encoder).requires_grad_(False)
     agent.critic_params = list(agent.critic.parameters()) + list(agent.encoder.parameters())
     agent.critic_opt = adam(agent.critic_params, cfg.critic_lr)
+    device = next(agent.encoder.parameters()).device
+    agent.actor_trunk = feature_head(agent.encoder.conv_width, agent.encoder.features).to(device)
+    if getattr(agent, "actor_target", None) is not None:
+        agent.actor_trunk_target = copy.deepcopy(agent.actor_trunk).requires_grad_(False)
+    agent.actor_params = list(agent.actor.parameters()) + list(agent.actor_trunk.parameters())
+    agent.actor_opt = adam(agent.actor_params, cfg.actor_lr)
 
 
 def split_input(agent, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -275,6 +288,15 @@ def pixel_input(agent, x: torch.Tensor, encoder=None) -> torch.Tensor:
     return join((encoder or agent.encoder)(frames), vector)
 
 
+def actor_input(agent, x: torch.Tensor) -> torch.Tensor:
+    """The actor's input for a pixel policy input ``x``: its own trunk on the encoder's convolutions where
+    it has one (attach_encoder), else the encoder's features (the asymmetric actor owns the encoder)."""
+    if agent.actor_trunk is None:
+        return pixel_input(agent, x)
+    frames, vector = split_input(agent, x)
+    return join(agent.actor_trunk(agent.encoder.conv_features(frames)), vector)
+
+
 def split_batch(agent, batch):
     """((frames, vectors) of s, (frames, vectors) of s'), the frames randomly shifted with
     ``algo.augment=shift`` (DrQ: a fresh shift of s and of s'), the vectors normalised."""
@@ -286,17 +308,32 @@ def split_batch(agent, batch):
     return (frames, vector), (next_frames, next_vector)
 
 
-def encode_batch(agent, batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Pixel batches' features: (critic's s, with the encoder's graph; the actor's s, detached;
-    the actor's s' (online encoder, no graph); the target critic's s' (target encoder)). With
-    ``algo.augment=shift`` s and s' are randomly shifted first (DrQ), the same s for critic and actor.
-    The vectors beside the frames (proprio, goal) join each, normalised."""
+class PixelFeatures(NamedTuple):
+    """What an off-policy pixel update reads (:func:`encode_batch`)."""
+    critic: torch.Tensor  # Q's input at s, with the encoder's graph: the critic's loss trains the encoder
+    q_input: torch.Tensor  # the same, detached: Q's input in the actor's loss and the Q-filter
+    actor: torch.Tensor  # the actor's input at s: its trunk on the detached convolutions (its loss trains the trunk)
+    next_actor: torch.Tensor  # the actor's input at s' (no graph): the online actor's, or the target actor's
+    next_critic: torch.Tensor  # the target critic's input at s' (the target encoder)
+
+
+def encode_batch(agent, batch, target_actor: bool = False) -> PixelFeatures:
+    """Pixel batches' features for the critic, the actor and their targets at s and s'. With
+    ``target_actor`` (TD3) the actor's s' goes through the target convolutions and target trunk, else
+    (SAC's a') through the online ones. With ``algo.augment=shift`` s and s' are randomly shifted first
+    (DrQ), the same s for critic and actor. The vectors beside the frames (proprio, goal) join each, normalised."""
     (frames, vector), (next_frames, next_vector) = split_batch(agent, batch)
-    obs_critic = join(agent.encoder(frames), vector)
+    conv = agent.encoder.conv_features(frames)
+    critic = join(agent.encoder.head(conv), vector)
+    actor = join(agent.actor_trunk(conv.detach()), vector)
     with torch.no_grad():
-        next_actor = join(agent.encoder(next_frames), next_vector)
-        next_target = join(agent.encoder_target(next_frames), next_vector)
-    return obs_critic, obs_critic.detach(), next_actor, next_target
+        next_target_conv = agent.encoder_target.conv_features(next_frames)
+        next_critic = join(agent.encoder_target.head(next_target_conv), next_vector)
+        if target_actor:
+            next_actor = join(agent.actor_trunk_target(next_target_conv), next_vector)
+        else:
+            next_actor = join(agent.actor_trunk(agent.encoder.conv_features(next_frames)), next_vector)
+    return PixelFeatures(critic, critic.detach(), actor, next_actor, next_critic)
 
 
 # -- the asymmetric actor-critic (algo.asymmetric, Pinto et al. 2018): the critics read the state,
@@ -407,8 +444,9 @@ def encoder_state(agent) -> dict:
     if agent.encoder is None:
         return {}
     state = {"encoder": agent.encoder.state_dict()}
-    if agent.encoder_target is not None:
-        state["encoder_target"] = agent.encoder_target.state_dict()
+    for name in ("encoder_target", "actor_trunk", "actor_trunk_target"):
+        if getattr(agent, name, None) is not None:
+            state[name] = getattr(agent, name).state_dict()
     if agent.aux_head is not None:
         state["aux_head"] = agent.aux_head.state_dict()
     if agent.state_normalizer is not None:
@@ -419,8 +457,14 @@ def encoder_state(agent) -> dict:
 def load_encoder_state(agent, state: dict) -> None:
     if agent.encoder is not None:
         agent.encoder.load_state_dict(state["encoder"])
-        if agent.encoder_target is not None:
-            agent.encoder_target.load_state_dict(state["encoder_target"])
+        for name in ("encoder_target", "actor_trunk", "actor_trunk_target"):
+            if getattr(agent, name, None) is not None:
+                if name not in state:
+                    from lfd.errors import LfdError
+
+                    raise LfdError(f"this checkpoint has no {name}: it was written before the pixel actor "
+                                   "had its own trunk; retrain it with this version of lfd")
+                getattr(agent, name).load_state_dict(state[name])
         if agent.aux_head is not None:
             agent.aux_head.load_state_dict(state["aux_head"])
         if agent.state_normalizer is not None and "state_normalizer" in state:  # (older runs kept none)

@@ -16,11 +16,12 @@ exploration shrinks with algo.residual_scale), and the clip at the bounds is not
 algo.residual_l2 penalty is on the mean residual scale tanh(mu(s)), so it leaves the spread to alpha.
 
 Pixel observations (model=cnn, ``obs_shape`` given): one conv encoder f (lfd/models/cnn.py) in front of
-both, as in SAC-AE (Yarats et al. 2019) and DrQ (Kostrikov et al. 2020). The critic reads f(s) and its
-loss trains f with the critic's optimiser; the actor reads f(s) detached, so L_pi and L_alpha never
-reach f; the target critic reads its own target encoder f' (Polyak-averaged with the critic's tau),
-and a' is drawn from pi(.|f(s')). (DrQ ties only the conv layers and gives the actor its own linear
-head; here the whole encoder, Linear + LayerNorm included, is the critic's.)
+both, as in SAC-AE (Yarats et al. 2019) and DrQ (Kostrikov et al. 2020): convolutions c, then a head
+(Linear, LayerNorm, tanh) each. The critic reads f(s) = h_Q(c(s)) and its loss trains c and h_Q with the
+critic's optimiser; the actor reads its own trunk h_pi(c(s)) on the detached convolutions, so L_pi
+trains h_pi and the actor's MLP and never reaches c (DrQ ties only the conv layers); the target critic
+reads its own target encoder f' (Polyak-averaged with the critic's tau), and a' is drawn from
+pi(.|h_pi(c(s')))).
 
 The asymmetric actor-critic (algo.asymmetric, ``state_dim`` given; Pinto et al. 2018): the critics and
 target critics read the env's state x (batch.state, batch.next_state) through their MLPs, no encoder;
@@ -44,7 +45,7 @@ import math
 import torch
 
 from lfd.algos.common import (TanhGaussianActor, actor_step, adam, attach_encoder, build_actor_critic, build_encoder,
-                               asymmetric_inputs, encode_batch, encoder_state, load_encoder_state, pixel_input,
+                               asymmetric_inputs, encode_batch, encoder_state, load_encoder_state, actor_input,
                                plus_aux_loss, plus_base, polyak_update,
                                residual_actor_options, step_on, td_target, uses_bc, weighted_td_loss)
 from lfd.data.storage import Batch
@@ -68,7 +69,7 @@ class SAC:
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False, base: torch.Tensor | None = None) -> torch.Tensor:
-        x = self.normalizer(obs) if self.encoder is None else pixel_input(self, obs)
+        x = self.normalizer(obs) if self.encoder is None else actor_input(self, obs)
         return plus_base(self.actor(x, deterministic)[0], base)
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
@@ -76,13 +77,14 @@ class SAC:
         if self.encoder is None:
             both = self.normalizer(torch.cat([batch.obs, batch.next_obs]))
             obs, next_obs = both[:n], both[n:]
-            critic_obs, target_next_obs = obs, next_obs
+            critic_obs, target_next_obs, q_input = obs, next_obs, obs
         elif self.asymmetric:  # the critics read the state; the actor's features keep the encoder's graph
             obs, next_actor_obs, critic_obs, target_next_obs = asymmetric_inputs(self, batch, next_target=False)
-            both = torch.cat([obs, next_actor_obs])
-        else:  # pixels: the critic's features keep the encoder's graph, the actor's are detached
-            critic_obs, obs, next_actor_obs, target_next_obs = encode_batch(self, batch)
-            both = torch.cat([obs, next_actor_obs])
+            both, q_input = torch.cat([obs, next_actor_obs]), critic_obs  # the critic reads the state in the actor's loss
+        else:  # pixels: the critic's features keep the encoder's graph; pi reads its trunk on detached convolutions
+            features = encode_batch(self, batch)
+            critic_obs, q_input, obs, target_next_obs = features.critic, features.q_input, features.actor, features.next_critic
+            both = torch.cat([obs, features.next_actor])
         alpha = self.log_alpha.detach().exp()
         # One actor pass over s and s' (as SB3, the policy's actions are drawn before the critic
         # step): a~ for the actor loss keeps its graph, a' for the target is detached.
@@ -98,7 +100,6 @@ class SAC:
         step_on(critic_loss, self.critic_params, self.critic_opt)
 
         # The actor loss sees the critic after its step.
-        q_input = critic_obs if self.asymmetric else obs  # what the critic reads for the actor's loss and Q-filter
         q_policy = self.critic(q_input, action).min(0).values
         actor_loss = (alpha * log_prob - q_policy).mean()
         metrics = {"critic_loss": critic_loss.detach(), "q": q.detach().mean(),
@@ -133,6 +134,7 @@ class SAC:
                 "alpha_opt": self.alpha_opt.state_dict(), **encoder_state(self)}
 
     def load_state_dict(self, state: dict) -> None:
+        load_encoder_state(self, state)  # first: its one-line error for an older pixel checkpoint
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.critic_target.load_state_dict(state["critic_target"])
@@ -141,4 +143,3 @@ class SAC:
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.alpha_opt.load_state_dict(state["alpha_opt"])
-        load_encoder_state(self, state)

@@ -11,9 +11,11 @@ Three changes to DDPG: twin critics with the minimum in the target, target polic
 As a residual policy (lfd/algos/residual.py) mu(s) is clip(b(s) + mu_r(s)) with the base action b
 of the batch (``batch.base_action``, ``batch.next_base_action``); the smoothing noise is on the total.
 
-Pixel observations (model=cnn, ``obs_shape`` given): one conv encoder f (lfd/models/cnn.py), trained by
-L_Q only (the critic's optimiser); mu reads f(s) detached, so L_mu never reaches f; the target actor
-and target critic read the target encoder's f'(s'), Polyak-averaged with the targets (SAC-AE, DrQ).
+Pixel observations (model=cnn, ``obs_shape`` given): one conv encoder f = h_Q(c(.)) (lfd/models/cnn.py),
+trained by L_Q only (the critic's optimiser); mu reads its own trunk h_mu (Linear, LayerNorm, tanh) on
+the detached convolutions c(s), so L_mu trains h_mu and never reaches c (SAC-AE, DrQ: only the conv
+layers are shared); the target critic reads the target encoder's f'(s') and the target actor the target
+trunk on the target convolutions, each Polyak-averaged with the targets.
 
 The asymmetric actor-critic (algo.asymmetric, ``state_dim`` given; Pinto et al. 2018): the critics and
 target critics read the env's state x (batch.state, batch.next_state) through their MLPs, no encoder;
@@ -24,7 +26,7 @@ state is normalised by a running normaliser of its own.
 
 Demonstrations (td3_her_demos from pixels): the Q-filtered BC term on demo rows (Nair et al. 2018) joins L_mu,
 so it trains what L_mu trains: with the asymmetric critic f too (the actor's encoder), the filter asking the
-state-reading critic; with the shared encoder mu's head only (f stays the critic's, as above).
+state-reading critic; with the shared encoder mu's trunk and MLP only (c stays the critic's, as above).
 
 Goal envs and proprio from pixels (``vector_dim`` > 0): the policy input is [frames, proprio, desired goal];
 every head reads [f(frames), the normalised vectors]; the asymmetric critics read [normalised state, the
@@ -38,7 +40,7 @@ import torch
 
 from lfd.algos.common import (DeterministicActor, actor_step, attach_encoder, build_actor_critic, build_encoder,
                                batch_states, critic_state, encode_batch, encoder_state, join, load_encoder_state,
-                               noisy_action, pixel_input, plus_aux_loss, plus_base, polyak_update,
+                               noisy_action, actor_input, plus_aux_loss, plus_base, polyak_update,
                                residual_actor_options, split_batch, step_on, td_target, weighted_td_loss)
 from lfd.data.storage import Batch
 
@@ -60,7 +62,7 @@ class TD3:
         self.updates = 0
 
     def act(self, obs: torch.Tensor, deterministic: bool = False, base: torch.Tensor | None = None) -> torch.Tensor:
-        x = self.normalizer(obs) if self.encoder is None else pixel_input(self, obs)
+        x = self.normalizer(obs) if self.encoder is None else actor_input(self, obs)
         return noisy_action(self.actor, x, self.cfg.exploration_noise, deterministic, base)
 
     def target_action(self, next_obs: torch.Tensor, next_base: torch.Tensor | None = None) -> torch.Tensor:
@@ -72,16 +74,18 @@ class TD3:
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
         if self.encoder is None:
             obs, next_obs = self.normalizer(batch.obs), self.normalizer(batch.next_obs)
-            critic_obs, next_critic_obs = obs, next_obs
+            critic_obs, next_critic_obs, q_input = obs, next_obs, obs
         elif self.asymmetric:  # the critics read the state; mu's features of s are made at its step
             state, next_state = batch_states(batch)
             (frames, vector), (next_frames, next_vector) = split_batch(self, batch)
             critic_obs, next_critic_obs = critic_state(self, state, vector), critic_state(self, next_state, next_vector)
+            q_input = critic_obs  # what the critic reads for the actor's loss and the Q-filter: the state
             with torch.no_grad():
                 next_obs = join(self.encoder_target(next_frames), next_vector)  # the target actor's f'(s')
-        else:  # pixels: the critic's features keep the encoder's graph, the actor's are detached
-            critic_obs, obs, _, next_obs = encode_batch(self, batch)
-            next_critic_obs = next_obs
+        else:  # pixels: the critic's features keep the encoder's graph; mu reads its trunk on detached convolutions
+            features = encode_batch(self, batch, target_actor=True)
+            critic_obs, q_input, obs = features.critic, features.q_input, features.actor
+            next_obs, next_critic_obs = features.next_actor, features.next_critic
         with torch.no_grad():
             next_action = self.target_action(next_obs, batch.next_base_action)
             next_q = self.critic_target(next_critic_obs, next_action).min(0).values
@@ -97,9 +101,6 @@ class TD3:
                 obs = join(self.encoder(frames), vector)
             residual = self.actor(obs)  # the action itself, without a base
             policy_action = plus_base(residual, batch.base_action)
-            # what the critic reads for the actor's loss and the Q-filter: the state where it is asymmetric,
-            # else mu's own input
-            q_input = critic_obs if self.asymmetric else obs
             q_policy = self.critic(q_input, policy_action)[0]
             actor_loss = plus_aux_loss(self, -q_policy.mean(), obs, batch, metrics)  # algo.aux (asymmetric only)
             actor_step(self, actor_loss, batch, q_input, policy_action, q_policy, metrics,
@@ -108,6 +109,8 @@ class TD3:
             polyak_update(self.actor_target, self.actor, self.cfg.tau)
             if self.encoder_target is not None:
                 polyak_update(self.encoder_target, self.encoder, self.cfg.tau)
+            if self.actor_trunk_target is not None:
+                polyak_update(self.actor_trunk_target, self.actor_trunk, self.cfg.tau)
         return metrics
 
     @torch.no_grad()
@@ -122,7 +125,7 @@ class TD3:
                 "updates": torch.tensor(self.updates), **encoder_state(self)}
 
     def load_state_dict(self, state: dict) -> None:
+        load_encoder_state(self, state)  # first: its one-line error for an older pixel checkpoint
         for name in ("actor", "actor_target", "critic", "critic_target", "actor_opt", "critic_opt"):
             getattr(self, name).load_state_dict(state[name])
         self.updates = int(state["updates"])
-        load_encoder_state(self, state)

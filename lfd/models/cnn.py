@@ -3,8 +3,8 @@
 SAC-AE's and DrQ's encoder (Yarats et al. 2019, "Improving Sample Efficiency in Model-Free RL from
 Images"; Kostrikov, Yarats, Fergus 2020, "Image Augmentation Is All You Need"): pixels / 255, then
 ``conv_layers`` 3x3 convolutions of ``conv_channels`` each (the first with stride 2, the others
-stride 1, ReLU after each), flattened, a Linear layer to ``encoder_features``, LayerNorm and tanh.
-At 84x84 the convolutions leave 32 x 35 x 35; at 32x32, 32 x 9 x 9.
+stride 1, ReLU after each), flattened, a Linear layer to ``encoder_features``, LayerNorm and tanh
+(the head, :func:`feature_head`). At 84x84 the convolutions leave 32 x 35 x 35; at 32x32, 32 x 9 x 9.
 """
 
 from __future__ import annotations
@@ -18,6 +18,11 @@ from lfd.errors import LfdError
 def conv_output_size(size: int, layers: int) -> int:
     """Height (or width) after a stride-2 3x3 convolution and ``layers - 1`` stride-1 ones (no padding)."""
     return (size - 3) // 2 + 1 - 2 * (layers - 1)
+
+
+def feature_head(conv_width: int, features: int) -> nn.Module:
+    """Linear -> LayerNorm -> tanh: the encoder's head, and the DrQ actor's own trunk on the same convolutions."""
+    return nn.Sequential(nn.Linear(conv_width, features), nn.LayerNorm(features), nn.Tanh())
 
 
 class PixelEncoder(nn.Module):
@@ -37,11 +42,15 @@ class PixelEncoder(nn.Module):
         for _ in range(layers - 1):
             convs += [nn.Conv2d(channels, channels, 3, stride=1), nn.ReLU()]
         self.convs = nn.Sequential(*convs)
-        self.head = nn.Sequential(nn.Linear(channels * oh * ow, features), nn.LayerNorm(features), nn.Tanh())
-        self.features = features
+        self.conv_width, self.features = channels * oh * ow, features
+        self.head = feature_head(self.conv_width, features)
+
+    def conv_features(self, obs: torch.Tensor) -> torch.Tensor:
+        """The convolutions' output, flattened (B, conv_width): what the head (or an actor's trunk) reads."""
+        return self.convs(obs / 255.0).flatten(1)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.head(self.convs(obs / 255.0).flatten(1))
+        return self.head(self.conv_features(obs))
 
 
 AUGMENTATIONS = ("none", "shift")  # algo.augment
