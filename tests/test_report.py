@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -146,3 +147,18 @@ def test_group_by_never_pools_the_returns_of_two_envs(tmp_path):
     assert rows["algo=sac env.id=Pendulum-v1"]["runs"] == 2 and rows["algo=sac env.id=CartPole-v1"]["iqm"] == 490.0
     assert rows["algo=sac env.id=CartPole-v1"]["env_id"] == "CartPole-v1"
     assert labels([tmp_path / "a", tmp_path / "b"], group_by=["algo"]) == {"algo=sac": 2}  # one env: as before
+
+
+def test_std_is_over_runs_with_ddof_1_and_a_repeated_seed_is_noted(tmp_path):
+    fake_run(tmp_path, "a", cfg(SAC), 1.0, ["algo=sac", "seed=0"], {"algo": "sac"})
+    fake_run(tmp_path, "b", cfg(SAC, seed=1), 3.0, ["algo=sac", "seed=1"], {"algo": "sac"})
+    report = build_report([tmp_path])
+    assert report["rows"][0]["std"] == pytest.approx(np.sqrt(2.0))  # values 1, 3: sample std sqrt(2), not 1
+    assert not any("more than one run of seed" in n for n in report["notes"])
+    fake_run(tmp_path, "c", cfg(SAC, seed=1), 3.5, ["algo=sac", "seed=1"], {"algo": "sac"})  # seed 1 rerun
+    report = build_report([tmp_path])
+    assert report["rows"][0]["runs"] == 3 and report["rows"][0]["seeds"] == [0, 1, 1]
+    assert any("more than one run of seed 1" in n for n in report["notes"])
+    one = tmp_path / "one"
+    fake_run(one, "a", cfg(SAC), 2.0)
+    assert build_report([one])["rows"][0]["std"] == 0.0

@@ -7,12 +7,12 @@ versus ``algo=td3_her`` -- not the dozen ``algo.*`` keys that follow from that c
 that record fall back to the config keys that differ, with a group's ``name`` (``algo.name``)
 standing in for its sub-keys. ``group_by=algo,reward.lam`` picks the keys explicitly.
 
-For each group: the number of finished runs, the mean, std and interquartile mean (IQM, 95%
+For each group: the number of finished runs, the mean, sample std (ddof 1) and interquartile mean (IQM, 95%
 bootstrap interval) of each run's final score -- the mean of its last ``last`` values of ``metric``
 (1: the final evaluation; benchmarks use 3, since one evaluation is noisy) -- the normalised score where the env's random
 and expert returns are known, and a mean learning curve with a 95% bootstrap band. Outputs: a
 rich table on the terminal, ``report.csv``, ``report.md``, ``report.json`` and ``curves.png`` /
-``curves.svg`` in ``out``.
+``curves.svg`` in ``out``. A group holding two runs of one seed (a rerun) is noted: both count.
 """
 
 from __future__ import annotations
@@ -312,10 +312,17 @@ def build_report(paths: list[Path], metric: str = "eval/return", x: str = "step"
         finals = np.array([r.series(metric, x)[1][-last:].mean() for r in members])
         lo, hi = bootstrap_ci(finals)
         env_id = members[0].config.get("env", {}).get("id", "")
+        seeds = [r.config.get("seed") for r in members]
+        repeated = sorted({s for s in seeds if seeds.count(s) > 1}, key=str)
+        if repeated:  # a rerun of a seed is not a new sample of the seed distribution: say so, keep both
+            notes.append(f"group '{label}' holds more than one run of seed {', '.join(map(str, repeated))}: each "
+                         "counts as a run in its statistics (report one run per seed, or pass only the ones to count)")
         row = {"group": label, "env_id": env_id, "runs": len(members), "mean": float(finals.mean()),
-               "std": float(finals.std()), "iqm": iqm(finals), "iqm_ci_low": lo, "iqm_ci_high": hi,
+               # the sample std over runs (ddof 1, as over seeds one estimates the spread); 0 for one run
+               "std": float(finals.std(ddof=1)) if len(finals) > 1 else 0.0,
+               "iqm": iqm(finals), "iqm_ci_low": lo, "iqm_ci_high": hi,
                "final_step": int(min(r.series(metric, "step")[0][-1] for r in members)),
-               "seeds": sorted(r.config.get("seed") for r in members),
+               "seeds": sorted(seeds, key=str),
                "per_run": {str(r.path): float(v) for r, v in zip(members, finals)}}
         norm = normalise(env_id, row["iqm"]) if metric == "eval/return" else None
         row["iqm_normalised"] = norm
