@@ -45,6 +45,11 @@ class RunRecord:
     choices: dict = field(default_factory=dict)  # Hydra's config-group choices (algo: sac_her, ...)
 
     @property
+    def env_id(self) -> str:
+        """The run's ``env.id`` ("" where its config has none)."""
+        return str((self.config.get("env") or {}).get("id") or "")
+
+    @property
     def metrics(self) -> set[str]:
         return {k for e in self.events for k in e if k not in ("step", "wall_time", "time")}
 
@@ -259,10 +264,9 @@ def group_runs(runs: list[RunRecord], group_by: list[str] | None = None) -> dict
     if group_by:  # returns of different envs never pool (their scales differ): a group_by group splits by env
         split: dict[str, list[RunRecord]] = {}
         for label, members in groups.items():
-            ids = {m.config.get("env", {}).get("id") for m in members}
+            ids = {m.env_id for m in members}
             for m in members:
-                env_id = m.config.get("env", {}).get("id")
-                split.setdefault(label if len(ids) == 1 else f"{label} env.id={env_id}", []).append(m)
+                split.setdefault(label if len(ids) == 1 else f"{label} env.id={m.env_id}", []).append(m)
         groups = split
     return groups
 
@@ -311,7 +315,7 @@ def build_report(paths: list[Path], metric: str = "eval/return", x: str = "step"
         # A run's score: the mean of its last `last` values (fewer where the run logged fewer).
         finals = np.array([r.series(metric, x)[1][-last:].mean() for r in members])
         lo, hi = bootstrap_ci(finals)
-        env_id = members[0].config.get("env", {}).get("id", "")
+        env_id = members[0].env_id
         seeds = [r.config.get("seed") for r in members]
         repeated = sorted({s for s in seeds if seeds.count(s) > 1}, key=str)
         if repeated:  # a rerun of a seed is not a new sample of the seed distribution: say so, keep both
