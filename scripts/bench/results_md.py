@@ -97,6 +97,8 @@ REFERENCES = {
     "pixels_fetch_reach": "Pinto et al. (2018): the asymmetric critic (state) with a pixel actor learns about as fast "
                           "as from the state; DrQ (Kostrikov et al. 2020) closes most of the pixel gap by shifts",
     "shift_speed": "the gather it replaced (86d75ab), in the same run: the same crops, so the same training",
+    "encoder_speed": "the NCHW input the encoder read until 500a303, in the same run: the same features (to float "
+                     "rounding), so the same training",
     "ilqr_lqr": "anassinator/ilqr's pendulum example: 166 iterations, cost 1632 -> 706, final angle 0.043 rad "
                 "(dt 0.02, N 300, torque squashed to [-1, 1], its own cost: only iterations and angle compare)",
 }
@@ -546,6 +548,17 @@ def section_shift_speed(d: dict) -> list[str]:
     return out
 
 
+def section_encoder_speed(d: dict) -> list[str]:
+    out = [f"One CPU thread, batch {d['batch']} of {d['frames']} stacked RGB frames, median of {d['repeats']} calls "
+           "each, timed in turn:", "",
+           "| frames x convs x channels | same features | forward NCHW / channels-last ms | speed-up | "
+           "forward+backward NCHW / channels-last ms | speed-up |", "|---|---|---|---|---|---|"]
+    out += [f"| {size} | {r['same_features']} | {r['forward_nchw_ms']} / {r['forward_channels_last_ms']} | "
+            f"{r['forward_speedup']}x | {r['forward_backward_nchw_ms']} / {r['forward_backward_channels_last_ms']} | "
+            f"{r['forward_backward_speedup']}x |" for size, r in d["sizes"].items()]
+    return out
+
+
 def section_pixels_fetch_reach(d: dict) -> list[str]:
     a = d["args"]
     out = [f"FetchReach-v4, SAC+HER; pixel variants at {a['size']}x{a['size']}, {a['conv_layers']} convs x "
@@ -602,7 +615,7 @@ def section_mbpo_leave_one_out(found: dict[str, list[Path]]) -> list[str]:
 
 SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "video_imitation": section_video_imitation, "pixels_fetch_reach": section_pixels_fetch_reach,
-            "shift_speed": section_shift_speed,
+            "shift_speed": section_shift_speed, "encoder_speed": section_encoder_speed,
             "friction_contact": section_friction_contact,
             "fetch_reach_throughput": section_fetch_reach_throughput,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
