@@ -457,13 +457,15 @@ def encoder_state(agent) -> dict:
 def load_encoder_state(agent, state: dict) -> None:
     if agent.encoder is not None:
         agent.encoder.load_state_dict(state["encoder"])
-        for name in ("encoder_target", "actor_trunk", "actor_trunk_target"):
+        if agent.encoder_target is not None:
+            agent.encoder_target.load_state_dict(state["encoder_target"])
+        for name in ("actor_trunk", "actor_trunk_target"):
             if getattr(agent, name, None) is not None:
                 if name not in state:
                     from lfd.errors import LfdError
 
                     raise LfdError(f"this checkpoint has no {name}: it was written before the pixel actor "
-                                   "had its own trunk; retrain it with this version of lfd")
+                                   "had its own trunk (34adb6f); retrain it with this version of lfd")
                 getattr(agent, name).load_state_dict(state[name])
         if agent.aux_head is not None:
             agent.aux_head.load_state_dict(state["aux_head"])
