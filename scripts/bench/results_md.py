@@ -76,6 +76,9 @@ REFERENCES = {
     "pixels_throughput-inverted_pendulum": "issue 17's ask: rendering and training rates from pixels against the state",
     "friction_contact": "MuJoCo's documentation: with equal geom priorities a contact takes the larger friction "
                         "of its two geoms; with `contact: own` the object's sampled friction should be its contacts'",
+    "pixels_pick_and_place": "Pinto et al. (2018) learn pick, push and move from pixels with the asymmetric critic "
+                             "(and transfer them to a robot); from the state, lfd's recipe (rl_demos_fetch above) is at "
+                             "0.60-0.75 success by 10k env steps",
     "rl_demos_fetch_dr": "issue 14: nominal vs dynamics randomisation vs ADR on the Nair et al. recipe. MuJoCo gives "
                          "a contact the larger friction of its two geoms, so object0's friction below 1 changes "
                          "its contacts only with `contact: own` (its sampled friction governs them: see README, "
@@ -168,6 +171,25 @@ def section_variants(d: dict) -> list[str]:
         h = v["headline"]
         out.append(f"| {name} (`{' '.join(v['overrides'])}`) | {iqm_cell(h)} | {h['final_step']} | "
                    f"{list(v['first_step_at_0.9'].values())} |")
+    return out
+
+
+def fmt_sps(sps: dict | None) -> str:
+    return "-" if not sps else ", ".join(f"{seed} {rate:.1f}" for seed, rate in sps.items() if rate is not None)
+
+
+def section_pixel_variants(d: dict) -> list[str]:
+    """section_variants for a run from pixels (rl_demos_fetch.py pixels=<size>): its settings, and each
+    variant's eval success at every evaluation (mean over seeds) with its training env steps/s per seed."""
+    out = [f"From pixels: `{' '.join(d['pixels'] + d.get('extra', []))}`, {d['demos']} demos collected from pixels.", "",
+           *section_variants(d)]
+    for name, v in d["variants"].items():
+        steps = sorted({step for c in v["curves"].values() for step, *_ in c})
+        out += ["", f"{name}: eval success by env step, mean over seeds ({len(v['curves'])}); training env steps/s per "
+                    f"seed (median of the log lines): {fmt_sps(v.get('train_sps_median'))}", "",
+                "| env step | " + " | ".join(str(x) for x in steps) + " |", "|---|" + "---|" * len(steps),
+                "| success | " + " | ".join(f"{np.mean([c[-1] for cs in v['curves'].values() for c in cs if c[0] == x]):.2f}"
+                                           for x in steps) + " |"]
     return out
 
 
@@ -629,7 +651,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "td3_sb3_parity": section_td3_sb3_parity, "pets_oracle": section_pets_oracle, "ilqr-reacher": section_pets,
             "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets, **{name: section_pets for name in MBPO_LEAVE_ONE_OUT},
             "mbpo_model_rows-defaults": section_mbpo_model_rows, "mbpo_model_rows-paper_ip": section_mbpo_model_rows, "pets_model_throughput": section_pets_model_throughput,
-            "rl_demos_fetch_dr": section_variants_grid,
+            "rl_demos_fetch_dr": section_variants_grid, "pixels_pick_and_place": section_pixel_variants,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
             "dynamics_kstep-train_mass": section_dynamics_kstep,
             "pixel_replay_memory": section_pixel_replay_memory, "hbc_table": section_hbc_table,
