@@ -126,3 +126,27 @@ def test_ctrl_c_stops_an_on_policy_rollout_promptly(tmp_path):
     assert (run / "checkpoints" / "latest").read_text().strip() == "step_0"
     state = __import__("torch").load(run / "checkpoints" / "step_0" / "state.pt", weights_only=True)
     assert state["counters"]["step"] == 0 and state["counters"]["updates"] == 0
+
+
+def test_a_run_whose_output_pipes_close_trains_on_to_done(tmp_path):
+    """The reader of stdout and stderr goes away (a benchmark's parent killed, `| head` exits): the run
+    trains to its end and writes everything to its directory; before, the next progress line raised
+    BrokenPipeError and the run ended as failed, without a checkpoint since the last one."""
+    root = tmp_path / "runs"
+    cmd = [sys.executable, "-m", "cli.main", "train", "algo=sac", "env=pendulum", "preset=smoke",
+           "trainer.log_every=50", "trainer.eval_every=150", f"runs_root={root}", *QUIET]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            env={**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"})
+    try:
+        if not wait_for_line(proc, "sac pendulum step 0/300 | started", 60):
+            raise AssertionError(f"no start line: {proc.communicate()[1][-2000:]}")
+        proc.stdout.close()
+        proc.stderr.close()
+        proc.wait(timeout=120)
+    finally:
+        proc.kill()
+    (run,) = [p.parent for p in root.rglob("run.json")]
+    record = json.loads((run / "run.json").read_text())
+    assert record["status"] == "done", record.get("error")
+    assert "standard output was closed" in (run / "train.log").read_text()
+    assert json.loads((run / "metrics.jsonl").read_text().splitlines()[-1])["step"] == 300

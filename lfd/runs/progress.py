@@ -70,11 +70,27 @@ class LiveDisplay:
 
     @staticmethod
     def _print(line: str) -> None:
-        print(line, file=sys.stdout, flush=True)
+        try:
+            print(line, file=sys.stdout, flush=True)
+        except BrokenPipeError:
+            stdout_gone()
 
     def close(self) -> None:
         if self.progress is not None:
             self.progress.stop()
+
+
+def stdout_gone() -> None:
+    """Whoever read the run's standard output is gone (``| head`` exited, the parent that captured it
+    died): point file descriptor 1 at /dev/null and train on. train.log and metrics.jsonl still record
+    everything, so nothing is lost; before, the next progress line ended the run as failed."""
+    import os
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+    logging.getLogger(__name__).warning("standard output was closed; the run goes on (its train.log and "
+                                        "metrics.jsonl record it)")
 
 
 class DropJoblibBanner(logging.Filter):
