@@ -21,6 +21,13 @@ def test_sigterm_saves_a_checkpoint_and_marks_the_run_interrupted(tmp_path):
     assert status["status"] == "interrupted" and status["step"] == step >= 300
 
 
+def test_sighup_a_closed_terminal_is_handled_like_sigterm(tmp_path):
+    code, err, metrics = signal_a_training_run(tmp_path / "runs", signal.SIGHUP)
+    assert code == 130 and "SIGHUP" in err and "checkpoint saved" in err, err
+    status = json.loads((metrics.parent / "run.json").read_text())
+    assert status["status"] == "interrupted" and status["step"] >= 300
+
+
 def _finished_run(lfd, *extra):
     result = lfd("train", "algo=sac", "env=pendulum", "preset=smoke", "trainer.checkpoint_every=100", *extra)
     assert result.code == 0, result.err

@@ -28,14 +28,15 @@ EVAL_SEED_OFFSET = 1_000_000  # evaluation episodes never share seeds with train
 # env 0 would be run seed=0's env 1, so the runs of a sweep would share num_envs - 1 of their reset streams.
 # (Env 0 keeps seed itself: one-env runs are unchanged.) The spread also stays clear of the evaluation seeds.
 ENV_SEED_SPREAD = 10_000_019
-# Ctrl-C, and SIGTERM: what Slurm (and most schedulers) send on preemption or at the time limit.
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# Ctrl-C; SIGTERM, what Slurm (and most schedulers) send on preemption or at the time limit; and SIGHUP,
+# what a closed terminal or a dropped ssh session sends (by default it killed the run without a checkpoint).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()))
 
 log = logging.getLogger("lfd")
 
 
 class Interrupted(LfdError):
-    """Ctrl-C or SIGTERM: the loop stopped at a consistent point and saved a checkpoint."""
+    """Ctrl-C, SIGTERM or SIGHUP: the loop stopped at a consistent point and saved a checkpoint."""
 
 
 @dataclass

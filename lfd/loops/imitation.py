@@ -17,7 +17,7 @@ import numpy as np
 
 from lfd.envs.episode import run_episode
 from lfd.envs.make import policy_input
-from lfd.loops.base import evaluate_and_log
+from lfd.loops.base import STOP_SIGNALS, evaluate_and_log
 from lfd.loops.guard import check_metrics, check_state
 from lfd.runs.metrics import MeanAccumulator
 from lfd.seeding import rng_state
@@ -46,13 +46,16 @@ class ImitationLoop:
         return self.updates
 
     def train(self) -> dict:
-        """``_train``, with SIGTERM (a scheduler's preemption) ending it like Ctrl-C does: these runs
-        are short and not resumable, so both stop at once and the run is recorded as interrupted."""
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        """``_train``, with SIGTERM (a scheduler's preemption) and SIGHUP (a closed terminal) ending it like
+        Ctrl-C does: these runs are short and not resumable, so they stop at once and the run is recorded
+        as interrupted."""
+        signals = [s for s in STOP_SIGNALS if s != signal.SIGINT]
+        previous = {sig: signal.signal(sig, _raise_interrupt) for sig in signals}
         try:
             return self._train()
         finally:
-            signal.signal(signal.SIGTERM, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
     def _train(self) -> dict:
         raise NotImplementedError
