@@ -80,10 +80,12 @@ class SAC:
             critic_obs, target_next_obs, q_input = obs, next_obs, obs
         elif self.asymmetric:  # the critics read the state; the actor's features keep the encoder's graph
             obs, next_actor_obs, critic_obs, target_next_obs = asymmetric_inputs(self, batch, next_target=False)
-            both, q_input = torch.cat([obs, next_actor_obs]), critic_obs  # the critic reads the state in the actor's loss
+            both = torch.cat([obs, next_actor_obs])
+            q_input = critic_obs  # the critic reads the state in the actor's loss and the Q-filter
         else:  # pixels: the critic's features keep the encoder's graph; pi reads its trunk on detached convolutions
             features = encode_batch(self, batch)
-            critic_obs, q_input, obs, target_next_obs = features.critic, features.q_input, features.actor, features.next_critic
+            critic_obs, q_input, obs = features.critic, features.q_input, features.actor
+            target_next_obs = features.next_critic
             both = torch.cat([obs, features.next_actor])
         alpha = self.log_alpha.detach().exp()
         # One actor pass over s and s' (as SB3, the policy's actions are drawn before the critic

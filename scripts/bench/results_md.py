@@ -178,6 +178,11 @@ def fmt_sps(sps: dict | None) -> str:
     return "-" if not sps else ", ".join(f"{seed} {rate:.1f}" for seed, rate in sps.items() if rate is not None)
 
 
+def mean_at(curves: dict, step: int) -> float:
+    """The mean over seeds of the curves' last column at ``step`` (curves: seed -> [[step, ..., value]])."""
+    return float(np.mean([row[-1] for rows in curves.values() for row in rows if row[0] == step]))
+
+
 def section_pixel_variants(d: dict) -> list[str]:
     """section_variants for a run from pixels (rl_demos_fetch.py pixels=<size>): its settings, and each
     variant's eval success at every evaluation (mean over seeds) with its training env steps/s per seed."""
@@ -188,8 +193,7 @@ def section_pixel_variants(d: dict) -> list[str]:
         out += ["", f"{name}: eval success by env step, mean over seeds ({len(v['curves'])}); training env steps/s per "
                     f"seed (median of the log lines): {fmt_sps(v.get('train_sps_median'))}", "",
                 "| env step | " + " | ".join(str(x) for x in steps) + " |", "|---|" + "---|" * len(steps),
-                "| success | " + " | ".join(f"{np.mean([c[-1] for cs in v['curves'].values() for c in cs if c[0] == x]):.2f}"
-                                           for x in steps) + " |"]
+                "| success | " + " | ".join(f"{mean_at(v['curves'], x):.2f}" for x in steps) + " |"]
     return out
 
 
