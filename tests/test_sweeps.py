@@ -128,7 +128,7 @@ def test_report_groups_seeds_and_normalises(tmp_path):
     assert set(rows) == {"algo.name=ppo", "algo.name=trpo"}
     ppo = rows["algo.name=ppo"]
     assert ppo["runs"] == 4 and ppo["mean"] == 275.0 and ppo["iqm"] == 250.0
-    assert ppo["std"] == pytest.approx(np.std([100.0, 200.0, 300.0, 500.0]))
+    assert ppo["std"] == pytest.approx(np.std([100.0, 200.0, 300.0, 500.0], ddof=1))  # the sample std over runs
     assert ppo["iqm_normalised"] == pytest.approx((250.0 - 16.8) / (500.0 - 16.8))
     assert ppo["final_step"] == 2000 and ppo["seeds"] == [0, 1, 2, 3]
     grid, mean, _, _ = report["curves"]["algo.name=ppo"]
