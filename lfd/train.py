@@ -78,8 +78,9 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
     display, loop, started = None, None, False
     try:
         agent, normalizer = build_agent(cfg, spec, device, eval_env, resumed_residual_base(cfg, checkpoint))
+        resumed_step = None if checkpoint is None else read_meta(checkpoint)["step"]
         logger = MetricsLogger(run.path, cfg.logger, f"{cfg.algo.name}-{cfg.env.name}-s{cfg.seed}", as_dict(cfg),
-                               resume=False if checkpoint is None else read_meta(checkpoint)["step"])
+                               resume=False if resumed_step is None else resumed_step)
         closers.insert(0, logger.close)
         parts = dict(cfg=cfg, run=run, eval_env=eval_env, spec=spec, agent=agent,
                      policy=build_policy(cfg, agent, spec, device, eval_env),
@@ -88,13 +89,12 @@ def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
         loop = LOOP_BUILDERS[entry.loop](**parts)
         if checkpoint is not None:
             restore(loop, checkpoint, cfg)
-            run.record_resume(read_meta(checkpoint)["step"])
         # a resume rewrites it too: config.yaml says what the run is now (trainer.total_steps=400 when a 200-step
         # run was continued to 400), so lfd report labels and groups it by what it did
         run.write_config()
         # From here the run has started: it records how it ends (a failure while building it, e.g. a
         # dataset without simulator states, leaves no run.json, and the CLI removes the directory).
-        run.write_status("running")
+        run.write_status("running", resumed_from=resumed_step)
         started = True
         start = loop.counters.step if entry.loop in ENV_LOOPS else 0
         display = LiveDisplay(cfg.trainer.total_steps, start, cfg.logger.live, title=f"{cfg.algo.name} {cfg.env.name}")

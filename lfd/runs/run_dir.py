@@ -72,7 +72,9 @@ class Run:
     def write_config(self) -> None:
         write_atomic(self.path / "config.yaml", OmegaConf.to_yaml(self.config))
 
-    def write_status(self, status: str, **extra) -> None:
+    def write_status(self, status: str, resumed_from: int | None = None, **extra) -> None:
+        """Record ``status`` (and ``extra``) in run.json; ``resumed_from``: this call starts a resume from the
+        checkpoint at that step, appended to ``resumes`` (the step, the command; ``command`` stays the first)."""
         record_path = self.path / "run.json"
         record = json.loads(record_path.read_text()) if record_path.exists() else {
             "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "command": " ".join(sys.argv),
@@ -81,6 +83,9 @@ class Run:
         if status in ("running", "done"):
             record.pop("error", None)  # a resumed run that goes on (or finishes) has no error any more
         record.update(status=status, updated=time.strftime("%Y-%m-%dT%H:%M:%S"), pid=os.getpid(), **extra)
+        if resumed_from is not None:
+            record.setdefault("resumes", []).append({"from_step": int(resumed_from), "command": " ".join(sys.argv),
+                                                     "time": time.strftime("%Y-%m-%dT%H:%M:%S")})
         try:
             write_atomic(record_path, json.dumps(record, indent=2))
         except OSError as exc:
@@ -88,17 +93,6 @@ class Run:
                 raise LfdError(f"cannot write {record_path}: {exc.strerror or exc}") from None
             # Recording how a run ended must not hide why it ended (a full disk, typically).
             log.warning("could not record status %s in %s: %s", status, record_path, exc.strerror or exc)
-
-    def record_resume(self, step: int) -> None:
-        """Append this resume (the checkpoint's step, the command) to run.json's ``resumes``; ``command`` stays
-        the run's first."""
-        record_path = self.path / "run.json"
-        if not record_path.exists():
-            return
-        record = json.loads(record_path.read_text())
-        record.setdefault("resumes", []).append({"from_step": int(step), "command": " ".join(sys.argv),
-                                                 "time": time.strftime("%Y-%m-%dT%H:%M:%S")})
-        write_atomic(record_path, json.dumps(record, indent=2))
 
     def final_eval(self) -> dict | None:
         """The final evaluation run.json recorded when the run finished, or None."""
