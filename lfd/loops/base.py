@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import signal
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +34,17 @@ ENV_SEED_SPREAD = 10_000_019
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()))
 
 log = logging.getLogger("lfd")
+
+
+@contextmanager
+def handling(signals, handler):
+    """``handler`` for each of ``signals`` inside the block; the previous handlers restored after it."""
+    previous = {sig: signal.signal(sig, handler) for sig in signals}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 class Interrupted(LfdError):
@@ -148,8 +160,7 @@ class EnvLoop:
         next_ckpt = _next_multiple(self.counters.step, self.trainer.checkpoint_every)
         t_start, t_log, step_log = time.perf_counter(), time.perf_counter(), self.counters.step
         wall_offset = self.counters.wall_time
-        previous = {sig: signal.signal(sig, self._request_stop) for sig in STOP_SIGNALS}
-        try:
+        with handling(STOP_SIGNALS, self._request_stop):
             self._begin()
             while self.counters.step < total and not self.stop_requested:
                 self._iteration()
@@ -166,9 +177,6 @@ class EnvLoop:
                 if step >= next_ckpt and step < total:
                     self.save()
                     next_ckpt = _next_multiple(step, self.trainer.checkpoint_every)
-        finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
         if self.stop_requested:
             self.save()
             by = "" if self.stop_signal == signal.SIGINT else f" by {signal.Signals(self.stop_signal).name}"

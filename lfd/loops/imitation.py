@@ -17,7 +17,7 @@ import numpy as np
 
 from lfd.envs.episode import run_episode
 from lfd.envs.make import policy_input
-from lfd.loops.base import STOP_SIGNALS, evaluate_and_log
+from lfd.loops.base import STOP_SIGNALS, evaluate_and_log, handling
 from lfd.loops.guard import check_metrics, check_state
 from lfd.runs.metrics import MeanAccumulator
 from lfd.seeding import rng_state
@@ -49,13 +49,8 @@ class ImitationLoop:
         """``_train``, with SIGTERM (a scheduler's preemption) and SIGHUP (a closed terminal) ending it like
         Ctrl-C does: these runs are short and not resumable, so they stop at once and the run is recorded
         as interrupted."""
-        signals = [s for s in STOP_SIGNALS if s != signal.SIGINT]
-        previous = {sig: signal.signal(sig, _raise_interrupt) for sig in signals}
-        try:
+        with handling([s for s in STOP_SIGNALS if s != signal.SIGINT], _raise_interrupt):
             return self._train()
-        finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
 
     def _train(self) -> dict:
         raise NotImplementedError
