@@ -241,7 +241,31 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
                "algo": {n: e.schema for n, e in ALGORITHMS.items()}}.get(group, {})
     having = sorted(n for n, s in options.items() if key in s.__dataclass_fields__)
     where = f"; it belongs to {group}={'|'.join(having)}" if having else ""
+    nested = _nested_key_paths(schema, key, group)
+    if nested and not having:  # e.g. randomisation.noise_std: the key lives one level down
+        where = f"; did you mean {' or '.join(nested)}?"
     return f"unknown config key {group}.{key}: {schema} does not declare it{where}"
+
+
+def _nested_key_paths(schema: str, key: str, group: str) -> list[str]:
+    """Where ``key`` is declared one level inside the schema named ``schema`` (a dataclass of lfd.config):
+    randomisation.noise_std -> randomisation.observation.noise_std, algo.capacity -> algo.replay.capacity."""
+    import dataclasses
+    import typing
+
+    import lfd.config
+
+    cls = getattr(lfd.config, schema, None)
+    if not dataclasses.is_dataclass(cls):
+        return []
+    hints = typing.get_type_hints(cls)
+    paths = []
+    for f in dataclasses.fields(cls):
+        for inner in (hints[f.name], *typing.get_args(hints[f.name])):  # Optional[X] holds X
+            if dataclasses.is_dataclass(inner) and key in {g.name for g in dataclasses.fields(inner)}:
+                paths.append(f"{group}.{f.name}.{key}")
+                break
+    return paths
 
 
 def _check_writable(root: Path, key: str = "runs_root") -> None:

@@ -77,6 +77,10 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["reward=learned", "reward.lam=0.3"], "it belongs to reward=mix"),
     (["reward=task", "reward.lam=0.3"], "it belongs to reward=mix"),
     (["algo=ppo", "env=pendulum", "algo.tau=0.1"], "PPOConfig does not declare it"),
+    # a key one level down: the error names where it lives
+    (["randomisation=observation", "randomisation.noise_std=0.01"],
+     "did you mean randomisation.observation.noise_std or randomisation.action.noise_std?"),
+    (["algo=sac", "env=pendulum", "algo.capacity=1000"], "did you mean algo.replay.capacity?"),
     # Numbers out of range, at compose time.
     (["trainer.total_steps=0"], "trainer.total_steps must be >= 1, got 0"),
     (["trainer.total_steps=-5"], "trainer.total_steps must be >= 1, got -5"),
