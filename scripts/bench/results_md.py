@@ -43,6 +43,9 @@ REFERENCES = {
     "config_throughput": "target: the typed config costs no throughput (ratio about 1.0)",
     "dr_robustness-cartpole": "Packer et al. (2018): agents trained on the nominal env lose most under the extreme "
                               "(E) ranges, and training on the random ranges (R) narrows that gap",
+    "dr_robustness-halfcheetah": "Packer et al. (2018): agents trained on the nominal env lose most under the extreme "
+                                 "(E) ranges; plain training on the random ranges (R) generalises about as well as "
+                                 "the specialised schemes (EPOpt, RL^2) they compare",
     "residual_fetch": "Silver et al. (2018): a residual on a flawed controller learns faster than RL from scratch and "
                       "ends above the controller",
     "residual_fetch_why": "Silver et al. (2018) keep the residual near its base with a zero start and a critic "
@@ -650,7 +653,8 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "gail_table": section_gail_table, "bc_table": section_gail_table, "td3_hopper_peers": section_td3_hopper_peers,
             "config_throughput": section_config_throughput, "headline": section_headline,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
-            "dr_robustness-hopper": section_dr_robustness, "residual_fetch": section_residual_fetch,
+            "dr_robustness-hopper": section_dr_robustness, "dr_robustness-halfcheetah": section_dr_robustness,
+            "residual_fetch": section_residual_fetch,
             "residual_fetch_why": section_residual_fetch,
             "td3_sb3_parity": section_td3_sb3_parity, "pets_oracle": section_pets_oracle, "ilqr-reacher": section_pets,
             "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets, **{name: section_pets for name in MBPO_LEAVE_ONE_OUT},
