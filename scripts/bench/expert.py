@@ -63,8 +63,11 @@ def train(env: str, algo: str, steps: int, seed: int, start_from: Path | None = 
     else:
         args = [f"algo={algo}", f"env={env}", f"seed={seed}", *RECIPE, f"trainer.total_steps={steps}", *SCHEDULE,
                 "trainer.eval_episodes=10", f"runs_root={root}"]
-    subprocess.run([sys.executable, "-m", "cli.main", "train", *args, "logger.live=plain",
-                    "logger.tensorboard=false"], cwd=ROOT, check=True)
+    done = subprocess.run([sys.executable, "-m", "cli.main", "train", *args, "logger.live=plain",
+                           "logger.tensorboard=false"], cwd=ROOT)
+    if done.returncode != 0:  # a stop signal (checkpointed: 130) or a failure the run's own line explained
+        raise SystemExit(f"the expert's training stopped (exit {done.returncode}) before step {steps}; the same "
+                         "command again continues it from its last checkpoint")
     return sorted(root.glob(f"{algo}/{env}/*/run.json"))[-1].parent
 
 
