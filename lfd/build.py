@@ -86,7 +86,13 @@ def check_pixels(cfg, spec: EnvSpec) -> None:
          "algo.demo_reset_prob=0, or an off-policy algo (td3_her_demos, sac_her_demos)"),
         (cfg.reward.name not in ("task", "video") or cfg.reward.bonus != "none",
          "learned rewards and bonuses: use reward=task (or reward=video)"),
-        (cfg.randomisation.name != "none", "randomisation: use randomisation=none"),
+        # frames are uint8 images: additive noise, a bias and appended factors are for state vectors; the
+        # simulator's dynamics, visuals (lights, colours, camera, contrast), actions, latency and dropped frames apply
+        (bool(cfg.randomisation.observation.noise_std or cfg.randomisation.observation.bias_std
+              or cfg.randomisation.observe),
+         "randomisation.observation.noise_std, bias_std or randomisation.observe (they perturb or extend state "
+         "vectors): use randomisation=visual for the frames (lights, colours, camera, contrast), or latency and "
+         "drop_prob"),
         (getattr(algo, "residual", "none") != "none", "a residual policy's base: use algo.residual=none"),
         (replay is not None and replay.n_step > 1, "n-step returns: use algo.replay.n_step=1"),
         (replay is not None and replay.sampler not in samplers,

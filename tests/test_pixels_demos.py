@@ -227,3 +227,25 @@ def test_what_pixel_demos_still_refuse_is_one_line(lfd, overrides, message):
     result = lfd("train", *TINY, "demos=x/y-v0", *overrides)
     lines = [line for line in result.err.splitlines() if line.strip()]
     assert result.code != 0 and len(lines) == 1 and message in lines[0], result.err
+
+
+def test_under_randomisation_a_pixel_demo_reset_restacks_the_frames_before_the_randomiser_restarts(reach_pixel_demos):
+    """The randomiser's latency pipe restarts from the restored state's frames (not from its raw state vector)."""
+    from lfd.config import ObservationNoiseConfig, RandomisationConfig
+    from lfd.envs.make import randomise_args
+    from lfd.loops.demo_resets import DemoResets
+
+    _, demos, _ = reach_pixel_demos
+    randomisation = RandomisationConfig(name="observation", observation=ObservationNoiseConfig(latency=2))
+    envs = make_vec_env(env_cfg(), randomise=randomise_args(randomisation, env_cfg()))
+    try:
+        next_obs, info = envs.reset(seed=5)
+        info = {k: np.array(v) for k, v in info.items()}
+        next_obs = DemoResets(demos, 1.0, np.random.default_rng(3)).apply(envs, next_obs, np.array([True]), info)
+        t = int(np.flatnonzero(np.all(demos.state == info["state"][0].astype(np.float32), axis=1))[0])
+        restored = np.concatenate([demos.obs[t][-3:]] * 3)
+        np.testing.assert_array_equal(next_obs["observation"][0], restored)
+        stepped, *_ = envs.step(np.zeros((1, 4), dtype=np.float32))
+        np.testing.assert_array_equal(stepped["observation"][0], restored)  # latency 2: still the restored frames
+    finally:
+        envs.close()

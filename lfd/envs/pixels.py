@@ -196,6 +196,9 @@ class PixelObservation(gym.Wrapper):
         self.proprio_index = self._proprio_index(name, base) if proprio else None
         self.frame_stack, self.grayscale = int(frame_stack), bool(grayscale)
         self.width, self.height = int(width), int(height)
+        # (H, W, 3) uint8 -> the same, on every rendered frame before it is stacked: randomisation=visual's
+        # contrast (lfd.envs.randomise installs it); None renders frames as they are
+        self.frame_filter = None
         channels = 1 if self.grayscale else 3
         frames = gym.spaces.Box(0, 255, (channels * self.frame_stack, self.height, self.width), dtype=np.uint8)
         if self.goal or proprio:
@@ -245,6 +248,8 @@ class PixelObservation(gym.Wrapper):
         if frame is None:
             raise LfdError("env.obs=pixels: the env rendered no frame (render_mode='rgb_array' returned None)")
         frame = np.asarray(frame)
+        if self.frame_filter is not None:
+            frame = self.frame_filter(frame)
         if frame.shape[:2] != (self.height, self.width):
             raise LfdError(f"env.obs=pixels: the env rendered {frame.shape[1]}x{frame.shape[0]} frames, not the "
                            f"{self.width}x{self.height} asked for (env.kwargs must not set width/height)")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfd.envs.randomise import pixel_wrapper
 from lfd.envs.sim_state import has_states, randomiser, restore_sim_state
 from lfd.errors import LfdError
 
@@ -42,13 +43,13 @@ class DemoResets:
             if self.demos.raw_obs is not None:  # the goal: where this demonstration ended up
                 state["goal"] = self.demos.raw_obs["achieved_goal"][self.state_starts[e] + length]
             obs = restore_sim_state(envs.envs[i], state, elapsed_steps=0)
-            randomised = randomiser(envs.envs[i], sampling_params=False)
-            if randomised is not None:  # its perturbations restart from the restored state
-                obs = randomised.restart_from(obs)
             if self.demos.pixels:  # (pixel demos load only into pixel envs) the restored state's frames and vector
-                obs, state_vector = envs.envs[i].get_wrapper_attr("restart_from")(obs)
+                obs, state_vector = pixel_wrapper(envs.envs[i]).restart_from(obs)
                 if info is not None and "state" in info:
                     info["state"][i] = state_vector
+            randomised = randomiser(envs.envs[i], sampling_params=False)
+            if randomised is not None:  # its perturbations restart from the restored observation (frames: as rendered)
+                obs = randomised.restart_from(obs)
             if isinstance(next_obs, dict):
                 for k in next_obs:
                     next_obs[k][i] = obs[k]

@@ -71,7 +71,11 @@ class RandomisedEnv(gym.Wrapper):
         self.pin = None
         self.rng = np.random.default_rng()
         self.episode = 0
+        self.contrast = None  # this episode's contrast factor (randomisation.visual.contrast), or None
         self._check_spaces()
+        pixels = pixel_wrapper(env)
+        if pixels is not None and (cfg.visual or {}).get("contrast") is not None:
+            pixels.frame_filter = self._contrast_frame  # env.obs=pixels: the frames the agent sees get it too
         if cfg.observe and params:
             self.observation_space = _with_extra(env.observation_space, len(params))
 
@@ -133,7 +137,9 @@ class RandomisedEnv(gym.Wrapper):
             self.dynamics.apply(self.values)
         if self.visual is not None:
             self.visual.apply(np.array([p.sample(self.rng) for p in self.visual.params]) if self.active else None)
-        obs, info = self.env.reset(seed=seed, options=options)
+        contrast = (self.cfg.visual or {}).get("contrast")
+        self.contrast = float(self.rng.uniform(*contrast)) if contrast is not None and self.active else None
+        obs, info = self.env.reset(seed=seed, options=options)  # (a pixel env renders its first frame here)
         self.episode += 1
         self.ep_return, self.last_good = 0.0, obs
         self._reset_signals(obs)
@@ -251,18 +257,30 @@ class RandomisedEnv(gym.Wrapper):
 
     def render(self):
         frame = self.env.render()
-        contrast = self.cfg.visual.get("contrast") if self.cfg.visual else None
-        if frame is None or contrast is None or not self.active:
+        return frame if frame is None else self._contrast_frame(frame)
+
+    def _contrast_frame(self, frame: np.ndarray) -> np.ndarray:
+        """An (H, W, C) frame with this episode's contrast: every channel scaled about its mean."""
+        if self.contrast is None:
             return frame
-        if not hasattr(self, "_contrast") or self._contrast_episode != self.episode:
-            self._contrast, self._contrast_episode = self.rng.uniform(*contrast), self.episode
         mean = frame.mean(axis=(0, 1), keepdims=True)
-        return np.clip(mean + (frame - mean) * self._contrast, 0, 255).astype(frame.dtype)
+        return np.clip(mean + (frame - mean) * self.contrast, 0, 255).astype(frame.dtype)
 
     def _log(self, row: dict) -> None:
         if self.log_path is not None and self.active:
             with open(self.log_path, "a") as f:  # one short line per append: safe from several processes
                 f.write(json.dumps(row) + "\n")
+
+
+def pixel_wrapper(env: gym.Env):
+    """The PixelObservation wrapper (env.obs=pixels) under ``env``, or None."""
+    from lfd.envs.pixels import PixelObservation
+
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, PixelObservation):
+            return env
+        env = env.env
+    return None
 
 
 def _finite(obs) -> bool:
