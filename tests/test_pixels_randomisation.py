@@ -10,7 +10,7 @@ from omegaconf import OmegaConf
 
 from lfd.config import ObservationNoiseConfig, RandomisationConfig
 from lfd.envs.make import make_env, randomise_args
-from lfd.envs.randomise import pixel_wrapper
+from lfd.envs.pixels import pixel_wrapper
 
 SMALL = {"width": 32, "height": 32, "camera": None, "frame_stack": 3, "grayscale": False, "proprio": False}
 TINY = ["algo=sac", "env=inverted_pendulum", "env.obs=pixels", "model=cnn", "env.pixels.width=32",

@@ -294,3 +294,12 @@ class PixelObservation(gym.Wrapper):
         self._frames.append(self.render_frame())
         obs, state = self._observation(raw)
         return obs, reward, terminated, truncated, {**info, "state": state}
+
+
+def pixel_wrapper(env: gym.Env) -> Optional[PixelObservation]:
+    """The PixelObservation wrapper (env.obs=pixels) under ``env``, or None."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, PixelObservation):
+            return env
+        env = env.env
+    return None

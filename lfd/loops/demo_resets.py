@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfd.envs.randomise import pixel_wrapper
+from lfd.envs.pixels import pixel_wrapper
 from lfd.envs.sim_state import has_states, randomiser, restore_sim_state
 from lfd.errors import LfdError
 

@@ -20,6 +20,7 @@ from typing import Optional
 import gymnasium as gym
 import numpy as np
 
+from lfd.envs.pixels import pixel_wrapper
 from lfd.envs.randomise.adr import ADR
 from lfd.envs.randomise.dynamics import Dynamics, Param, parse_params
 from lfd.errors import LfdError
@@ -71,10 +72,11 @@ class RandomisedEnv(gym.Wrapper):
         self.pin = None
         self.rng = np.random.default_rng()
         self.episode = 0
-        self.contrast = None  # this episode's contrast factor (randomisation.visual.contrast), or None
+        self.contrast_range = (cfg.visual or {}).get("contrast")  # randomisation.visual.contrast: [low, high] or None
+        self.contrast = None  # this episode's contrast factor, or None
         self._check_spaces()
         pixels = pixel_wrapper(env)
-        if pixels is not None and (cfg.visual or {}).get("contrast") is not None:
+        if pixels is not None and self.contrast_range is not None:
             pixels.frame_filter = self._contrast_frame  # env.obs=pixels: the frames the agent sees get it too
         if cfg.observe and params:
             self.observation_space = _with_extra(env.observation_space, len(params))
@@ -137,8 +139,8 @@ class RandomisedEnv(gym.Wrapper):
             self.dynamics.apply(self.values)
         if self.visual is not None:
             self.visual.apply(np.array([p.sample(self.rng) for p in self.visual.params]) if self.active else None)
-        contrast = (self.cfg.visual or {}).get("contrast")
-        self.contrast = float(self.rng.uniform(*contrast)) if contrast is not None and self.active else None
+        self.contrast = (float(self.rng.uniform(*self.contrast_range))
+                         if self.contrast_range is not None and self.active else None)
         obs, info = self.env.reset(seed=seed, options=options)  # (a pixel env renders its first frame here)
         self.episode += 1
         self.ep_return, self.last_good = 0.0, obs
@@ -270,17 +272,6 @@ class RandomisedEnv(gym.Wrapper):
         if self.log_path is not None and self.active:
             with open(self.log_path, "a") as f:  # one short line per append: safe from several processes
                 f.write(json.dumps(row) + "\n")
-
-
-def pixel_wrapper(env: gym.Env):
-    """The PixelObservation wrapper (env.obs=pixels) under ``env``, or None."""
-    from lfd.envs.pixels import PixelObservation
-
-    while isinstance(env, gym.Wrapper):
-        if isinstance(env, PixelObservation):
-            return env
-        env = env.env
-    return None
 
 
 def _finite(obs) -> bool:
