@@ -799,7 +799,10 @@ class LearnedDynamicsConfig(DynamicsConfig):
     weight_decay: float = 5e-5  # Adam's L2 penalty (PETS' code: 2.5e-5 to 1e-4 by layer)
     batch_size: int = 64  # rows per gradient step, per member (PETS: 32)
     epochs: int = 50  # passes over the training split at most per fit
-    patience: int = 5  # a fit stops after this many epochs in which no member's held-out MSE improved
+    patience: int = 5  # a fit stops after this many epochs in which no member's held-out MSE gained `improvement`
+    # the relative fall in a member's held-out MSE that counts as a gain for `patience` (Janner et al.'s MBPO
+    # code and mbrl-lib: 0.01); any fall still keeps that member's weights
+    improvement: float = 0.01
     holdout_fraction: float = 0.2  # share of transitions held out for early stopping and elite choice
 
 
@@ -830,7 +833,7 @@ class ResidualDynamicsConfig(LearnedDynamicsConfig):
     hidden: int = 64  # units per hidden layer of the correction (it learns a small error, not the physics)
     layers: int = 2  # hidden layers, SiLU
     epochs: int = 200  # passes over the training split at most per fit
-    patience: int = 20  # a fit stops after this many epochs without a better held-out MSE
+    patience: int = 20  # a fit stops after this many epochs without a held-out MSE `improvement` better
     fd_eps: float = 1e-6  # the simulator's Jacobians (linearise): finite-difference step, as dynamics=true's
     fd_centered: bool = True  # centred differences: twice the steps of one-sided ones, error O(eps^2)
 
@@ -850,7 +853,7 @@ class GNDynamicsConfig(LearnedDynamicsConfig):
     noise_std: float = 0.01
     batch_size: int = 128  # rows (graphs) per gradient step
     epochs: int = 100  # passes over the training split at most per fit
-    patience: int = 10  # a fit stops after this many epochs without a better held-out MSE
+    patience: int = 10  # a fit stops after this many epochs without a held-out MSE `improvement` better
     # env: the nodes' masses are those of the env each transition came from and each plan is made in
     # (read off the simulator: under randomisation=dynamics the episode's sampled masses); nominal: the
     # masses of the env as built, always (the model is not told what the randomiser changed)
@@ -932,7 +935,8 @@ RANGES: dict[str, tuple] = {
     "updates_per_step": (0.0, None, True), "gamma": (0.0, 1.0, False), "gae_lambda": (0.0, 1.0, False),
     "tau": (0.0, 1.0, True), "demo_share": (0.0, 1.0, False), "demo_reset_prob": (0.0, 1.0, False),
     "lam": (0.0, 1.0, False), "n_step": (1, None, False), "her_k": (0, None, False),
-    "holdout_fraction": (0.0, 1.0, False), "updates": (1, None, False), "update_every": (1, None, False),
+    "holdout_fraction": (0.0, 1.0, False), "improvement": (0.0, 1.0, False), "updates": (1, None, False),
+    "update_every": (1, None, False),
     "max_kl": (0.0, None, True), "clip": (0.0, None, True), "patience": (1, None, False),
     "check_every": (1, None, False), "iterations": (1, None, False), "exploration_steps": (0, None, False),
     "target_update_every": (1, None, False), "policy_delay": (1, None, False), "init_alpha": (0.0, None, True),

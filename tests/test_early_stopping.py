@@ -1,5 +1,6 @@
 """The learned models' training schedule (lfd.dynamics.learned.fit_with_early_stopping): best held-out
-weights kept (per ensemble member where asked), training stopped after `patience` epochs without gain."""
+weights kept (per ensemble member where asked), training stopped after `patience` epochs without a gain of
+`improvement` (a relative fall in the score)."""
 
 import torch
 
@@ -42,3 +43,20 @@ def test_without_held_out_rows_every_epoch_runs_and_the_last_weights_stay():
     net = Scripted()
     epochs, best = fit_with_early_stopping(net, 7, 1, net.run_epoch)
     assert (epochs, best, net.w.detach().item()) == (7, None, 7.0)
+
+
+def test_gains_under_the_threshold_add_up_and_any_gain_keeps_the_weights():
+    net = Scripted()
+    # 0.6% an epoch: epoch 2 alone is no 1% gain on epoch 1, epoch 3 is (0.988 < 0.99); then nothing gains 1%
+    # on 0.988 (0.982, 0.980) and patience 2 stops at epoch 5, keeping epoch 5's weights, its best score.
+    scores = iter([1.0, 0.994, 0.988, 0.982, 0.980, 0.5])
+    epochs, best = fit_with_early_stopping(net, 100, 2, net.run_epoch, lambda: next(scores), improvement=0.01)
+    assert epochs == 5
+    assert abs(float(best) - 0.980) < 1e-6 and net.w.detach().item() == 5.0
+
+
+def test_without_a_threshold_any_fall_in_the_score_resets_patience():
+    net = Scripted()
+    scores = iter([1.0, 0.994, 0.988, 0.982, 0.980, 0.980, 0.980])
+    epochs, best = fit_with_early_stopping(net, 100, 2, net.run_epoch, lambda: next(scores), improvement=0.0)
+    assert epochs == 7 and abs(float(best) - 0.980) < 1e-6 and net.w.detach().item() == 5.0

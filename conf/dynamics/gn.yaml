@@ -19,7 +19,8 @@ lr: 0.001  # Adam's learning rate
 weight_decay: 5.0e-05  # Adam's L2 penalty
 batch_size: 128  # graphs per gradient step
 epochs: 100  # passes over the training split at most per fit
-patience: 10  # a fit stops after this many epochs without a better held-out MSE (the best weights are kept)
+patience: 10  # a fit stops after this many epochs without a held-out MSE `improvement` better (the best weights are kept)
+improvement: 0.01  # the relative fall in held-out MSE that counts as better (MBPO's code, mbrl-lib: 0.01)
 holdout_fraction: 0.2  # share of transitions held out for early stopping (none under 10 transitions)
 # env: the nodes' masses are those of the env each transition came from and each plan is made in (read
 # off the simulator; under randomisation=dynamics, the episode's sampled masses); nominal: the masses of

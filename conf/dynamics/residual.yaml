@@ -15,7 +15,8 @@ lr: 0.001  # Adam's learning rate
 weight_decay: 5.0e-05  # Adam's L2 penalty
 batch_size: 64  # rows per gradient step
 epochs: 200  # passes over the training split at most per fit
-patience: 20  # a fit stops after this many epochs without a better held-out MSE (the best weights are kept)
+patience: 20  # a fit stops after this many epochs without a held-out MSE `improvement` better (the best weights are kept)
+improvement: 0.01  # the relative fall in held-out MSE that counts as better (MBPO's code, mbrl-lib: 0.01)
 holdout_fraction: 0.2  # share of transitions held out for early stopping (none under 10 transitions)
 fd_eps: 1.0e-06  # the simulator's Jacobians (linearise): finite-difference step, as dynamics=true's
 fd_centered: true  # centred differences: twice the steps of one-sided ones, error O(eps^2)

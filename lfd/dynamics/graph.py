@@ -545,7 +545,8 @@ class GraphNetworkDynamics(Dynamics):
                 optimiser.step()
 
         epochs, _ = fit_with_early_stopping(self.net, cfg.epochs, cfg.patience, run_epoch,
-                                            (lambda: self._error(data, val)) if held else None)
+                                            (lambda: self._error(data, val)) if held else None,
+                                            improvement=cfg.improvement)
         self.fitted = True
         metrics = {"model_train_mse": self._error(data, train), "model_epochs": epochs, "model_rows": rows}
         if held:

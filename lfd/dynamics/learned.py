@@ -331,7 +331,8 @@ class LearnedDynamics(Dynamics):
         optimiser = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         epochs, best = fit_with_early_stopping(
             self.net, cfg.epochs, cfg.patience, lambda: self._epoch(x, y, boot, optimiser, generator),
-            (lambda: self._held_out_score(x[val], y[val])) if held else None, per_member=True)
+            (lambda: self._held_out_score(x[val], y[val])) if held else None, per_member=True,
+            improvement=cfg.improvement)
         if held:
             self.elites = torch.sort(torch.argsort(best)[:self.elite_count]).values
         self.fitted = True
@@ -397,29 +398,36 @@ class LearnedDynamics(Dynamics):
 
 
 def fit_with_early_stopping(net: torch.nn.Module, epochs: int, patience: int, run_epoch, held_out_score=None,
-                            per_member: bool = False) -> tuple[int, torch.Tensor | None]:
+                            per_member: bool = False, improvement: float = 0.01) -> tuple[int, torch.Tensor | None]:
     """The learned models' training schedule: up to ``epochs`` calls of ``run_epoch``; after each, the
     held-out score (lower is better: a float, or one per ensemble member). Each member keeps the weights
     of its best score (``per_member``: every parameter's first axis is the member; else the whole net is
-    one), and training stops after ``patience`` epochs in which no member improved by 0.01%. With no
-    held-out rows (``held_out_score`` None) every epoch runs and the last weights stay.
+    one). Training stops after ``patience`` epochs in which no member's score fell by more than the
+    fraction ``improvement`` below its score at its last such gain: Janner et al.'s MBPO code and
+    mbrl-lib stop at 1%. Slow gains add up: a member gaining 0.5% an epoch resets the count every second
+    epoch. With no held-out rows (``held_out_score`` None) every epoch runs and the last weights stay.
     Returns (epochs run, best scores or None)."""
     best_state = {k: v.clone() for k, v in net.state_dict().items()}
-    best, stale, done = None, 0, 0
+    best = reference = None  # each member's best score; its score at its last gain of more than ``improvement``
+    stale, done = 0, 0
     for done in range(1, epochs + 1):
         run_epoch()
         if held_out_score is None:
             continue
         score = torch.as_tensor(held_out_score()).reshape(-1)
-        best = torch.full_like(score, math.inf) if best is None else best
-        improved = score < best * (1 - 1e-4)
-        if improved.any():
-            best = torch.where(improved, score, best)
+        if best is None:
+            best, reference = torch.full_like(score, math.inf), torch.full_like(score, math.inf)
+        better = score < best  # any gain keeps the weights; only a large one keeps training going
+        if better.any():
+            best = torch.where(better, score, best)
             for name, value in net.state_dict().items():
                 if per_member:
-                    best_state[name][improved] = value[improved]
+                    best_state[name][better] = value[better]
                 else:
                     best_state[name] = value.clone()
+        gained = score < reference * (1 - improvement)
+        if gained.any():
+            reference = torch.where(gained, score, reference)
             stale = 0
         else:
             stale += 1
