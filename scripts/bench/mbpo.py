@@ -2,15 +2,18 @@
 
     python scripts/bench/mbpo.py [seeds=0,1,2] [envs=inverted_pendulum,hopper] [ip_steps=5000]
         [hopper_steps=20000] [evals=4] [eval_episodes=5] [updates_per_step=5] [sac_updates_per_step=same]
-        [batch_size=256] [real_ratio=0.05] [rollout_batch=20000] [k_max=15] [hidden=200] [layers=3] [parallel=2]
+        [batch_size=256] [real_ratio=0.05] [rollout_batch=20000] [hopper_schedule=20000,100000,1,15] [hidden=200]
+        [layers=3] [parallel=2]
         [checkpoint_every=5000] [work=<runs dir>] [sac=true] [name=mbpo] [algo.<key>=<value> ...]
 
 - InvertedPendulum-v5: the target is return 1000 (the time limit, always upright); rollouts stop at
   its known termination (|angle| > 0.2); k = 1 (the paper's schedule for it).
-- Hopper-v5: the target is 3000; k grows linearly from 1 at 20% of the budget to ``k_max`` at the
-  end (the paper: 1 to 15 over 20k-100k steps). The long part of the default run (20k steps of MBPO
-  at 5 updates per step, on a CPU: hours); ``envs=inverted_pendulum`` leaves it out, and
-  ``hopper_steps=`` sets how far the budget allows.
+- Hopper-v5: the target is 3000; k follows ``hopper_schedule`` ([start, end, k_min, k_max]: the paper's
+  1 to 15 over 20k-100k env steps) whatever the budget, so a shorter run is the first part of the
+  paper's. The long part of the default run (20k steps of MBPO at 5 updates per step, on a CPU: hours;
+  the model's fit grows with D_env); ``envs=inverted_pendulum`` leaves it out, ``hopper_steps=`` sets
+  how far the budget allows, and the same command with a larger ``hopper_steps`` continues its runs
+  (evaluations stay ``hopper_steps / evals`` apart as the first call set them).
 
 Both algorithms get the same env steps, the same SAC settings (batch size, learning_starts, and
 updates_per_step unless ``sac_updates_per_step`` is given) and the same evaluation steps; MBPO differs
@@ -51,10 +54,18 @@ def updates(algo: str, args: dict) -> list[str]:
     return [f"algo.updates_per_step={rate}"]
 
 
+def rollout_length(env: str, steps: int, args: dict) -> str:
+    """k's schedule: InvertedPendulum's k = 1 (the paper's); Hopper's ``hopper_schedule`` whatever the budget (the
+    paper's 1 to 15 over 20k-100k steps by default), so a run of any length is the first part of the paper's run
+    and a later call with a larger ``hopper_steps`` continues it on the same schedule."""
+    if env == "hopper":
+        return f"[{args['hopper_schedule']}]"
+    return f"[{steps // 5},{steps},1,1]"
+
+
 def mbpo_overrides(env: str, steps: int, args: dict) -> list[str]:
-    k_max = int(args["k_max"]) if env == "hopper" else 1
     return ["algo=mbpo", f"algo.real_ratio={args['real_ratio']}", f"algo.rollout_batch={args['rollout_batch']}",
-            f"algo.rollout_length=[{steps // 5},{steps},1,{k_max}]", f"dynamics.hidden={args['hidden']}",
+            f"algo.rollout_length={rollout_length(env, steps, args)}", f"dynamics.hidden={args['hidden']}",
             f"dynamics.layers={args['layers']}"]
 
 
@@ -73,7 +84,8 @@ def mbpo_extra(dirs: list[Path]):
 def main() -> None:
     args = {"seeds": "0,1,2", "envs": "inverted_pendulum,hopper", "ip_steps": "5000", "hopper_steps": "20000",
             "evals": "4", "eval_episodes": "5", "updates_per_step": "5", "sac_updates_per_step": "same",
-            "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "20000", "k_max": "15", "hidden": "200",
+            "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "20000", "hopper_schedule": "20000,100000,1,15",
+            "hidden": "200",
             "layers": "3", "parallel": "2", "checkpoint_every": "5000", "sac": "true", "name": "mbpo"}
     args.update(script_args())
     seeds = [int(s) for s in args["seeds"].split(",")]
