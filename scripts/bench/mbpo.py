@@ -2,15 +2,16 @@
 
     python scripts/bench/mbpo.py [seeds=0,1,2] [envs=inverted_pendulum,hopper] [ip_steps=5000]
         [hopper_steps=20000] [evals=4] [eval_episodes=5] [updates_per_step=5] [sac_updates_per_step=same]
-        [batch_size=256] [real_ratio=0.05] [rollout_batch=20000] [hopper_schedule=20000,100000,1,15] [hidden=200]
-        [layers=3] [parallel=2]
+        [batch_size=256] [real_ratio=0.05] [rollout_batch=20000] [hopper_schedule=20000,100000,1,15]
+        [hopper_target_entropy=-1] [hidden=200] [layers=3] [parallel=2]
         [checkpoint_every=5000] [work=<runs dir>] [sac=true] [name=mbpo] [algo.<key>=<value> ...]
 
 - InvertedPendulum-v5: the target is return 1000 (the time limit, always upright); rollouts stop at
   its known termination (|angle| > 0.2); k = 1 (the paper's schedule for it).
 - Hopper-v5: the target is 3000; k follows ``hopper_schedule`` ([start, end, k_min, k_max]: the paper's
-  1 to 15 over 20k-100k env steps) whatever the budget, so a shorter run is the first part of the
-  paper's. The long part of the default run (20k steps of MBPO at 5 updates per step, on a CPU: hours;
+  table's 1 to 15 over 20k-100k env steps; Janner et al.'s code and mbrl-lib stretch it to 150k) whatever
+  the budget, so a shorter run is the first part of the paper's. MBPO's SAC aims at
+  ``hopper_target_entropy`` (-1, as their code and mbrl-lib; SAC beside it keeps its usual -3). The long part of the default run (20k steps of MBPO at 5 updates per step, on a CPU: hours;
   the model's fit grows with D_env); ``envs=inverted_pendulum`` leaves it out, ``hopper_steps=`` sets
   how far the budget allows, and the same command with a larger ``hopper_steps`` continues its runs
   (evaluations stay ``hopper_steps / evals`` apart as the first call set them).
@@ -64,9 +65,11 @@ def rollout_length(env: str, steps: int, args: dict) -> str:
 
 
 def mbpo_overrides(env: str, steps: int, args: dict) -> list[str]:
+    # Hopper's SAC in MBPO aims at entropy -1 (Janner et al.'s code and mbrl-lib), not SAC's usual -|A| = -3
+    entropy = [f"algo.target_entropy={args['hopper_target_entropy']}"] if env == "hopper" else []
     return ["algo=mbpo", f"algo.real_ratio={args['real_ratio']}", f"algo.rollout_batch={args['rollout_batch']}",
             f"algo.rollout_length={rollout_length(env, steps, args)}", f"dynamics.hidden={args['hidden']}",
-            f"dynamics.layers={args['layers']}"]
+            f"dynamics.layers={args['layers']}", *entropy]
 
 
 def schedule(steps: int, args: dict) -> list[str]:
@@ -85,7 +88,7 @@ def main() -> None:
     args = {"seeds": "0,1,2", "envs": "inverted_pendulum,hopper", "ip_steps": "5000", "hopper_steps": "20000",
             "evals": "4", "eval_episodes": "5", "updates_per_step": "5", "sac_updates_per_step": "same",
             "batch_size": "256", "real_ratio": "0.05", "rollout_batch": "20000", "hopper_schedule": "20000,100000,1,15",
-            "hidden": "200",
+            "hopper_target_entropy": "-1", "hidden": "200",
             "layers": "3", "parallel": "2", "checkpoint_every": "5000", "sac": "true", "name": "mbpo"}
     args.update(script_args())
     seeds = [int(s) for s in args["seeds"].split(",")]
