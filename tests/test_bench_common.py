@@ -109,3 +109,36 @@ def test_the_mbpo_leave_one_out_table_scores_each_variant_against_the_papers_set
     assert "| 1 of 3 |" in rows[1] and "| 0.50 | bbb |" in rows[1]  # IQM 500 against the paper's 1000
     assert "[250, 1000]" in rows[1]  # large returns in full, not 1e+03
     assert results_md.section_mbpo_leave_one_out({"mbpo-paper_ip": [paper]}) == []  # nothing to compare
+
+
+def test_partial_compares_the_runs_so_far_at_the_last_step_all_reached_and_starts_nothing(monkeypatch, tmp_path):
+    """compare_at_equal_steps(partial=true): reads each job's newest run under work=, scores every label at the
+    last evaluated step every run of the env reached, and writes <name>-partial without running lfd train."""
+    import json
+
+    import common
+
+    def run(key: str, evals: dict):
+        run_dir = tmp_path / "runs" / key / "algo" / "hopper" / "stamp"
+        run_dir.mkdir(parents=True)
+        (run_dir / "run.json").write_text(json.dumps({"status": "interrupted"}))
+        (run_dir / "metrics.jsonl").write_text("".join(
+            json.dumps({"step": s, "wall_time": 1.0, "eval/return": v}) + "\n" for s, v in evals.items()))
+
+    run("mbpo_hopper_s0", {2500: 200.0, 5000: 400.0, 7500: 900.0})
+    run("sac_hopper_s0", {2500: 150.0, 5000: 250.0, 7500: 300.0, 10000: 350.0})
+    run("sac_hopper_s1", {2500: 100.0, 5000: 200.0})  # mbpo_hopper_s1 has not started
+    monkeypatch.setattr(common, "run_lfd", lambda *a, **k: (_ for _ in ()).throw(AssertionError("started a run")))
+    written = {}
+    monkeypatch.setattr(common, "write_result", lambda name, result: written.update({name: result}))
+    args = {"work": str(tmp_path / "runs"), "partial": "true"}
+    variants = {"mbpo": lambda env, steps: ["algo=mbpo"], "sac": lambda env, steps: ["algo=sac"]}
+    shared = lambda env, steps, seed: [f"env={env}", f"trainer.total_steps={steps}", f"seed={seed}"]  # noqa: E731
+    common.compare_at_equal_steps("mbpo", args, variants, {"hopper": 20000}, {"hopper": 3000.0}, [0, 1], shared)
+
+    hopper = written["mbpo-partial"]["envs"]["hopper"]
+    assert written["mbpo-partial"]["partial"] is True and (hopper["steps"], hopper["budget"]) == (5000, 20000)
+    assert hopper["mbpo"]["final_returns"] == [400.0] and hopper["mbpo"]["last_step"] == [7500]
+    assert hopper["sac"]["final_returns"] == [250.0, 200.0] and hopper["sac"]["report"]["runs"] == 2
+    assert hopper["sac"]["report"]["iqm"] == 225.0 and hopper["sac"]["report"]["at_step"] == 5000
+    assert hopper["mbpo"]["curves"] == [[(2500, 200.0), (5000, 400.0), (7500, 900.0)]]

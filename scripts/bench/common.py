@@ -333,10 +333,13 @@ def compare_at_equal_steps(name: str, args: dict, variants: dict, budgets: dict,
     seconds. Written with :func:`write_result` under ``name``; returned too.
     ``args['work']``: the runs' directory, and runs that may span sessions: the same command again keeps
     its finished runs and continues stopped ones from their last checkpoint (:func:`continue_or_start`),
-    and no result is written until every job has finished."""
+    and no result is written until every job has finished; ``partial=true`` then writes the curves so far
+    (:func:`partial_comparison`)."""
     extras = extras or {}
     jobs = {f"{label}/{env}/s{seed}": make(env, steps) + shared(env, steps, seed)
             for env, steps in budgets.items() for seed in seeds for label, make in variants.items()}
+    if args.get("partial") == "true":
+        return partial_comparison(name, args, jobs, variants, budgets, targets, seeds)
     # the runs stay under bench/work/<name>/<stamp> (git-ignored), so their curves and checkpoints can be read
     parallel = int(args.get("parallel", 2))
     if "work" in args:
@@ -365,6 +368,48 @@ def compare_at_equal_steps(name: str, args: dict, variants: dict, budgets: dict,
             print(f"{env} {label} at {steps} steps: final eval returns [{shown}] (target {goal}; first reached "
                   f"at {entry['first_step_at_target']}); curves {curves}; wall {entry['wall_s']} s{text}", flush=True)
     write_result(name, result)
+    return result
+
+
+def partial_comparison(name: str, args: dict, jobs: dict, variants: dict, budgets: dict, targets: dict,
+                       seeds: list[int]) -> dict:
+    """The curves so far of a benchmark whose runs span sessions (``work=`` given, ``partial=true``): starts
+    nothing, reads each job's newest run under ``work``, and compares every env's runs at equal steps, the
+    last evaluated step all of them reached. Each (env, label) gets the IQM over its seeds of their
+    evaluation at that step, with the bootstrap 95% interval (lfd.report.stats, as `lfd report`; `lfd
+    report` itself scores finished runs only), each seed's whole curve and last evaluated step. Written as
+    ``<name>-partial``, marked ``partial``; the same command without ``partial`` continues the runs."""
+    from lfd.report.stats import bootstrap_ci, iqm
+
+    if "work" not in args:
+        raise SystemExit("partial=true reads the runs of an earlier call: give its work=<dir>")
+    work = Path(args["work"]).resolve()
+    runs = {key: run for key in jobs if (run := newest_run(work / key.replace("/", "_"))) is not None and eval_curve(run)}
+    if not runs:
+        raise SystemExit(f"partial=true: no run under {work} has evaluated yet")
+    result = {"args": args, "partial": True, "envs": {}}
+    for env, budget in budgets.items():
+        here = {key: run for key, run in runs.items() if key.split("/")[1] == env}
+        if not here:
+            continue
+        at = min(eval_curve(run)[-1][0] for run in here.values())  # every run of this env has reached it
+        result["envs"][env] = {"steps": at, "budget": budget, "target": targets[env]}
+        for label in variants:
+            dirs = [here[k] for k in (f"{label}/{env}/s{s}" for s in seeds) if k in here]
+            if not dirs:
+                continue
+            scores = [[v for s, _, v in eval_curve(d) if s <= at][-1] for d in dirs]
+            low, high = bootstrap_ci(scores)
+            result["envs"][env][label] = {
+                "report": {"runs": len(dirs), "iqm": iqm(scores), "iqm_ci_low": low, "iqm_ci_high": high,
+                           "metric": "eval/return", "last": 1, "at_step": at},
+                "final_returns": scores, "curves": [[(s, v) for s, _, v in eval_curve(d)] for d in dirs],
+                "last_step": [eval_curve(d)[-1][0] for d in dirs],
+                "first_step_at_target": [first_at_target(d, targets[env]) for d in dirs]}
+            curves = "; ".join(" ".join(f"{s}:{v:.0f}" for s, v in c) for c in result["envs"][env][label]["curves"])
+            print(f"{env} {label}, {len(dirs)} of {len(seeds)} seeds, at {at} of {budget} steps: eval returns "
+                  f"{[round(v, 1) for v in scores]}; curves so far {curves}", flush=True)
+    write_result(f"{name}-partial", result)
     return result
 
 

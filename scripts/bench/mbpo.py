@@ -4,7 +4,7 @@
         [hopper_steps=20000] [evals=4] [eval_episodes=5] [updates_per_step=5] [sac_updates_per_step=same]
         [batch_size=256] [real_ratio=0.05] [rollout_batch=20000] [hopper_schedule=20000,100000,1,15]
         [hopper_target_entropy=-1] [hidden=200] [layers=3] [parallel=2]
-        [checkpoint_every=5000] [work=<runs dir>] [sac=true] [name=mbpo] [algo.<key>=<value> ...]
+        [checkpoint_every=5000] [work=<runs dir>] [partial=false] [sac=true] [name=mbpo] [algo.<key>=<value> ...]
 
 - InvertedPendulum-v5: the target is return 1000 (the time limit, always upright); rollouts stop at
   its known termination (|angle| > 0.2); k = 1 (the paper's schedule for it).
@@ -24,7 +24,8 @@ Arguments with a dot go to MBPO's runs alone (e.g. the paper's InvertedPendulum 
 only adds an MBPO variant beside an earlier file's (``name=`` names the result file).
 Long budgets (Hopper) span sessions with ``work=``: every run checkpoints every ``checkpoint_every`` env
 steps, and the same command again keeps the finished runs and continues the stopped ones (``lfd train
-resume=``); the result is written once all have finished.
+resume=``); the result is written once all have finished. ``partial=true`` (with the same ``work=``) runs
+nothing and writes ``<name>-partial``: the curves so far, compared at the last step every run reached.
 Reported per env and algorithm (scripts/bench/common.py's compare_at_equal_steps): lfd report's row
 over the seeds (IQM of each seed's last evaluation), each seed's final evaluation and curve, the first
 step a seed reached the target, wall seconds per run, and MBPO's last held-out model MSE.

@@ -29,7 +29,8 @@ env's -reward as a quadratic (Reacher: its distance squared); ``planner=`` empty
 PETS and SAC, for a run that only adds a variant beside an earlier file's.
 The result file is named ``name`` (pets-reacher for a Reacher-only run keeps the full pets file beside it).
 ``work=`` keeps the runs in that directory, checkpointed every ``checkpoint_every`` env steps, so a long
-budget (HalfCheetah, Reacher) spans sessions: the same command again continues them.
+budget (HalfCheetah, Reacher) spans sessions: the same command again continues them, and with ``partial=true``
+runs nothing and writes ``<name>-partial``, the curves so far at the last step every run reached.
 """
 
 from __future__ import annotations

@@ -61,6 +61,8 @@ REFERENCES = {
                     "issue 15 sets no target for the harder task",
     "mbpo": "Janner et al. (2019): MBPO solves InvertedPendulum within a few thousand env steps and reaches "
             "Hopper ~3,000 by 75-125k, where model-free SAC is far lower at equal steps",
+    "mbpo-partial": "Janner et al. (2019): MBPO reaches Hopper ~3,000 by 75-125k env steps, where model-free SAC "
+                    "is far lower at equal steps; these runs are still going (the budget is in the table's note)",
     "mbpo-paper_ip": "Janner et al. (2019)'s InvertedPendulum settings (10 updates per step, 100k rollouts per "
                      "250-step epoch, target entropy -0.05); the mbpo table above has SAC at equal steps",
     "residual_physics": "Ajay et al. (2018), Zeng et al. (2019): a learned residual on an analytical simulator "
@@ -387,6 +389,15 @@ def section_pets(d: dict) -> list[str]:
     return out
 
 
+def section_partial(d: dict) -> list[str]:
+    """compare_at_equal_steps' partial=true: the runs so far, every label at the last step all runs reached."""
+    notes = [f"{env}: compared at {e['steps']} of {e['budget']} env steps; last evaluated step per seed: " +
+             "; ".join(f"{label} {r['last_step']}" for label, r in e.items() if isinstance(r, dict) and "report" in r)
+             for env, e in d["envs"].items()]
+    return ["Partial: runs still going (the same command without partial=true continues them). " + " ".join(notes),
+            "", *section_pets(d)]
+
+
 def section_td3_sb3_parity(d: dict) -> list[str]:
     """lfd's and SB3's TD3 updates from the same weights on the same batches, beside a nudged-lfd control."""
     out = [f"{d['updates']} updates on `{Path(d['replay']).name}` ({d['replay_rows']} rows); critic losses agree to "
@@ -657,7 +668,8 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "residual_fetch": section_residual_fetch,
             "residual_fetch_why": section_residual_fetch,
             "td3_sb3_parity": section_td3_sb3_parity, "pets_oracle": section_pets_oracle, "ilqr-reacher": section_pets,
-            "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets, **{name: section_pets for name in MBPO_LEAVE_ONE_OUT},
+            "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets,
+            **{f"{name}-partial": section_partial for name in ("pets", "pets-reacher", "mbpo")}, **{name: section_pets for name in MBPO_LEAVE_ONE_OUT},
             "mbpo_model_rows-defaults": section_mbpo_model_rows, "mbpo_model_rows-paper_ip": section_mbpo_model_rows, "pets_model_throughput": section_pets_model_throughput,
             "rl_demos_fetch_dr": section_variants_grid, "pixels_pick_and_place": section_pixel_variants,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
