@@ -187,18 +187,77 @@ def _one_line(exc: BaseException) -> str:
     return "; ".join(parts[:2])  # deeper causes repeat omegaconf's internals ('$VALUE' templates)
 
 
+# Hydra's flags that lfd's pre-check reads past (each with the value it takes, if any); any other flag
+# (--info, --hydra-help, -cp, -cn, ...) is left wholly to Hydra.
+CHECKED_FLAGS = {"-m": False, "--multirun": False, "--resolve": False, "--cfg": True, "-c": True,
+                 "--package": True, "-p": True}
+
+
+def _split_flags(args: list[str]) -> tuple[list[str], list[str]] | None:
+    """(Hydra flags, overrides) of lfd train's arguments, or None where a flag lfd does not read is given."""
+    flags, overrides, takes_value = [], [], False
+    for arg in args:
+        if takes_value:
+            flags.append(arg)
+            takes_value = False
+        elif arg.startswith("-"):
+            name = arg.split("=", 1)[0]
+            if name not in CHECKED_FLAGS:
+                return None
+            flags.append(arg)
+            takes_value = CHECKED_FLAGS[name] and "=" not in arg
+        else:
+            overrides.append(arg)
+    return flags, overrides
+
+
+def _sweep_jobs(overrides: list[str]) -> list[list[str]] | None:
+    """Override lists that between them hold every value a sweep gives each key: its first job (each
+    sweep's first value), then for each other value that job with only that one changed. Linear in the
+    values, not their product; each job is checked again when it runs. None for sweeps Hydra expands
+    itself (glob, interval)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+        values = [list(o.sweep_string_iterator()) if o.is_sweep_override() else None for o in parsed]
+    except Exception:  # glob(...) or interval(...) sweeps, or syntax Hydra reports itself
+        return None
+    one = lambda o, v: f"{o.get_key_element()}={v}"  # noqa: E731
+    first = [arg if v is None else one(o, v[0]) for arg, o, v in zip(overrides, parsed, values)]
+    jobs = [first]
+    for i, (o, v) in enumerate(zip(parsed, values)):
+        for value in (v or [])[1:]:
+            jobs.append(first[:i] + [one(o, value)] + first[i + 1:])
+    return jobs
+
+
 def check_overrides(args: list[str]):
     """Compose once before Hydra runs, so a bad option or key is one line, not a report; returns
-    the composed config (None for sweeps (-m) and Hydra's own flags: Hydra composes those job by job).
+    the composed config (None for sweeps (-m) and --cfg, which compose job by job or print: they are
+    checked all the same, a sweep at every value it gives each key; and None for Hydra's other flags,
+    which are left to Hydra).
     """
-    if any(a.startswith("-") for a in args):
+    split = _split_flags(args)
+    if split is None:
         return None
+    flags, overrides = split
+    jobs = _sweep_jobs(overrides) if any(f in ("-m", "--multirun") for f in flags) else [overrides]
+    if jobs is None:
+        return None
+    for job in jobs:
+        cfg = _checked(job, args)
+    return None if flags else cfg
+
+
+def _checked(args: list[str], given: list[str]):
+    """One job's overrides composed and checked (``given``: the whole command line)."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     from lfd.errors import LfdError
 
-    overrides = [a for a in args if not a.startswith("hydra.")]
+    overrides = [a for a in args if not a.startswith(("hydra.", "hydra/"))]
     try:
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             cfg = compose(config_name="train", overrides=overrides)
@@ -206,7 +265,7 @@ def check_overrides(args: list[str]):
         raise LfdError(_unknown_key_hint(exc) or _one_line(exc)) from None
     finally:
         GlobalHydra.instance().clear()
-    if not any(a.startswith("resume=") for a in args):  # a resumed run's own config.yaml decides
+    if not any(a.startswith("resume=") for a in given):  # a resumed run's own config.yaml decides
         from lfd.config import typed
 
         # Unknown keys (also +key=...), values left unset (???) and values out of range: one line.

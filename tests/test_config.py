@@ -97,6 +97,38 @@ def test_bad_train_input_is_one_line_and_exit_2(lfd, args, message):
     assert result.err.strip().count("\n") == 0 and result.err.startswith("error: ")
 
 
+@pytest.mark.parametrize("args, message", [
+    # --cfg prints the config: a bad key or value is the same one line as for a run
+    (["algo=pets", "env=pendulum", "planner=icem", "--cfg", "job"], "unknown config key planner"),
+    (["--cfg=job", "algo.batch_size=-1"], "algo.batch_size must be >= 1, got -1"),
+    # a sweep is checked at every value it gives each key, before any job starts
+    (["-m", "seed=0,1", "foo=1,2"], "unknown config key foo"),
+    (["-m", "seed=0,1", "algo.batch_size=64,0"], "algo.batch_size must be >= 1, got 0"),
+    (["--multirun", "algo=sac,td3", "env=pendulum", "algo.policy_delay=2"],
+     "SACConfig does not declare it; it belongs to algo=td3"),
+    (["-m", "seed=range(0,2)", "trainer.total_steps=-1"], "trainer.total_steps must be >= 1, got -1"),
+])
+def test_bad_input_to_cfg_and_sweeps_is_one_line_and_exit_2_before_any_job(lfd, tmp_path, args, message):
+    result = lfd("train", "preset=smoke", *args)
+    assert result.code == 2, result.err
+    assert message in result.err
+    assert "Traceback" not in result.err + result.out and "HYDRA_FULL_ERROR" not in result.err
+    assert result.err.strip().count("\n") == 0 and result.err.startswith("error: ")
+    runs = tmp_path / "runs"
+    assert not runs.exists() or not any(runs.iterdir())  # no sweep directory, no run directory
+
+
+def test_a_valid_sweep_and_cfg_job_still_pass_the_check():
+    from cli.main import _sweep_jobs, check_overrides
+
+    assert _sweep_jobs(["seed=0,1,2", "algo=sac,td3", "env=pendulum"]) == [
+        ["seed=0", "algo=sac", "env=pendulum"], ["seed=1", "algo=sac", "env=pendulum"],
+        ["seed=2", "algo=sac", "env=pendulum"], ["seed=0", "algo=td3", "env=pendulum"]]
+    assert _sweep_jobs(["algo=glob(sa*)"]) is None  # Hydra expands globs itself
+    assert check_overrides(["-m", "seed=0,1", "algo=sac,td3", "env=pendulum"]) is None  # checked, composed per job
+    assert check_overrides(["--cfg", "job", "algo=sac", "env=pendulum"]) is None  # checked, printed by Hydra
+
+
 def test_refused_input_leaves_no_run_directory(lfd, tmp_path):
     """Errors found while composing stop before Hydra makes a run directory (nothing for a report to count)."""
     for args in (["+algo.batchsize=512"], ["reward=imitation", "reward.lam=0.3"], ["trainer.total_steps=0"]):

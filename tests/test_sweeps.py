@@ -199,3 +199,20 @@ def test_sweep_status_of_a_directory_that_does_not_exist_is_an_error(lfd, tmp_pa
     (tmp_path / "empty").mkdir()
     empty = lfd("sweep", "status", str(tmp_path / "empty"))
     assert empty.code == 2 and "no lfd runs" in empty.err
+
+
+def test_a_glob_sweeps_job_count_is_unknown_not_a_traceback(tmp_path):
+    """glob(...) is expanded by Hydra's config loader alone: the job count is left unknown (None), while
+    choice and range sweeps multiply as before."""
+    from omegaconf import OmegaConf
+
+    from lfd.report.report import expected_jobs
+
+    def sweep(name: str, task: list[str]):
+        (tmp_path / name).mkdir()
+        OmegaConf.save({"hydra": {"sweeper": {"_target_": "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"},
+                                  "overrides": {"task": task}}}, tmp_path / name / "multirun.yaml")
+        return tmp_path / name
+
+    assert expected_jobs(sweep("glob", ["algo=glob(sa*)", "seed=0,1"])) is None
+    assert expected_jobs(sweep("plain", ["algo=sac,td3", "seed=range(0,3)"])) == 6

@@ -418,8 +418,9 @@ def _plot(plt, report: dict, runs: dict, out: Path) -> list[Path]:
 
 def expected_jobs(sweep_dir: Path) -> int | None:
     """How many jobs a basic-sweeper sweep launched (the product of its swept values), from the
-    multirun.yaml Hydra writes first; None where that cannot be known (Optuna trials, intervals)."""
+    multirun.yaml Hydra writes first; None where that cannot be known (Optuna trials, intervals, globs)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import Glob
 
     path = sweep_dir / "multirun.yaml"
     if not path.is_file():
@@ -430,7 +431,7 @@ def expected_jobs(sweep_dir: Path) -> int | None:
     count = 1
     for override in OverridesParser.create().parse_overrides(list(cfg.hydra.overrides.task)):
         if override.is_sweep_override():
-            if not override.is_discrete_sweep():
+            if not override.is_discrete_sweep() or isinstance(override.value(), Glob):  # glob(): Hydra's loader's
                 return None
             count *= len(list(override.sweep_string_iterator()))
     return count
