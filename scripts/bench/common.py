@@ -384,7 +384,8 @@ def partial_comparison(name: str, args: dict, jobs: dict, variants: dict, budget
     if "work" not in args:
         raise SystemExit("partial=true reads the runs of an earlier call: give its work=<dir>")
     work = Path(args["work"]).resolve()
-    runs = {key: run for key in jobs if (run := newest_run(work / key.replace("/", "_"))) is not None and eval_curve(run)}
+    newest = {key: newest_run(work / key.replace("/", "_")) for key in jobs}
+    runs = {key: run for key, run in newest.items() if run is not None and eval_curve(run)}
     if not runs:
         raise SystemExit(f"partial=true: no run under {work} has evaluated yet")
     result = {"args": args, "partial": True, "envs": {}}
