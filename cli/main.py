@@ -193,21 +193,31 @@ CHECKED_FLAGS = {"-m": False, "--multirun": False, "--resolve": False, "--cfg": 
                  "--package": True, "-p": True}
 
 
+CFG_CHOICES = ("job", "hydra", "all")  # what --cfg prints
+
+
 def _split_flags(args: list[str]) -> tuple[list[str], list[str]] | None:
     """(Hydra flags, overrides) of lfd train's arguments, or None where a flag lfd does not read is given."""
-    flags, overrides, takes_value = [], [], False
-    for arg in args:
-        if takes_value:
-            flags.append(arg)
-            takes_value = False
-        elif arg.startswith("-"):
-            name = arg.split("=", 1)[0]
-            if name not in CHECKED_FLAGS:
-                return None
-            flags.append(arg)
-            takes_value = CHECKED_FLAGS[name] and "=" not in arg
-        else:
+    from lfd.errors import LfdError
+
+    flags, overrides = [], []
+    given = iter(args)
+    for arg in given:
+        if not arg.startswith("-"):
             overrides.append(arg)
+            continue
+        name, inline, value = arg.partition("=")
+        if name not in CHECKED_FLAGS:
+            return None
+        flags.append(arg)
+        if CHECKED_FLAGS[name] and not inline:  # its value is the next argument
+            value = next(given, None)
+            if value is None:
+                raise LfdError(f"{name} takes a value" + (f": {'|'.join(CFG_CHOICES)}" if name in ("--cfg", "-c")
+                                                          else ""))
+            flags.append(value)
+        if name in ("--cfg", "-c") and value not in CFG_CHOICES:
+            raise LfdError(f"{name} takes {'|'.join(CFG_CHOICES)}, got '{value}'")
     return flags, overrides
 
 

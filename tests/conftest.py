@@ -53,7 +53,7 @@ def lfd(tmp_path, capsys):
                 if arg in ("-m", "--multirun"):
                     flags.append(arg)
                 elif arg in ("--cfg", "-c"):
-                    flags += [arg, next(rest)]
+                    flags += [arg, *[value for value in [next(rest, None)] if value is not None]]  # (None: none given)
                 else:
                     overrides.append(arg)
             given = {o.split("=", 1)[0] for o in overrides}

@@ -101,6 +101,7 @@ def test_bad_train_input_is_one_line_and_exit_2(lfd, args, message):
     # --cfg prints the config: a bad key or value is the same one line as for a run
     (["algo=pets", "env=pendulum", "planner=icem", "--cfg", "job"], "unknown config key planner"),
     (["--cfg=job", "algo.batch_size=-1"], "algo.batch_size must be >= 1, got -1"),
+    (["algo=sac", "--cfg", "everything"], "--cfg takes job|hydra|all, got 'everything'"),
     # a sweep is checked at every value it gives each key, before any job starts
     (["-m", "seed=0,1", "foo=1,2"], "unknown config key foo"),
     (["-m", "seed=0,1", "algo.batch_size=64,0"], "algo.batch_size must be >= 1, got 0"),
@@ -116,6 +117,13 @@ def test_bad_input_to_cfg_and_sweeps_is_one_line_and_exit_2_before_any_job(lfd, 
     assert result.err.strip().count("\n") == 0 and result.err.startswith("error: ")
     runs = tmp_path / "runs"
     assert not runs.exists() or not any(runs.iterdir())  # no sweep directory, no run directory
+
+
+def test_cfg_without_its_value_is_one_line(capsys):
+    from cli.main import main
+
+    assert main(["train", "--cfg"]) == 2  # (the lfd fixture would put runs_root= where the value goes)
+    assert capsys.readouterr().err.strip() == "error: --cfg takes a value: job|hydra|all"
 
 
 def test_a_valid_sweep_and_cfg_job_still_pass_the_check():
