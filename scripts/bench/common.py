@@ -385,30 +385,31 @@ def partial_comparison(name: str, args: dict, jobs: dict, variants: dict, budget
         raise SystemExit("partial=true reads the runs of an earlier call: give its work=<dir>")
     work = Path(args["work"]).resolve()
     newest = {key: newest_run(work / key.replace("/", "_")) for key in jobs}
-    runs = {key: run for key, run in newest.items() if run is not None and eval_curve(run)}
+    curve_of = {key: [(s, v) for s, _, v in eval_curve(run)] for key, run in newest.items() if run is not None}
+    runs = {key: newest[key] for key, curve in curve_of.items() if curve}  # each metrics file read once
     if not runs:
         raise SystemExit(f"partial=true: no run under {work} has evaluated yet")
     result = {"args": args, "partial": True, "envs": {}}
     for env, budget in budgets.items():
-        here = {key: run for key, run in runs.items() if key.split("/")[1] == env}
+        here = [key for key in runs if key.split("/")[1] == env]
         if not here:
             continue
-        at = min(eval_curve(run)[-1][0] for run in here.values())  # every run of this env has reached it
+        at = min(curve_of[key][-1][0] for key in here)  # every run of this env has reached it
         result["envs"][env] = {"steps": at, "budget": budget, "target": targets[env]}
         for label in variants:
-            dirs = [here[k] for k in (f"{label}/{env}/s{s}" for s in seeds) if k in here]
-            if not dirs:
+            keys = [k for k in (f"{label}/{env}/s{s}" for s in seeds) if k in here]
+            if not keys:
                 continue
-            scores = [[v for s, _, v in eval_curve(d) if s <= at][-1] for d in dirs]
+            curves = [curve_of[k] for k in keys]
+            scores = [[v for s, v in curve if s <= at][-1] for curve in curves]
             low, high = bootstrap_ci(scores)
             result["envs"][env][label] = {
-                "report": {"runs": len(dirs), "iqm": iqm(scores), "iqm_ci_low": low, "iqm_ci_high": high,
+                "report": {"runs": len(keys), "iqm": iqm(scores), "iqm_ci_low": low, "iqm_ci_high": high,
                            "metric": "eval/return", "last": 1, "at_step": at},
-                "final_returns": scores, "curves": [[(s, v) for s, _, v in eval_curve(d)] for d in dirs],
-                "last_step": [eval_curve(d)[-1][0] for d in dirs],
-                "first_step_at_target": [first_at_target(d, targets[env]) for d in dirs]}
+                "final_returns": scores, "curves": curves, "last_step": [curve[-1][0] for curve in curves],
+                "first_step_at_target": [first_at_target(runs[k], targets[env]) for k in keys]}
             curves = "; ".join(" ".join(f"{s}:{v:.0f}" for s, v in c) for c in result["envs"][env][label]["curves"])
-            print(f"{env} {label}, {len(dirs)} of {len(seeds)} seeds, at {at} of {budget} steps: eval returns "
+            print(f"{env} {label}, {len(keys)} of {len(seeds)} seeds, at {at} of {budget} steps: eval returns "
                   f"{[round(v, 1) for v in scores]}; curves so far {curves}", flush=True)
     write_result(f"{name}-partial", result)
     return result
