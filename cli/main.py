@@ -218,6 +218,9 @@ def _split_flags(args: list[str]) -> tuple[list[str], list[str]] | None:
             flags.append(value)
         if name in ("--cfg", "-c") and value not in CFG_CHOICES:
             raise LfdError(f"{name} takes {'|'.join(CFG_CHOICES)}, got '{value}'")
+    if {"-m", "--multirun"} & set(flags) and {"--cfg", "-c"} & {f.partition("=")[0] for f in flags}:
+        raise LfdError("-m and --cfg do not go together (Hydra's rule): --cfg prints one job's config, "
+                       "so drop -m and give one value per key")
     return flags, overrides
 
 
@@ -270,7 +273,10 @@ def _checked(args: list[str], given: list[str]):
     overrides = [a for a in args if not a.startswith(("hydra.", "hydra/"))]
     try:
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+            _check_hydra_groups(args)
             cfg = compose(config_name="train", overrides=overrides)
+    except LfdError:
+        raise
     except Exception as exc:
         raise LfdError(_unknown_key_hint(exc) or _one_line(exc)) from None
     finally:
@@ -282,6 +288,28 @@ def _checked(args: list[str], given: list[str]):
         typed(cfg)
         _check_writable(Path(cfg.runs_root))
     return cfg
+
+
+def _check_hydra_groups(args: list[str]) -> None:
+    """Hydra's own groups (hydra/launcher=..., hydra/sweeper=...) chosen on the command line must exist:
+    Hydra reports a missing one in a dozen lines, after the sweep has begun. Their keys (hydra.launcher.*)
+    are left to Hydra. Runs inside initialize_config_dir, whose search path has the installed plugins."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    from lfd.errors import LfdError
+
+    loader = GlobalHydra.instance().config_loader()
+    for arg in args:
+        group, eq, option = arg.lstrip("+~").partition("=")
+        if not (group.startswith("hydra/") and eq):
+            continue
+        options = loader.get_group_options(group)
+        if not options:
+            raise LfdError(f"no config group {group} (Hydra's groups: "
+                           f"{', '.join('hydra/' + g for g in loader.list_groups('hydra'))})")
+        if option not in options:
+            raise LfdError(f"{group} has no option '{option}'; options: {', '.join(options)}"
+                           + (" (pip install -e \".[ray]\" adds ray)" if group == "hydra/launcher" else ""))
 
 
 def _unknown_key_hint(exc: BaseException) -> str | None:
@@ -467,6 +495,10 @@ def train_command(args: list[str]) -> int:
         # Said first, so the jobs' directories can be watched (or `lfd sweep status`-ed) while they run.
         print(f"sweep {sweep_dir}: one run directory per job (lfd sweep status {sweep_dir})",
               file=sys.stderr, flush=True)
+    split = _split_flags(args)
+    if split is not None:  # Hydra's parser takes the overrides in one run: none may follow a flag's value
+        flags, overrides = split
+        args = overrides + flags
     sys.argv = ["lfd train", *args]
     os.environ.setdefault("HYDRA_FULL_ERROR", "0")
     hydra.main(config_path=str(conf_dir()), config_name="train", version_base="1.3")(_train_task)()

@@ -108,6 +108,10 @@ def test_bad_train_input_is_one_line_and_exit_2(lfd, args, message):
     (["--multirun", "algo=sac,td3", "env=pendulum", "algo.policy_delay=2"],
      "SACConfig does not declare it; it belongs to algo=td3"),
     (["-m", "seed=range(0,2)", "trainer.total_steps=-1"], "trainer.total_steps must be >= 1, got -1"),
+    # Hydra's own groups: a missing launcher was Hydra's dozen-line report after the sweep had begun
+    (["-m", "seed=0,1", "hydra/launcher=nosuch"], "hydra/launcher has no option 'nosuch'; options: basic,"),
+    (["-m", "seed=0,1", "hydra/nosuch=x"], "no config group hydra/nosuch (Hydra's groups: hydra/env,"),
+    (["-m", "seed=0,1", "--cfg", "job"], "-m and --cfg do not go together"),  # was argparse's usage block
 ])
 def test_bad_input_to_cfg_and_sweeps_is_one_line_and_exit_2_before_any_job(lfd, tmp_path, args, message):
     result = lfd("train", "preset=smoke", *args)
@@ -124,6 +128,15 @@ def test_cfg_without_its_value_is_one_line(capsys):
 
     assert main(["train", "--cfg"]) == 2  # (the lfd fixture would put runs_root= where the value goes)
     assert capsys.readouterr().err.strip() == "error: --cfg takes a value: job|hydra|all"
+
+
+def test_cfg_job_takes_overrides_after_it(capsys):
+    """Hydra's parser wants the overrides in one run before or after the flags; lfd puts them first."""
+    from cli.main import main
+
+    assert main(["train", "preset=smoke", "--cfg", "job", "trainer.total_steps=7", "seed=3"]) == 0
+    printed = capsys.readouterr().out
+    assert "  total_steps: 7\n" in printed and "\nseed: 3\n" in printed
 
 
 def test_a_valid_sweep_and_cfg_job_still_pass_the_check():
