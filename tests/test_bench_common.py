@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts" / "bench"))
 from common import portable  # noqa: E402
 
@@ -142,3 +144,48 @@ def test_partial_compares_the_runs_so_far_at_the_last_step_all_reached_and_start
     assert hopper["sac"]["final_returns"] == [250.0, 200.0] and hopper["sac"]["report"]["runs"] == 2
     assert hopper["sac"]["report"]["iqm"] == 225.0 and hopper["sac"]["report"]["at_step"] == 5000
     assert hopper["mbpo"]["curves"] == [[(2500, 200.0), (5000, 400.0), (7500, 900.0)]]
+
+
+def test_an_imitation_tables_partial_rows_are_scored_at_the_step_all_its_runs_reached(monkeypatch, tmp_path):
+    """gail_table.py / bc_table.py with work= and partial=true: nothing is collected or trained; each row's
+    seeds are scored by the mean of their last 3 evaluations up to the env's common step, then scaled."""
+    import json
+
+    import common
+    import gail_table
+
+    def run(key: str, evals: dict):
+        run_dir = tmp_path / "work" / key / "gail_sac" / "hopper" / "stamp"
+        run_dir.mkdir(parents=True)
+        (run_dir / "run.json").write_text(json.dumps({"status": "interrupted"}))
+        (run_dir / "metrics.jsonl").write_text("".join(
+            json.dumps({"step": s, "wall_time": 1.0, "eval/return": v}) + "\n" for s, v in evals.items()))
+
+    run("hopper_4_s0", {10: 100.0, 20: 200.0, 30: 300.0, 40: 400.0, 50: 9999.0})
+    run("hopper_4_s1", {10: 100.0, 20: 100.0, 30: 100.0, 40: 100.0})  # the env's runs all reached step 40
+    run("hopper_25_s0", {10: 500.0, 20: 700.0, 30: 900.0, 40: 1100.0, 50: 1300.0})  # hopper_25_s1 not started
+    for forbidden in ("collect_demos", "run_jobs", "continue_jobs"):
+        monkeypatch.setattr(gail_table, forbidden, lambda *a, **k: (_ for _ in ()).throw(AssertionError(forbidden)))
+    written = {}
+    monkeypatch.setattr(gail_table, "write_result", lambda name, result: written.update({name: result}))
+    monkeypatch.setattr(gail_table, "baseline_return", lambda env, kind, episodes, seed: 0.0)  # random: 0
+    experts = {"hopper": (["expert=checkpoint", "expert.path=x"], 1000.0)}
+    gail_table.imitation_table("gail_sac", ["hopper"], [4, 25], {"hopper": 100}, [0, 1], 10, [], "gail_table-hopper",
+                               experts, work=str(tmp_path / "work"), partial=True)
+
+    table = written["gail_table-hopper-partial"]["table"]["hopper"]
+    assert table["at_step"] == 40 and written["gail_table-hopper-partial"]["partial"] is True
+    four, many = table["rows"][4], table["rows"][25]
+    assert four["headline"]["runs"] == 2 and four["headline"]["iqm"] == (300.0 + 100.0) / 2  # (200+300+400)/3, 100
+    assert four["scaled_iqm"] == 0.2 and four["last_step"] == {"s0": 50, "s1": 40}
+    assert many["headline"]["runs"] == 1 and many["scaled_iqm"] == 0.9  # (700 + 900 + 1100) / 3 / 1000
+    with pytest.raises(SystemExit, match="give its work="):
+        gail_table.imitation_table("gail_sac", ["hopper"], [4], {"hopper": 100}, [0], 10, [], "t", experts,
+                                   partial=True)
+    with pytest.raises(SystemExit, match="no default budget for hopper: give steps=<env>:<env steps>"):
+        gail_table.imitation_table("gail_sac", ["hopper"], [4], {}, [0], 10, [], "t", experts)
+    import results_md
+
+    lines = results_md.SECTIONS["gail_table-hopper-partial"](written["gail_table-hopper-partial"])
+    assert lines[0].startswith("Partial: runs still going") and "scored at 40 of 100 steps" in lines[0]
+    assert "| hopper | 4 | 0.2 [0.1, 0.3] |" in "\n".join(lines)

@@ -2,14 +2,14 @@
 
     python scripts/bench/bc_table.py [envs=cartpole,acrobot,mountain_car] [trajectories=1,4,7,10]
         [updates=10000] [seeds=0,1,2] [eval_episodes=10]                        # lfd's scripted experts
-    python scripts/bench/bc_table.py envs=hopper expert=<run dir> [trajectories=4,11,18,25] ...
+    python scripts/bench/bc_table.py envs=hopper expert=<checkpoint dir> trajectories=4,25 name=bc_table-hopper
 
 Each row: `lfd train algo=bc demos=<env>/expert-v0 demos.episodes=<n>` for `updates` gradient steps at
 3 seeds (each seed also picks which n episodes), evaluated on `eval_episodes` episodes 10 times along
 the way; the headline is `lfd report`'s IQM over seeds of each seed's mean of its last 3 evaluations,
 with a bootstrap 95% interval, as scaled return (0 = a uniformly random policy, 1 = the expert, both on
 the evaluation seeds). The demos come from lfd's scripted controller (CartPole, Acrobot, MountainCar,
-Pendulum), or with `expert=<run dir>` from a trained checkpoint (scripts/bench/expert.py makes and
+Pendulum), or with `expert=<checkpoint dir>` from a trained checkpoint (scripts/bench/expert.py makes and
 selects one; the MuJoCo rows need it). Runs and datasets live in bench/work/bc_table/. Writes
 bench/results/bc_table-<stamp>.json. Ho & Ermon report BC at about the expert on CartPole from 1
 trajectory, and at 4 / 25 trajectories Hopper 0.01 / 0.95, HalfCheetah -0.04 / 0.84.
@@ -21,8 +21,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import lfd_eval, script_args  # noqa: E402
-from gail_table import imitation_table  # noqa: E402
+from common import script_args  # noqa: E402
+from gail_table import checkpoint_experts, imitation_table  # noqa: E402
 
 
 def main() -> None:
@@ -31,15 +31,11 @@ def main() -> None:
     sizes = [int(x) for x in args.get("trajectories", "1,4,7,10").split(",")]
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
     evals, updates = int(args.get("eval_episodes", 10)), int(args.get("updates", 10_000))
-    experts = None
-    if "expert" in args:  # a trained checkpoint: its own return on the evaluation seeds is the scale's 1
-        if len(envs) != 1:
-            raise SystemExit(f"expert=<run dir> is one env's expert; give one env, not envs={','.join(envs)}")
-        path = Path(args["expert"])
-        experts = {envs[0]: (["expert=checkpoint", f"expert.path={path}"], lfd_eval(path, evals)["return_mean"])}
-    own = ("envs", "trajectories", "seeds", "eval_episodes", "updates", "expert")
+    own = ("envs", "trajectories", "seeds", "eval_episodes", "updates", "expert", "name", "work", "partial")
     extra = [f"{k}={v}" for k, v in args.items() if k not in own]  # passed to lfd train (e.g. model=mlp)
-    imitation_table("bc", envs, sizes, {env: updates for env in envs}, seeds, evals, extra, "bc_table", experts)
+    imitation_table("bc", envs, sizes, {env: updates for env in envs}, seeds, evals, extra,
+                    args.get("name", "bc_table"), checkpoint_experts(args, envs, evals), args.get("work"),
+                    args.get("partial") == "true")
 
 
 if __name__ == "__main__":

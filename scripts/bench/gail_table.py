@@ -5,10 +5,20 @@
         [eval_episodes=10] [seeds=0,1,2] [name=gail_table] [any other lfd train override, e.g.
         reward.discriminator.reward_form=gail, or algo=dqn reward=imitation for GAIL's reward on DQN]
 
-Scaled return: 0 = a uniformly random policy, 1 = the scripted expert, both on the evaluation
-seeds. Each run is `lfd train algo=<algo> demos=<env>/scripted-v0 demos.episodes=<n>`; the paper
-reaches about 1.0 on these three tasks with TRPO and far more env steps per run. Prints the table
-and each run's curve; writes bench/results/gail_table-<stamp>.json.
+    python scripts/bench/gail_table.py envs=hopper algo=gail_sac trajectories=4,25 steps=hopper:300000
+        expert=<checkpoint dir: scripts/bench/expert.py's pick> name=gail_table-hopper
+        work=bench/work/gail_table-hopper [partial=true]                 # the MuJoCo rows
+
+Scaled return: 0 = a uniformly random policy, 1 = the expert (lfd's scripted one, or with
+`expert=<checkpoint dir>` a trained checkpoint), both on the evaluation seeds. Each run is `lfd train
+algo=<algo> demos=<env>/expert-v0 demos.episodes=<n>`; the paper reaches about 1.0 on the three classic
+tasks with TRPO and far more env steps per run. Prints the table and each run's curve; writes
+bench/results/<name>-<stamp>.json.
+
+Runs that span sessions (the MuJoCo rows): with `work=<dir>` the runs and the dataset live there, and
+the same command again keeps the finished runs and continues stopped ones from their last checkpoint;
+no table is written until every run has finished. `partial=true` (same `work=`) starts nothing and
+writes `<name>-partial`: each row scored at the last evaluation step that every run of its env reached.
 """
 
 from __future__ import annotations
@@ -18,27 +28,45 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (ROOT, baseline_return, collect_demos, eval_curve, fmt_row, run_jobs, script_args,  # noqa: E402
-                    seed_report, write_result)
+from common import (LAST_K, ROOT, baseline_return, collect_demos, continue_jobs, eval_curve, fmt_row,  # noqa: E402
+                    lfd_eval, newest_run, run_jobs, script_args, seed_report, write_result)
 
 DEFAULT_STEPS = {"cartpole": 30_000, "acrobot": 50_000, "mountain_car": 100_000, "pendulum": 20_000}
 
 
+def checkpoint_experts(args: dict, envs: list[str], evals: int) -> dict | None:
+    """``expert=<checkpoint dir>`` (scripts/bench/expert.py selects one on held-out seeds) as
+    :func:`imitation_table`'s ``experts``: env -> (its demos' source, its return on the evaluation seeds)."""
+    if "expert" not in args:
+        return None
+    if len(envs) != 1:
+        raise SystemExit(f"expert=<checkpoint dir> is one env's expert; give one env, not envs={','.join(envs)}")
+    path = Path(args["expert"]).resolve()
+    return {envs[0]: (["expert=checkpoint", f"expert.path={path}"], lfd_eval(path, evals)["return_mean"])}
+
+
 def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, seeds: list[int], evals: int,
-                    extra: list[str], name: str, experts: dict | None = None) -> dict:
+                    extra: list[str], name: str, experts: dict | None = None, work: str | None = None,
+                    partial: bool = False) -> dict:
     """Each env's scaled-return rows over demo counts and seeds: ``lfd train algo=<algo>`` on the first n
     episodes of one dataset per env, headline by ``lfd report`` (IQM of each seed's last 3 evaluations).
     ``experts``: env -> (``lfd demos collect`` source overrides, the expert's return on the evaluation
-    seeds); by default lfd's scripted expert. Writes bench/results/<name>-<stamp>.json."""
+    seeds); by default lfd's scripted expert. ``work``: runs that span sessions (continued, see the module
+    docstring); ``partial``: the rows so far (:func:`partial_table`). Writes bench/results/<name>-<stamp>.json."""
+    if missing := [env for env in envs if env not in steps]:
+        raise SystemExit(f"no default budget for {', '.join(missing)}: give steps=<env>:<env steps>")
     table, jobs = {}, {}
     model = [] if any(e.startswith("model=") for e in extra) else ["model=mlp_small"]  # the tables' default net
-    work = ROOT / "bench" / "work" / name
-    environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
+    root = Path(work).resolve() if work else ROOT / "bench" / "work" / name
+    environ = {"MINARI_DATASETS_PATH": str(root / "minari")}
     for env in envs:
         source, expert = (experts or {}).get(env, (["expert=scripted"], None))
-        # a scripted expert's dataset is kept from an earlier run of this table; a checkpoint's is made anew
-        collect_demos([f"env={env}", *source, f"episodes={max(sizes)}", "success_only=false",
-                       f"dataset={env}/expert-v0"], environ, reuse_existing=source == ["expert=scripted"])
+        # A scripted expert's dataset is kept from an earlier run of this table; a checkpoint's is made anew,
+        # except under work=, where continued runs must read the dataset they started on.
+        if not partial:
+            collect_demos([f"env={env}", *source, f"episodes={max(sizes)}", "success_only=false",
+                           f"dataset={env}/expert-v0"], environ,
+                          reuse_existing=work is not None or source == ["expert=scripted"])
         # expert and random returns on the evaluation seeds of seed 0 (the scale; one number per env)
         expert = baseline_return(env, "scripted", evals, 0) if expert is None else expert
         rand = baseline_return(env, "random", evals, 0)
@@ -50,7 +78,14 @@ def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, s
                     f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/expert-v0", f"demos.episodes={n}",
                     *model, f"trainer.total_steps={steps[env]}", f"trainer.eval_every={steps[env] // 10}",
                     f"trainer.eval_episodes={evals}", *extra]
-    done = run_jobs(jobs, work / time.strftime("%Y%m%d-%H%M%S"), environ)
+    if partial:
+        if work is None:
+            raise SystemExit("partial=true reads the runs of an earlier call: give its work=<dir>")
+        return partial_table(name, table, jobs, root, algo, seeds, extra)
+    if work is not None:
+        done = continue_jobs(jobs, root, environ)
+    else:
+        done = run_jobs(jobs, root / time.strftime("%Y%m%d-%H%M%S"), environ)
     for env in envs:
         expert, rand = table[env]["expert_return"], table[env]["random_return"]
         for n in sizes:
@@ -72,6 +107,42 @@ def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, s
     return result
 
 
+def partial_table(name: str, table: dict, jobs: dict, work: Path, algo: str, seeds: list[int],
+                  extra: list[str]) -> dict:
+    """The rows so far of a table whose runs span sessions: starts nothing, reads each job's newest run
+    under ``work`` and scores every row of an env at the last evaluation step all that env's runs reached
+    (equal steps), each seed by the mean of its last LAST_K evaluations up to it, the IQM over seeds with
+    a bootstrap 95% interval (lfd.report.stats, as `lfd report`). Written as ``<name>-partial``."""
+    from lfd.report.stats import bootstrap_ci, iqm
+
+    curves = {key: eval_curve(run) for key in jobs if (run := newest_run(work / key.replace("/", "_"))) is not None}
+    curves = {key: curve for key, curve in curves.items() if curve}
+    if not curves:
+        raise SystemExit(f"partial=true: no run under {work} has evaluated yet")
+    for env, t in table.items():
+        here = {key: curve for key, curve in curves.items() if key.split("/")[0] == env}
+        if not here:
+            continue
+        at = min(curve[-1][0] for curve in here.values())  # every run of this env has reached it
+        t["at_step"] = at
+        scale = lambda v: (v - t["random_return"]) / (t["expert_return"] - t["random_return"])  # noqa: E731
+        for n in sorted({int(key.split("/")[1]) for key in here}):
+            row = {key.rsplit("/", 1)[1]: curve for key, curve in here.items() if key.split("/")[1] == str(n)}
+            scores = [sum(v for _, _, v in upto[-LAST_K:]) / len(upto[-LAST_K:])
+                      for upto in ([p for p in curve if p[0] <= at] for curve in row.values())]
+            low, high = bootstrap_ci(scores)
+            headline = {"runs": len(scores), "iqm": iqm(scores), "iqm_ci_low": low, "iqm_ci_high": high,
+                        "metric": "eval/return", "last": LAST_K, "at_step": at}
+            t["rows"][n] = {"headline": headline, "scaled_iqm": scale(headline["iqm"]),
+                            "scaled_ci": [scale(low), scale(high)], "curves": row,
+                            "last_step": {seed: curve[-1][0] for seed, curve in row.items()}}
+            print(f"{algo} {env} {n} trajectories, {len(scores)} of {len(seeds)} seeds, at {at} of {t['steps']} "
+                  f"steps: scaled IQM {scale(headline['iqm']):.2f} [{scale(low):.2f}, {scale(high):.2f}]", flush=True)
+    result = {"algo": algo, "seeds": seeds, "extra": extra, "partial": True, "table": table}
+    write_result(f"{name}-partial", result)
+    return result
+
+
 def main() -> None:
     args = script_args()
     envs = args.get("envs", "cartpole,acrobot,mountain_car").split(",")
@@ -81,9 +152,10 @@ def main() -> None:
     steps = dict(DEFAULT_STEPS)
     if "steps" in args:
         steps.update({k: int(v) for k, v in (kv.split(":") for kv in args["steps"].split(","))})
-    own = ("envs", "trajectories", "algo", "steps", "eval_episodes", "seeds", "name")
+    own = ("envs", "trajectories", "algo", "steps", "eval_episodes", "seeds", "name", "expert", "work", "partial")
     extra = [f"{k}={v}" for k, v in args.items() if k not in own]  # passed to lfd train (e.g. reward=imitation)
-    imitation_table(algo, envs, sizes, steps, seeds, evals, extra, args.get("name", "gail_table"))
+    imitation_table(algo, envs, sizes, steps, seeds, evals, extra, args.get("name", "gail_table"),
+                    checkpoint_experts(args, envs, evals), args.get("work"), args.get("partial") == "true")
 
 
 if __name__ == "__main__":

@@ -39,6 +39,12 @@ REFERENCES = {
                 "(their MuJoCo rows at 4 / 25 trajectories: Hopper 0.01 / 0.95, HalfCheetah -0.04 / 0.84)",
     "gail_table": "Ho & Ermon (2016): GAIL reaches about the expert (1.0 scaled) on CartPole, Acrobot, MountainCar "
                   "(1-10 trajectories, TRPO, far more env steps)",
+    **{f"bc_table-{env}{part}": f"Ho & Ermon (2016), BC at 4 / 25 trajectories: {paper}"
+       for env, paper in (("hopper", "Hopper 0.01 / 0.95"), ("halfcheetah", "HalfCheetah -0.04 / 0.84"))
+       for part in ("", "-partial")},
+    **{f"gail_table-{env}{part}": "Ho & Ermon (2016): GAIL at about the expert (1.0 scaled) on Hopper and HalfCheetah "
+                                  "from 4 to 25 trajectories (TRPO, millions of env steps)"
+       for env in ("hopper", "halfcheetah") for part in ("", "-partial")},
     "td3_hopper_peers": "CleanRL TD3 Hopper-v4 about 3,100 at 1M steps; Fujimoto et al. (2018) about 3,500 at 1M",
     "config_throughput": "target: the typed config costs no throughput (ratio about 1.0)",
     "dr_robustness-cartpole": "Packer et al. (2018): agents trained on the nominal env lose most under the extreme "
@@ -256,6 +262,15 @@ def section_gail_table(d: dict) -> list[str]:
             out.append(f"| {env} | {n} | {fmt(row['scaled_iqm'])} [{fmt(lo)}, {fmt(hi)}] | {fmt(row['headline']['iqm'])} | "
                        f"{fmt(t['expert_return'])} / {fmt(t['random_return'])} |")
     return out
+
+
+def section_table_partial(d: dict) -> list[str]:
+    """gail_table.py / bc_table.py partial=true: each env's rows at the last step all its runs reached."""
+    notes = [f"{env}: scored at {t['at_step']} of {t['steps']} steps; last evaluated step per run: " +
+             "; ".join(f"{n} trajectories {row['last_step']}" for n, row in t["rows"].items())
+             for env, t in d["table"].items() if "at_step" in t]
+    return ["Partial: runs still going (the same command without partial=true continues them). " + " ".join(notes),
+            "", *section_gail_table(d)]
 
 
 def section_td3_hopper_peers(d: dict) -> list[str]:
@@ -661,7 +676,9 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "rl_demos_fetch": section_variants, "rl_demos_fetch_ablations": section_variants,
             "rl_demos_fetch_lam": section_variants, "rl_demos_fetch_ablations2": section_variants,
             "dqfd_classic": section_dqfd_classic,
-            "gail_table": section_gail_table, "bc_table": section_gail_table, "td3_hopper_peers": section_td3_hopper_peers,
+            "gail_table": section_gail_table, "bc_table": section_gail_table,
+            **{f"{table}-{env}{part}": section_table_partial if part else section_gail_table
+               for table in ("gail_table", "bc_table") for env in ("hopper", "halfcheetah") for part in ("", "-partial")}, "td3_hopper_peers": section_td3_hopper_peers,
             "config_throughput": section_config_throughput, "headline": section_headline,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "dr_robustness-halfcheetah": section_dr_robustness,
