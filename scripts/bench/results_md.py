@@ -69,6 +69,10 @@ REFERENCES = {
             "Hopper ~3,000 by 75-125k, where model-free SAC is far lower at equal steps",
     "mbpo-partial": "Janner et al. (2019): MBPO reaches Hopper ~3,000 by 75-125k env steps, where model-free SAC "
                     "is far lower at equal steps; these runs are still going (the budget is in the table's note)",
+    "mbpo-hopper": "Janner et al. (2019): MBPO reaches Hopper ~3,000 by 75-125k env steps (20 SAC updates per "
+                   "env step), where model-free SAC is far lower at equal steps; the budget here is in the command",
+    "mbpo-hopper-partial": "Janner et al. (2019): MBPO reaches Hopper ~3,000 by 75-125k env steps, where model-free "
+                           "SAC is far lower at equal steps; these runs are still going",
     "mbpo-paper_ip": "Janner et al. (2019)'s InvertedPendulum settings (10 updates per step, 100k rollouts per "
                      "250-step epoch, target entropy -0.05); the mbpo table above has SAC at equal steps",
     "residual_physics": "Ajay et al. (2018), Zeng et al. (2019): a learned residual on an analytical simulator "
@@ -686,7 +690,8 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "residual_fetch_why": section_residual_fetch,
             "td3_sb3_parity": section_td3_sb3_parity, "pets_oracle": section_pets_oracle, "ilqr-reacher": section_pets,
             "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets,
-            **{f"{name}-partial": section_partial for name in ("pets", "pets-reacher", "mbpo")}, **{name: section_pets for name in MBPO_LEAVE_ONE_OUT},
+            "mbpo-hopper": section_pets,
+            **{f"{name}-partial": section_partial for name in ("pets", "pets-reacher", "mbpo", "mbpo-hopper")}, **{name: section_pets for name in MBPO_LEAVE_ONE_OUT},
             "mbpo_model_rows-defaults": section_mbpo_model_rows, "mbpo_model_rows-paper_ip": section_mbpo_model_rows, "pets_model_throughput": section_pets_model_throughput,
             "rl_demos_fetch_dr": section_variants_grid, "pixels_pick_and_place": section_pixel_variants,
             "residual_physics": section_residual_physics, "dynamics_kstep": section_dynamics_kstep,
