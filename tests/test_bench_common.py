@@ -189,3 +189,14 @@ def test_an_imitation_tables_partial_rows_are_scored_at_the_step_all_its_runs_re
     lines = results_md.SECTIONS["gail_table-hopper-partial"](written["gail_table-hopper-partial"])
     assert lines[0].startswith("Partial: runs still going") and "scored at 40 of 100 steps" in lines[0]
     assert "| hopper | 4 | 0.2 [0.1, 0.3] |" in "\n".join(lines)
+
+
+def test_an_experts_section_names_the_picked_checkpoint_and_its_scores():
+    import results_md
+
+    d = {"env": "hopper", "algo": "td3", "selection_seed": 5_000_000, "expert_checkpoint": "step_100000",
+         "selection": {"step_50000": 300.0, "step_100000": 3212.5}, "eval_return": 3250.2, "eval_return_std": 12.1,
+         "d4rl_normalised": 1.0}
+    lines = results_md.SECTIONS["expert-hopper"](d)
+    assert lines[0].startswith("td3 on hopper: picked `step_100000` on seeds from 5,000,000; evaluation return 3250")
+    assert "D4RL-normalised 1" in lines[0] and "| step_50000 | 300 |" in lines

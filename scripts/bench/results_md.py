@@ -69,6 +69,8 @@ REFERENCES = {
             "Hopper ~3,000 by 75-125k, where model-free SAC is far lower at equal steps",
     "mbpo-partial": "Janner et al. (2019): MBPO reaches Hopper ~3,000 by 75-125k env steps, where model-free SAC "
                     "is far lower at equal steps; these runs are still going (the budget is in the table's note)",
+    "expert-hopper": "CleanRL's TD3 at 1M steps about 3.1k; D4RL's expert reference 3,234 (Fu et al. 2020)",
+    "expert-halfcheetah": "CleanRL's TD3 at 1M steps about 9.6k; D4RL's expert reference 12,135 (Fu et al. 2020)",
     "mbpo-hopper": "Janner et al. (2019): MBPO reaches Hopper ~3,000 by 75-125k env steps (20 SAC updates per "
                    "env step), where model-free SAC is far lower at equal steps; the budget here is in the command",
     "mbpo-hopper-partial": "Janner et al. (2019): MBPO reaches Hopper ~3,000 by 75-125k env steps, where model-free "
@@ -275,6 +277,15 @@ def section_table_partial(d: dict) -> list[str]:
              for env, t in d["table"].items() if "at_step" in t]
     return ["Partial: runs still going (the same command without partial=true continues them). " + " ".join(notes),
             "", *section_gail_table(d)]
+
+
+def section_expert(d: dict) -> list[str]:
+    """scripts/bench/expert.py: the checkpoint picked on the selection seeds, scored on the evaluation seeds."""
+    normalised = f", D4RL-normalised {fmt(d['d4rl_normalised'])}" if "d4rl_normalised" in d else ""
+    out = [f"{d['algo']} on {d['env']}: picked `{d['expert_checkpoint']}` on seeds from {d['selection_seed']:,}; "
+           f"evaluation return {fmt(d['eval_return'])} +- {fmt(d['eval_return_std'])}{normalised}.", "",
+           "| checkpoint | selection return |", "|---|---|"]
+    return out + [f"| {name} | {fmt(v)} |" for name, v in d["selection"].items()]
 
 
 def section_td3_hopper_peers(d: dict) -> list[str]:
@@ -690,7 +701,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "residual_fetch_why": section_residual_fetch,
             "td3_sb3_parity": section_td3_sb3_parity, "pets_oracle": section_pets_oracle, "ilqr-reacher": section_pets,
             "pets": section_pets, "pets-reacher": section_pets, "mbpo": section_pets,
-            "mbpo-hopper": section_pets,
+            "mbpo-hopper": section_pets, "expert-hopper": section_expert, "expert-halfcheetah": section_expert,
             **{f"{name}-partial": section_partial for name in ("pets", "pets-reacher", "mbpo", "mbpo-hopper")}, **{name: section_pets for name in MBPO_LEAVE_ONE_OUT},
             "mbpo_model_rows-defaults": section_mbpo_model_rows, "mbpo_model_rows-paper_ip": section_mbpo_model_rows, "pets_model_throughput": section_pets_model_throughput,
             "rl_demos_fetch_dr": section_variants_grid, "pixels_pick_and_place": section_pixel_variants,
