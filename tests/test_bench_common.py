@@ -179,6 +179,7 @@ def test_an_imitation_tables_partial_rows_are_scored_at_the_step_all_its_runs_re
     assert four["headline"]["runs"] == 2 and four["headline"]["iqm"] == (300.0 + 100.0) / 2  # (200+300+400)/3, 100
     assert four["scaled_iqm"] == 0.2 and four["last_step"] == {"s0": 50, "s1": 40}
     assert many["headline"]["runs"] == 1 and many["scaled_iqm"] == 0.9  # (700 + 900 + 1100) / 3 / 1000
+    assert abs(many["d4rl_scaled_iqm"] - (900 - 20.272305) / (3234.3 - 20.272305)) < 1e-12  # D4RL's Hopper scale
     with pytest.raises(SystemExit, match="give its work="):
         gail_table.imitation_table("gail_sac", ["hopper"], [4], {"hopper": 100}, [0], 10, [], "t", experts,
                                    partial=True)
@@ -188,7 +189,7 @@ def test_an_imitation_tables_partial_rows_are_scored_at_the_step_all_its_runs_re
 
     lines = results_md.SECTIONS["gail_table-hopper-partial"](written["gail_table-hopper-partial"])
     assert lines[0].startswith("Partial: runs still going") and "scored at 40 of 100 steps" in lines[0]
-    assert "| hopper | 4 | 0.2 [0.1, 0.3] |" in "\n".join(lines)
+    assert "| hopper | 4 | 0.2 [0.1, 0.3] | 0.0559 [0.0248, 0.087] |" in "\n".join(lines), lines
 
 
 def test_an_experts_section_names_the_picked_checkpoint_and_its_scores():

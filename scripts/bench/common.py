@@ -143,6 +143,9 @@ def variant_report(done: dict[str, Path], variant: str, metric: str = "eval/succ
     return runs, seed_report(list(runs.values()), metric), {seed: eval_curve(r, metric) for seed, r in runs.items()}
 
 
+# D4RL's (random, expert) reference returns (Fu et al. 2020), the scale issue 12 asks for beside lfd's own expert
+D4RL = {"hopper": (20.272305, 3234.3), "halfcheetah": (-280.178953, 12135.0), "walker2d": (1.629008, 4592.3)}
+
 LAST_K = 3  # issue 12's protocol: a seed's score is the mean of its last 3 evaluations
 
 

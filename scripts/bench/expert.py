@@ -30,10 +30,9 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import ROOT, lfd_eval, made_with, script_args, write_result  # noqa: E402
+from common import D4RL, ROOT, lfd_eval, made_with, script_args, write_result  # noqa: E402
 
 SELECTION_SEED = 5_000_000
-D4RL = {"hopper": (20.272305, 3234.3), "halfcheetah": (-280.178953, 12135.0), "walker2d": (1.629008, 4592.3)}
 RECIPE = ["algo.learning_starts=10000", "algo.batch_size=256", "model=mlp"]
 # evaluations and checkpoints, every one kept for selection; set again on resume (a start_from copy's own differ)
 SCHEDULE = ["trainer.eval_every=25000", "trainer.checkpoint_every=50000", "trainer.keep_checkpoints=0"]

@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import (LAST_K, ROOT, baseline_return, collect_demos, continue_jobs, eval_curve, fmt_row,  # noqa: E402
+from common import (D4RL, LAST_K, ROOT, baseline_return, collect_demos, continue_jobs, eval_curve, fmt_row,  # noqa: E402
                     lfd_eval, newest_run, run_jobs, script_args, seed_report, write_result)
 
 DEFAULT_STEPS = {"cartpole": 30_000, "acrobot": 50_000, "mountain_car": 100_000, "pendulum": 20_000}
@@ -93,18 +93,34 @@ def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, s
             if not runs:
                 continue
             headline = seed_report(list(runs.values()))
-            scale = lambda v: (v - rand) / (expert - rand)  # noqa: E731
-            curves = {seed: eval_curve(r) for seed, r in runs.items()}
-            table[env]["rows"][n] = {"headline": headline, "scaled_iqm": scale(headline["iqm"]),
-                                     "scaled_ci": [scale(headline["iqm_ci_low"]), scale(headline["iqm_ci_high"])],
-                                     "curves": curves}
-            print(f"{algo} {env:13s} {n:3d} trajectories: scaled IQM {scale(headline['iqm']):5.2f} "
-                  f"[{scale(headline['iqm_ci_low']):.2f}, {scale(headline['iqm_ci_high']):.2f}]; return "
-                  f"{fmt_row(headline)}", flush=True)
+            row = table[env]["rows"][n] = scaled_row(env, table[env], headline,
+                                                     {seed: eval_curve(r) for seed, r in runs.items()})
+            print(f"{algo} {env:13s} {n:3d} trajectories: {scaled_text(row)}; return {fmt_row(headline)}", flush=True)
         print(f"{env}: expert {expert:.1f}, random {rand:.1f}", flush=True)
     result = {"algo": algo, "seeds": seeds, "extra": extra, "table": table}
     write_result(name, result)
     return result
+
+
+def scaled_row(env: str, t: dict, headline: dict, curves: dict) -> dict:
+    """A table row: the headline's IQM and interval scaled (0 = random, 1 = the expert, both measured on the
+    evaluation seeds) and, for envs D4RL scores, by D4RL's random and expert references too (Fu et al.
+    2020; issue 12 asks for both)."""
+    scales = {"scaled": (t["random_return"], t["expert_return"]), **({"d4rl_scaled": D4RL[env]} if env in D4RL else {})}
+    row = {"headline": headline, "curves": curves}
+    for key, (zero, one) in scales.items():
+        row[f"{key}_iqm"] = (headline["iqm"] - zero) / (one - zero)
+        row[f"{key}_ci"] = [(headline[k] - zero) / (one - zero) for k in ("iqm_ci_low", "iqm_ci_high")]
+    return row
+
+
+def scaled_text(row: dict) -> str:
+    lo, hi = row["scaled_ci"]
+    text = f"scaled IQM {row['scaled_iqm']:5.2f} [{lo:.2f}, {hi:.2f}]"
+    if "d4rl_scaled_iqm" in row:
+        lo, hi = row["d4rl_scaled_ci"]
+        text += f", D4RL-scaled {row['d4rl_scaled_iqm']:.2f} [{lo:.2f}, {hi:.2f}]"
+    return text
 
 
 def partial_table(name: str, table: dict, jobs: dict, work: Path, algo: str, seeds: list[int],
@@ -125,7 +141,6 @@ def partial_table(name: str, table: dict, jobs: dict, work: Path, algo: str, see
             continue
         at = min(curve[-1][0] for curve in here.values())  # every run of this env has reached it
         t["at_step"] = at
-        scale = lambda v: (v - t["random_return"]) / (t["expert_return"] - t["random_return"])  # noqa: E731
         for n in sorted({int(key.split("/")[1]) for key in here}):
             row = {key.rsplit("/", 1)[1]: curve for key, curve in here.items() if key.split("/")[1] == str(n)}
             scores = [sum(v for _, _, v in upto[-LAST_K:]) / len(upto[-LAST_K:])
@@ -133,11 +148,10 @@ def partial_table(name: str, table: dict, jobs: dict, work: Path, algo: str, see
             low, high = bootstrap_ci(scores)
             headline = {"runs": len(scores), "iqm": iqm(scores), "iqm_ci_low": low, "iqm_ci_high": high,
                         "metric": "eval/return", "last": LAST_K, "at_step": at}
-            t["rows"][n] = {"headline": headline, "scaled_iqm": scale(headline["iqm"]),
-                            "scaled_ci": [scale(low), scale(high)], "curves": row,
+            t["rows"][n] = {**scaled_row(env, t, headline, row),
                             "last_step": {seed: curve[-1][0] for seed, curve in row.items()}}
             print(f"{algo} {env} {n} trajectories, {len(scores)} of {len(seeds)} seeds, at {at} of {t['steps']} "
-                  f"steps: scaled IQM {scale(headline['iqm']):.2f} [{scale(low):.2f}, {scale(high):.2f}]", flush=True)
+                  f"steps: {scaled_text(t['rows'][n])}", flush=True)
     result = {"algo": algo, "seeds": seeds, "extra": extra, "partial": True, "table": table}
     write_result(f"{name}-partial", result)
     return result

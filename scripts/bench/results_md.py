@@ -261,11 +261,14 @@ def section_dqfd_classic(d: dict) -> list[str]:
 
 
 def section_gail_table(d: dict) -> list[str]:
-    out = ["| env | trajectories | scaled return, IQM [95% CI] | return IQM | expert / random |", "|---|---|---|---|---|"]
+    d4rl = any("d4rl_scaled_iqm" in row for t in d["table"].values() for row in t["rows"].values())
+    out = ["| env | trajectories | scaled return, IQM [95% CI] |" + (" D4RL-scaled [95% CI] |" if d4rl else "")
+           + " return IQM | expert / random |", "|---|---|---|---|---|" + ("---|" if d4rl else "")]
     for env, t in d["table"].items():
         for n, row in t["rows"].items():
-            lo, hi = row["scaled_ci"]
-            out.append(f"| {env} | {n} | {fmt(row['scaled_iqm'])} [{fmt(lo)}, {fmt(hi)}] | {fmt(row['headline']['iqm'])} | "
+            cells = [f"{fmt(row[f'{k}_iqm'])} [{fmt(row[f'{k}_ci'][0])}, {fmt(row[f'{k}_ci'][1])}]"
+                     if f"{k}_iqm" in row else "-" for k in ("scaled", "d4rl_scaled")[:1 + d4rl]]
+            out.append(f"| {env} | {n} | {' | '.join(cells)} | {fmt(row['headline']['iqm'])} | "
                        f"{fmt(t['expert_return'])} / {fmt(t['random_return'])} |")
     return out
 
