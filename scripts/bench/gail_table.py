@@ -1,11 +1,11 @@
-"""The GAIL paper's table (Ho & Ermon 2016) with lfd's scripted experts: scaled return of GAIL.
+"""The GAIL paper's table (Ho & Ermon 2016): scaled return of GAIL from lfd's scripted or trained experts.
 
     python scripts/bench/gail_table.py [envs=cartpole,acrobot,mountain_car] [trajectories=1,4,7,10]
         [algo=gail] [steps=cartpole:30000,acrobot:50000,mountain_car:100000,pendulum:20000]
         [eval_episodes=10] [seeds=0,1,2] [name=gail_table] [any other lfd train override, e.g.
         reward.discriminator.reward_form=gail, or algo=dqn reward=imitation for GAIL's reward on DQN]
 
-    python scripts/bench/gail_table.py envs=hopper algo=gail_sac trajectories=4,25 steps=hopper:300000
+    python scripts/bench/gail_table.py envs=hopper algo=gail_sac trajectories=4,25 steps=hopper:200000
         expert=<checkpoint dir: scripts/bench/expert.py's pick> name=gail_table-hopper
         work=bench/work/gail_table-hopper [partial=true]                 # the MuJoCo rows
 
