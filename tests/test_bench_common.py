@@ -113,20 +113,24 @@ def test_the_mbpo_leave_one_out_table_scores_each_variant_against_the_papers_set
     assert results_md.section_mbpo_leave_one_out({"mbpo-paper_ip": [paper]}) == []  # nothing to compare
 
 
+def stopped_run(runs_root: Path, evals: dict) -> Path:
+    """A run stopped part-way under a benchmark job's runs root: run.json and its evaluations (step -> return)."""
+    import json
+
+    run_dir = runs_root / "algo" / "hopper" / "stamp"
+    run_dir.mkdir(parents=True)
+    (run_dir / "run.json").write_text(json.dumps({"status": "interrupted"}))
+    (run_dir / "metrics.jsonl").write_text("".join(
+        json.dumps({"step": s, "wall_time": 1.0, "eval/return": v}) + "\n" for s, v in evals.items()))
+    return run_dir
+
+
 def test_partial_compares_the_runs_so_far_at_the_last_step_all_reached_and_starts_nothing(monkeypatch, tmp_path):
     """compare_at_equal_steps(partial=true): reads each job's newest run under work=, scores every label at the
     last evaluated step every run of the env reached, and writes <name>-partial without running lfd train."""
-    import json
-
     import common
 
-    def run(key: str, evals: dict):
-        run_dir = tmp_path / "runs" / key / "algo" / "hopper" / "stamp"
-        run_dir.mkdir(parents=True)
-        (run_dir / "run.json").write_text(json.dumps({"status": "interrupted"}))
-        (run_dir / "metrics.jsonl").write_text("".join(
-            json.dumps({"step": s, "wall_time": 1.0, "eval/return": v}) + "\n" for s, v in evals.items()))
-
+    run = lambda key, evals: stopped_run(tmp_path / "runs" / key, evals)  # noqa: E731
     run("mbpo_hopper_s0", {2500: 200.0, 5000: 400.0, 7500: 900.0})
     run("sac_hopper_s0", {2500: 150.0, 5000: 250.0, 7500: 300.0, 10000: 350.0})
     run("sac_hopper_s1", {2500: 100.0, 5000: 200.0})  # mbpo_hopper_s1 has not started
@@ -149,18 +153,9 @@ def test_partial_compares_the_runs_so_far_at_the_last_step_all_reached_and_start
 def test_an_imitation_tables_partial_rows_are_scored_at_the_step_all_its_runs_reached(monkeypatch, tmp_path):
     """gail_table.py / bc_table.py with work= and partial=true: nothing is collected or trained; each row's
     seeds are scored by the mean of their last 3 evaluations up to the env's common step, then scaled."""
-    import json
-
-    import common
     import gail_table
 
-    def run(key: str, evals: dict):
-        run_dir = tmp_path / "work" / key / "gail_sac" / "hopper" / "stamp"
-        run_dir.mkdir(parents=True)
-        (run_dir / "run.json").write_text(json.dumps({"status": "interrupted"}))
-        (run_dir / "metrics.jsonl").write_text("".join(
-            json.dumps({"step": s, "wall_time": 1.0, "eval/return": v}) + "\n" for s, v in evals.items()))
-
+    run = lambda key, evals: stopped_run(tmp_path / "work" / key, evals)  # noqa: E731
     run("hopper_4_s0", {10: 100.0, 20: 200.0, 30: 300.0, 40: 400.0, 50: 9999.0})
     run("hopper_4_s1", {10: 100.0, 20: 100.0, 30: 100.0, 40: 100.0})  # the env's runs all reached step 40
     run("hopper_25_s0", {10: 500.0, 20: 700.0, 30: 900.0, 40: 1100.0, 50: 1300.0})  # hopper_25_s1 not started
