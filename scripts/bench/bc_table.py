@@ -10,8 +10,9 @@ the way; the headline is `lfd report`'s IQM over seeds of each seed's mean of it
 with a bootstrap 95% interval, as scaled return (0 = a uniformly random policy, 1 = the expert, both on
 the evaluation seeds). The demos come from lfd's scripted controller (CartPole, Acrobot, MountainCar,
 Pendulum), or with `expert=<checkpoint dir>` from a trained checkpoint (scripts/bench/expert.py makes and
-selects one; the MuJoCo rows need it). Runs and datasets live in bench/work/bc_table/. Writes
-bench/results/bc_table-<stamp>.json. Ho & Ermon report BC at about the expert on CartPole from 1
+selects one; the MuJoCo rows need it). Runs and datasets live in bench/work/<name>/ (name= defaults to
+bc_table), or with work=<dir> there, continued across sessions with partial=true as in gail_table.py.
+Writes bench/results/<name>-<stamp>.json. Ho & Ermon report BC at about the expert on CartPole from 1
 trajectory, and at 4 / 25 trajectories Hopper 0.01 / 0.95, HalfCheetah -0.04 / 0.84.
 """
 
