@@ -309,7 +309,8 @@ def _check_hydra_groups(args: list[str]) -> None:
                            f"{', '.join('hydra/' + g for g in loader.list_groups('hydra'))})")
         if option not in options:
             raise LfdError(f"{group} has no option '{option}'; options: {', '.join(options)}"
-                           + (" (pip install -e \".[ray]\" adds ray)" if group == "hydra/launcher" else ""))
+                           + (" (pip install -e \".[ray]\" adds ray)" if group == "hydra/launcher" and "ray" not in options
+                              else ""))
 
 
 def _unknown_key_hint(exc: BaseException) -> str | None:
