@@ -374,6 +374,31 @@ def compare_at_equal_steps(name: str, args: dict, variants: dict, budgets: dict,
     return result
 
 
+def runs_so_far(jobs: dict, work: Path) -> tuple[dict[str, Path], dict[str, list]]:
+    """For a benchmark whose runs span sessions: each job's newest run under ``work`` that has evaluated, and
+    its eval curve (each metrics file read once); a one-line exit when none has."""
+    newest = {key: newest_run(work / key.replace("/", "_")) for key in jobs}
+    curves = {key: eval_curve(run) for key, run in newest.items() if run is not None}
+    curves = {key: curve for key, curve in curves.items() if curve}
+    if not curves:
+        raise SystemExit(f"partial=true: no run under {work} has evaluated yet")
+    return {key: newest[key] for key in curves}, curves
+
+
+def scores_at(curves: list[list], at: int, last: int) -> tuple[list[float], dict]:
+    """Each curve's mean of its last ``last`` evaluations up to step ``at``, and `lfd report`'s row over them:
+    the IQM with a bootstrap 95% interval (lfd.report.stats)."""
+    from lfd.report.stats import bootstrap_ci, iqm
+
+    scores = []
+    for curve in curves:
+        upto = [v for s, _, v in curve if s <= at][-last:]
+        scores.append(sum(upto) / len(upto))
+    low, high = bootstrap_ci(scores)
+    return scores, {"runs": len(scores), "iqm": iqm(scores), "iqm_ci_low": low, "iqm_ci_high": high,
+                    "metric": "eval/return", "last": last, "at_step": at}
+
+
 def partial_comparison(name: str, args: dict, jobs: dict, variants: dict, budgets: dict, targets: dict,
                        seeds: list[int]) -> dict:
     """The curves so far of a benchmark whose runs span sessions (``work=`` given, ``partial=true``): starts
@@ -382,16 +407,10 @@ def partial_comparison(name: str, args: dict, jobs: dict, variants: dict, budget
     evaluation at that step, with the bootstrap 95% interval (lfd.report.stats, as `lfd report`; `lfd
     report` itself scores finished runs only), each seed's whole curve and last evaluated step. Written as
     ``<name>-partial``, marked ``partial``; the same command without ``partial`` continues the runs."""
-    from lfd.report.stats import bootstrap_ci, iqm
-
     if "work" not in args:
         raise SystemExit("partial=true reads the runs of an earlier call: give its work=<dir>")
-    work = Path(args["work"]).resolve()
-    newest = {key: newest_run(work / key.replace("/", "_")) for key in jobs}
-    curve_of = {key: [(s, v) for s, _, v in eval_curve(run)] for key, run in newest.items() if run is not None}
-    runs = {key: newest[key] for key, curve in curve_of.items() if curve}  # each metrics file read once
-    if not runs:
-        raise SystemExit(f"partial=true: no run under {work} has evaluated yet")
+    runs, evaluated = runs_so_far(jobs, Path(args["work"]).resolve())
+    curve_of = {key: [(s, v) for s, _, v in curve] for key, curve in evaluated.items()}
     result = {"args": args, "partial": True, "envs": {}}
     for env, budget in budgets.items():
         here = [key for key in runs if key.split("/")[1] == env]
@@ -404,11 +423,9 @@ def partial_comparison(name: str, args: dict, jobs: dict, variants: dict, budget
             if not keys:
                 continue
             curves = [curve_of[k] for k in keys]
-            scores = [[v for s, v in curve if s <= at][-1] for curve in curves]
-            low, high = bootstrap_ci(scores)
+            scores, report = scores_at([evaluated[k] for k in keys], at, last=1)
             result["envs"][env][label] = {
-                "report": {"runs": len(keys), "iqm": iqm(scores), "iqm_ci_low": low, "iqm_ci_high": high,
-                           "metric": "eval/return", "last": 1, "at_step": at},
+                "report": report,
                 "final_returns": scores, "curves": curves, "last_step": [curve[-1][0] for curve in curves],
                 "first_step_at_target": [first_at_target(runs[k], targets[env]) for k in keys]}
             curves = "; ".join(" ".join(f"{s}:{v:.0f}" for s, v in c) for c in result["envs"][env][label]["curves"])

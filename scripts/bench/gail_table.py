@@ -29,7 +29,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (D4RL, LAST_K, ROOT, baseline_return, collect_demos, continue_jobs, eval_curve, fmt_row,  # noqa: E402
-                    lfd_eval, newest_run, run_jobs, script_args, seed_report, write_result)
+                    lfd_eval, run_jobs, runs_so_far, scores_at, script_args, seed_report, write_result)
 
 DEFAULT_STEPS = {"cartpole": 30_000, "acrobot": 50_000, "mountain_car": 100_000, "pendulum": 20_000}
 
@@ -129,12 +129,7 @@ def partial_table(name: str, table: dict, jobs: dict, work: Path, algo: str, see
     under ``work`` and scores every row of an env at the last evaluation step all that env's runs reached
     (equal steps), each seed by the mean of its last LAST_K evaluations up to it, the IQM over seeds with
     a bootstrap 95% interval (lfd.report.stats, as `lfd report`). Written as ``<name>-partial``."""
-    from lfd.report.stats import bootstrap_ci, iqm
-
-    curves = {key: eval_curve(run) for key in jobs if (run := newest_run(work / key.replace("/", "_"))) is not None}
-    curves = {key: curve for key, curve in curves.items() if curve}
-    if not curves:
-        raise SystemExit(f"partial=true: no run under {work} has evaluated yet")
+    _, curves = runs_so_far(jobs, work)
     for env, t in table.items():
         here = {key: curve for key, curve in curves.items() if key.split("/")[0] == env}
         if not here:
@@ -143,11 +138,7 @@ def partial_table(name: str, table: dict, jobs: dict, work: Path, algo: str, see
         t["at_step"] = at
         for n in sorted({int(key.split("/")[1]) for key in here}):
             row = {key.rsplit("/", 1)[1]: curve for key, curve in here.items() if key.split("/")[1] == str(n)}
-            scores = [sum(v for _, _, v in upto[-LAST_K:]) / len(upto[-LAST_K:])
-                      for upto in ([p for p in curve if p[0] <= at] for curve in row.values())]
-            low, high = bootstrap_ci(scores)
-            headline = {"runs": len(scores), "iqm": iqm(scores), "iqm_ci_low": low, "iqm_ci_high": high,
-                        "metric": "eval/return", "last": LAST_K, "at_step": at}
+            scores, headline = scores_at(list(row.values()), at, LAST_K)
             t["rows"][n] = {**scaled_row(env, t, headline, row),
                             "last_step": {seed: curve[-1][0] for seed, curve in row.items()}}
             print(f"{algo} {env} {n} trajectories, {len(scores)} of {len(seeds)} seeds, at {at} of {t['steps']} "
