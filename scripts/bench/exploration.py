@@ -2,12 +2,14 @@
 
     python scripts/bench/exploration.py suite=mountain_car [algos=dqn,ppo] [variants=none,rnd,count,icm,episodic,bootstrapped]
                                         [steps=50000] [seeds=0,1,2] [weight=W] [runs=<key>:<run dir>,...]
+                                        [name=exploration_<suite>]
     python scripts/bench/exploration.py suite=mountain_car_continuous [variants=none,rnd,icm,disagreement] ...
     python scripts/bench/exploration.py suite=gail_mountain_car [variants=none,rnd,count] [demos=4] ...
     python scripts/bench/exploration.py suite=noisy_tv [variants=none,rnd,icm,count,episodic] ...
     python scripts/bench/exploration.py suite=fetch_push [variants=none,disagreement] [steps=30000] ...
 
-Suites (one benchmark each; the result file is exploration_<suite>):
+Suites (one benchmark each; the result file is exploration_<suite>, or ``name``: e.g. a rerun of one
+algorithm's rows, `algos=ppo name=exploration_mountain_car-ppo`, beside the earlier file's other rows):
 - mountain_car: MountainCar-v0 with DQN and PPO. Variants: `none` (the algorithm alone), a bonus
   (`reward.bonus=<name> reward.bonus_weight=<weight>`), and `bootstrapped` (algo=bootstrapped_dqn,
   DQN only: posterior sampling over K heads instead of a bonus). Anchor: tuned DQN reaches -100.8 at
@@ -138,8 +140,9 @@ def main() -> None:
                 line += f" | TV on: {row['tv_on_fraction']}"
             results.setdefault(algo, {})[variant] = row
             print(line, flush=True)
-    write_result(f"exploration_{suite}", {"suite": suite, "env": env, "steps": steps, "seeds": seeds,
-                                          "bonus_weight": weight, "expert_return": expert, "results": results})
+    write_result(args.get("name", f"exploration_{suite}"),
+                 {"suite": suite, "env": env, "steps": steps, "seeds": seeds, "bonus_weight": weight,
+                  "expert_return": expert, "results": results})
 
 
 if __name__ == "__main__":
