@@ -225,21 +225,25 @@ class Chain(gym.Env):
         return self._obs(), float(done), done, False, {}
 
 
-def test_counts_solve_a_sparse_chain_that_epsilon_greedy_does_not(lfd, tmp_path):
+COUNTS = ["reward.bonus=count", "reward.intrinsic.count.warmup=0"]
+
+
+@pytest.mark.parametrize("bonus, solved", [([], False), (COUNTS, True)], ids=["epsilon_greedy", "counts"])
+def test_counts_solve_a_sparse_chain_that_epsilon_greedy_does_not(lfd, bonus, solved):
     """DQN, 5000 steps on the 20-state chain: seeds 0, 1, 2 all reach the end greedily with
     reward.bonus=count (weight 0.1); without it seeds 0 and 1 do not and seed 2 does (measured on an
     AMD EPYC machine; seed 0 here). At 3000 steps counts passed on another machine and failed on that
     one: float differences across CPUs move a greedy policy that has only just formed, so the budget
-    leaves a margin."""
+    leaves a margin (and neither algo.train_every=2 nor model=mlp_small keeps seed 0 solved). The two
+    runs are two tests, so the suite's workers run them side by side."""
     if "LfdTestChain-v0" not in gym.registry:
         gym.register("LfdTestChain-v0", entry_point=Chain, max_episode_steps=40)
-    common = ("train", "algo=dqn", "env=gym", "env.id=LfdTestChain-v0", "trainer.total_steps=5000",
-              "trainer.eval_every=0", "trainer.eval_episodes=1", "trainer.log_every=1000", "trainer.checkpoint_every=0",
-              "algo.learning_starts=200", "algo.exploration_steps=1500", "algo.target_update_every=100",
-              "algo.batch_size=64")
-    plain = lfd(*common, runs_root=tmp_path / "plain")
-    counts = lfd(*common, "reward.bonus=count", "reward.intrinsic.count.warmup=0", runs_root=tmp_path / "count")
-    assert plain.code == 0 and counts.code == 0, counts.err
-    assert final_eval(plain.run_dir)["return_mean"] == 0.0
-    assert final_eval(counts.run_dir)["return_mean"] == 1.0
-    assert final_eval(counts.run_dir)["length_mean"] == 19  # straight there
+    result = lfd("train", "algo=dqn", "env=gym", "env.id=LfdTestChain-v0", "trainer.total_steps=5000",
+                 "trainer.eval_every=0", "trainer.eval_episodes=1", "trainer.log_every=1000",
+                 "trainer.checkpoint_every=0", "algo.learning_starts=200", "algo.exploration_steps=1500",
+                 "algo.target_update_every=100", "algo.batch_size=64", *bonus)
+    assert result.code == 0, result.err
+    final = final_eval(result.run_dir)
+    assert final["return_mean"] == (1.0 if solved else 0.0)
+    if solved:
+        assert final["length_mean"] == 19  # straight there

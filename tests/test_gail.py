@@ -227,26 +227,32 @@ def test_on_policy_demo_resets_start_episodes_from_demo_states(lfd, tmp_path, mo
 
 
 def test_gail_imitates_cartpole_from_four_demos(lfd, tmp_path, monkeypatch):
-    """About 20 s. The log D reward (<= 0) with absorbing states: without them, log D teaches the
-    policy to end episodes at once; with them it has to imitate the expert to score."""
+    """The log D reward (<= 0) with absorbing states: without them, log D teaches the policy to end
+    episodes at once; with them it has to imitate the expert to score. Two discriminator steps per 50
+    env steps (the default is 5, a third of this test's time): evaluations every 2,048 steps were
+    146, 430, 194, 358, 167, 255, 486, 384, 500, 500 (seed 0), so the budget ends two rollouts past
+    the first 500."""
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     assert lfd("demos", "collect", "env=cartpole", "episodes=4").code == 0
     result = lfd("train", "algo=gail", "env=cartpole", "demos=cartpole/scripted-v0", "model=mlp_small",
-                 "reward.discriminator.reward_form=log_d", "trainer.total_steps=25000", "trainer.eval_every=0",
-                 "trainer.eval_episodes=5")
+                 "reward.discriminator.reward_form=log_d", "reward.discriminator.updates=2",
+                 "trainer.total_steps=20000", "trainer.eval_every=0", "trainer.eval_episodes=5")
     assert result.code == 0, result.err
     assert final_eval(result.run_dir)["return_mean"] >= 450
 
 
 def test_airl_with_absorbing_states_keeps_the_cartpole_up(lfd, tmp_path, monkeypatch):
-    """About 25 s. AIRL's f - log pi is mostly negative early on; without the absorbing state a
-    termination is worth 0, and the policy learns to fall at once (return 9 at 20k steps)."""
+    """AIRL's f - log pi is mostly negative early on; without the absorbing state a termination is
+    worth 0, and the policy learns to fall at once (return 9 at 20k steps). Two discriminator steps
+    per 50 env steps (default 5): evaluations every 2,048 steps were 295, 325, 355, 327, 346, 402,
+    454, 472, 500, 500 (seed 0; with 5 steps, 61 to 496 and noisier)."""
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     assert lfd("demos", "collect", "env=cartpole", "episodes=4").code == 0
     result = lfd("train", "algo=airl", "env=cartpole", "demos=cartpole/scripted-v0", "model=mlp_small",
-                 "trainer.total_steps=20000", "trainer.eval_every=0", "trainer.eval_episodes=5")
+                 "reward.discriminator.updates=2", "trainer.total_steps=20000", "trainer.eval_every=0",
+                 "trainer.eval_episodes=5")
     assert result.code == 0, result.err
-    assert final_eval(result.run_dir)["return_mean"] >= 300  # 489 here
+    assert final_eval(result.run_dir)["return_mean"] >= 300
 
 
 @pytest.mark.parametrize("args, message", [
