@@ -188,12 +188,63 @@ def _one_line(exc: BaseException) -> str:
 
 
 # Hydra's flags that lfd's pre-check reads past (each with the value it takes, if any); any other flag
-# (--info, --hydra-help, -cp, -cn, ...) is left wholly to Hydra.
+# (--info, --hydra-help, -cp, -cn, ...) is left to Hydra (the config flags and --info checked first).
 CHECKED_FLAGS = {"-m": False, "--multirun": False, "--resolve": False, "--cfg": True, "-c": True,
                  "--package": True, "-p": True}
 
 
 CFG_CHOICES = ("job", "hydra", "all")  # what --cfg prints
+INFO_CHOICES = ("all", "config", "defaults", "defaults-tree", "plugins", "searchpath")  # what --info prints
+# Hydra's flags that choose where configs come from, by their long names
+CONFIG_FLAGS = {"-cp": "--config-path", "--config-path": "--config-path", "-cn": "--config-name",
+                "--config-name": "--config-name", "-cd": "--config-dir", "--config-dir": "--config-dir"}
+
+
+def _check_config_flags(args: list[str]) -> list[str]:
+    """Hydra's -cp, -cd, -cn and --info checked before Hydra runs, which reports a missing directory or
+    config in a screenful and a bad --info choice under its whole usage text. Returns ``args`` with a
+    relative -cp made absolute from the working directory (Hydra would read it relative to cli/)."""
+    from hydra.core.config_store import ConfigStore
+
+    from lfd.errors import LfdError
+
+    out, given, rest = [], {}, iter(args)
+    for arg in rest:
+        name, eq, inline = arg.partition("=")
+        if name in ("--info", "-i"):
+            value = inline if eq else None
+            out.append(arg)
+            if not eq:  # its value is optional: the next argument, unless that is a flag
+                value = next(rest, None)
+                if value is not None:
+                    out.append(value)
+                    if value.startswith("-"):
+                        value = None
+            if value is not None and value not in INFO_CHOICES:
+                raise LfdError(f"--info takes {'|'.join(INFO_CHOICES)} (or nothing), got '{value}'"
+                               + (" (give overrides before --info)" if "=" in value else ""))
+            continue
+        if name not in CONFIG_FLAGS:
+            out.append(arg)
+            continue
+        value = inline if eq else next(rest, None)
+        long = CONFIG_FLAGS[name]
+        if not value:
+            raise LfdError(f"{name} takes a {'config name' if long == '--config-name' else 'directory'}")
+        if long != "--config-name":
+            path = Path(value).expanduser()
+            if not path.is_dir():
+                raise LfdError(f"{name} {value}: no such directory")
+            value = str(path.resolve())
+        given.setdefault(long, []).append((name, value))
+        out += [long, value]
+    primary = [value for _, value in given.get("--config-path", [])][-1:] or [str(conf_dir())]  # the last -cp wins
+    for flag, name in given.get("--config-name", []):
+        dirs = [Path(d) for d in primary + [value for _, value in given.get("--config-dir", [])]]
+        stem = name[:-5] if name.endswith(".yaml") else name
+        if not any((d / f"{stem}.yaml").is_file() for d in dirs) and f"{stem}.yaml" not in ConfigStore.instance().repo:
+            raise LfdError(f"{flag} {name}: no {stem}.yaml in {', '.join(str(d) for d in dirs)}")
+    return out
 
 
 def _split_flags(args: list[str]) -> tuple[list[str], list[str]] | None:
@@ -451,7 +502,7 @@ def train_command(args: list[str]) -> int:
     register_schemas()
     if not OmegaConf.has_resolver("slug"):
         OmegaConf.register_new_resolver("slug", slug)
-    args = quote_boolean_options(args)
+    args = _check_config_flags(quote_boolean_options(args))
     if any(a in ("-h", "--help") for a in args):  # lfd's help; --hydra-help still reaches Hydra's
         from cli.train_help import train_help
 

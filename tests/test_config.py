@@ -130,6 +130,41 @@ def test_cfg_without_its_value_is_one_line(capsys):
     assert capsys.readouterr().err.strip() == "error: --cfg takes a value: job|hydra|all"
 
 
+@pytest.mark.parametrize("args, message", [
+    (["-cp", "/nonexistent"], "-cp /nonexistent: no such directory"),
+    (["--config-dir=/nonexistent"], "--config-dir /nonexistent: no such directory"),
+    (["-cn", "nosuch"], "-cn nosuch: no nosuch.yaml in "),
+    (["-cp"], "-cp takes a directory"),
+    (["--info", "nosuch"], "--info takes all|config|defaults|defaults-tree|plugins|searchpath (or nothing), got 'nosuch'"),
+    (["--info", "seed=1"], "got 'seed=1' (give overrides before --info)"),  # argparse takes it as --info's value
+])
+def test_bad_config_flags_are_one_line(capsys, args, message):
+    """Hydra's -cp/-cd/-cn and --info: a screenful from Hydra (or its usage text) before."""
+    from cli.main import main
+
+    assert main(["train", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and message in err and "\n" not in err, err
+
+
+def test_config_dirs_are_read_from_the_working_directory(tmp_path, monkeypatch, capsys):
+    """-cd adds a directory of the user's own options (an env here); a relative -cp is the user's
+    directory, not one beside cli/ where Hydra would look."""
+    import shutil
+
+    from cli.main import main
+
+    (tmp_path / "mine" / "env").mkdir(parents=True)
+    (tmp_path / "mine" / "env" / "my_pendulum.yaml").write_text(
+        (conf_dir() / "env" / "pendulum.yaml").read_text().replace("name: pendulum", "name: my_pendulum"))
+    shutil.copytree(conf_dir(), tmp_path / "copy")
+    monkeypatch.chdir(tmp_path)
+    assert main(["train", "-cd", "mine", "--cfg", "job", "env=my_pendulum", "algo=sac"]) == 0
+    assert "  name: my_pendulum\n" in capsys.readouterr().out
+    assert main(["train", "-cp", "copy", "--cfg", "job", "seed=5"]) == 0
+    assert "\nseed: 5\n" in capsys.readouterr().out
+
+
 def test_cfg_job_takes_overrides_after_it(capsys):
     """Hydra's parser wants the overrides in one run before or after the flags; lfd puts them first."""
     from cli.main import main
