@@ -196,3 +196,23 @@ def test_an_experts_section_names_the_picked_checkpoint_and_its_scores():
     lines = results_md.SECTIONS["expert-hopper"](d)
     assert lines[0].startswith("td3 on hopper: picked `step_100000` on seeds from 5,000,000; evaluation return 3250")
     assert "D4RL-normalised 1" in lines[0] and "| step_50000 | 300 |" in lines
+
+
+def test_an_experts_kept_copy_holds_no_replay_and_evaluates_like_the_run(lfd, tmp_path):
+    """expert.py copies its pick into git's bench/expert_policies/: weights and config, no replay."""
+    import expert
+
+    import numpy as np
+
+    from lfd.policy import load_policy
+
+    result = lfd("train", "algo=td3", "env=pendulum", "preset=smoke", "trainer.eval_episodes=1")
+    assert result.code == 0, result.err
+    run = result.run_dir
+    step = (run / "checkpoints" / "latest").read_text().strip()
+    kept = expert.keep_policy(run, step, tmp_path / "kept" / "pendulum")
+    assert sorted(p.name for p in kept.iterdir()) == ["meta.json", "state.pt"]
+    assert (kept.parents[1] / "config.yaml").is_file() and (kept.parent / "latest").read_text() == step
+    obs = np.random.default_rng(0).uniform(-1, 1, (5, 3)).astype(np.float32)
+    original, copy = load_policy(run / "checkpoints" / step), load_policy(kept)
+    assert np.array_equal(np.stack([original.act(o) for o in obs]), np.stack([copy.act(o) for o in obs]))

@@ -19,6 +19,11 @@ Selection: each kept checkpoint is evaluated on `select_episodes` episodes with 
 SELECTION_SEED (5,000,000: never an evaluation seed, which are seed + 1,000,000 + i); the best one
 is then scored on the evaluation seeds, and that score is reported scaled against D4RL's expert
 reference (Fu et al. 2020: Hopper 3234.3, HalfCheetah 12135.0, random 20.3 / -280.2).
+
+The picked checkpoint (its weights, meta.json, and the run's config.yaml and run.json; no replay) is
+copied to bench/expert_policies/<env>/, which git keeps: the imitation tables' experts then survive a
+new machine, and `expert=bench/expert_policies/<env>/checkpoints/<step>` (the result file names it)
+feeds bc_table.py and gail_table.py without training the expert again.
 """
 
 from __future__ import annotations
@@ -49,6 +54,20 @@ def copy_start(source: Path, root: Path, env: str, algo: str) -> None:
     shutil.copytree(source, target, ignore=shutil.ignore_patterns("bench-*"))
     meta["continued_from"] = {"run": source.name, "step": meta.get("step"), "command": meta.get("command")}
     (target / "run.json").write_text(json.dumps(meta, indent=2))
+
+
+def keep_policy(run: Path, step: str, target: Path) -> Path:
+    """Copy checkpoint ``step`` of ``run`` (no replay) and the run's config.yaml and run.json to ``target``,
+    replacing an earlier pick there; returns the copied checkpoint's directory."""
+    if target.exists():
+        shutil.rmtree(target)
+    (target / "checkpoints" / step).mkdir(parents=True)
+    for name in ("meta.json", "state.pt"):
+        shutil.copy2(run / "checkpoints" / step / name, target / "checkpoints" / step / name)
+    for name in ("config.yaml", "run.json"):
+        shutil.copy2(run / name, target / name)
+    (target / "checkpoints" / "latest").write_text(step)
+    return target / "checkpoints" / step
 
 
 def train(env: str, algo: str, steps: int, seed: int, start_from: Path | None = None) -> Path:
@@ -86,8 +105,11 @@ def main() -> None:
         print(f"{ckpt.name}: selection return {result['return_mean']:.1f}", flush=True)
     best = max(selection, key=selection.get)
     scored = lfd_eval(run / "checkpoints" / best, int(args.get("eval_episodes", 10)))  # the evaluation seeds
+    kept = keep_policy(run, best, ROOT / "bench" / "expert_policies" / env)
     out = {"env": env, "algo": algo, "run_dir": str(run.relative_to(ROOT)) if ROOT in run.parents else str(run),
+           "steps": json.loads((run / "run.json").read_text()).get("step"),
            "selection_seed": SELECTION_SEED, "selection": selection, "expert_checkpoint": best,
+           "kept": str(kept.relative_to(ROOT)),
            "eval_return": scored["return_mean"], "eval_return_std": scored["return_std"]}
     if env in D4RL:
         random, expert = D4RL[env]

@@ -104,6 +104,9 @@ REFERENCES = {
     "headline": "the README's promise: the default command learns something in about a minute on a laptop CPU",
     "exploration_mountain_car": "RL Zoo's tuned DQN reaches -100.8 at 120k steps; issue 16 found plain DQN here never "
                                 "within 10% of the scripted expert in 50k",
+    "exploration_mountain_car-ppo": "the PPO rows of exploration_mountain_car (above), rerun after on-policy "
+                                    "bonuses score a rollout as collected, before training on it (2986208); "
+                                    "the PPO rows above predate that fix, its DQN rows stand",
     "exploration_mountain_car_continuous": "RL Zoo's SAC needs gSDE and tuned noise for 94.7 at 50k; issue 16's "
                                            "target: >= 90 within 50k with a bonus and default noise",
     "exploration_gail_mountain_car": "issue 16: GAIL from 4 demos scored 0.00 scaled; target >= 0.9 with a bonus",
@@ -285,8 +288,10 @@ def section_table_partial(d: dict) -> list[str]:
 def section_expert(d: dict) -> list[str]:
     """scripts/bench/expert.py: the checkpoint picked on the selection seeds, scored on the evaluation seeds."""
     normalised = f", D4RL-normalised {fmt(d['d4rl_normalised'])}" if "d4rl_normalised" in d else ""
-    out = [f"{d['algo']} on {d['env']}: picked `{d['expert_checkpoint']}` on seeds from {d['selection_seed']:,}; "
-           f"evaluation return {fmt(d['eval_return'])} +- {fmt(d['eval_return_std'])}{normalised}.", "",
+    trained = f" of {d['steps']:,} trained steps" if d.get("steps") else ""
+    kept = f" Kept as `{d['kept']}` (the tables' `expert=`)." if d.get("kept") else ""
+    out = [f"{d['algo']} on {d['env']}: picked `{d['expert_checkpoint']}`{trained} on seeds from {d['selection_seed']:,}; "
+           f"evaluation return {fmt(d['eval_return'])} +- {fmt(d['eval_return_std'])}{normalised}.{kept}", "",
            "| checkpoint | selection return |", "|---|---|"]
     return out + [f"| {name} | {fmt(v)} |" for name, v in d["selection"].items()]
 
@@ -714,7 +719,8 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "pixels_throughput-fetch_reach": section_pixels_throughput,
             "pixels_throughput-inverted_pendulum": section_pixels_throughput,
             **{f"exploration_{suite}": section_exploration
-               for suite in ("mountain_car", "mountain_car_continuous", "gail_mountain_car", "noisy_tv", "fetch_push")}}
+               for suite in ("mountain_car", "mountain_car-ppo", "mountain_car_continuous", "gail_mountain_car",
+                             "noisy_tv", "fetch_push")}}
 
 
 def render(found: dict[str, list[Path]]) -> str:
