@@ -16,6 +16,8 @@ def test_a_results_command_names_no_machines_paths():
                "runs=paper/s0:/work/main/bench/work/x/s0,paper/s1:bench/work/x/s1 replay_from=/home/u/lfd/bench/work/c")
     assert portable(command) == ("python scripts/bench/dr_robustness.py nominal_from=bench/work/td3_hopper_peers "
                                  "runs=paper/s0:bench/work/x/s0,paper/s1:bench/work/x/s1 replay_from=bench/work/c")
+    assert portable("python scripts/bench/bc_table.py expert=/work/wt-s34/bench/expert_policies/hopper/checkpoints/"
+                    "step_5") == "python scripts/bench/bc_table.py expert=bench/expert_policies/hopper/checkpoints/step_5"
     assert portable("python scripts/bench/a.py demos=/data/demos seeds=0,1") == \
         "python scripts/bench/a.py demos=/data/demos seeds=0,1"  # a path outside any checkout's bench/ stays
 

@@ -479,10 +479,10 @@ def machine() -> dict:
 
 
 def portable(command: str) -> str:
-    """A command with every absolute path into some checkout's ``bench/work`` or ``bench/results`` (another
-    worktree's, this one's) written from ``bench/`` on, as it reads in any checkout: a result names no
-    machine's paths (issue 12's protocol)."""
-    return re.sub(r"/[^\s,:=]*?/(?=bench/(?:work|results)/)", "", command)
+    """A command with every absolute path into some checkout's ``bench/work``, ``bench/results``,
+    ``bench/experts`` or ``bench/expert_policies`` (another worktree's, this one's) written from ``bench/``
+    on, as it reads in any checkout: a result names no machine's paths (issue 12's protocol)."""
+    return re.sub(r"/[^\s,:=]*?/(?=bench/(?:work|results|experts|expert_policies)/)", "", command)
 
 
 def provenance() -> dict:

@@ -42,7 +42,8 @@ def checkpoint_experts(args: dict, envs: list[str], evals: int) -> dict | None:
     if len(envs) != 1:
         raise SystemExit(f"expert=<checkpoint dir> is one env's expert; give one env, not envs={','.join(envs)}")
     path = Path(args["expert"]).resolve()
-    return {envs[0]: (["expert=checkpoint", f"expert.path={path}"], lfd_eval(path, evals)["return_mean"])}
+    named = path.relative_to(ROOT) if ROOT in path.parents else path  # as the result records it: no machine's paths
+    return {envs[0]: (["expert=checkpoint", f"expert.path={named}"], lfd_eval(path, evals)["return_mean"])}
 
 
 def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, seeds: list[int], evals: int,
