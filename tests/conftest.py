@@ -47,18 +47,10 @@ def lfd(tmp_path, capsys):
         root = runs_root or tmp_path / "runs"
         argv = list(args)
         if argv and argv[0] == "train" and not any(a.startswith("resume=") for a in argv):
-            # Hydra's argparse wants flags first and the overrides together after them.
-            flags, overrides, rest = [], [], iter(argv[1:])
-            for arg in rest:
-                if arg in ("-m", "--multirun"):
-                    flags.append(arg)
-                elif arg in ("--cfg", "-c"):
-                    flags += [arg, *[value for value in [next(rest, None)] if value is not None]]  # (None: none given)
-                else:
-                    overrides.append(arg)
-            given = {o.split("=", 1)[0] for o in overrides}
+            # (lfd train itself puts Hydra's flags after the overrides, wherever they are given)
+            given = {a.split("=", 1)[0] for a in argv[1:]}
             quiet = [q for q in QUIET if q.split("=", 1)[0] not in given]
-            argv = ["train", *flags, f"runs_root={root}", *quiet, *overrides]
+            argv = ["train", f"runs_root={root}", *quiet, *argv[1:]]
         code = main(argv)
         captured = capsys.readouterr()
         return CliResult(code, captured.out, captured.err, root)

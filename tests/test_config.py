@@ -126,7 +126,7 @@ def test_bad_input_to_cfg_and_sweeps_is_one_line_and_exit_2_before_any_job(lfd, 
 def test_cfg_without_its_value_is_one_line(capsys):
     from cli.main import main
 
-    assert main(["train", "--cfg"]) == 2  # (the lfd fixture would put runs_root= where the value goes)
+    assert main(["train", "--cfg"]) == 2
     assert capsys.readouterr().err.strip() == "error: --cfg takes a value: job|hydra|all"
 
 
