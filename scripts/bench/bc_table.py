@@ -2,7 +2,8 @@
 
     python scripts/bench/bc_table.py [envs=cartpole,acrobot,mountain_car] [trajectories=1,4,7,10]
         [updates=10000] [seeds=0,1,2] [eval_episodes=10]                        # lfd's scripted experts
-    python scripts/bench/bc_table.py envs=hopper expert=<checkpoint dir> trajectories=4,25 name=bc_table-hopper
+    python scripts/bench/bc_table.py envs=hopper expert=bench/expert_policies/hopper/checkpoints/<step>
+        trajectories=4,25 model=mlp env.normalize_obs=true name=bc_table-hopper     # the MuJoCo rows
 
 Each row: `lfd train algo=bc demos=<env>/expert-v0 demos.episodes=<n>` for `updates` gradient steps at
 3 seeds (each seed also picks which n episodes), evaluated on `eval_episodes` episodes 10 times along
@@ -14,6 +15,10 @@ selects one; the MuJoCo rows need it). Runs and datasets live in bench/work/<nam
 bc_table), or with work=<dir> there, continued across sessions with partial=true as in gail_table.py.
 Writes bench/results/<name>-<stamp>.json. Ho & Ermon report BC at about the expert on CartPole from 1
 trajectory, and at 4 / 25 trajectories Hopper 0.01 / 0.95, HalfCheetah -0.04 / 0.84.
+
+The MuJoCo rows give model=mlp env.normalize_obs=true (inputs whitened by the demos' statistics): with the
+tables' default (model=mlp_small, raw observations, whose velocities have a std up to 6 on Hopper) BC
+from 25 Hopper trajectories fell within 17 steps (scaled 0.06); with both, seed 0 evaluated 2,594-3,418.
 """
 
 from __future__ import annotations

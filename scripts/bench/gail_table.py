@@ -6,8 +6,11 @@
         reward.discriminator.reward_form=gail, or algo=dqn reward=imitation for GAIL's reward on DQN]
 
     python scripts/bench/gail_table.py envs=hopper algo=gail_sac trajectories=4,25 steps=hopper:200000
-        expert=<checkpoint dir: scripts/bench/expert.py's pick> name=gail_table-hopper
-        work=bench/work/gail_table-hopper [partial=true]                 # the MuJoCo rows
+        expert=bench/expert_policies/hopper/checkpoints/<step: scripts/bench/expert.py's pick> model=mlp
+        name=gail_table-hopper work=bench/work/gail_table-hopper [partial=true]      # the MuJoCo rows
+
+The tables' default net is model=mlp_small (64 x 64), sized for the classic tasks; the MuJoCo rows give
+model=mlp (256 x 256, the net gail_mujoco.py's gail_sac learned Hopper with).
 
 Scaled return: 0 = a uniformly random policy, 1 = the expert (lfd's scripted one, or with
 `expert=<checkpoint dir>` a trained checkpoint), both on the evaluation seeds. Each run is `lfd train
