@@ -218,3 +218,28 @@ def test_an_experts_kept_copy_holds_no_replay_and_evaluates_like_the_run(lfd, tm
     obs = np.random.default_rng(0).uniform(-1, 1, (5, 3)).astype(np.float32)
     original, copy = load_policy(run / "checkpoints" / step), load_policy(kept)
     assert np.array_equal(np.stack([original.act(o) for o in obs]), np.stack([copy.act(o) for o in obs]))
+
+
+def test_an_imitation_table_collects_a_checkpoint_experts_demos_anew_on_every_call(monkeypatch, tmp_path):
+    """Without work=, a second call with a checkpoint expert (perhaps another one) replaces the dataset the
+    first left in bench/work/<name>/minari (it stopped with "already exists" before)."""
+    import gail_table
+
+    monkeypatch.setattr(gail_table, "ROOT", tmp_path)
+    collected = []
+
+    def collect(overrides, environ, reuse_existing=False):
+        dataset = Path(environ["MINARI_DATASETS_PATH"]) / "hopper" / "expert-v0"
+        if dataset.exists() and not reuse_existing:
+            raise SystemExit("error: dataset hopper/expert-v0 already exists")
+        dataset.mkdir(parents=True, exist_ok=True)
+        collected.append([o for o in overrides if o.startswith("expert.path=")])
+
+    monkeypatch.setattr(gail_table, "collect_demos", collect)
+    monkeypatch.setattr(gail_table, "baseline_return", lambda env, kind, episodes, seed: 0.0)
+    monkeypatch.setattr(gail_table, "run_jobs", lambda jobs, root, environ: {})
+    monkeypatch.setattr(gail_table, "write_result", lambda name, result: None)
+    for path in ("a", "b"):
+        experts = {"hopper": (["expert=checkpoint", f"expert.path={path}"], 1000.0)}
+        gail_table.imitation_table("bc", ["hopper"], [4], {"hopper": 100}, [0], 10, [], "bc_table-hopper", experts)
+    assert collected == [["expert.path=a"], ["expert.path=b"]]

@@ -26,6 +26,7 @@ writes `<name>-partial`: each row scored at the last evaluation step that every 
 
 from __future__ import annotations
 
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -65,12 +66,15 @@ def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, s
     environ = {"MINARI_DATASETS_PATH": str(root / "minari")}
     for env in envs:
         source, expert = (experts or {}).get(env, (["expert=scripted"], None))
-        # A scripted expert's dataset is kept from an earlier run of this table; a checkpoint's is made anew,
-        # except under work=, where continued runs must read the dataset they started on.
+        # A scripted expert's dataset is kept from an earlier run of this table; a checkpoint's is made anew
+        # (the expert= given may differ from the last call's), except under work=, where continued runs must
+        # read the dataset they started on.
         if not partial:
+            reuse = work is not None or source == ["expert=scripted"]
+            if not reuse:
+                shutil.rmtree(root / "minari" / env / "expert-v0", ignore_errors=True)
             collect_demos([f"env={env}", *source, f"episodes={max(sizes)}", "success_only=false",
-                           f"dataset={env}/expert-v0"], environ,
-                          reuse_existing=work is not None or source == ["expert=scripted"])
+                           f"dataset={env}/expert-v0"], environ, reuse_existing=reuse)
         # expert and random returns on the evaluation seeds of seed 0 (the scale; one number per env)
         expert = baseline_return(env, "scripted", evals, 0) if expert is None else expert
         rand = baseline_return(env, "random", evals, 0)
