@@ -202,10 +202,9 @@ def test_an_experts_section_names_the_picked_checkpoint_and_its_scores():
 
 def test_an_experts_kept_copy_holds_no_replay_and_evaluates_like_the_run(lfd, tmp_path):
     """expert.py copies its pick into git's bench/expert_policies/: weights and config, no replay."""
-    import expert
-
     import numpy as np
 
+    import expert
     from lfd.policy import load_policy
 
     result = lfd("train", "algo=td3", "env=pendulum", "preset=smoke", "trainer.eval_episodes=1")

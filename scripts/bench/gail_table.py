@@ -69,12 +69,13 @@ def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, s
         # A scripted expert's dataset is kept from an earlier run of this table; a checkpoint's is made anew
         # (the expert= given may differ from the last call's), except under work=, where continued runs must
         # read the dataset they started on.
+        dataset = f"{env}/expert-v0"
         if not partial:
             reuse = work is not None or source == ["expert=scripted"]
             if not reuse:
-                shutil.rmtree(root / "minari" / env / "expert-v0", ignore_errors=True)
+                shutil.rmtree(root / "minari" / dataset, ignore_errors=True)  # Minari keeps <root>/<namespace>/<name>
             collect_demos([f"env={env}", *source, f"episodes={max(sizes)}", "success_only=false",
-                           f"dataset={env}/expert-v0"], environ, reuse_existing=reuse)
+                           f"dataset={dataset}"], environ, reuse_existing=reuse)
         # expert and random returns on the evaluation seeds of seed 0 (the scale; one number per env)
         expert = baseline_return(env, "scripted", evals, 0) if expert is None else expert
         rand = baseline_return(env, "random", evals, 0)
@@ -83,7 +84,7 @@ def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, s
         for n in sizes:
             for seed in seeds:
                 jobs[f"{env}/{n}/s{seed}"] = [
-                    f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={env}/expert-v0", f"demos.episodes={n}",
+                    f"algo={algo}", f"env={env}", f"seed={seed}", f"demos={dataset}", f"demos.episodes={n}",
                     *model, f"trainer.total_steps={steps[env]}", f"trainer.eval_every={steps[env] // 10}",
                     f"trainer.eval_episodes={evals}", *extra]
     if partial:
