@@ -1,7 +1,8 @@
 """`lfd train | eval | demos | report | sweep`.
 
-``lfd train`` hands its arguments to Hydra unchanged, so overrides, ``-m`` sweeps, ``--cfg job``
-and ``--help`` behave as Hydra documents. Errors of lfd's own (:class:`lfd.errors.LfdError`) print
+``lfd train`` hands its overrides and Hydra's flags to Hydra, so overrides, ``-m`` sweeps and ``--cfg job``
+behave as Hydra documents, after reading them once (cli/train_args.py) and composing the config itself to
+check it (``--help`` is lfd's own). Errors of lfd's own (:class:`lfd.errors.LfdError`) print
 one line and exit with status 2; Hydra's composition errors exit with status 1 and name the key.
 """
 
@@ -10,6 +11,8 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
+
+from cli.train_args import TrainArgs, parse_train_args
 
 USAGE = """usage: lfd <command> [args]
 
@@ -187,94 +190,6 @@ def _one_line(exc: BaseException) -> str:
     return "; ".join(parts[:2])  # deeper causes repeat omegaconf's internals ('$VALUE' templates)
 
 
-# Hydra's flags that lfd's pre-check reads past (each with the value it takes, if any); any other flag
-# (--info, --hydra-help, -cp, -cn, ...) is left to Hydra (the config flags and --info checked first).
-CHECKED_FLAGS = {"-m": False, "--multirun": False, "--resolve": False, "--cfg": True, "-c": True,
-                 "--package": True, "-p": True}
-
-
-CFG_CHOICES = ("job", "hydra", "all")  # what --cfg prints
-INFO_CHOICES = ("all", "config", "defaults", "defaults-tree", "plugins", "searchpath")  # what --info prints
-# Hydra's flags that choose where configs come from, by their long names
-CONFIG_FLAGS = {"-cp": "--config-path", "--config-path": "--config-path", "-cn": "--config-name",
-                "--config-name": "--config-name", "-cd": "--config-dir", "--config-dir": "--config-dir"}
-
-
-def _check_config_flags(args: list[str]) -> list[str]:
-    """Hydra's -cp, -cd, -cn and --info checked before Hydra runs, which reports a missing directory or
-    config in a screenful and a bad --info choice under its whole usage text. Returns ``args`` with a
-    relative -cp made absolute from the working directory (Hydra would read it relative to cli/)."""
-    from hydra.core.config_store import ConfigStore
-
-    from lfd.errors import LfdError
-
-    out, given, rest = [], {}, iter(args)
-    for arg in rest:
-        name, eq, inline = arg.partition("=")
-        if name in ("--info", "-i"):
-            value = inline if eq else None
-            out.append(arg)
-            if not eq:  # its value is optional: the next argument, unless that is a flag
-                value = next(rest, None)
-                if value is not None:
-                    out.append(value)
-                    if value.startswith("-"):
-                        value = None
-            if value is not None and value not in INFO_CHOICES:
-                raise LfdError(f"--info takes {'|'.join(INFO_CHOICES)} (or nothing), got '{value}'"
-                               + (" (give overrides before --info)" if "=" in value else ""))
-            continue
-        if name not in CONFIG_FLAGS:
-            out.append(arg)
-            continue
-        value = inline if eq else next(rest, None)
-        long = CONFIG_FLAGS[name]
-        if not value:
-            raise LfdError(f"{name} takes a {'config name' if long == '--config-name' else 'directory'}")
-        if long != "--config-name":
-            path = Path(value).expanduser()
-            if not path.is_dir():
-                raise LfdError(f"{name} {value}: no such directory")
-            value = str(path.resolve())
-        given.setdefault(long, []).append((name, value))
-        out += [long, value]
-    primary = [value for _, value in given.get("--config-path", [])][-1:] or [str(conf_dir())]  # the last -cp wins
-    for flag, name in given.get("--config-name", []):
-        dirs = [Path(d) for d in primary + [value for _, value in given.get("--config-dir", [])]]
-        stem = name[:-5] if name.endswith(".yaml") else name
-        if not any((d / f"{stem}.yaml").is_file() for d in dirs) and f"{stem}.yaml" not in ConfigStore.instance().repo:
-            raise LfdError(f"{flag} {name}: no {stem}.yaml in {', '.join(str(d) for d in dirs)}")
-    return out
-
-
-def _split_flags(args: list[str]) -> tuple[list[str], list[str]] | None:
-    """(Hydra flags, overrides) of lfd train's arguments, or None where a flag lfd does not read is given."""
-    from lfd.errors import LfdError
-
-    flags, overrides = [], []
-    given = iter(args)
-    for arg in given:
-        if not arg.startswith("-"):
-            overrides.append(arg)
-            continue
-        name, inline, value = arg.partition("=")
-        if name not in CHECKED_FLAGS:
-            return None
-        flags.append(arg)
-        if CHECKED_FLAGS[name] and not inline:  # its value is the next argument
-            value = next(given, None)
-            if value is None:
-                raise LfdError(f"{name} takes a value" + (f": {'|'.join(CFG_CHOICES)}" if name in ("--cfg", "-c")
-                                                          else ""))
-            flags.append(value)
-        if name in ("--cfg", "-c") and value not in CFG_CHOICES:
-            raise LfdError(f"{name} takes {'|'.join(CFG_CHOICES)}, got '{value}'")
-    if {"-m", "--multirun"} & set(flags) and {"--cfg", "-c"} & {f.partition("=")[0] for f in flags}:
-        raise LfdError("-m and --cfg do not go together (Hydra's rule): --cfg prints one job's config, "
-                       "so drop -m and give one value per key")
-    return flags, overrides
-
-
 def _sweep_jobs(overrides: list[str]) -> list[list[str]] | None:
     """Override lists that between them hold every value a sweep gives each key: its first job (each
     sweep's first value), then for each other value that job with only that one changed. Linear in the
@@ -296,26 +211,25 @@ def _sweep_jobs(overrides: list[str]) -> list[list[str]] | None:
     return jobs
 
 
-def check_overrides(args: list[str]):
+def check_overrides(args: list[str] | TrainArgs):
     """Compose once before Hydra runs, so a bad option or key is one line, not a report; returns
     the composed config (None for sweeps (-m) and --cfg, which compose job by job or print: they are
-    checked all the same, a sweep at every value it gives each key; and None for Hydra's other flags,
-    which are left to Hydra).
+    checked all the same, a sweep at every value it gives each key; and None under Hydra's flags that
+    change what it composes, such as -cp, which are left to Hydra).
     """
-    split = _split_flags(args)
-    if split is None:
+    parsed = args if isinstance(args, TrainArgs) else parse_train_args(args)
+    if not parsed.composable:
         return None
-    flags, overrides = split
-    jobs = _sweep_jobs(overrides) if any(f in ("-m", "--multirun") for f in flags) else [overrides]
+    jobs = _sweep_jobs(parsed.overrides) if parsed.multirun else [parsed.overrides]
     if jobs is None:
         return None
     for job in jobs:
-        cfg = _checked(job, args)
-    return None if flags else cfg
+        cfg = _checked(job, parsed.overrides)
+    return None if parsed.flags else cfg
 
 
 def _checked(args: list[str], given: list[str]):
-    """One job's overrides composed and checked (``given``: the whole command line)."""
+    """One job's overrides composed and checked (``given``: all the command line's overrides)."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
@@ -502,13 +416,14 @@ def train_command(args: list[str]) -> int:
     register_schemas()
     if not OmegaConf.has_resolver("slug"):
         OmegaConf.register_new_resolver("slug", slug)
-    args = _check_config_flags(quote_boolean_options(args))
-    if any(a in ("-h", "--help") for a in args):  # lfd's help; --hydra-help still reaches Hydra's
+    parsed = parse_train_args(args)
+    overrides = quote_boolean_options(parsed.overrides)
+    if parsed.help:  # lfd's help; --hydra-help still reaches Hydra's
         from cli.train_help import train_help
 
-        print(train_help(conf_dir(), [a for a in args if not a.startswith(("-", "hydra.", "hydra/"))]))
+        print(train_help(conf_dir(), [o for o in overrides if not o.startswith(("hydra.", "hydra/"))]))
         return 0
-    resume = [a.split("=", 1)[1] for a in args if a.startswith("resume=")]
+    resume = [o.split("=", 1)[1] for o in overrides if o.startswith("resume=")]
     if resume:
         from lfd.runs.run_dir import is_run_dir
 
@@ -518,15 +433,14 @@ def train_command(args: list[str]) -> int:
         # Continue in the same directory; Hydra's record of the first composition stays as it was.
         # Compose with the run's own group choices, so that an override of one of its keys is judged
         # against its schema (a PPO run's algo.n_steps), not the default algo's.
-        args = quote_boolean_options(_saved_choices(run_dir, args)) + args + [f"hydra.run.dir={run_dir}",
-                                                                               "hydra.output_subdir=null"]
+        overrides = (quote_boolean_options(_saved_choices(run_dir, overrides)) + overrides
+                     + [f"hydra.run.dir={run_dir}", "hydra.output_subdir=null"])
     # `demos=<dataset id>` is shorthand for demos.dataset=<id> (ids contain '/', so demos is no group).
-    args = [f"demos.dataset={a.split('=', 1)[1]}" if a.startswith("demos=") else a for a in args]
-    args = open_dict_overrides(args)
-    composed = check_overrides(args)
-    _check_run_dirs(args)
-    multirun = any(a in ("-m", "--multirun") for a in args)
-    if composed is not None and not resume and not any(a.startswith("hydra.run.dir=") for a in args):
+    overrides = [f"demos.dataset={o.split('=', 1)[1]}" if o.startswith("demos=") else o for o in overrides]
+    parsed.overrides = open_dict_overrides(overrides)
+    composed = check_overrides(parsed)
+    _check_run_dirs(parsed.overrides)
+    if composed is not None and not resume and not any(o.startswith("hydra.run.dir=") for o in parsed.overrides):
         # The directory is taken here, atomically: two runs started in the same second (same algo,
         # env and seed) would otherwise share Hydra's <stamp>-s<seed> directory and overwrite each other.
         import time
@@ -534,24 +448,20 @@ def train_command(args: list[str]) -> int:
         from lfd.runs.run_dir import claim_run_dir
 
         parent = Path(composed.runs_root) / str(composed.algo.name) / str(composed.env.name)
-        args = args + [f"hydra.run.dir={claim_run_dir(parent, time.strftime('%Y%m%d-%H%M%S'), composed.seed)}"]
+        parsed.overrides.append(f"hydra.run.dir={claim_run_dir(parent, time.strftime('%Y%m%d-%H%M%S'), composed.seed)}")
     sweep_dir = None
-    if multirun:  # a known sweep directory, so its jobs can be counted afterwards, whatever the launcher
-        given = [a.split("=", 1)[1] for a in args if a.startswith("hydra.sweep.dir=")]
-        root = next((a.split("=", 1)[1] for a in reversed(args) if a.startswith("runs_root=")), "runs")
+    if parsed.multirun:  # a known sweep directory, so its jobs can be counted afterwards, whatever the launcher
+        given = [o.split("=", 1)[1] for o in parsed.overrides if o.startswith("hydra.sweep.dir=")]
+        root = next((o.split("=", 1)[1] for o in reversed(parsed.overrides) if o.startswith("runs_root=")), "runs")
         import time
 
         sweep_dir = Path(given[-1]) if given else Path(root) / "multirun" / time.strftime("%Y%m%d-%H%M%S")
         if not given:
-            args = args + [f"hydra.sweep.dir={sweep_dir}"]
+            parsed.overrides.append(f"hydra.sweep.dir={sweep_dir}")
         # Said first, so the jobs' directories can be watched (or `lfd sweep status`-ed) while they run.
         print(f"sweep {sweep_dir}: one run directory per job (lfd sweep status {sweep_dir})",
               file=sys.stderr, flush=True)
-    split = _split_flags(args)
-    if split is not None:  # Hydra's parser takes the overrides in one run: none may follow a flag's value
-        flags, overrides = split
-        args = overrides + flags
-    sys.argv = ["lfd train", *args]
+    sys.argv = ["lfd train", *parsed.argv()]
     os.environ.setdefault("HYDRA_FULL_ERROR", "0")
     hydra.main(config_path=str(conf_dir()), config_name="train", version_base="1.3")(_train_task)()
     if sweep_dir is not None:

@@ -147,6 +147,38 @@ def test_bad_config_flags_are_one_line(capsys, args, message):
     assert err.startswith("error: ") and message in err and "\n" not in err, err
 
 
+def test_train_arguments_are_read_once_into_overrides_and_flags(tmp_path, monkeypatch):
+    """Each flag keeps its value (a config directory made absolute, --info's optional one only when
+    given), overrides keep their order wherever they stand, and Hydra gets the overrides first."""
+    from cli.train_args import parse_train_args
+
+    (tmp_path / "mine").mkdir()
+    monkeypatch.chdir(tmp_path)
+    parsed = parse_train_args(["seed=1", "-cd", "mine", "algo=sac", "--info", "-c", "job", "env=pendulum"])
+    assert parsed.overrides == ["seed=1", "algo=sac", "env=pendulum"]
+    assert parsed.flags == ["--config-dir", str(tmp_path / "mine"), "--info", "--cfg", "job"]
+    assert parsed.argv() == parsed.overrides + parsed.flags
+    assert not parsed.composable  # a config directory of the user's: Hydra composes
+    sweep = parse_train_args(["--multirun", "seed=0,1"])
+    assert sweep.multirun and sweep.composable and sweep.flags == ["--multirun"]
+    assert parse_train_args(["--info", "config"]).flags == ["--info", "config"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--nosuch"], "lfd train has no flag '--nosuch' (Hydra's: --help, "),
+    (["-m=1"], "-m takes no value, got '-m=1'"),
+    (["--cfg=print"], "--cfg takes job|hydra|all, got 'print'"),
+    (["-p"], "-p takes a value"),
+])
+def test_unknown_or_misused_flags_are_one_line(capsys, args, message):
+    """Before, an unknown flag reached Hydra's argparse: its usage text and 'unrecognized arguments'."""
+    from cli.main import main
+
+    assert main(["train", "preset=smoke", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and message in err and "\n" not in err, err
+
+
 def test_config_dirs_are_read_from_the_working_directory(tmp_path, monkeypatch, capsys):
     """-cd adds a directory of the user's own options (an env here); a relative -cp is the user's
     directory, not one beside cli/ where Hydra would look."""
