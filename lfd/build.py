@@ -16,6 +16,7 @@ from lfd.models.cnn import AUGMENTATIONS
 from lfd.models.normalizer import RunningNormalizer
 from lfd.registry import ALGORITHMS, ENV_LOOPS, lookup
 from lfd.rewards import check_reward_config
+from lfd.rewards.intrinsic import separate_intrinsic_value
 
 RANDOMISATIONS = ("none", "dynamics", "observation", "action", "visual", "adr")
 RESIDUAL_BASES = ("none", "scripted", "checkpoint")  # algo.residual (lfd/algos/residual.py)
@@ -356,6 +357,8 @@ def build_agent(cfg, spec: EnvSpec, device: torch.device, env=None, base_state: 
     normalizer = RunningNormalizer(spec.normalized_dim, clip=cfg.env.normalize_clip,
                                    enabled=cfg.env.normalize_obs, device=device)
     extra = {"discrete": spec.discrete} if entry.actions == "any" else {}  # BC: Gaussian or categorical
+    if entry.loop == "on_policy" and separate_intrinsic_value(cfg):  # V_I beside V_E (Burda et al. 2018)
+        extra["intrinsic_value"] = True
     if spec.pixels and cfg.model.name == "cnn":  # a conv encoder in front of the heads (check_pixels)
         extra["obs_shape"] = tuple(spec.obs_shape)
         if spec.vector_dim:  # proprio and the desired goal, beside the image features

@@ -611,6 +611,10 @@ class IntrinsicConfig:
     gamma: float = 0.99
     normalize: bool = True
     normalize_window: int = 1000  # the std is over about this many recent returns (0: all of them)
+    # On-policy algorithms: `shared` adds the bonus to the task's reward before one value head; `separate`
+    # gives it its own head V_I with the non-episodic return above (this gamma), advantage A_E + A_I
+    # (Burda et al. 2018). Off-policy critics learn the summed reward.
+    value_head: str = "shared"  # shared | separate
     rnd: RNDConfig = field(default_factory=RNDConfig)
     icm: ICMConfig = field(default_factory=ICMConfig)
     disagreement: DisagreementConfig = field(default_factory=DisagreementConfig)

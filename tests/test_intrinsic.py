@@ -173,6 +173,9 @@ def test_on_policy_resume_restores_the_bonus_state(lfd):
     (["reward.bonus=curiosity"], "unknown reward.bonus 'curiosity'"),
     (["reward.bonus=rnd", "reward.bonus_weight=-0.5"], "reward.bonus_weight must be >= 0"),
     (["reward.bonus=rnd", "reward.intrinsic.rnd.predictor_fraction=0"], "predictor_fraction must be > 0"),
+    (["reward.bonus=rnd", "reward.intrinsic.value_head=two"], "unknown reward.intrinsic.value_head 'two'"),
+    (["algo=sac", "env=pendulum", "reward.bonus=rnd", "reward.intrinsic.value_head=separate"],
+     "reward.intrinsic.value_head=separate is for on-policy algorithms"),
 ])
 def test_bad_bonus_settings_are_one_line_errors(lfd, args, message):
     result = lfd("train", "algo=ppo", "env=cartpole", *args)
@@ -220,3 +223,63 @@ def test_a_rescored_reward_with_n_step_returns_is_refused_in_one_line(lfd, args,
     """An n-step return sums the stored task rewards; a bonus or a mix rescores one step only."""
     result = lfd("train", *args)
     assert result.code == 2 and message in result.err and result.err.strip().count("\n") == 0, result.err
+
+
+def test_a_separate_intrinsic_head_learns_the_bonus_apart_from_the_task():
+    """reward.intrinsic.value_head=separate: V_E's target holds the task's reward only, stopped at
+    terminations; V_I's holds the bonus, run through them; the advantage is A_E + A_I."""
+    from types import SimpleNamespace
+
+    from lfd.algos.ppo import PPO
+    from lfd.config import ModelConfig, PPOConfig
+    from lfd.data.rollout import Rollout, gae, stream_gae
+    from lfd.loops.on_policy import OnPolicyLoop
+    from lfd.models.normalizer import RunningNormalizer
+
+    torch.manual_seed(0)
+    agent = PPO(OmegaConf.structured(PPOConfig()), OmegaConf.structured(ModelConfig(hidden=[8])), STATE_DIM, 2,
+                RunningNormalizer(STATE_DIM, enabled=False), torch.device("cpu"), discrete=True, intrinsic_value=True)
+    rng = np.random.default_rng(0)
+    rollout = Rollout(4, 1, STATE_DIM, 1)
+    states = rng.normal(size=(6, 1, STATE_DIM)).astype(np.float32)  # 0..3 the rollout, 4 a final one, 5 after
+    for step in range(4):
+        ended = step == 1  # the episode terminates after step 1; step 2 starts from a reset (states[2])
+        nxt = states[4] if ended else states[step + 1]
+        rollout.add(states[step], np.zeros((1, 1)), np.zeros(1), agent.value(torch.from_numpy(states[step])).numpy(),
+                    np.ones(1), nxt, np.array([float(ended)]), np.array([float(ended)]))
+    task, bonus = np.ones((4, 1), np.float32), np.array([[0.5], [0.25], [2.0], [1.0]], np.float32)
+    rollout.reward, rollout.intrinsic_reward = task + bonus, bonus
+    loop = SimpleNamespace(agent=agent, algo=agent.cfg, obs=states[5],
+                           cfg=OmegaConf.create({"reward": {"intrinsic": {"gamma": 0.99}}}))
+    for name in ("_values", "_intrinsic_advantage"):
+        setattr(loop, name, getattr(OnPolicyLoop, name).__get__(loop))
+    batch = OnPolicyLoop._batch(loop, rollout)
+
+    v = lambda x, intrinsic=False: agent.value(torch.from_numpy(np.asarray(x)), intrinsic).numpy().reshape(-1, 1)  # noqa: E731
+    next_e = v(rollout.next_obs[:, 0])
+    adv_e = gae(task, rollout.value, next_e, rollout.terminated, rollout.done, agent.cfg.gamma, agent.cfg.gae_lambda)
+    v_i = v(states[:4, 0], True)
+    adv_i = stream_gae(bonus, v_i, v(states[5], True)[0], 0.99, agent.cfg.gae_lambda)
+    np.testing.assert_allclose(batch.ret.numpy(), (adv_e + rollout.value).reshape(-1), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(batch.ret_int.numpy(), (adv_i + v_i).reshape(-1), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(batch.advantage.numpy(), (adv_e + adv_i).reshape(-1), rtol=1e-5, atol=1e-6)
+    # the bonus flows back across the termination into step 1's V_I target, never into V_E's
+    assert batch.ret_int[1] > bonus[1, 0] + 0.5 * bonus[2, 0] and batch.ret[1] == pytest.approx(1.0)
+    losses = agent.update(batch)
+    assert losses["value_loss_intrinsic"] > 0 and "value_loss" in losses
+
+
+def test_a_separate_intrinsic_head_trains_checkpoints_and_resumes(lfd):
+    args = ["algo=ppo", "env=cartpole", "algo.n_steps=64", "algo.batch_size=32", "algo.epochs=1",
+            "trainer.total_steps=128", "trainer.checkpoint_every=64", "trainer.eval_every=0", "trainer.log_every=64",
+            "trainer.eval_episodes=1", "reward.bonus=rnd", "reward.intrinsic.value_head=separate", "model=mlp_small"]
+    first = lfd("train", *args)
+    assert first.code == 0, first.err
+    assert all("train/value_loss_intrinsic" in r for r in read_jsonl(first.run_dir / "metrics.jsonl") if "train/value_loss" in r)
+    saved = torch.load(first.run_dir / "checkpoints" / "step_128" / "state.pt", weights_only=True)
+    assert "vf_int" in saved["agent"]
+    resumed = lfd("train", f"resume={first.run_dir}", "trainer.total_steps=192")
+    assert resumed.code == 0, resumed.err
+    after = torch.load(first.run_dir / "checkpoints" / "step_192" / "state.pt", weights_only=True)
+    moved = [not torch.equal(saved["agent"]["vf_int"][k], after["agent"]["vf_int"][k]) for k in saved["agent"]["vf_int"]]
+    assert any(moved)  # V_I went on training from its checkpoint

@@ -59,6 +59,21 @@ def test_gae_bootstraps_truncations_and_stops_at_terminations():
     assert np.allclose(adv[:, 0], [d0 + gamma * lam * d1, d1, d2])
 
 
+def test_stream_gae_runs_through_episode_ends():
+    """An exploration bonus's return is non-episodic (Burda et al. 2018): with lambda 1 each step's target
+    is the discounted bonus of the whole stream after it, across an episode's end, plus V of where it goes on."""
+    from lfd.data.rollout import stream_gae
+
+    gamma = 0.9
+    reward = np.array([[1.0], [2.0], [4.0]], np.float32)  # an episode ends after step 0: it does not matter
+    value = np.array([[0.5], [0.4], [0.3]], np.float32)
+    adv = stream_gae(reward, value, np.array([10.0], np.float32), gamma, 1.0)
+    targets = [1 + gamma * 2 + gamma**2 * 4 + gamma**3 * 10, 2 + gamma * 4 + gamma**2 * 10, 4 + gamma * 10]
+    assert np.allclose(adv[:, 0] + value[:, 0], targets)
+    one_step = stream_gae(reward, value, np.array([10.0], np.float32), gamma, 0.0)  # TD(0): the next row's V
+    assert np.allclose(one_step[:, 0], [1 + gamma * 0.4 - 0.5, 2 + gamma * 0.3 - 0.4, 4 + gamma * 10 - 0.3])
+
+
 def test_conjugate_gradient_solves_a_positive_definite_system():
     rng = np.random.default_rng(0)
     m = rng.standard_normal((6, 6))

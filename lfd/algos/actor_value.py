@@ -13,6 +13,10 @@ desired goal)]. PPO shares one f between the policy and value heads, trained by 
 usual pixel PPO: Mnih et al. 2016's A3C and CleanRL's Atari PPO share the Nature CNN the same way). TRPO
 gives each its own f (``shared_encoder = False``): its natural-gradient step constrains the policy's KL,
 which the value regression would move if it trained the same encoder.
+
+With an exploration bonus and ``intrinsic_value`` (reward.intrinsic.value_head=separate), a second value
+head V_I learns the bonus's return apart from V_E's of the task (Burda et al. 2018, "Exploration by Random
+Network Distillation", section 2.3): each head reads the same input, and the advantage is A_E + A_I.
 """
 
 from __future__ import annotations
@@ -92,7 +96,8 @@ class ActorValue:
     shared_encoder = True  # pixels: one encoder for policy and value (PPO); TRPO gives each its own
 
     def __init__(self, cfg, model_cfg, obs_dim: int, act_dim: int, normalizer, device: torch.device,
-                 discrete: bool = False, obs_shape: tuple | None = None, vector_dim: int = 0):
+                 discrete: bool = False, obs_shape: tuple | None = None, vector_dim: int = 0,
+                 intrinsic_value: bool = False):
         self.cfg, self.normalizer, self.device, self.discrete = cfg, normalizer, device, discrete
         hidden, act = list(model_cfg.hidden), model_cfg.activation
         # pixels: the heads read the encoder's features and the vectors beside the frames
@@ -108,6 +113,7 @@ class ActorValue:
         else:
             self.pi = GaussianPolicy(obs_dim, act_dim, hidden, act, cfg.log_std_init).to(device)
         self.vf = mlp(obs_dim, hidden, 1, act).to(device)
+        self.vf_int = mlp(obs_dim, hidden, 1, act).to(device) if intrinsic_value else None  # V_I, or none
         self.bc_opt = adam(self.policy_parameters(), cfg.lr)
 
     def policy_parameters(self) -> list:
@@ -117,7 +123,8 @@ class ActorValue:
     def value_parameters(self) -> list:
         """The value network's parameters, with its own encoder where it has one (TRPO on pixels)."""
         own = self.vf_encoder if self.vf_encoder is not None else None
-        return list(self.vf.parameters()) + (list(own.parameters()) if own is not None else [])
+        return (list(self.vf.parameters()) + (list(self.vf_int.parameters()) if self.vf_int is not None else [])
+                + (list(own.parameters()) if own is not None else []))
 
     def pi_input(self, obs: torch.Tensor) -> torch.Tensor:
         """What the policy head reads: the normalised input, or [f(frames), normalised vectors]."""
@@ -140,11 +147,22 @@ class ActorValue:
         return action, self.pi.log_prob_of(self.pi.params(x), action), self.vf(self.vf_input(obs, x)).squeeze(-1)
 
     @torch.no_grad()
-    def value(self, obs: torch.Tensor) -> torch.Tensor:
+    def value(self, obs: torch.Tensor, intrinsic: bool = False) -> torch.Tensor:
+        """V_E(obs), or with ``intrinsic`` V_I(obs), the bonus's value head."""
+        head = self.vf_int if intrinsic else self.vf
         if self.encoder is None:
-            return self.vf(self.normalizer(obs)).squeeze(-1)
+            return head(self.normalizer(obs)).squeeze(-1)
         # pixels: a whole rollout's frames through the encoder at once would hold every activation
-        return torch.cat([self.vf(self.vf_input(part)).squeeze(-1) for part in obs.split(VALUE_CHUNK)])
+        return torch.cat([head(self.vf_input(part)).squeeze(-1) for part in obs.split(VALUE_CHUNK)])
+
+    def value_loss(self, x: torch.Tensor, ret: torch.Tensor, ret_int: torch.Tensor | None) -> tuple[torch.Tensor, dict]:
+        """The value regression of rows whose value-head input is ``x``: V_E's squared error against ``ret``,
+        plus V_I's against ``ret_int`` where there is that head (its own term in the metrics)."""
+        loss = (self.vf(x).squeeze(-1) - ret).pow(2).mean()
+        if self.vf_int is None:
+            return loss, {"value_loss": loss}
+        loss_int = (self.vf_int(x).squeeze(-1) - ret_int).pow(2).mean()
+        return loss + loss_int, {"value_loss": loss, "value_loss_intrinsic": loss_int}
 
     def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.pi.log_prob_of(self.pi.params(self.pi_input(obs)), action)
@@ -163,6 +181,8 @@ class ActorValue:
 
     def _base_state(self) -> dict:
         state = {"pi": self.pi.state_dict(), "vf": self.vf.state_dict()}
+        if self.vf_int is not None:
+            state["vf_int"] = self.vf_int.state_dict()
         if self.encoder is not None:
             state["encoder"] = self.encoder.state_dict()
         if self.vf_encoder is not None:
@@ -172,6 +192,11 @@ class ActorValue:
     def _load_base(self, state: dict) -> None:
         self.pi.load_state_dict(state["pi"])
         self.vf.load_state_dict(state["vf"])
+        if (self.vf_int is None) != ("vf_int" not in state):
+            raise RuntimeError("the checkpoint's value heads (intrinsic or not) differ from the config's "
+                               "reward.intrinsic.value_head")
+        if self.vf_int is not None:
+            self.vf_int.load_state_dict(state["vf_int"])
         if self.encoder is not None:
             self.encoder.load_state_dict(state["encoder"])
         if self.vf_encoder is not None:

@@ -24,8 +24,9 @@ from lfd.data.rollout import RolloutBatch
 
 class PPO(ActorValue):
     def __init__(self, cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete=False, obs_shape=None,
-                 vector_dim=0):
-        super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete, obs_shape, vector_dim)
+                 vector_dim=0, intrinsic_value=False):
+        super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete, obs_shape, vector_dim,
+                         intrinsic_value)
         self.params = self.policy_parameters() + self.value_parameters()
         self.opt = adam(self.params, cfg.lr)
         self.generator = torch.Generator().manual_seed(0)  # reseeded by the loop from the run's seed
@@ -48,7 +49,7 @@ class PPO(ActorValue):
                 if cfg.normalize_advantage and len(adv) > 1:
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
                 pg_loss = -torch.min(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv).mean()
-                value_loss = (self.vf(x).squeeze(-1) - mb.ret).pow(2).mean()
+                value_loss, value_terms = self.value_loss(x, mb.ret, mb.ret_int)
                 entropy = self.pi.entropy_of(dist).mean()
                 loss = pg_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
                 self.opt.zero_grad(set_to_none=True)
@@ -59,7 +60,7 @@ class PPO(ActorValue):
                 with torch.no_grad():  # Schulman's unbiased low-variance KL estimator
                     approx_kl = ((ratio - 1) - log_ratio).mean()
                     clip_frac = ((ratio - 1).abs() > cfg.clip).float().mean()
-                for k, v in (("policy_loss", pg_loss), ("value_loss", value_loss), ("entropy", entropy),
+                for k, v in (("policy_loss", pg_loss), *value_terms.items(), ("entropy", entropy),
                              ("approx_kl", approx_kl), ("clip_fraction", clip_frac)):
                     sums[k] = sums.get(k, 0.0) + float(v.detach())
                 count += 1

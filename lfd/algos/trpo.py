@@ -66,8 +66,9 @@ class TRPO(ActorValue):
     shared_encoder = False  # pixels: the value regression must not move the policy's encoder
 
     def __init__(self, cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete=False, obs_shape=None,
-                 vector_dim=0):
-        super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete, obs_shape, vector_dim)
+                 vector_dim=0, intrinsic_value=False):
+        super().__init__(cfg, model_cfg, obs_dim, act_dim, normalizer, device, discrete, obs_shape, vector_dim,
+                         intrinsic_value)
         self.pi_params = self.policy_parameters()
         self.vf_opt = adam(self.value_parameters(), cfg.vf_lr)
         self.generator = torch.Generator().manual_seed(0)
@@ -121,11 +122,12 @@ class TRPO(ActorValue):
             if not accepted:  # no step keeps the trust region: stay where we were
                 vector_to_parameters(theta, self.pi_params)
 
-        value_loss = torch.zeros(())
+        value_loss, value_terms = torch.zeros(()), {"value_loss": torch.zeros(())}
         for _ in range(cfg.vf_epochs):
             for idx in minibatches(len(data), cfg.batch_size, self.generator):
                 x = self.vf_input(obs[idx]) if pixels else obs[idx]
-                value_loss = (self.vf(x).squeeze(-1) - data.ret[idx]).pow(2).mean()
+                ret_int = None if data.ret_int is None else data.ret_int[idx]
+                value_loss, value_terms = self.value_loss(x, data.ret[idx], ret_int)
                 self.vf_opt.zero_grad(set_to_none=True)
                 value_loss.backward()
                 self.vf_opt.step()
@@ -135,8 +137,8 @@ class TRPO(ActorValue):
                    "expected_gain": float(expected.detach()), "full_step_kl_pred": float(kl_pred.detach()),
                    "full_step_kl": full_step_kl if full_step_kl is not None else 0.0,
                    "step_fraction": fraction if accepted else 0.0,
-                   "line_search_accepted": float(accepted), "value_loss": float(value_loss.detach()),
-                   "entropy": entropy}
+                   "line_search_accepted": float(accepted), "entropy": entropy,
+                   **{k: float(v.detach()) for k, v in value_terms.items()}}
         if not self.discrete:
             metrics["std"] = float(self.pi.log_std.detach().exp().mean())
         return metrics

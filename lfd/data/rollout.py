@@ -31,6 +31,8 @@ class RolloutBatch:
     ret: torch.Tensor  # advantage + value: the value network's regression target
     # pixels: obs holds uint8 frames (N, C, H, W) and this the float vectors beside them (N, v), None: no pixels
     vector: Optional[torch.Tensor] = None
+    # the intrinsic value head's regression target (reward.intrinsic.value_head=separate), None: no such head
+    ret_int: Optional[torch.Tensor] = None
 
     FIELDS = ("obs", "action", "log_prob", "value", "advantage", "ret")
 
@@ -39,7 +41,8 @@ class RolloutBatch:
 
     def take(self, idx: torch.Tensor) -> "RolloutBatch":
         return RolloutBatch(*(getattr(self, f)[idx] for f in self.FIELDS),
-                            vector=None if self.vector is None else self.vector[idx])
+                            vector=None if self.vector is None else self.vector[idx],
+                            ret_int=None if self.ret_int is None else self.ret_int[idx])
 
     def inputs(self, idx: Optional[torch.Tensor] = None) -> torch.Tensor:
         """The policy inputs of rows ``idx`` (all: None) as float32: the observations, or for pixels the
@@ -74,6 +77,9 @@ class Rollout:
         self.terminated = np.zeros(shape, np.float32)
         self.done = np.zeros(shape, np.float32)  # terminated or truncated: the episode ends here
         self.reward: Optional[np.ndarray] = None  # what the policy learns from; set after collection
+        # the part of `reward` that is the (weighted) exploration bonus, set with it where there is one: a
+        # separate intrinsic value head learns it apart (lfd.loops.on_policy)
+        self.intrinsic_reward: Optional[np.ndarray] = None
         # reward values fixed as each step was collected (reward=video's), name -> (T, num_envs)
         self.collected: dict[str, np.ndarray] = {}
         self.t = 0
@@ -120,3 +126,13 @@ def gae(reward: np.ndarray, value: np.ndarray, next_value: np.ndarray, terminate
         running = delta + gamma * lam * (1.0 - done[t]) * running
         adv[t] = running
     return adv
+
+
+def stream_gae(reward: np.ndarray, value: np.ndarray, last_value: np.ndarray, gamma: float, lam: float) -> np.ndarray:
+    """GAE of a non-episodic reward (an exploration bonus's, Burda et al. 2018), arrays (T, num_envs) along
+    each env's stream of states: no episode end stops the return, so a step's successor is the next row's
+    state (after an episode's end, the reset's first state), and the last row's is ``last_value`` (num_envs,),
+    V of the state the stream goes on from."""
+    next_value = np.concatenate([value[1:], np.asarray(last_value, value.dtype)[None]], axis=0)
+    never = np.zeros_like(reward)
+    return gae(reward, value, next_value, never, never, gamma, lam)

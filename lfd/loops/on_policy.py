@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from lfd.algos.actor_value import VALUE_CHUNK
-from lfd.data.rollout import Rollout, RolloutBatch, gae
+from lfd.data.rollout import Rollout, RolloutBatch, gae, stream_gae
 from lfd.envs.make import policy_input
 from lfd.loops.base import EnvLoop, final_observations, unstable_envs
 from lfd.loops.guard import check_actions, check_metrics, check_state
@@ -88,15 +88,35 @@ class OnPolicyLoop(EnvLoop):
         def t(x):  # (T, n, ...) -> (T * n, ...); the sizes spelt out, as a vector part may be 0 wide
             return torch.as_tensor(x.reshape((x.shape[0] * x.shape[1],) + x.shape[2:]), device=device)
 
-        if rollout.frame_shape is None:
-            next_value = self.agent.value(t(rollout.next_obs)).cpu().numpy()
-        else:  # pixels: uint8 frames cast to float a chunk at a time (a whole rollout's would be 4x its bytes)
-            frames = RolloutBatch(t(rollout.next_obs), *([None] * 5), vector=t(rollout.next_vector))
-            chunks = torch.arange(len(frames)).split(VALUE_CHUNK)
-            next_value = torch.cat([self.agent.value(frames.inputs(idx)) for idx in chunks]).cpu().numpy()
+        next_value = self._values(t(rollout.next_obs), None if rollout.frame_shape is None else t(rollout.next_vector))
         next_value = next_value.reshape(rollout.reward.shape)
-        adv = gae(rollout.reward.astype(np.float32), rollout.value, next_value, rollout.terminated, rollout.done,
+        intrinsic = rollout.intrinsic_reward if getattr(self.agent, "vf_int", None) is not None else None
+        task = rollout.reward if intrinsic is None else rollout.reward - intrinsic  # V_E's reward: all but the bonus
+        adv = gae(task.astype(np.float32), rollout.value, next_value, rollout.terminated, rollout.done,
                   self.algo.gamma, self.algo.gae_lambda)
+        ret, ret_int = adv + rollout.value, None
+        if intrinsic is not None:
+            adv_int, value_int = self._intrinsic_advantage(rollout, intrinsic, t)
+            adv, ret_int = adv + adv_int, t(adv_int + value_int)
         vector = None if rollout.frame_shape is None else t(rollout.vector)  # pixels: uint8 frames in obs
         return RolloutBatch(t(rollout.obs), t(rollout.action), t(rollout.log_prob), t(rollout.value), t(adv),
-                            t(adv + rollout.value), vector=vector)
+                            t(ret), vector=vector, ret_int=ret_int)
+
+    def _values(self, obs: torch.Tensor, vector: torch.Tensor | None, intrinsic: bool = False) -> np.ndarray:
+        """V(rows) of flat policy inputs (``vector``: pixels' uint8 frames in ``obs``, cast a chunk at a time:
+        a whole rollout's would be 4x its bytes)."""
+        if vector is None:
+            return self.agent.value(obs, intrinsic).cpu().numpy()
+        frames = RolloutBatch(obs, *([None] * 5), vector=vector)
+        chunks = torch.arange(len(frames)).split(VALUE_CHUNK)
+        return torch.cat([self.agent.value(frames.inputs(idx), intrinsic) for idx in chunks]).cpu().numpy()
+
+    def _intrinsic_advantage(self, rollout: Rollout, intrinsic: np.ndarray, t) -> tuple[np.ndarray, np.ndarray]:
+        """V_I's GAE of the bonus, non-episodic (:func:`stream_gae`), and V_I of the rollout's states; the
+        stream goes on from the states the next rollout starts at."""
+        value = self._values(t(rollout.obs), None if rollout.frame_shape is None else t(rollout.vector), True)
+        value = value.reshape(rollout.reward.shape)
+        x = torch.as_tensor(np.asarray(policy_input(self.obs), np.float32), device=self.agent.device)
+        after = self.agent.value(x, True).cpu().numpy()
+        gamma = self.cfg.reward.intrinsic.gamma
+        return stream_gae(intrinsic.astype(np.float32), value, after, gamma, self.algo.gae_lambda), value

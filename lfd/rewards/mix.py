@@ -143,6 +143,9 @@ class RewardMix:
                 metrics.update(term.train_on_rollout(rows, agent))
         shape = rollout.task_reward.shape
         total, reward_metrics = self.total(rollout.task_reward, {k: v.reshape(shape) for k, v in scored.items()})
+        if "intrinsic" in scored and self.weights["intrinsic"] != 0.0:  # for a separate intrinsic value head:
+            # the bonus's part of the total as summed there (it normalises itself, so it is only weighted)
+            rollout.intrinsic_reward = (self.weights["intrinsic"] * scored["intrinsic"].reshape(shape)).astype(np.float32)
         return total, {**metrics, **score_metrics, **reward_metrics}
 
     # -------------------------------------------------------------------- off-policy seam

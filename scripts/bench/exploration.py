@@ -2,7 +2,7 @@
 
     python scripts/bench/exploration.py suite=mountain_car [algos=dqn,ppo] [variants=none,rnd,count,icm,episodic,bootstrapped]
                                         [steps=50000] [seeds=0,1,2] [weight=W] [runs=<key>:<run dir>,...]
-                                        [name=exploration_<suite>]
+                                        [name=exploration_<suite>] [<lfd override>=<value> ...]
     python scripts/bench/exploration.py suite=mountain_car_continuous [variants=none,rnd,icm,disagreement] ...
     python scripts/bench/exploration.py suite=gail_mountain_car [variants=none,rnd,count] [demos=4] ...
     python scripts/bench/exploration.py suite=noisy_tv [variants=none,rnd,icm,count,episodic] ...
@@ -29,7 +29,8 @@ Every variant shares the algorithm's schema defaults and nets [64, 64] (model=ml
 evaluation: 10 episodes every steps/10 on the evaluation seeds. Headline per (algo, variant):
 `lfd report`'s IQM over seeds of each seed's mean return over its last 3 evaluations, with a
 bootstrap 95% interval; beside it, per seed, the first step an evaluation reached the target
-(never alone). At most two runs at once (LFD_BENCH_PARALLEL).
+(never alone). At most two runs at once (LFD_BENCH_PARALLEL). Any other key=value is passed to every
+run's `lfd train` (e.g. `reward.intrinsic.value_head=separate`) and recorded in the result as `extra`.
 """
 
 from __future__ import annotations
@@ -88,6 +89,8 @@ def main() -> None:
     given = dict(item.split(":", 1) for item in args["runs"].split(",")) if args.get("runs") else {}
     work = ROOT / "bench" / "work" / f"exploration_{suite}"
     environ = {"MINARI_DATASETS_PATH": str(work / "minari")}
+    own = ("suite", "algos", "variants", "steps", "seeds", "weight", "runs", "name", "demos")
+    passed = [f"{k}={v}" for k, v in args.items() if k not in own]  # to every run's lfd train
     extra: list[str] = []
     expert = None
     if suite == "gail_mountain_car":
@@ -112,7 +115,7 @@ def main() -> None:
                     continue
                 episodes = 20 if suite in METRIC else 10  # success rates: 20 episodes (issue 12's protocol)
                 model = [] if suite == "fetch_push" else ["model=mlp_small"]  # Fetch keeps its HER-sized nets
-                jobs[key] = [*overrides, f"env={env}", f"seed={seed}", *model, *extra,
+                jobs[key] = [*overrides, f"env={env}", f"seed={seed}", *model, *extra, *passed,
                              f"trainer.total_steps={steps}", f"trainer.eval_every={steps // 10}",
                              f"trainer.eval_episodes={episodes}", f"trainer.checkpoint_every={steps // 4}"]
     done = {**{k: Path(v) for k, v in given.items()}, **run_jobs(jobs, work / time.strftime("%Y%m%d-%H%M%S"), environ)}
@@ -141,7 +144,7 @@ def main() -> None:
             results.setdefault(algo, {})[variant] = row
             print(line, flush=True)
     write_result(args.get("name", f"exploration_{suite}"),
-                 {"suite": suite, "env": env, "steps": steps, "seeds": seeds, "bonus_weight": weight,
+                 {"suite": suite, "env": env, "steps": steps, "seeds": seeds, "bonus_weight": weight, "extra": passed,
                   "expert_return": expert, "results": results})
 
 

@@ -107,6 +107,11 @@ REFERENCES = {
     "exploration_mountain_car-ppo": "the PPO rows of exploration_mountain_car (above), rerun after on-policy "
                                     "bonuses score a rollout as collected, before training on it (2986208); "
                                     "the PPO rows above predate that fix, its DQN rows stand",
+    "exploration_mountain_car-ppo-separate": "the PPO rows of exploration_mountain_car-ppo (above), with the bonus's "
+                                             "own value head (reward.intrinsic.value_head=separate: Burda et al. "
+                                             "2018's V_I beside V_E, non-episodic)",
+    "exploration_gail_mountain_car-separate": "exploration_gail_mountain_car's rows (above) with the bonus's own "
+                                              "value head (reward.intrinsic.value_head=separate)",
     "exploration_mountain_car_continuous": "RL Zoo's SAC needs gSDE and tuned noise for 94.7 at 50k; issue 16's "
                                            "target: >= 90 within 50k with a bonus and default noise",
     "exploration_gail_mountain_car": "issue 16: GAIL from 4 demos scored 0.00 scaled; target >= 0.9 with a bonus",
@@ -719,8 +724,8 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "pixels_throughput-fetch_reach": section_pixels_throughput,
             "pixels_throughput-inverted_pendulum": section_pixels_throughput,
             **{f"exploration_{suite}": section_exploration
-               for suite in ("mountain_car", "mountain_car-ppo", "mountain_car_continuous", "gail_mountain_car",
-                             "noisy_tv", "fetch_push")}}
+               for suite in ("mountain_car", "mountain_car-ppo", "mountain_car-ppo-separate", "mountain_car_continuous",
+                             "gail_mountain_car", "gail_mountain_car-separate", "noisy_tv", "fetch_push")}}
 
 
 def render(found: dict[str, list[Path]]) -> str:

@@ -18,6 +18,7 @@ from lfd.rewards.intrinsic.icm import ICM
 from lfd.rewards.intrinsic.rnd import RND
 from lfd.rewards.intrinsic.term import IntrinsicTerm
 
+VALUE_HEADS = ("shared", "separate")  # reward.intrinsic.value_head
 BONUSES: dict[str, type] = {"rnd": RND, "icm": ICM, "disagreement": Disagreement, "count": SimHashCount,
                             "episodic": EpisodicCuriosity}
 
@@ -28,6 +29,14 @@ def check_bonus_config(cfg) -> None:
     if rcfg.bonus != "none" and rcfg.bonus not in BONUSES:
         raise one_of("reward.bonus", rcfg.bonus, ("none", *BONUSES))
     icfg = rcfg.intrinsic
+    if icfg.value_head not in VALUE_HEADS:
+        raise one_of("reward.intrinsic.value_head", icfg.value_head, VALUE_HEADS)
+    if icfg.value_head == "separate" and rcfg.bonus != "none":
+        from lfd.registry import lookup
+
+        if lookup(cfg.algo.name).loop != "on_policy":
+            raise LfdError(f"reward.intrinsic.value_head=separate is for on-policy algorithms (ppo, trpo, gail, "
+                           f"...), not algo={cfg.algo.name}: its critic learns the summed reward (use shared)")
     if rcfg.bonus == "count" and icfg.count.encoder not in ENCODERS:
         raise one_of("reward.intrinsic.count.encoder", icfg.count.encoder, ENCODERS)
     if rcfg.bonus == "disagreement" and icfg.disagreement.members < 2:
@@ -47,6 +56,12 @@ def check_bonus_config(cfg) -> None:
         if ecfg.trajectory_steps < cfg.algo.n_steps:
             raise LfdError(f"reward.intrinsic.episodic.trajectory_steps ({ecfg.trajectory_steps}) must be at least "
                            f"algo.n_steps ({cfg.algo.n_steps}): the ring holds the rollout's collection-time bonuses")
+
+
+def separate_intrinsic_value(cfg) -> bool:
+    """Whether the on-policy agent gets a value head of its own for the bonus (a bonus is in the reward)."""
+    rcfg = cfg.reward
+    return rcfg.intrinsic.value_head == "separate" and rcfg.bonus != "none" and rcfg.bonus_weight != 0.0
 
 
 def build_intrinsic(cfg, spec, device) -> IntrinsicTerm | None:
