@@ -242,3 +242,33 @@ def test_an_imitation_table_collects_a_checkpoint_experts_demos_anew_on_every_ca
         experts = {"hopper": (["expert=checkpoint", f"expert.path={path}"], 1000.0)}
         gail_table.imitation_table("bc", ["hopper"], [4], {"hopper": 100}, [0], 10, [], "bc_table-hopper", experts)
     assert collected == [["expert.path=a"], ["expert.path=b"]]
+
+
+def test_a_noisy_checkpoint_expert_collects_with_noise_and_is_scaled_by_its_own_noisy_return(monkeypatch, tmp_path):
+    """expert_noise=<std>: the demos' source carries expert.noise, and the scale's 1 is the noisy
+    demonstrator's return on the evaluation seeds (not the deterministic checkpoint's `lfd eval`)."""
+    import gail_table
+
+    calls = []
+
+    def noisy_return(env, kind, episodes, seed, path=None, noise=0.0):
+        calls.append((kind, path, noise))
+        return 7.0
+
+    monkeypatch.setattr(gail_table, "baseline_return", noisy_return)
+    monkeypatch.setattr(gail_table, "lfd_eval", lambda path, episodes: pytest.fail("evaluated without the noise"))
+    ckpt = tmp_path / "step_10"
+    args = {"expert": str(ckpt), "expert_noise": "0.2"}
+    (source, expert), = gail_table.checkpoint_experts(args, ["hopper"], 10).values()
+    assert source == ["expert=checkpoint", f"expert.path={ckpt}", "expert.noise=0.2"] and expert == 7.0
+    assert calls == [("checkpoint", str(ckpt), 0.2)]
+
+
+def test_baseline_return_adds_the_collectors_action_noise():
+    """The noisy demonstrator's return is measured with the noise lfd demos collect adds: on Pendulum the
+    scripted swing-up loses return under noise of the torque's full half-range, and noise 0 is the plain expert."""
+    from common import baseline_return
+
+    plain = baseline_return("pendulum", "scripted", 3, 0)
+    assert baseline_return("pendulum", "scripted", 3, 0, noise=0.0) == plain
+    assert baseline_return("pendulum", "scripted", 3, 0, noise=1.0) < plain - 50

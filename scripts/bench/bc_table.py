@@ -4,6 +4,7 @@
         [updates=10000] [seeds=0,1,2] [eval_episodes=10]                        # lfd's scripted experts
     python scripts/bench/bc_table.py envs=hopper expert=bench/expert_policies/hopper/checkpoints/<step>
         trajectories=4,25 model=mlp env.normalize_obs=true name=bc_table-hopper     # the MuJoCo rows
+    ... expert_noise=0.1 name=bc_table-hopper-noisy     # demos from the expert with Gaussian action noise
 
 Each row: `lfd train algo=bc demos=<env>/expert-v0 demos.episodes=<n>` for `updates` gradient steps at
 3 seeds (each seed also picks which n episodes), evaluated on `eval_episodes` episodes 10 times along
@@ -19,6 +20,11 @@ trajectory, and at 4 / 25 trajectories Hopper 0.01 / 0.95, HalfCheetah -0.04 / 0
 The MuJoCo rows give model=mlp env.normalize_obs=true (inputs whitened by the demos' statistics): with the
 tables' default (model=mlp_small, raw observations, whose velocities have a std up to 6 on Hopper) BC
 from 25 Hopper trajectories fell within 17 steps (scaled 0.06); with both, seed 0 evaluated 2,594-3,418.
+
+`expert_noise=<std>` (see gail_table.checkpoint_experts) collects the demos with that action noise: Ho &
+Ermon sampled a stochastic TRPO policy, whose trajectories differ from one another, where lfd's TD3
+checkpoint repeats nearly the same one (BC from 4 of them scored 0.88 on Hopper, the paper's 0.01). The
+scale's 1 is then the noisy demonstrator's own return (Hopper at 0.1: 3,046, the checkpoint 3,402).
 """
 
 from __future__ import annotations
@@ -37,7 +43,8 @@ def main() -> None:
     sizes = [int(x) for x in args.get("trajectories", "1,4,7,10").split(",")]
     seeds = [int(s) for s in args.get("seeds", "0,1,2").split(",")]
     evals, updates = int(args.get("eval_episodes", 10)), int(args.get("updates", 10_000))
-    own = ("envs", "trajectories", "seeds", "eval_episodes", "updates", "expert", "name", "work", "partial")
+    own = ("envs", "trajectories", "seeds", "eval_episodes", "updates", "expert", "expert_noise", "name", "work",
+           "partial")
     extra = [f"{k}={v}" for k, v in args.items() if k not in own]  # passed to lfd train (e.g. model=mlp)
     imitation_table("bc", envs, sizes, {env: updates for env in envs}, seeds, evals, extra,
                     args.get("name", "bc_table"), checkpoint_experts(args, envs, evals), args.get("work"),

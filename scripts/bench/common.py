@@ -235,20 +235,22 @@ def robustness_study(run: Path, spec: str, episodes: int, keep_in: Path | None =
     return study
 
 
-def baseline_return(env_name: str, kind: str, episodes: int, seed: int) -> float:
-    """Mean return of the random policy or the scripted expert on the evaluation seeds."""
+def baseline_return(env_name: str, kind: str, episodes: int, seed: int, path: str | None = None,
+                    noise: float = 0.0) -> float:
+    """Mean return on the evaluation seeds of lfd's expert of that ``kind`` (scripted, random, or a
+    checkpoint at ``path``), with ``noise`` as `lfd demos collect`'s expert.noise adds it."""
     import yaml
     from omegaconf import OmegaConf
 
     sys.path.insert(0, str(ROOT))
-    from lfd.envs.experts import RandomExpert, ScriptedExpert
     from lfd.envs.make import make_env
     from lfd.loops.base import EVAL_SEED_OFFSET
+    from lfd.policy import make_expert
     from lfd.runs.evaluate import evaluate
 
     env_id = yaml.safe_load((ROOT / "conf" / "env" / f"{env_name}.yaml").read_text())["id"]
     env = make_env(OmegaConf.create({"id": env_id, "kwargs": {}, "max_episode_steps": None}))
-    actor = ScriptedExpert(env_id) if kind == "scripted" else RandomExpert(env.action_space, seed)
+    actor = make_expert(kind, env, env_id, path, noise, seed)
     return float(evaluate(actor, env, episodes, seed + EVAL_SEED_OFFSET)["return_mean"])
 
 

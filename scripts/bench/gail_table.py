@@ -40,14 +40,22 @@ DEFAULT_STEPS = {"cartpole": 30_000, "acrobot": 50_000, "mountain_car": 100_000,
 
 def checkpoint_experts(args: dict, envs: list[str], evals: int) -> dict | None:
     """``expert=<checkpoint dir>`` (scripts/bench/expert.py selects one on held-out seeds) as
-    :func:`imitation_table`'s ``experts``: env -> (its demos' source, its return on the evaluation seeds)."""
+    :func:`imitation_table`'s ``experts``: env -> (its demos' source, its return on the evaluation seeds).
+    ``expert_noise=<std>``: the demos come from the expert with that Gaussian action noise (`lfd demos
+    collect expert.noise=`, std on the [-1, 1]-scaled actions), closer to Ho & Ermon's stochastic experts
+    than the deterministic checkpoint; the scale's 1 is then this noisy demonstrator's return."""
     if "expert" not in args:
         return None
     if len(envs) != 1:
         raise SystemExit(f"expert=<checkpoint dir> is one env's expert; give one env, not envs={','.join(envs)}")
     path = Path(args["expert"]).resolve()
     named = path.relative_to(ROOT) if ROOT in path.parents else path  # as the result records it: no machine's paths
-    return {envs[0]: (["expert=checkpoint", f"expert.path={named}"], lfd_eval(path, evals)["return_mean"])}
+    source = ["expert=checkpoint", f"expert.path={named}"]
+    noise = float(args.get("expert_noise", 0.0))
+    if noise <= 0:
+        return {envs[0]: (source, lfd_eval(path, evals)["return_mean"])}
+    noisy = baseline_return(envs[0], "checkpoint", evals, 0, str(path), noise)
+    return {envs[0]: ([*source, f"expert.noise={noise}"], noisy)}
 
 
 def imitation_table(algo: str, envs: list[str], sizes: list[int], steps: dict, seeds: list[int], evals: int,
@@ -166,7 +174,8 @@ def main() -> None:
     steps = dict(DEFAULT_STEPS)
     if "steps" in args:
         steps.update({k: int(v) for k, v in (kv.split(":") for kv in args["steps"].split(","))})
-    own = ("envs", "trajectories", "algo", "steps", "eval_episodes", "seeds", "name", "expert", "work", "partial")
+    own = ("envs", "trajectories", "algo", "steps", "eval_episodes", "seeds", "name", "expert", "expert_noise", "work",
+           "partial")
     extra = [f"{k}={v}" for k, v in args.items() if k not in own]  # passed to lfd train (e.g. reward=imitation)
     imitation_table(algo, envs, sizes, steps, seeds, evals, extra, args.get("name", "gail_table"),
                     checkpoint_experts(args, envs, evals), args.get("work"), args.get("partial") == "true")
