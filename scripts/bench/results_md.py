@@ -41,7 +41,7 @@ REFERENCES = {
                   "(1-10 trajectories, TRPO, far more env steps)",
     **{f"bc_table-{env}{part}": f"Ho & Ermon (2016), BC at 4 / 25 trajectories: {paper}"
        for env, paper in (("hopper", "Hopper 0.01 / 0.95"), ("halfcheetah", "HalfCheetah -0.04 / 0.84"))
-       for part in ("", "-partial")},
+       for part in ("", "-partial", "-noisy")},
     **{f"gail_table-{env}{part}": "Ho & Ermon (2016): GAIL at about the expert (1.0 scaled) on Hopper and HalfCheetah "
                                   "from 4 to 25 trajectories (TRPO, millions of env steps)"
        for env in ("hopper", "halfcheetah") for part in ("", "-partial")},
@@ -272,6 +272,11 @@ def section_gail_table(d: dict) -> list[str]:
     d4rl = any("d4rl_scaled_iqm" in row for t in d["table"].values() for row in t["rows"].values())
     out = ["| env | trajectories | scaled return, IQM [95% CI] |" + (" D4RL-scaled [95% CI] |" if d4rl else "")
            + " return IQM | expert / random |", "|---|---|---|---|---|" + ("---|" if d4rl else "")]
+    noisy = {env: o.split("=", 1)[1] for env, t in d["table"].items() for o in t.get("source", [])
+             if o.startswith("expert.noise=")}
+    if noisy:  # expert_noise=: the scale's 1 is the noisy demonstrator, not the checkpoint itself
+        out = [f"Demos from the expert with Gaussian action noise ({', '.join(f'{e}: std {v}' for e, v in noisy.items())}"
+               " of the action range); the expert column is that noisy demonstrator's return.", "", *out]
     for env, t in d["table"].items():
         for n, row in t["rows"].items():
             cells = [f"{fmt(row[f'{k}_iqm'])} [{fmt(row[f'{k}_ci'][0])}, {fmt(row[f'{k}_ci'][1])}]"
@@ -706,7 +711,8 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
             "dqfd_classic": section_dqfd_classic,
             "gail_table": section_gail_table, "bc_table": section_gail_table,
             **{f"{table}-{env}{part}": section_table_partial if part else section_gail_table
-               for table in ("gail_table", "bc_table") for env in ("hopper", "halfcheetah") for part in ("", "-partial")}, "td3_hopper_peers": section_td3_hopper_peers,
+               for table in ("gail_table", "bc_table") for env in ("hopper", "halfcheetah") for part in ("", "-partial", "-noisy")},
+            "td3_hopper_peers": section_td3_hopper_peers,
             "config_throughput": section_config_throughput, "headline": section_headline,
             "ilqr_lqr": section_ilqr_lqr, "dr_robustness-cartpole": section_dr_robustness,
             "dr_robustness-hopper": section_dr_robustness, "dr_robustness-halfcheetah": section_dr_robustness,
