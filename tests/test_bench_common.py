@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -272,3 +273,25 @@ def test_baseline_return_adds_the_collectors_action_noise():
     plain = baseline_return("pendulum", "scripted", 3, 0)
     assert baseline_return("pendulum", "scripted", 3, 0, noise=0.0) == plain
     assert baseline_return("pendulum", "scripted", 3, 0, noise=1.0) < plain - 50
+
+
+def test_a_variant_of_an_imitation_table_renders_as_that_table_and_names_the_demonstrators_noise(monkeypatch, tmp_path):
+    """name=bc_table-hopper-noisy (expert_noise=) gets the Hopper BC table's section and paper figure, with a
+    line saying the expert column is the noisy demonstrator; a variant's -partial stays partial."""
+    import results_md
+
+    assert results_md.benchmark_kind("bc_table-hopper-noisy02") == "bc_table-hopper"
+    assert results_md.benchmark_kind("gail_table-halfcheetah-noisy-partial") == "gail_table-halfcheetah-partial"
+    assert results_md.benchmark_kind("bc_table-hopper-partial") == "bc_table-hopper-partial"
+    monkeypatch.setattr(results_md, "ROOT", tmp_path)
+    path = tmp_path / "bench" / "results" / "bc_table-hopper-noisy-20261225-081441.json"
+    path.parent.mkdir(parents=True)
+    row = {"scaled_iqm": 0.91, "scaled_ci": [0.82, 0.98], "headline": {"iqm": 2770.0}}
+    table = {"expert_return": 3045.8, "random_return": 22.2, "rows": {"4": row},
+             "source": ["expert=checkpoint", "expert.path=x", "expert.noise=0.1"]}
+    path.write_text(json.dumps({"commit": "2adaca1", "command": "python scripts/bench/bc_table.py", "machine": {},
+                                "table": {"hopper": table}}))
+    text = results_md.render({"bc_table-hopper-noisy": [path]})
+    assert "## bc_table-hopper-noisy" in text and "| hopper | 4 | 0.91 [0.82, 0.98] |" in text, text
+    assert "hopper: std 0.1" in text and "noisy demonstrator's return" in text
+    assert "Ho & Ermon (2016), BC at 4 / 25 trajectories: Hopper 0.01 / 0.95" in text
