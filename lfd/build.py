@@ -168,6 +168,8 @@ def check_compatible(cfg, spec: EnvSpec) -> None:
         raise LfdError("algo.bc_warmstart_updates > 0 clones demonstrations: give demos=<dataset id>")
     if isinstance(cfg.algo, (OffPolicyConfig, OnPolicyConfig)):
         _check_demo_resets(cfg)
+    if cfg.demos.subsample > 1:
+        _check_subsample(cfg)
 
 
 def _check_off_policy(cfg, spec: EnvSpec) -> None:
@@ -338,6 +340,26 @@ def _check_demo_resets(cfg) -> None:
                        "give demos=<dataset id>")
     if resets > 0 and cfg.env.vector_mode != "sync":
         raise LfdError("algo.demo_reset_prob > 0 restores simulator states in-process: use env.vector_mode=sync")
+
+
+def _check_subsample(cfg) -> None:
+    """demos.subsample keeps independent transitions (lfd.data.demos.Demos.subsampled): refuse the
+    learners that read a demo episode in order or restore its simulator states."""
+    algo, n = cfg.algo, cfg.demos.subsample
+    if not cfg.demos.dataset:
+        raise LfdError(f"demos.subsample={n} thins demonstrations: give demos=<dataset id>")
+    if isinstance(algo, (BCRNNConfig, HBCConfig)):
+        raise LfdError(f"demos.subsample={n}: algo {algo.name} learns from consecutive demo steps, which "
+                       "subsampling removes; use demos.subsample=1 (or algo=bc)")
+    if isinstance(algo, OffPolicyConfig):
+        bc_weight = algo.bc_weight if isinstance(algo, ActorCriticConfig) else 0.0
+        if algo.demo_share > 0 or bc_weight > 0 or algo.replay.sampler == "per_demos":
+            raise LfdError(f"demos.subsample={n}: algo {algo.name} replays the demos along their episodes (k-step "
+                           "returns, HER goals), which subsampling breaks; use demos.subsample=1, or an algorithm "
+                           "whose demos are only the discriminator's (gail_sac)")
+    if isinstance(algo, (OffPolicyConfig, OnPolicyConfig)) and algo.demo_reset_prob > 0:
+        raise LfdError(f"demos.subsample={n}: demo-state resets restore each demo step's simulator state, which "
+                       "subsampled demos do not keep; use demos.subsample=1 or algo.demo_reset_prob=0")
 
 
 def build_agent(cfg, spec: EnvSpec, device: torch.device, env=None, base_state: dict | None = None):

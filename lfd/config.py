@@ -411,6 +411,9 @@ class PETSConfig:
 class DemosConfig:
     dataset: Optional[str] = None  # a Minari dataset id, e.g. fetch_reach/scripted-v0 (`demos=<id>` sets it)
     episodes: Optional[int] = None  # a subset of this many episodes, chosen by seed (null: all)
+    # keep every n-th transition of each episode, from an offset drawn per episode by seed (Ho & Ermon's
+    # MuJoCo datasets: 20); for learners of independent transitions: bc, dagger, the discriminator's rows
+    subsample: int = 1
     root: Optional[str] = None  # Minari's data root (null: $MINARI_DATASETS_PATH or ~/.minari/datasets)
     # An algorithm that needs demos, given none, on an env with a scripted expert: collect (once) and
     # use <env.name>/scripted-v0 (50 episodes); false: stop with an error instead
@@ -971,7 +974,7 @@ RANGES: dict[str, tuple] = {
     "aux_weight": (0.0, None, False), "temperature": (0.0, None, True), "smoothing": (0.0, 1.0, False),
     "dim": (1, None, False), "channels": (1, None, False), "steps": (0, None, False), "every": (1, None, False),
     "skip": (0, None, False), "episode": (0, None, False), "refresh_every": (0, None, False),
-    "refresh_steps": (1, None, False), "agent_episodes": (1, None, False),
+    "refresh_steps": (1, None, False), "agent_episodes": (1, None, False), "subsample": (1, None, False),
 }
 
 

@@ -50,6 +50,7 @@ log = logging.getLogger("lfd")
 RESUMABLE = ("trainer.total_steps", "trainer.log_every", "trainer.eval_every", "trainer.eval_episodes",
              "trainer.checkpoint_every", "trainer.keep_checkpoints", "logger", "device", "threads")
 GROUPS = ("algo", "env", "model", "reward", "randomisation", "dynamics", "logger", "preset")
+SUBSAMPLE_STREAM = 20  # demos.subsample's offsets: a generator of their own, seeded by (seed, this)
 
 
 def train(cfg, run_dir: Path, overrides: list[str]) -> dict:
@@ -171,6 +172,11 @@ def build_demos(cfg, env, normalizer):
     if not cfg.demos.dataset:
         return None
     demos = load_demos(cfg.demos.dataset, env, cfg.demos.episodes, cfg.seed, cfg.demos.root)
+    if cfg.demos.subsample > 1:  # offsets from their own stream: the run's rng draws as without subsampling
+        total = len(demos)
+        demos = demos.subsampled(cfg.demos.subsample, np.random.default_rng([cfg.seed, SUBSAMPLE_STREAM]))
+        log.info("demos %s: every %dth transition of each episode, %d of %d", demos.dataset_id,
+                 cfg.demos.subsample, len(demos), total)
     normalizer.update(demos.normalizer_rows())  # (pixels: the vectors beside the frames)
     return demos
 

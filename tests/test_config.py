@@ -88,6 +88,14 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["seed=-1"], "seed must be >= 0, got -1"),
     (["algo.actor_lr=-0.001"], "algo.actor_lr must be > 0"),
     (["algo.gamma=1.5"], "algo.gamma must be in [0, 1], got 1.5"),
+    # demos.subsample keeps independent pairs: learners of consecutive demo steps are refused
+    (["demos.subsample=0"], "demos.subsample must be >= 1, got 0"),
+    (["algo=sac", "env=pendulum", "demos.subsample=20"], "demos.subsample=20 thins demonstrations: give demos="),
+    (["algo=bc_rnn", "env=pendulum", "demos=p/x-v0", "demos.subsample=20"], "algo bc_rnn learns from consecutive"),
+    (["algo=sac_her_demos", "env=fetch_reach", "demos=f/x-v0", "demos.subsample=20"],
+     "algo sac_her_demos replays the demos along their episodes"),
+    (["algo=gail_sac", "env=pendulum", "demos=p/x-v0", "demos.subsample=20", "algo.demo_reset_prob=0.5"],
+     "demo-state resets restore each demo step's simulator state"),
 ])
 def test_bad_train_input_is_one_line_and_exit_2(lfd, args, message):
     result = lfd("train", "preset=smoke", *args)

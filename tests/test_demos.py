@@ -207,3 +207,42 @@ def test_expert_noise_diversifies_actions_within_bounds(minari_root):
         a, b = np.array([clean.act(obs) for _ in range(200)]), np.array([noisy.act(obs) for _ in range(200)])
         assert (a == a[0]).all() and not (b == b[0]).all()
         assert all(env.action_space.contains(np.asarray(x, dtype=env.action_space.dtype)) for x in b)
+
+
+def test_subsampled_demos_keep_every_nth_pair_of_each_episode_and_its_termination():
+    """demos.subsample (Ho & Ermon's every 20th pair): within each episode the kept rows are n apart from an
+    offset below n, each row keeps its own next observation, a terminated episode keeps its last row (the
+    absorbing state's expert row), and the per-observation states and goal dicts are dropped."""
+    from lfd.data.demos import Demos
+
+    lengths, n = (45, 7, 60), 20
+    total = sum(lengths)
+    obs = np.arange(total, dtype=np.float32)[:, None]
+    terminations = np.zeros(total, np.float32)
+    terminations[45 + 7 - 1] = 1.0  # the second episode ends in a termination
+    demos = Demos("d/x-v0", [0, 1, 2], obs, obs[:, 0] * 10, np.zeros(total, np.float32), obs + 0.5, terminations,
+                  np.zeros(total, np.float32), np.array([0, 45, 52]), raw_obs={"achieved_goal": obs},
+                  states={"qpos": obs})
+    thin = demos.subsampled(n, np.random.default_rng(3))
+    assert thin.raw_obs is None and thin.states is None and thin.num_episodes == 3
+    for start, length, sl in zip((0, 45, 52), lengths, thin.episode_slices()):
+        kept = thin.obs[sl, 0] - start
+        last_terminated = terminations[start + length - 1] > 0
+        regular = kept[:-1] if last_terminated and (kept[-1] - kept[0]) % n else kept
+        assert 0 <= kept[0] < min(n, length) and (np.diff(regular) == n).all()
+        assert len(regular) == len(range(int(kept[0]), length, n))
+        assert (kept[-1] == length - 1) == (last_terminated or (length - 1 - kept[0]) % n == 0)
+    np.testing.assert_array_equal(thin.next_obs, thin.obs + 0.5)
+    np.testing.assert_array_equal(thin.actions, thin.obs[:, 0] * 10)
+    assert thin.terminations.sum() == 1 and len(thin) < total / n + 4
+    again = demos.subsampled(n, np.random.default_rng(3))
+    np.testing.assert_array_equal(again.obs, thin.obs)  # the offsets come from the generator given
+
+
+def test_a_run_with_subsampled_demos_trains_on_the_thinned_pairs(lfd, minari_root):
+    """BC with demos.subsample: the run says how many pairs it kept, and its held-out split counts them."""
+    assert lfd("demos", "collect", "env=pendulum", "episodes=3").code == 0
+    result = lfd("train", "algo=bc", "env=pendulum", "demos=pendulum/scripted-v0", "demos.subsample=20",
+                 "trainer.total_steps=20", "trainer.eval_every=20", "trainer.eval_episodes=1")
+    assert result.code == 0, result.err
+    assert "every 20th transition of each episode, 30 of 600" in (result.run_dir / "train.log").read_text()

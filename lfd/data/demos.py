@@ -110,6 +110,37 @@ class Demos:
         ends = list(self.episode_starts[1:]) + [len(self)]
         return [slice(int(s), int(e)) for s, e in zip(self.episode_starts, ends)]
 
+    def subsampled(self, every: int, rng: np.random.Generator) -> "Demos":
+        """Every ``every``-th transition of each episode, from an offset drawn per episode (``demos.subsample``).
+
+        Ho & Ermon (2016) gave their MuJoCo learners every 20th state-action pair of each expert
+        trajectory, as DAC (Kostrikov et al. 2019) does after them: consecutive pairs of a deterministic
+        expert are nearly copies, and without subsampling behaviour cloning sees far more data than the
+        paper's. A terminated episode keeps its last transition, so the discriminator still gets the
+        absorbing state's expert row (DAC keeps its absorbing transitions likewise). The rows are
+        independent transitions: the per-observation simulator states and goal dicts (demo-state resets,
+        HER on demo replay) are dropped, and :func:`lfd.build.check_compatible` refuses the algorithms
+        that need them or need consecutive transitions."""
+        keep, starts = [], []
+        for sl in self.episode_slices():
+            length = sl.stop - sl.start
+            rows = np.arange(sl.start + int(rng.integers(min(every, length))), sl.stop, every)
+            if self.terminations[sl.stop - 1] > 0 and rows[-1] != sl.stop - 1:
+                rows = np.append(rows, sl.stop - 1)
+            starts.append(sum(len(k) for k in keep))
+            keep.append(rows)
+        rows = np.concatenate(keep)
+
+        def take(x):
+            if x is None:
+                return None
+            return FrameRows(x.frames, x.rows[rows]) if isinstance(x, FrameRows) else x[rows]
+
+        return Demos(self.dataset_id, self.episode_ids, take(self.obs), take(self.actions), take(self.rewards),
+                     take(self.next_obs), take(self.terminations), take(self.truncations), np.asarray(starts),
+                     take(self.next_achieved_goal), None, None, take(self.vectors), take(self.next_vectors),
+                     take(self.state), take(self.next_state))
+
     def tensors(self, spec, device) -> dict:
         """The transitions as float tensors: obs, action (as replay stores it), next_obs, terminated."""
         import torch
