@@ -175,8 +175,8 @@ def build_demos(cfg, env, normalizer):
     if cfg.demos.subsample > 1:  # offsets from their own stream: the run's rng draws as without subsampling
         total = len(demos)
         demos = demos.subsampled(cfg.demos.subsample, np.random.default_rng([cfg.seed, SUBSAMPLE_STREAM]))
-        log.info("demos %s: every %dth transition of each episode, %d of %d", demos.dataset_id,
-                 cfg.demos.subsample, len(demos), total)
+        log.info("demos %s: demos.subsample=%d kept one transition in %d of each episode, %d of %d",
+                 demos.dataset_id, cfg.demos.subsample, cfg.demos.subsample, len(demos), total)
     normalizer.update(demos.normalizer_rows())  # (pixels: the vectors beside the frames)
     return demos
 

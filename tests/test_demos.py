@@ -245,4 +245,4 @@ def test_a_run_with_subsampled_demos_trains_on_the_thinned_pairs(lfd, minari_roo
     result = lfd("train", "algo=bc", "env=pendulum", "demos=pendulum/scripted-v0", "demos.subsample=20",
                  "trainer.total_steps=20", "trainer.eval_every=20", "trainer.eval_episodes=1")
     assert result.code == 0, result.err
-    assert "every 20th transition of each episode, 30 of 600" in (result.run_dir / "train.log").read_text()
+    assert "demos.subsample=20 kept one transition in 20 of each episode, 30 of 600" in (result.run_dir / "train.log").read_text()
