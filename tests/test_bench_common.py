@@ -295,3 +295,7 @@ def test_a_variant_of_an_imitation_table_renders_as_that_table_and_names_the_dem
     assert "## bc_table-hopper-noisy" in text and "| hopper | 4 | 0.91 [0.82, 0.98] |" in text, text
     assert "hopper: std 0.1" in text and "noisy demonstrator's return" in text
     assert "Ho & Ermon (2016), BC at 4 / 25 trajectories: Hopper 0.01 / 0.95" in text
+    assert "subsampled" not in text
+    lines = results_md.SECTIONS["bc_table-hopper"]({"extra": ["model=mlp", "demos.subsample=20"],
+                                                    "table": {"hopper": table}})
+    assert lines[0].startswith("Demos subsampled: one state-action pair in 20 of each trajectory"), lines

@@ -277,6 +277,10 @@ def section_gail_table(d: dict) -> list[str]:
     if noisy:  # expert_noise=: the scale's 1 is the noisy demonstrator, not the checkpoint itself
         out = [f"Demos from the expert with Gaussian action noise ({', '.join(f'{e}: std {v}' for e, v in noisy.items())}"
                " of the action range); the expert column is that noisy demonstrator's return.", "", *out]
+    subsample = [o.split("=", 1)[1] for o in d.get("extra", []) if o.startswith("demos.subsample=")]
+    if subsample:  # demos.subsample=: what the learner was given, as Ho & Ermon's MuJoCo datasets
+        out = [f"Demos subsampled: one state-action pair in {subsample[-1]} of each trajectory (demos.subsample), "
+               "from an offset drawn per trajectory.", "", *out]
     for env, t in d["table"].items():
         for n, row in t["rows"].items():
             cells = [f"{fmt(row[f'{k}_iqm'])} [{fmt(row[f'{k}_ci'][0])}, {fmt(row[f'{k}_ci'][1])}]"
