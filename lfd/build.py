@@ -31,6 +31,14 @@ def resolve_device(name: str) -> torch.device:
         raise LfdError(f"unknown device '{name}'; examples: cpu, cuda, cuda:0") from None
 
 
+def replays_demos(algo) -> bool:
+    """An off-policy algo that samples demo rows from their own replay (demo share, BC loss, PER over demos)."""
+    if not isinstance(algo, OffPolicyConfig):
+        return False
+    bc_weight = algo.bc_weight if isinstance(algo, ActorCriticConfig) else 0.0
+    return algo.demo_share > 0 or bc_weight > 0 or algo.replay.sampler == "per_demos"
+
+
 def uses_demos(cfg) -> str | None:
     """Why this run needs demos=<id> (a short reason), or None when it does not."""
     algo = cfg.algo
@@ -38,10 +46,8 @@ def uses_demos(cfg) -> str | None:
         return f"algo={algo.name} clones demonstrations"
     if cfg.reward.name in ("imitation", "mix"):
         return f"reward={cfg.reward.name} trains a discriminator against demonstrations"
-    if isinstance(algo, OffPolicyConfig):
-        bc_weight = algo.bc_weight if isinstance(algo, ActorCriticConfig) else 0.0
-        if algo.demo_share > 0 or bc_weight > 0 or algo.replay.sampler == "per_demos":
-            return f"algo={algo.name} replays demonstrations"
+    if replays_demos(algo):
+        return f"algo={algo.name} replays demonstrations"
     if isinstance(algo, (OffPolicyConfig, OnPolicyConfig)) and algo.demo_reset_prob > 0:
         return "algo.demo_reset_prob > 0 starts episodes from demonstration states"
     if isinstance(algo, OnPolicyConfig) and algo.bc_warmstart_updates > 0:
@@ -351,12 +357,10 @@ def _check_subsample(cfg) -> None:
     if isinstance(algo, (BCRNNConfig, HBCConfig)):
         raise LfdError(f"demos.subsample={n}: algo {algo.name} learns from consecutive demo steps, which "
                        "subsampling removes; use demos.subsample=1 (or algo=bc)")
-    if isinstance(algo, OffPolicyConfig):
-        bc_weight = algo.bc_weight if isinstance(algo, ActorCriticConfig) else 0.0
-        if algo.demo_share > 0 or bc_weight > 0 or algo.replay.sampler == "per_demos":
-            raise LfdError(f"demos.subsample={n}: algo {algo.name} replays the demos along their episodes (k-step "
-                           "returns, HER goals), which subsampling breaks; use demos.subsample=1, or an algorithm "
-                           "whose demos are only the discriminator's (gail_sac)")
+    if replays_demos(algo):
+        raise LfdError(f"demos.subsample={n}: algo {algo.name} replays the demos along their episodes (k-step "
+                       "returns, HER goals), which subsampling breaks; use demos.subsample=1, or an algorithm "
+                       "whose demos are only the discriminator's (gail_sac)")
     if isinstance(algo, (OffPolicyConfig, OnPolicyConfig)) and algo.demo_reset_prob > 0:
         raise LfdError(f"demos.subsample={n}: demo-state resets restore each demo step's simulator state, which "
                        "subsampled demos do not keep; use demos.subsample=1 or algo.demo_reset_prob=0")
