@@ -23,8 +23,9 @@ from 25 Hopper trajectories fell within 17 steps (scaled 0.06); with both, seed 
 
 `expert_noise=<std>` (see gail_table.checkpoint_experts) collects the demos with that action noise: Ho &
 Ermon sampled a stochastic TRPO policy, whose trajectories differ from one another, where lfd's TD3
-checkpoint repeats nearly the same one (BC from 4 of them scored 0.88 on Hopper, the paper's 0.01). The
-scale's 1 is then the noisy demonstrator's own return (Hopper at 0.1: 3,046, the checkpoint 3,402).
+checkpoint repeats nearly the same one. The scale's 1 is then the noisy demonstrator's own return (Hopper at
+0.1: 3,046, the checkpoint 3,402). Measured, noise makes BC better, not worse; what gave the paper's 0.01 at 4
+Hopper trajectories (lfd: 0.88 from whole ones) is its subsampling, `demos.subsample=20` (lfd: 0.08).
 """
 
 from __future__ import annotations
