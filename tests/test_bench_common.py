@@ -283,6 +283,8 @@ def test_a_variant_of_an_imitation_table_renders_as_that_table_and_names_the_dem
     assert results_md.benchmark_kind("bc_table-hopper-noisy02") == "bc_table-hopper"
     assert results_md.benchmark_kind("gail_table-halfcheetah-noisy-partial") == "gail_table-halfcheetah-partial"
     assert results_md.benchmark_kind("bc_table-hopper-partial") == "bc_table-hopper-partial"
+    assert results_md.benchmark_kind("bc_table-halfcheetah-noisy-sub20") == "bc_table-halfcheetah"  # a two-part variant
+    assert results_md.benchmark_kind("gail_table-hopper-sub20-partial") == "gail_table-hopper-partial"
     monkeypatch.setattr(results_md, "ROOT", tmp_path)
     path = tmp_path / "bench" / "results" / "bc_table-hopper-noisy-20261225-081441.json"
     path.parent.mkdir(parents=True)
@@ -296,6 +298,9 @@ def test_a_variant_of_an_imitation_table_renders_as_that_table_and_names_the_dem
     assert "hopper: std 0.1" in text and "noisy demonstrator's return" in text
     assert "Ho & Ermon (2016), BC at 4 / 25 trajectories: Hopper 0.01 / 0.95" in text
     assert "subsampled" not in text
-    lines = results_md.SECTIONS["bc_table-hopper"]({"extra": ["model=mlp", "demos.subsample=20"],
+    assert "Demonstrator checkpoints: hopper `x`." in text and "Also given" not in text
+    lines = results_md.SECTIONS["bc_table-hopper"]({"extra": ["model=mlp", "demos.subsample=20", "algo.patience=99"],
                                                     "table": {"hopper": table}})
-    assert lines[0].startswith("Demos subsampled: one state-action pair in 20 of each trajectory"), lines
+    notes = [line for line in lines if line and not line.startswith("|")]
+    assert notes[1].startswith("Demos subsampled: one state-action pair in 20 of each trajectory"), lines
+    assert notes[2] == "Also given to every `lfd train`: `algo.patience=99`.", lines  # model= is every table's

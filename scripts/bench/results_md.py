@@ -268,19 +268,33 @@ def section_dqfd_classic(d: dict) -> list[str]:
     return out
 
 
+# the overrides every MuJoCo imitation table passes (README); others are named above the table
+STANDARD_TABLE_OVERRIDES = ("model=", "env.normalize_obs=", "demos.subsample=")
+
+
 def section_gail_table(d: dict) -> list[str]:
+    """The MuJoCo / classic-control imitation table, after a line for each way its demos or runs differ
+    from the plain table (noise, subsampling, other overrides) and one naming the demonstrator checkpoints."""
     d4rl = any("d4rl_scaled_iqm" in row for t in d["table"].values() for row in t["rows"].values())
-    out = ["| env | trajectories | scaled return, IQM [95% CI] |" + (" D4RL-scaled [95% CI] |" if d4rl else "")
-           + " return IQM | expert / random |", "|---|---|---|---|---|" + ("---|" if d4rl else "")]
-    noisy = {env: o.split("=", 1)[1] for env, t in d["table"].items() for o in t.get("source", [])
-             if o.startswith("expert.noise=")}
-    if noisy:  # expert_noise=: the scale's 1 is the noisy demonstrator, not the checkpoint itself
-        out = [f"Demos from the expert with Gaussian action noise ({', '.join(f'{e}: std {v}' for e, v in noisy.items())}"
-               " of the action range); the expert column is that noisy demonstrator's return.", "", *out]
+    sources = [(env, o.split("=", 1)) for env, t in d["table"].items() for o in t.get("source", []) if "=" in o]
+    noisy = {env: v for env, (k, v) in sources if k == "expert.noise"}
+    experts = {env: v for env, (k, v) in sources if k == "expert.path"}
     subsample = [o.split("=", 1)[1] for o in d.get("extra", []) if o.startswith("demos.subsample=")]
+    others = [o for o in d.get("extra", []) if not o.startswith(STANDARD_TABLE_OVERRIDES)]
+    notes = []
+    if noisy:  # expert_noise=: the scale's 1 is the noisy demonstrator, not the checkpoint itself
+        notes.append(f"Demos from the expert with Gaussian action noise ({', '.join(f'{e}: std {v}' for e, v in noisy.items())}"
+                     " of the action range); the expert column is that noisy demonstrator's return.")
     if subsample:  # demos.subsample=: what the learner was given, as Ho & Ermon's MuJoCo datasets
-        out = [f"Demos subsampled: one state-action pair in {subsample[-1]} of each trajectory (demos.subsample), "
-               "from an offset drawn per trajectory.", "", *out]
+        notes.append(f"Demos subsampled: one state-action pair in {subsample[-1]} of each trajectory (demos.subsample), "
+                     "from an offset drawn per trajectory.")
+    if others:  # what else this table changed from the defaults (an ablation's knob)
+        notes.append(f"Also given to every `lfd train`: {' '.join(f'`{o}`' for o in others)}.")
+    if experts:  # which checkpoint made the demos (a table may use an earlier, weaker one than the kept expert)
+        notes.append(f"Demonstrator checkpoints: {', '.join(f'{e} `{v}`' for e, v in experts.items())}.")
+    out = [line for note in notes for line in (note, "")]
+    out += ["| env | trajectories | scaled return, IQM [95% CI] |" + (" D4RL-scaled [95% CI] |" if d4rl else "")
+            + " return IQM | expert / random |", "|---|---|---|---|---|" + ("---|" if d4rl else "")]
     for env, t in d["table"].items():
         for n, row in t["rows"].items():
             cells = [f"{fmt(row[f'{k}_iqm'])} [{fmt(row[f'{k}_ci'][0])}, {fmt(row[f'{k}_ci'][1])}]"
@@ -740,7 +754,7 @@ SECTIONS = {"fetch_reach_learning": section_fetch_reach_learning,
 
 # A MuJoCo imitation table under another name= (a variant, e.g. bc_table-hopper-noisy for expert_noise=):
 # the same table, with the same paper's figure; its -partial stays a partial table.
-VARIANT_OF_TABLE = re.compile(r"^(?P<table>(gail|bc)_table-(hopper|halfcheetah))(?P<variant>-(?!partial$)[\w.]+?)?"
+VARIANT_OF_TABLE = re.compile(r"^(?P<table>(gail|bc)_table-(hopper|halfcheetah))(?P<variant>-(?!partial$)[\w.-]+?)?"
                               r"(?P<partial>-partial)?$")
 
 
