@@ -26,6 +26,10 @@ Ermon sampled a stochastic TRPO policy, whose trajectories differ from one anoth
 checkpoint repeats nearly the same one. The scale's 1 is then the noisy demonstrator's own return (Hopper at
 0.1: 3,046, the checkpoint 3,402). Measured, noise makes BC better, not worse; what gave the paper's 0.01 at 4
 Hopper trajectories (lfd: 0.88 from whole ones) is its subsampling, `demos.subsample=20` (lfd: 0.08).
+On HalfCheetah the expert's speed matters too: from 25 subsampled trajectories of the kept 10.5k expert BC
+scored 0.24 (paper 0.84; training without early stopping, algo.patience=1000, gave 0.20), and from those of
+the same run's 100k-step checkpoint (4.5k, about the return of Ho & Ermon's HalfCheetah expert), 0.80:
+    ... envs=halfcheetah expert=bench/expert_policies/halfcheetah/checkpoints/step_100000 demos.subsample=20
 """
 
 from __future__ import annotations
