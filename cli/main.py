@@ -280,7 +280,9 @@ def _check_hydra_groups(args: list[str]) -> None:
 
 def _unknown_key_hint(exc: BaseException) -> str | None:
     """For an override of a key the chosen option does not declare, say which options declare it
-    (e.g. reward.lam exists only under reward=mix), instead of Hydra's advice to add it with '+'."""
+    (e.g. reward.lam exists only under reward=mix), or the key it is most likely a misspelling of,
+    instead of Hydra's advice to add it with '+'."""
+    import difflib
     import re
 
     line = _one_line(exc)
@@ -292,11 +294,19 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
         if key in EvalConfig.__dataclass_fields__ and key != "path":
             return (f"unknown config key {key} for lfd train: {key} is an option of lfd eval "
                     f"(lfd eval <run dir> {key}=...)")
-        return f"unknown config key {key}: no schema declares it; `lfd train --cfg job` lists the valid keys"
-    match = re.search(r"Key '(\w+)' not in '(\w+)'.*?full_key: (\w+)\.", line)
+        close = _close_keys("TrainConfig", key)
+        hint = f"did you mean {' or '.join(close)}?" if close else "`lfd train --cfg job` lists the valid keys"
+        return f"unknown config key {key}: no schema declares it; {hint}"
+    match = re.search(r"Key '(\w+)' not in '(\w+)'.*?full_key: ([\w.]+)", line)
     if not match:
         return None
-    key, schema, group = match.groups()
+    key, schema, full_key = match.groups()
+    parent = full_key.strip(".").rsplit(".", 1)[0]  # algo, or algo.replay for algo.replay.capacity
+    if parent != full_key.split(".", 1)[0]:  # a key inside a group's sub-config: only its own schema's keys
+        close = _close_keys(schema, key, parent)
+        return (f"unknown config key {parent}.{key}: {schema} does not declare it"
+                + (f"; did you mean {' or '.join(close)}?" if close else ""))
+    group = parent
     from lfd.config import DYNAMICS_SCHEMAS, REWARD_SCHEMAS
     from lfd.registry import ALGORITHMS
 
@@ -307,7 +317,31 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
     nested = _nested_key_paths(schema, key, group)
     if nested and not having:  # e.g. randomisation.noise_std: the key lives one level down
         where = f"; did you mean {' or '.join(nested)}?"
+    elif not having and (close := _close_keys(schema, key, group)):  # a misspelling: trainer.total_stpes
+        where = f"; did you mean {' or '.join(close)}?"
+    elif not having and options:  # a misspelling of another option's key: reward.lamm -> reward.lam (reward=mix)
+        fields = {n: s.__dataclass_fields__ for n, s in options.items()}
+        close = difflib.get_close_matches(key, sorted({f for fs in fields.values() for f in fs}), n=1, cutoff=0.75)
+        if close:
+            owners = sorted(n for n, fs in fields.items() if close[0] in fs)
+            listed = "|".join(owners[:4]) + (f"|... ({len(owners)} options)" if len(owners) > 4 else "")
+            where = f"; did you mean {group}.{close[0]} (under {group}={listed})?"
     return f"unknown config key {group}.{key}: {schema} does not declare it{where}"
+
+
+def _close_keys(schema: str, key: str, group: str = "") -> list[str]:
+    """The keys of the lfd.config dataclass named ``schema`` spelt most like ``key`` (at most two),
+    each as ``group.key``; empty where none is close or ``schema`` is not one of lfd.config's dataclasses."""
+    import dataclasses
+    import difflib
+
+    import lfd.config
+
+    cls = getattr(lfd.config, schema, None)
+    if not dataclasses.is_dataclass(cls):
+        return []
+    names = [f.name for f in dataclasses.fields(cls)]
+    return [f"{group}.{name}" if group else name for name in difflib.get_close_matches(key, names, n=2, cutoff=0.75)]
 
 
 def _nested_key_paths(schema: str, key: str, group: str) -> list[str]:

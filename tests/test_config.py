@@ -81,6 +81,12 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["randomisation=observation", "randomisation.noise_std=0.01"],
      "did you mean randomisation.observation.noise_std or randomisation.action.noise_std?"),
     (["algo=sac", "env=pendulum", "algo.capacity=1000"], "did you mean algo.replay.capacity?"),
+    # a misspelt key: the error names the key it most likely meant, at its full path
+    (["trainer.total_stpes=5"], "TrainerConfig does not declare it; did you mean trainer.total_steps?"),
+    (["sed=3"], "unknown config key sed: no schema declares it; did you mean seed?"),
+    (["algo=sac", "env=pendulum", "algo.replay.capcity=5"],
+     "unknown config key algo.replay.capcity: ReplayConfig does not declare it; did you mean algo.replay.capacity?"),
+    (["reward.lamm=0.5"], "did you mean reward.lam (under reward=mix"),
     # Numbers out of range, at compose time.
     (["trainer.total_steps=0"], "trainer.total_steps must be >= 1, got 0"),
     (["trainer.total_steps=-5"], "trainer.total_steps must be >= 1, got -5"),
