@@ -286,23 +286,25 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
     import re
 
     line = _one_line(exc)
-    top = re.search(r"Key '(\w+)' not in 'TrainConfig'.*?full_key: \1 ", line + " ")
-    if top:  # a key of no group: perhaps one of lfd eval's options, given to lfd train
-        from lfd.eval_run import EvalConfig
-
-        key = top.group(1)
-        if key in EvalConfig.__dataclass_fields__ and key != "path":
-            return (f"unknown config key {key} for lfd train: {key} is an option of lfd eval "
-                    f"(lfd eval <run dir> {key}=...)")
-        close = _close_keys("TrainConfig", key)
-        hint = f"did you mean {' or '.join(close)}?" if close else "`lfd train --cfg job` lists the valid keys"
-        return f"unknown config key {key}: no schema declares it; {hint}"
     match = re.search(r"Key '(\w+)' not in '(\w+)'.*?full_key: ([\w.]+)", line)
     if not match:
         return None
     key, schema, full_key = match.groups()
-    parent = full_key.strip(".").rsplit(".", 1)[0]  # algo, or algo.replay for algo.replay.capacity
-    if parent != full_key.split(".", 1)[0]:  # a key inside a group's sub-config: only its own schema's keys
+    full_key = full_key.strip(".")
+    if "." not in full_key:  # a key of no group
+        if schema == "TrainConfig":  # perhaps one of lfd eval's options, given to lfd train
+            from lfd.eval_run import EvalConfig
+
+            if key in EvalConfig.__dataclass_fields__ and key != "path":
+                return (f"unknown config key {key} for lfd train: {key} is an option of lfd eval "
+                        f"(lfd eval <run dir> {key}=...)")
+        close = _close_keys(schema, key)
+        hint = (f"did you mean {' or '.join(close)}?" if close else
+                "`lfd train --cfg job` lists the valid keys" if schema == "TrainConfig" else "")
+        owner = "no schema declares it" if schema == "TrainConfig" else f"{schema} does not declare it"
+        return f"unknown config key {key}: {owner}" + (f"; {hint}" if hint else "")
+    parent = full_key.rsplit(".", 1)[0]  # algo, or algo.replay for algo.replay.capacity
+    if "." in parent:  # a key inside a group's sub-config: only its own schema's keys
         close = _close_keys(schema, key, parent)
         return (f"unknown config key {parent}.{key}: {schema} does not declare it"
                 + (f"; did you mean {' or '.join(close)}?" if close else ""))
@@ -531,7 +533,7 @@ def _compose(config_name: str, overrides: list[str]):
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             return compose(config_name=config_name, overrides=overrides)
     except Exception as exc:
-        raise LfdError(_one_line(exc)) from None
+        raise LfdError(_unknown_key_hint(exc) or _one_line(exc)) from None
     finally:
         GlobalHydra.instance().clear()
 

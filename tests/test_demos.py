@@ -135,6 +135,8 @@ def test_bad_demos_input(lfd, minari_root):
         (["demos", "collect", "env=fetch_reach", "dataset=bad id"], "not of Minari's form"),
         (["demos", "collect", "env=fetch_reach", "dataset=t/p1-v0"], "not of Minari's form"),
         (["demos", "collect", "expert=checkpoint"], "expert.path"),
+        (["demos", "collect", "env=fetch_reach", "episods=2"],  # not Hydra's advice to add it with '+'
+         "unknown config key episods: CollectConfig does not declare it; did you mean episodes?"),
         (["train", "algo=bc", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "demos.episodes=9"],
          "has 2 episodes"),
         (["train", "algo=bc", "env=fetch_push", "demos=fetch_reach/scripted-v0"], "observation space"),
