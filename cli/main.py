@@ -282,7 +282,6 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
     """For an override of a key the chosen option does not declare, say which options declare it
     (e.g. reward.lam exists only under reward=mix), or the key it is most likely a misspelling of,
     instead of Hydra's advice to add it with '+'."""
-    import difflib
     import re
 
     line = _one_line(exc)
@@ -323,7 +322,7 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
         where = f"; did you mean {' or '.join(close)}?"
     elif not having and options:  # a misspelling of another option's key: reward.lamm -> reward.lam (reward=mix)
         fields = {n: s.__dataclass_fields__ for n, s in options.items()}
-        close = difflib.get_close_matches(key, sorted({f for fs in fields.values() for f in fs}), n=1, cutoff=0.75)
+        close = _closest(key, sorted({f for fs in fields.values() for f in fs}), n=1)
         if close:
             owners = sorted(n for n, fs in fields.items() if close[0] in fs)
             listed = "|".join(owners[:4]) + (f"|... ({len(owners)} options)" if len(owners) > 4 else "")
@@ -335,7 +334,6 @@ def _close_keys(schema: str, key: str, group: str = "") -> list[str]:
     """The keys of the lfd.config dataclass named ``schema`` spelt most like ``key`` (at most two),
     each as ``group.key``; empty where none is close or ``schema`` is not one of lfd.config's dataclasses."""
     import dataclasses
-    import difflib
 
     import lfd.config
 
@@ -343,7 +341,14 @@ def _close_keys(schema: str, key: str, group: str = "") -> list[str]:
     if not dataclasses.is_dataclass(cls):
         return []
     names = [f.name for f in dataclasses.fields(cls)]
-    return [f"{group}.{name}" if group else name for name in difflib.get_close_matches(key, names, n=2, cutoff=0.75)]
+    return [f"{group}.{name}" if group else name for name in _closest(key, names, n=2)]
+
+
+def _closest(key: str, names: list[str], n: int) -> list[str]:
+    """The ``n`` names spelt most like ``key`` that are close enough to be a misspelling of it (difflib)."""
+    import difflib
+
+    return difflib.get_close_matches(key, names, n=n, cutoff=0.75)
 
 
 def _nested_key_paths(schema: str, key: str, group: str) -> list[str]:
