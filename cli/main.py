@@ -335,13 +335,21 @@ def _close_keys(schema: str, key: str, group: str = "") -> list[str]:
     each as ``group.key``; empty where none is close or ``schema`` is not one of lfd.config's dataclasses."""
     import dataclasses
 
-    import lfd.config
-
-    cls = getattr(lfd.config, schema, None)
-    if not dataclasses.is_dataclass(cls):
+    cls = _schema_class(schema)
+    if cls is None:
         return []
     names = [f.name for f in dataclasses.fields(cls)]
     return [f"{group}.{name}" if group else name for name in _closest(key, names, n=2)]
+
+
+def _schema_class(schema: str):
+    """The lfd.config dataclass named ``schema``, or None where lfd.config has no dataclass of that name."""
+    import dataclasses
+
+    import lfd.config
+
+    cls = getattr(lfd.config, schema, None)
+    return cls if dataclasses.is_dataclass(cls) else None
 
 
 def _closest(key: str, names: list[str], n: int) -> list[str]:
@@ -357,10 +365,8 @@ def _nested_key_paths(schema: str, key: str, group: str) -> list[str]:
     import dataclasses
     import typing
 
-    import lfd.config
-
-    cls = getattr(lfd.config, schema, None)
-    if not dataclasses.is_dataclass(cls):
+    cls = _schema_class(schema)
+    if cls is None:
         return []
     hints = typing.get_type_hints(cls)
     paths = []

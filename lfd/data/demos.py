@@ -121,14 +121,15 @@ class Demos:
         independent transitions: the per-observation simulator states and goal dicts (demo-state resets,
         HER on demo replay) are dropped, and :func:`lfd.build.check_compatible` refuses the algorithms
         that need them or need consecutive transitions."""
-        keep, starts = [], []
+        keep, starts, kept = [], [], 0
         for sl in self.episode_slices():
             length = sl.stop - sl.start
             rows = np.arange(sl.start + int(rng.integers(min(every, length))), sl.stop, every)
             if self.terminations[sl.stop - 1] > 0 and rows[-1] != sl.stop - 1:
                 rows = np.append(rows, sl.stop - 1)
-            starts.append(sum(len(k) for k in keep))
+            starts.append(kept)  # this episode's first row in the subsampled arrays
             keep.append(rows)
+            kept += len(rows)
         rows = np.concatenate(keep)
 
         def take(x):
