@@ -977,6 +977,9 @@ RANGES: dict[str, tuple] = {
     "refresh_steps": (1, None, False), "agent_episodes": (1, None, False), "subsample": (1, None, False),
 }
 
+# The same rules for every element of a list field: a layer of width 0 or less is not a network.
+ELEMENT_RANGES: dict[str, tuple] = {"hidden": (1, None, False), "vae_hidden": (1, None, False)}
+
 
 def _range_error(key: str, value, low, high, low_open: bool) -> str | None:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -994,7 +997,8 @@ def _range_error(key: str, value, low, high, low_open: bool) -> str | None:
 
 
 def check_ranges(obj, prefix: str = "") -> None:
-    """Every numeric field in its range (RANGES), and every learning rate (``lr``, ``*_lr``) > 0."""
+    """Every numeric field in its range (RANGES), every element of a list field in ELEMENT_RANGES, and every
+    learning rate (``lr``, ``*_lr``) > 0."""
     import dataclasses
 
     from lfd.errors import LfdError
@@ -1003,6 +1007,12 @@ def check_ranges(obj, prefix: str = "") -> None:
         value, key = getattr(obj, f.name), f"{prefix}{f.name}"
         if dataclasses.is_dataclass(value):
             check_ranges(value, key + ".")
+            continue
+        if isinstance(value, (list, tuple)) and f.name in ELEMENT_RANGES:
+            for i, element in enumerate(value):
+                message = _range_error(f"{key}[{i}]", element, *ELEMENT_RANGES[f.name])
+                if message:
+                    raise LfdError(message)
             continue
         rule = RANGES.get(f.name) or ((0.0, None, True) if f.name == "lr" or f.name.endswith("_lr") else None)
         message = rule and _range_error(key, value, *rule)

@@ -94,6 +94,8 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["seed=-1"], "seed must be >= 0, got -1"),
     (["algo.actor_lr=-0.001"], "algo.actor_lr must be > 0"),
     (["algo.gamma=1.5"], "algo.gamma must be in [0, 1], got 1.5"),
+    (["model.hidden=[64,0]"], "model.hidden[1] must be >= 1, got 0"),  # a width of 0 was a ZeroDivisionError
+    (["algo=gail", "reward.discriminator.hidden=[-3]"], "reward.discriminator.hidden[0] must be >= 1, got -3"),
     # demos.subsample keeps independent pairs: learners of consecutive demo steps are refused
     (["demos.subsample=0"], "demos.subsample must be >= 1, got 0"),
     (["algo=sac", "env=pendulum", "demos.subsample=20"], "demos.subsample=20 thins demonstrations: give demos="),
