@@ -572,6 +572,7 @@ def demos_command(args: list[str]) -> int:
         from omegaconf import OmegaConf
         from rich.progress import Progress
 
+        from lfd.config import check_ranges
         from lfd.demos_cmd import collect_command
 
         cfg = _compose("demos_collect", open_dict_overrides(rest))
@@ -579,6 +580,7 @@ def demos_command(args: list[str]) -> int:
             cfg = OmegaConf.to_object(cfg)
         except Exception as exc:
             raise LfdError(f"{getattr(exc, 'full_key', '?')}: {str(exc).splitlines()[0]}") from None
+        check_ranges(cfg)  # episodes=0, seed=-1: one line before any env is made
         with Progress(console=console, transient=True, disable=not console.is_terminal) as bar:
             task = bar.add_task(f"collect {cfg.env.name}", total=cfg.episodes)
             summary = collect_command(cfg, progress=lambda s: bar.update(task, completed=s.episodes))

@@ -975,6 +975,7 @@ RANGES: dict[str, tuple] = {
     "dim": (1, None, False), "channels": (1, None, False), "steps": (0, None, False), "every": (1, None, False),
     "skip": (0, None, False), "episode": (0, None, False), "refresh_every": (0, None, False),
     "refresh_steps": (1, None, False), "agent_episodes": (1, None, False), "subsample": (1, None, False),
+    "episodes": (1, None, False), "max_attempts": (1, None, False), "noise": (0.0, None, False),
 }
 
 # The same rules for every element of a list field: a layer of width 0 or less is not a network.

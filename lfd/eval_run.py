@@ -42,7 +42,7 @@ class EvalConfig:
 
 
 def parse_eval_args(args: list[str]) -> EvalConfig:
-    from lfd.config import conf_dir
+    from lfd.config import check_ranges, conf_dir
     from lfd.envs.randomise.compose import compose, is_randomisation_arg
     from lfd.robustness import parse_robustness
 
@@ -65,9 +65,8 @@ def parse_eval_args(args: list[str]) -> EvalConfig:
         cfg.path = positional[0]
     if not cfg.path:
         raise LfdError("lfd eval needs a run directory or checkpoint: lfd eval runs/<algo>/<env>/<stamp>")
-    if cfg.episodes < 1:
-        raise LfdError(f"episodes must be >= 1, got {cfg.episodes}")
     ecfg = OmegaConf.to_object(cfg)
+    check_ranges(ecfg)  # episodes >= 1, seed >= 0, threads >= 1
     ecfg.randomisation, ecfg.robustness = randomisation, (robustness[-1] if robustness else None)
     if ecfg.robustness is not None:
         if randomisation:

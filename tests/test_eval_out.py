@@ -68,3 +68,12 @@ def test_a_read_only_run_dir_fails_before_the_evaluation(lfd, run_dir, monkeypat
         assert result.code == 2 and "cannot write" in result.err and str(run_dir) in result.err
     finally:
         os.chmod(run_dir, mode)
+
+
+@pytest.mark.parametrize("arg, message", [("episodes=0", "episodes must be >= 1, got 0"),
+                                          ("seed=-1", "seed must be >= 0, got -1"),  # was gymnasium's traceback
+                                          ("threads=0", "threads must be >= 1, got 0")])  # was torch's
+def test_numbers_out_of_range_are_one_line_and_write_nothing(lfd, run_dir, arg, message):
+    result = lfd("eval", str(run_dir), arg)
+    assert result.code == 2 and result.err == f"error: {message}\n", result.err
+    assert not list(run_dir.glob("eval*.json"))
