@@ -90,6 +90,15 @@ def cfg(algo: dict, seed: int = 0, **changes) -> dict:
     return {"algo": {**algo, **changes}, "env": ENV, "seed": seed}
 
 
+def test_an_unwritable_out_is_a_one_line_error(lfd, two_algos, tmp_path):
+    blocker = tmp_path / "a_file"  # a directory under a regular file cannot exist, even for root
+    blocker.write_text("")
+    result = lfd("report", str(two_algos), f"out={blocker / 'report'}")
+    assert result.code == 2, result.err  # was FileNotFoundError's traceback
+    assert result.err == f"error: cannot write the report to {blocker / 'report'} (Not a directory); " \
+                         "pass out=<a writable directory>\n"
+
+
 def test_a_default_choice_is_named_and_a_sub_key_shows_only_where_set(tmp_path):
     """A run that kept the default algo is labelled by Hydra's recorded choice; algo.policy_delay=3,
     set on one td3 run, labels that run only, not the sac run (which has no policy_delay at all)."""

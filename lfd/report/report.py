@@ -352,6 +352,16 @@ def provenance(command: list[str]) -> dict:
 
 
 def write_report(report: dict, out: Path) -> list[Path]:
+    """report.csv, report.md, report.json and the curves' plots under ``out``; an unwritable ``out`` is one line."""
+    from lfd.errors import LfdError
+
+    try:
+        return _write_report(report, out)
+    except OSError as exc:
+        raise LfdError(f"cannot write the report to {out} ({exc.strerror or exc}); pass out=<a writable directory>") from None
+
+
+def _write_report(report: dict, out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     columns = ["group", "env_id", "runs", "mean", "std", "iqm", "iqm_ci_low", "iqm_ci_high", "iqm_normalised",
                "final_step"]
