@@ -243,7 +243,7 @@ def _checked(args: list[str], given: list[str]):
     except LfdError:
         raise
     except Exception as exc:
-        raise LfdError(_unknown_key_hint(exc) or _one_line(exc)) from None
+        raise LfdError(_unknown_key_hint(exc) or _group_value_hint(exc) or _one_line(exc)) from None
     finally:
         GlobalHydra.instance().clear()
     if not any(a.startswith("resume=") for a in given):  # a resumed run's own config.yaml decides
@@ -328,6 +328,22 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
             listed = "|".join(owners[:4]) + (f"|... ({len(owners)} options)" if len(owners) > 4 else "")
             where = f"; did you mean {group}.{close[0]} (under {group}={listed})?"
     return f"unknown config key {group}.{key}: {schema} does not declare it{where}"
+
+
+def _group_value_hint(exc: BaseException) -> str | None:
+    """For a value given to a key that holds a group of keys (logger.wandb=true, trainer=5), name the keys
+    inside it, instead of omegaconf's 'bool is not a subclass of WandbConfig'."""
+    import dataclasses
+    import re
+
+    match = re.search(r"override ([\w.]+)=(\S*); Invalid type assigned: \w+ is not a subclass of (\w+)", _one_line(exc))
+    cls = match and _schema_class(match.group(3))
+    if not cls:
+        return None
+    key, value = match.group(1), match.group(2)
+    names = [f.name for f in dataclasses.fields(cls)]
+    return (f"{key} holds keys ({', '.join(names)}), not a value: set one of them, e.g. "
+            f"{key}.{names[0]}=..., rather than {key}={value}")
 
 
 def _close_keys(schema: str, key: str, group: str = "") -> list[str]:
@@ -544,7 +560,7 @@ def _compose(config_name: str, overrides: list[str]):
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             return compose(config_name=config_name, overrides=overrides)
     except Exception as exc:
-        raise LfdError(_unknown_key_hint(exc) or _one_line(exc)) from None
+        raise LfdError(_unknown_key_hint(exc) or _group_value_hint(exc) or _one_line(exc)) from None
     finally:
         GlobalHydra.instance().clear()
 

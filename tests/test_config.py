@@ -87,6 +87,9 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["algo=sac", "env=pendulum", "algo.replay.capcity=5"],
      "unknown config key algo.replay.capcity: ReplayConfig does not declare it; did you mean algo.replay.capacity?"),
     (["reward.lamm=0.5"], "did you mean reward.lam (under reward=mix"),
+    # a value for a key that holds keys: name the keys inside (was 'bool is not a subclass of WandbConfig')
+    (["logger.wandb=true"], "logger.wandb holds keys (mode, project, entity), not a value: set one of them, e.g. "
+                            "logger.wandb.mode=..., rather than logger.wandb=true"),
     # Numbers out of range, at compose time.
     (["trainer.total_steps=0"], "trainer.total_steps must be >= 1, got 0"),
     (["trainer.total_steps=-5"], "trainer.total_steps must be >= 1, got -5"),
