@@ -298,6 +298,8 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
                 return (f"unknown config key {key} for lfd train: {key} is an option of lfd eval "
                         f"(lfd eval <run dir> {key}=...)")
         close = _close_keys(schema, key)
+        if not close and schema == "TrainConfig":  # a key of a group given without it: bonus -> reward.bonus
+            close = _group_key_paths(key)
         hint = (f"did you mean {' or '.join(close)}?" if close else
                 "`lfd train --cfg job` lists the valid keys" if schema == "TrainConfig" else "")
         owner = "no schema declares it" if schema == "TrainConfig" else f"{schema} does not declare it"
@@ -308,11 +310,7 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
         return (f"unknown config key {parent}.{key}: {schema} does not declare it"
                 + (f"; did you mean {' or '.join(close)}?" if close else ""))
     group = parent
-    from lfd.config import DYNAMICS_SCHEMAS, REWARD_SCHEMAS
-    from lfd.registry import ALGORITHMS
-
-    options = {"reward": dict(REWARD_SCHEMAS), "dynamics": dict(DYNAMICS_SCHEMAS),
-               "algo": {n: e.schema for n, e in ALGORITHMS.items()}}.get(group, {})
+    options = _group_schemas().get(group, {})
     having = sorted(n for n, s in options.items() if key in s.__dataclass_fields__)
     where = f"; it belongs to {group}={'|'.join(having)}" if having else ""
     nested = _nested_key_paths(schema, key, group)
@@ -328,6 +326,28 @@ def _unknown_key_hint(exc: BaseException) -> str | None:
             listed = "|".join(owners[:4]) + (f"|... ({len(owners)} options)" if len(owners) > 4 else "")
             where = f"; did you mean {group}.{close[0]} (under {group}={listed})?"
     return f"unknown config key {group}.{key}: {schema} does not declare it{where}"
+
+
+def _group_schemas() -> dict[str, dict[str, type]]:
+    """The groups whose options have schemas of their own: group -> option -> dataclass."""
+    from lfd.config import DYNAMICS_SCHEMAS, REWARD_SCHEMAS
+    from lfd.registry import ALGORITHMS
+
+    return {"algo": {n: e.schema for n, e in ALGORITHMS.items()}, "reward": dict(REWARD_SCHEMAS),
+            "dynamics": dict(DYNAMICS_SCHEMAS)}
+
+
+def _group_key_paths(key: str) -> list[str]:
+    """Where a top-level ``key`` is declared one level down: total_steps -> trainer.total_steps,
+    bonus -> reward.bonus, lam -> reward.lam (under reward=mix|video)."""
+    paths = [p.lstrip(".") for p in _nested_key_paths("TrainConfig", key, "")]
+    for group, options in _group_schemas().items():
+        owners = sorted(n for n, schema in options.items() if key in schema.__dataclass_fields__)
+        if owners and len(owners) <= 4 and len(owners) < len(options):  # a few options' key: name them
+            paths.append(f"{group}.{key} (under {group}={'|'.join(owners)})")
+        elif owners:
+            paths.append(f"{group}.{key}")
+    return paths
 
 
 def _group_value_hint(exc: BaseException) -> str | None:

@@ -84,6 +84,9 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     # a misspelt key: the error names the key it most likely meant, at its full path
     (["trainer.total_stpes=5"], "TrainerConfig does not declare it; did you mean trainer.total_steps?"),
     (["sed=3"], "unknown config key sed: no schema declares it; did you mean seed?"),
+    # a group's key given without its group: where it lives
+    (["bonus=rnd"], "unknown config key bonus: no schema declares it; did you mean reward.bonus?"),
+    (["lam=0.5"], "did you mean reward.lam (under reward=mix|video)?"),
     (["algo=sac", "env=pendulum", "algo.replay.capcity=5"],
      "unknown config key algo.replay.capcity: ReplayConfig does not declare it; did you mean algo.replay.capacity?"),
     (["reward.lamm=0.5"], "did you mean reward.lam (under reward=mix"),
