@@ -243,7 +243,7 @@ def _checked(args: list[str], given: list[str]):
     except LfdError:
         raise
     except Exception as exc:
-        raise LfdError(_unknown_key_hint(exc) or _group_value_hint(exc) or _one_line(exc)) from None
+        raise LfdError(_compose_error(exc)) from None
     finally:
         GlobalHydra.instance().clear()
     if not any(a.startswith("resume=") for a in given):  # a resumed run's own config.yaml decides
@@ -276,6 +276,11 @@ def _check_hydra_groups(args: list[str]) -> None:
             raise LfdError(f"{group} has no option '{option}'; options: {', '.join(options)}"
                            + (" (pip install -e \".[ray]\" adds ray)" if group == "hydra/launcher" and "ray" not in options
                               else ""))
+
+
+def _compose_error(exc: BaseException) -> str:
+    """A composition error as one line, in lfd's words where it knows the mistake."""
+    return _unknown_key_hint(exc) or _group_value_hint(exc) or _value_key_hint(exc) or _one_line(exc)
 
 
 def _unknown_key_hint(exc: BaseException) -> str | None:
@@ -364,6 +369,27 @@ def _group_value_hint(exc: BaseException) -> str | None:
     names = [f.name for f in dataclasses.fields(cls)]
     return (f"{key} holds keys ({', '.join(names)}), not a value: set one of them, e.g. "
             f"{key}.{names[0]}=..., rather than {key}={value}")
+
+
+def _value_key_hint(exc: BaseException) -> str | None:
+    """For a key set inside a key that takes one value (randomisation.dynamics.body_mass=[2,1], where
+    randomisation.dynamics is a bool), say so and name the keys beside it that take named entries,
+    instead of omegaconf's "Value '{}' is not a valid bool"."""
+    import dataclasses
+    import re
+    import typing
+
+    match = re.search(r"override ([\w.]+)=(\S*); .*'\{\}'.*?full_key: ([\w.]+) .*?object_type=(\w+)", _one_line(exc))
+    if not match or not match.group(1).startswith(match.group(3) + "."):
+        return None
+    key, value, full_key, schema = match.groups()
+    parent = full_key.rsplit(".", 1)[0] if "." in full_key else ""
+    cls = _schema_class(schema)
+    hints = typing.get_type_hints(cls) if cls else {}
+    entries = [f"{parent}.{f.name}.<name>" if parent else f"{f.name}.<name>" for f in dataclasses.fields(cls or object)
+               if typing.get_origin(hints.get(f.name)) is dict] if cls else []
+    return (f"{full_key} takes one value, not keys under it: {key}={value} has nowhere to go"
+            + (f" (keys here that take named entries: {', '.join(entries)})" if entries else ""))
 
 
 def _close_keys(schema: str, key: str, group: str = "") -> list[str]:
@@ -580,7 +606,7 @@ def _compose(config_name: str, overrides: list[str]):
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             return compose(config_name=config_name, overrides=overrides)
     except Exception as exc:
-        raise LfdError(_unknown_key_hint(exc) or _group_value_hint(exc) or _one_line(exc)) from None
+        raise LfdError(_compose_error(exc)) from None
     finally:
         GlobalHydra.instance().clear()
 

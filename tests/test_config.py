@@ -90,6 +90,10 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["algo=sac", "env=pendulum", "algo.replay.capcity=5"],
      "unknown config key algo.replay.capcity: ReplayConfig does not declare it; did you mean algo.replay.capacity?"),
     (["reward.lamm=0.5"], "did you mean reward.lam (under reward=mix"),
+    # a key under a key that takes one value (randomisation.dynamics is a bool; the ranges go under params)
+    (["randomisation=dynamics", "randomisation.dynamics.body_mass=[2,1]"],
+     "randomisation.dynamics takes one value, not keys under it: randomisation.dynamics.body_mass=[2,1] has nowhere "
+     "to go (keys here that take named entries: randomisation.params.<name>, randomisation.visual.<name>)"),
     # a value for a key that holds keys: name the keys inside (was 'bool is not a subclass of WandbConfig')
     (["logger.wandb=true"], "logger.wandb holds keys (mode, project, entity), not a value: set one of them, e.g. "
                             "logger.wandb.mode=..., rather than logger.wandb=true"),
