@@ -280,7 +280,23 @@ def _check_hydra_groups(args: list[str]) -> None:
 
 def _compose_error(exc: BaseException) -> str:
     """A composition error as one line, in lfd's words where it knows the mistake."""
-    return _unknown_key_hint(exc) or _group_value_hint(exc) or _value_key_hint(exc) or _one_line(exc)
+    return (_unknown_key_hint(exc) or _group_value_hint(exc) or _value_key_hint(exc) or _missing_option_hint(exc)
+            or _one_line(exc))
+
+
+def _missing_option_hint(exc: BaseException) -> str | None:
+    """An unknown option inside a list of options (randomisation=[dynamics,nosuch]), with the valid ones:
+    Hydra names it without them ("Could not load 'randomisation/nosuch'")."""
+    import re
+
+    from lfd.config import conf_dir
+
+    match = re.search(r"Could not load '(\w+)/([^']+)'", _one_line(exc))
+    folder = match and conf_dir() / match.group(1)
+    if not (folder and folder.is_dir()):
+        return None
+    options = sorted(p.stem for p in folder.glob("*.yaml"))
+    return f"{match.group(1)} has no option '{match.group(2)}'; options: {', '.join(options)}"
 
 
 def _unknown_key_hint(exc: BaseException) -> str | None:

@@ -94,6 +94,8 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["randomisation=dynamics", "randomisation.dynamics.body_mass=[2,1]"],
      "randomisation.dynamics takes one value, not keys under it: randomisation.dynamics.body_mass=[2,1] has nowhere "
      "to go (keys here that take named entries: randomisation.params.<name>, randomisation.visual.<name>)"),
+    # an unknown option in a list of options: Hydra named it without the valid ones
+    (["randomisation=[dynamics,nosuch]"], "randomisation has no option 'nosuch'; options: action, adr, dynamics,"),
     # a value for a key that holds keys: name the keys inside (was 'bool is not a subclass of WandbConfig')
     (["logger.wandb=true"], "logger.wandb holds keys (mode, project, entity), not a value: set one of them, e.g. "
                             "logger.wandb.mode=..., rather than logger.wandb=true"),
