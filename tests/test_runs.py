@@ -217,10 +217,27 @@ def test_video_without_a_working_gl_is_one_line(lfd, tmp_path):
     out = subprocess.run([sys.executable, "-m", "cli.main", "eval", str(run), "episodes=1", "video=true"],
                          capture_output=True, text=True, env={**__import__("os").environ, "MUJOCO_GL": "osmesa"})
     if out.returncode == 0:  # a machine with OSMesa installed renders
-        assert (run / "eval_step_300.mp4").is_file()
+        assert (run / "eval_step_300_1episodes_video.mp4").is_file()
     else:
         assert out.returncode == 2 and "MUJOCO_GL=osmesa" in out.stderr and "Traceback" not in out.stderr
         assert out.stderr.strip().count("\n") == 0
+
+
+def test_video_of_an_env_gymnasium_draws_with_pygame_names_pygame_when_it_is_missing():
+    """Classic-control envs render with pygame, not MuJoCo's GL: the error says which to install."""
+    import gymnasium as gym
+    from gymnasium.error import DependencyNotInstalled
+
+    from lfd.errors import LfdError
+    from lfd.runs.evaluate import _render
+
+    class NoPygame(gym.Wrapper):
+        def render(self):
+            raise DependencyNotInstalled("pygame is not installed")
+
+    with pytest.raises(LfdError, match=r"cannot render Pendulum-v1: gymnasium draws it with pygame, which is not "
+                                       r"installed: pip install \"gymnasium\[classic_control\]\""):
+        _render(NoPygame(gym.make("Pendulum-v1", render_mode="rgb_array")))
 
 
 def test_tensorboard_wandb_offline_and_plain_progress_lines(lfd, monkeypatch):

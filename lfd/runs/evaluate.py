@@ -44,14 +44,21 @@ def _render(env) -> np.ndarray:
     import contextlib
     import io
 
+    from gymnasium.error import DependencyNotInstalled
+
     error = None
     # A viewer whose GL context failed also raises in its __del__ when the exception is freed
     # (gymnasium's OffScreenViewer); that second report goes to the discarded buffer.
     with contextlib.redirect_stderr(io.StringIO()):
         try:
             frame = env.render()
+        except DependencyNotInstalled:  # gymnasium draws its classic-control envs with pygame, not MuJoCo's GL
+            error = "pygame"
         except Exception as exc:  # mujoco raises plain Exceptions when no GL context can be made
             error = f"{exc}".strip().rstrip(".")
+    if error == "pygame":
+        raise LfdError(f"cannot render {env.spec.id if env.spec else 'this env'}: gymnasium draws it with pygame, "
+                       "which is not installed: pip install \"gymnasium[classic_control]\", or run without video=true")
     if error is not None:
         raise LfdError(f"cannot render offscreen (MUJOCO_GL={_gl()}): {error}; "
                        "install EGL or OSMesa, or run without video=true")
