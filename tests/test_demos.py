@@ -133,13 +133,14 @@ def test_bad_demos_input(lfd, minari_root):
         (["demos", "collect", "env=hopper"], "no scripted expert for Hopper-v5"),
         (["demos", "collect", "env=fetch_reach", "episodes=2"], "already exists"),
         (["demos", "collect", "env=fetch_reach", "dataset=bad id"], "not of Minari's form"),
-        (["demos", "collect", "env=fetch_reach", "dataset=t/p1-v0"], "not of Minari's form"),
+        (["demos", "collect", "env=fetch_reach", "dataset=t/p1-v0"], "not of Minari's form <namespace>/<name>-v<N> (a "
+                                                                      "namespace of two or more"),
         (["demos", "collect", "expert=checkpoint"], "expert.path"),
         # numbers out of range: one line before any env is made (episodes=0 was an IndexError, seed=-1 gymnasium's)
-        (["demos", "collect", "env=fetch_reach", "episodes=0", "dataset=a/b-v0"], "episodes must be >= 1, got 0"),
-        (["demos", "collect", "env=fetch_reach", "seed=-1", "dataset=a/b-v0"], "seed must be >= 0, got -1"),
-        (["demos", "collect", "env=fetch_reach", "max_attempts=0", "dataset=a/b-v0"], "max_attempts must be >= 1"),
-        (["demos", "collect", "env=fetch_reach", "expert.noise=-0.1", "dataset=a/b-v0"], "expert.noise must be >= 0"),
+        (["demos", "collect", "env=fetch_reach", "episodes=0", "dataset=ab/cd-v0"], "episodes must be >= 1, got 0"),
+        (["demos", "collect", "env=fetch_reach", "seed=-1", "dataset=ab/cd-v0"], "seed must be >= 0, got -1"),
+        (["demos", "collect", "env=fetch_reach", "max_attempts=0", "dataset=ab/cd-v0"], "max_attempts must be >= 1"),
+        (["demos", "collect", "env=fetch_reach", "expert.noise=-0.1", "dataset=ab/cd-v0"], "expert.noise must be >= 0"),
         (["demos", "collect", "env=fetch_reach", "episods=2"],  # not Hydra's advice to add it with '+'
          "unknown config key episods: CollectConfig does not declare it; did you mean episodes?"),
         (["train", "algo=bc", "env=fetch_reach", "demos=fetch_reach/scripted-v0", "demos.episodes=9"],

@@ -85,8 +85,8 @@ def check_dataset_id(dataset_id: str) -> None:
     try:
         parse_dataset_id(dataset_id)
     except ValueError:
-        raise LfdError(f"dataset id '{dataset_id}' is not of Minari's form <namespace>/<name>-v<N>, "
-                       "e.g. fetch_reach/scripted-v0") from None
+        raise LfdError(f"dataset id '{dataset_id}' is not of Minari's form <namespace>/<name>-v<N> (a namespace of "
+                       "two or more letters, digits, - or _), e.g. fetch_reach/scripted-v0") from None
 
 
 def local_datasets(root: Path) -> list[str]:
