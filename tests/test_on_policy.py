@@ -139,6 +139,10 @@ def test_ppo_resume_continues_from_the_checkpoint(lfd):
     assert status["status"] == "done" and status["step"] == 640
     updates = [e["updates"] for e in read_jsonl(first.run_dir / "metrics.jsonl") if "sps" in e]
     assert updates[-1] == 10  # 5 rollouts of 64 before the resume, 5 after
+    log = (first.run_dir / "train.log").read_text()  # 600 is not a whole number of rollouts: the run says so
+    assert "trainer.total_steps=600 is not a whole number of rollouts (algo.n_steps x env.num_envs = 64 steps): " \
+           "the run ends at step 640" in log
+    assert "trainer.total_steps=320 is not" not in log  # the first run's 320 is five whole rollouts
     # No replay buffer to miss: an on-policy resume does not warn about one.
     assert "no replay buffer" not in resumed.out + resumed.err
 

@@ -16,7 +16,7 @@ import torch
 from lfd.algos.actor_value import VALUE_CHUNK
 from lfd.data.rollout import Rollout, RolloutBatch, gae, stream_gae
 from lfd.envs.make import policy_input
-from lfd.loops.base import EnvLoop, final_observations, unstable_envs
+from lfd.loops.base import EnvLoop, final_observations, log, unstable_envs
 from lfd.loops.guard import check_actions, check_metrics, check_state
 
 
@@ -26,6 +26,10 @@ class OnPolicyLoop(EnvLoop):
         super().__init__(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, display,
                          demo_resets, reward)
         agent.generator.manual_seed(cfg.seed)
+        rollout, total = self.algo.n_steps * self.n, cfg.trainer.total_steps
+        if total % rollout and self.counters.step < total:  # updates come per whole rollout: say where it ends
+            log.info("trainer.total_steps=%d is not a whole number of rollouts (algo.n_steps x env.num_envs = %d "
+                     "steps): the run ends at step %d", total, rollout, -(-total // rollout) * rollout)
 
     def _iteration(self) -> None:
         agent, spec = self.agent, self.spec
