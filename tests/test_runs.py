@@ -290,3 +290,29 @@ def test_the_envs_of_runs_with_neighbouring_seeds_start_from_different_states():
     assert len({tuple(row) for rows in starts.values() for row in rows.round(6)}) == 6  # six distinct starts
     single = gym.make("Pendulum-v1")
     np.testing.assert_array_equal(starts[0][0], single.reset(seed=0)[0])  # env 0 keeps the run's seed
+
+
+def test_toy_text_envs_observe_one_hot_and_step_with_int_actions(lfd):
+    """gymnasium's Discrete observations (FrozenLake's cell) are one-hot vectors to the networks (a cell
+    index read as a number was a 0-D input, torch's traceback), and one env's discrete action is an int
+    (FrozenLake indexes a dict with it; a 0-D array was unhashable)."""
+    result = lfd("train", "algo=dqn", "env=gym", "env.id=FrozenLake-v1", "trainer.total_steps=300",
+                 "algo.learning_starts=100", "trainer.eval_episodes=2")
+    assert result.code == 0, result.err
+    meta = json.loads((result.run_dir / "run.json").read_text())
+    assert meta["obs_dim"] == 16 and meta["observation_space"]["shape"] == [16]
+
+
+def test_an_env_without_a_time_limit_is_named_once_with_the_key_that_sets_one(caplog):
+    from lfd.config import EnvConfig
+    from lfd.envs.make import _warn_no_time_limit, make_env
+
+    _warn_no_time_limit.cache_clear()
+    with caplog.at_level("WARNING", logger="lfd"):
+        make_env(EnvConfig(name="cw", id="CliffWalking-v1"))
+        make_env(EnvConfig(name="cw", id="CliffWalking-v1"))
+        make_env(EnvConfig(name="cw", id="CliffWalking-v1", max_episode_steps=100))
+        make_env(EnvConfig(name="fl", id="FrozenLake-v1"))  # registered with a limit of 100
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 1 and "env CliffWalking-v1 has no time limit" in warnings[0]
+    assert "set env.max_episode_steps=<N>" in warnings[0]

@@ -100,11 +100,23 @@ def _make_plain(env_id: str, kwargs: dict, max_episode_steps: Optional[int], ren
     except ImportError as exc:  # 'module:Env-v0' names a module to import first; it may not exist
         raise LfdError(f"cannot make env '{env_id}': importing its module failed "
                        f"({exc.__class__.__name__}: {str(exc).splitlines()[0] if str(exc) else exc})") from None
+    if max_episode_steps is None and env.spec is not None and env.spec.max_episode_steps is None:
+        _warn_no_time_limit(env_id)
     if isinstance(env.observation_space, gym.spaces.Dict) and is_goal_space(env.observation_space):
         return env
-    if not isinstance(env.observation_space, (gym.spaces.Box, gym.spaces.Discrete)):
+    if not isinstance(env.observation_space, gym.spaces.Box):  # Dict, Tuple; Discrete (FrozenLake) one-hot
         env = gym.wrappers.FlattenObservation(env)
     return env
+
+
+@functools.lru_cache(maxsize=None)  # once per env id and process, not once per vector env copy
+def _warn_no_time_limit(env_id: str) -> None:
+    """An env registered without a TimeLimit (CliffWalking-v1) can run an episode forever: an
+    evaluation of a policy that never reaches the goal would never return."""
+    import logging
+
+    logging.getLogger("lfd").warning("env %s has no time limit (gymnasium registers none): an episode that never "
+                                     "ends stalls training and evaluation; set env.max_episode_steps=<N>", env_id)
 
 
 def check_saved_env_id(env_id, source) -> None:
@@ -277,8 +289,9 @@ class EnvSpec:
 
     def to_env_action(self, action: np.ndarray) -> np.ndarray:
         """Map the networks' actions to the env: [-1, 1] to the Box bounds, or (.., 1) indices to ints."""
-        if self.discrete:
-            return np.asarray(action)[..., 0].astype(np.int64)
+        if self.discrete:  # one env's action as an int: toy-text envs (FrozenLake) index dicts with it
+            index = np.asarray(action)[..., 0].astype(np.int64)
+            return int(index) if index.ndim == 0 else index
         return self.action_low + (np.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (self.action_high - self.action_low)
 
     def to_unit_action(self, env_action: np.ndarray) -> np.ndarray:
