@@ -215,7 +215,8 @@ def check_overrides(args: list[str] | TrainArgs):
     """Compose once before Hydra runs, so a bad option or key is one line, not a report; returns
     the composed config (None for sweeps (-m) and --cfg, which compose job by job or print: they are
     checked all the same, a sweep at every value it gives each key; and None under Hydra's flags that
-    change what it composes, such as -cp, which are left to Hydra).
+    change what it composes, such as -cp, which are left to Hydra). A -cd directory of the user's
+    options is searched as Hydra searches it, so a bad file there is one line too.
     """
     parsed = args if isinstance(args, TrainArgs) else parse_train_args(args)
     if not parsed.composable:
@@ -223,19 +224,23 @@ def check_overrides(args: list[str] | TrainArgs):
     jobs = _sweep_jobs(parsed.overrides) if parsed.multirun else [parsed.overrides]
     if jobs is None:
         return None
+    extra_dir = dict(zip(parsed.names, (value for _, _, value in parsed.given))).get("--config-dir")
     for job in jobs:
-        cfg = _checked(job, parsed.overrides)
+        cfg = _checked(job, parsed.overrides, extra_dir)
     return None if parsed.flags else cfg
 
 
-def _checked(args: list[str], given: list[str]):
-    """One job's overrides composed and checked (``given``: all the command line's overrides)."""
+def _checked(args: list[str], given: list[str], extra_dir: str | None = None):
+    """One job's overrides composed and checked (``given``: all the command line's overrides; ``extra_dir``:
+    a -cd directory, searched after lfd's conf/ as Hydra searches it)."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     from lfd.errors import LfdError
 
     overrides = [a for a in args if not a.startswith(("hydra.", "hydra/"))]
+    if extra_dir is not None:
+        overrides.append(f"hydra.searchpath=[file://{extra_dir}]")
     try:
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             _check_hydra_groups(args)

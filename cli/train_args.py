@@ -21,9 +21,9 @@ HYDRA_FLAGS = {
     "--experimental-rerun": (None, "value"), "--info": ("-i", "optional"),
 }
 LONG_NAME = {name: long for long, (short, _) in HYDRA_FLAGS.items() for name in (long, short) if name}
-# Flags under which lfd's own check still composes the config from conf/ (any other one, such as a config
-# directory or --info, changes what Hydra composes or does: lfd leaves the composition to Hydra)
-COMPOSED_UNDER = {"--multirun", "--run", "--cfg", "--resolve", "--package"}
+# Flags under which lfd's own check still composes the config from conf/ (and a -cd directory beside it; any
+# other one, such as -cp, -cn or --info, changes what Hydra composes or does: lfd leaves it to Hydra)
+COMPOSED_UNDER = {"--multirun", "--run", "--cfg", "--resolve", "--package", "--config-dir"}
 CFG_CHOICES = ("job", "hydra", "all")  # what --cfg prints
 INFO_CHOICES = ("all", "config", "defaults", "defaults-tree", "plugins", "searchpath")  # what --info prints
 

@@ -223,6 +223,14 @@ def test_config_dirs_are_read_from_the_working_directory(tmp_path, monkeypatch, 
     assert "  name: my_pendulum\n" in capsys.readouterr().out
     assert main(["train", "-cp", "copy", "--cfg", "job", "seed=5"]) == 0
     assert "\nseed: 5\n" in capsys.readouterr().out
+    # A bad option in the -cd directory is one line, as one in conf/ is (they were Hydra's tracebacks).
+    (tmp_path / "mine" / "env" / "broken.yaml").write_text("name: broken\nid: Pendulum-v1\n  bad: [\n")
+    (tmp_path / "mine" / "env" / "extra.yaml").write_text("name: extra\nid: Pendulum-v1\nnosuchkey: 3\n")
+    for env, message in (("broken", "mapping values are not allowed here"),
+                         ("extra", "unknown config key env.nosuchkey: EnvConfig does not declare it")):
+        assert main(["train", "-cd", "mine", f"env={env}", "algo=sac"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: ") and message in err and "\n" not in err, err
 
 
 def test_cfg_job_takes_overrides_after_it(capsys):
