@@ -26,9 +26,15 @@ def resolve_device(name: str) -> torch.device:
     if name.startswith("cuda") and not torch.cuda.is_available():
         raise LfdError(f"device={name} asked for, but torch sees no CUDA device; use device=cpu")
     try:
-        return torch.device(name)
+        device = torch.device(name)
     except RuntimeError:
         raise LfdError(f"unknown device '{name}'; examples: cpu, cuda, cuda:0") from None
+    try:  # a device type torch knows but this machine lacks (mps, xpu) fails here, not at the first update
+        torch.zeros(1, device=device)
+    except Exception:  # torch's own message is a page long (the list of its backends)
+        raise LfdError(f"device={name} cannot be used here: this torch build or machine has no working "
+                       f"{device.type} backend; use device=cpu") from None
+    return device
 
 
 def replays_demos(algo) -> bool:

@@ -1062,7 +1062,22 @@ def typed(cfg) -> TrainConfig:
         hint = " (env=gym needs env.id=..., e.g. env.id=Pendulum-v1)" if key.startswith("env") else ""
         raise LfdError(f"{key}: {str(exc).splitlines()[0]}{hint}") from None
     check_ranges(obj)
+    check_logger(obj.logger)
     return obj
+
+
+LIVE_MODES = ("auto", "rich", "plain")  # logger.live
+WANDB_MODES = ("disabled", "offline", "online")  # logger.wandb.mode, as wandb.init takes it
+
+
+def check_logger(logger: LoggerConfig) -> None:
+    """logger.live and logger.wandb.mode are one of their words (logger.live=nope ran with plain lines)."""
+    from lfd.errors import one_of
+
+    if logger.live not in LIVE_MODES:
+        raise one_of("logger.live", logger.live, LIVE_MODES)
+    if logger.wandb.mode not in WANDB_MODES:
+        raise one_of("logger.wandb.mode", logger.wandb.mode, WANDB_MODES)
 
 
 def from_saved(saved: dict | Any, strict: bool = True) -> TrainConfig:

@@ -106,6 +106,8 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["seed=-1"], "seed must be >= 0, got -1"),
     (["algo.actor_lr=-0.001"], "algo.actor_lr must be > 0"),
     (["algo.gamma=1.5"], "algo.gamma must be in [0, 1], got 1.5"),
+    (["logger.live=nope"], "unknown logger.live 'nope'; valid: auto, plain, rich"),  # ran with plain lines
+    (["logger.wandb.mode=nope"], "unknown logger.wandb.mode 'nope'; valid: disabled, offline, online"),
     (["model.hidden=[64,0]"], "model.hidden[1] must be >= 1, got 0"),  # a width of 0 was a ZeroDivisionError
     (["algo=gail", "reward.discriminator.hidden=[-3]"], "reward.discriminator.hidden[0] must be >= 1, got -3"),
     # demos.subsample keeps independent pairs: learners of consecutive demo steps are refused
@@ -123,6 +125,14 @@ def test_bad_train_input_is_one_line_and_exit_2(lfd, args, message):
     assert message in result.err
     assert "Traceback" not in result.err + result.out
     assert result.err.strip().count("\n") == 0 and result.err.startswith("error: ")
+
+
+@pytest.mark.skipif(__import__("torch").backends.mps.is_available(), reason="this machine has an MPS device")
+def test_a_device_torch_knows_but_this_machine_lacks_is_one_line(lfd):
+    result = lfd("train", "preset=smoke", "algo=sac", "env=pendulum", "device=mps")  # was torch's traceback
+    assert result.code == 2, result.err
+    assert result.err == "error: device=mps cannot be used here: this torch build or machine has no working mps " \
+                         "backend; use device=cpu\n"
 
 
 @pytest.mark.parametrize("args, message", [
