@@ -1062,22 +1062,30 @@ def typed(cfg) -> TrainConfig:
         hint = " (env=gym needs env.id=..., e.g. env.id=Pendulum-v1)" if key.startswith("env") else ""
         raise LfdError(f"{key}: {str(exc).splitlines()[0]}{hint}") from None
     check_ranges(obj)
-    check_logger(obj.logger)
+    check_choices(obj)
     return obj
 
 
-LIVE_MODES = ("auto", "rich", "plain")  # logger.live
-WANDB_MODES = ("disabled", "offline", "online")  # logger.wandb.mode, as wandb.init takes it
+# Words the code reads only where they matter (a sweep's objective at its end, a sampler's priority when it
+# is built), checked when the config is typed: trainer.objective=nope, logger.live=nope ran silently.
+CHOICES: dict[str, tuple[str, ...]] = {
+    "logger.live": ("auto", "rich", "plain"),
+    "logger.wandb.mode": ("disabled", "offline", "online"),  # as wandb.init takes it
+    "trainer.objective": ("return", "success"),
+    "algo.replay.per_demo_priority": ("ddpgfd", "dqfd"),
+}
 
 
-def check_logger(logger: LoggerConfig) -> None:
-    """logger.live and logger.wandb.mode are one of their words (logger.live=nope ran with plain lines)."""
+def check_choices(cfg: TrainConfig) -> None:
+    """Each key of CHOICES the config has holds one of its words."""
     from lfd.errors import one_of
 
-    if logger.live not in LIVE_MODES:
-        raise one_of("logger.live", logger.live, LIVE_MODES)
-    if logger.wandb.mode not in WANDB_MODES:
-        raise one_of("logger.wandb.mode", logger.wandb.mode, WANDB_MODES)
+    for key, words in CHOICES.items():
+        node = cfg
+        for part in key.split("."):
+            node = getattr(node, part, None)
+        if node is not None and node not in words:
+            raise one_of(key, node, words)
 
 
 def from_saved(saved: dict | Any, strict: bool = True) -> TrainConfig:

@@ -108,6 +108,8 @@ def test_fetch_is_an_alias_of_pick_and_place(lfd):
     (["algo.gamma=1.5"], "algo.gamma must be in [0, 1], got 1.5"),
     (["logger.live=nope"], "unknown logger.live 'nope'; valid: auto, plain, rich"),  # ran with plain lines
     (["logger.wandb.mode=nope"], "unknown logger.wandb.mode 'nope'; valid: disabled, offline, online"),
+    (["trainer.objective=nope"], "unknown trainer.objective 'nope'; valid: return, success"),
+    (["algo.replay.per_demo_priority=nope"], "unknown algo.replay.per_demo_priority 'nope'; valid: ddpgfd, dqfd"),
     (["model.hidden=[64,0]"], "model.hidden[1] must be >= 1, got 0"),  # a width of 0 was a ZeroDivisionError
     (["algo=gail", "reward.discriminator.hidden=[-3]"], "reward.discriminator.hidden[0] must be >= 1, got -3"),
     # demos.subsample keeps independent pairs: learners of consecutive demo steps are refused
