@@ -641,9 +641,11 @@ def report_command(args: list[str]) -> int:
         last = int(options.get("last", 1))
     except ValueError:
         raise LfdError(f"last= must be a whole number (evaluations averaged per run), got '{options['last']}'") from None
+    allow_running = options.get("allow_running", "false").lower()
+    if allow_running not in ("true", "false", "1", "0", "yes", "no"):  # 'maybe' was read as false
+        raise LfdError(f"allow_running= takes true or false, got '{options['allow_running']}'")
     report = build_report(paths, options.get("metric", "eval/return"), options.get("x", "step"),
-                          options.get("allow_running", "false").lower() in ("1", "true", "yes"), group_by or None,
-                          last)
+                          allow_running in ("true", "1", "yes"), group_by or None, last)
     out = Path(options["out"]) if "out" in options else (paths[0] / "report" if len(paths) == 1 else Path("lfd-report"))
     report.update(provenance(["lfd", "report", *args]))  # report.json says how to make it again
     written = write_report(report, out)

@@ -90,6 +90,11 @@ def cfg(algo: dict, seed: int = 0, **changes) -> dict:
     return {"algo": {**algo, **changes}, "env": ENV, "seed": seed}
 
 
+def test_allow_running_takes_true_or_false(lfd, two_algos):
+    result = lfd("report", str(two_algos), "allow_running=maybe")  # was read as false
+    assert result.code == 2 and result.err == "error: allow_running= takes true or false, got 'maybe'\n"
+
+
 def test_an_unwritable_out_is_a_one_line_error(lfd, two_algos, tmp_path):
     blocker = tmp_path / "a_file"  # a directory under a regular file cannot exist, even for root
     blocker.write_text("")
