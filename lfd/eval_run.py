@@ -59,6 +59,10 @@ def parse_eval_args(args: list[str]) -> EvalConfig:
     try:
         cfg = OmegaConf.merge(schema, OmegaConf.from_dotlist(dotlist))
     except Exception as exc:  # omegaconf's errors carry the key; keep their first line
+        from omegaconf.errors import ConfigKeyError
+
+        if not isinstance(exc, ConfigKeyError):  # a value of the wrong type (deterministic=maybe): name its key
+            raise LfdError(f"lfd eval: {getattr(exc, 'full_key', None) or '?'}: {str(exc).splitlines()[0]}") from None
         raise LfdError(f"lfd eval: {str(exc).splitlines()[0]}; valid keys: "
                        f"{', '.join(EvalConfig.__dataclass_fields__)}") from None
     if positional:

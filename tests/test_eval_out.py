@@ -72,7 +72,10 @@ def test_a_read_only_run_dir_fails_before_the_evaluation(lfd, run_dir, monkeypat
 
 @pytest.mark.parametrize("arg, message", [("episodes=0", "episodes must be >= 1, got 0"),
                                           ("seed=-1", "seed must be >= 0, got -1"),  # was gymnasium's traceback
-                                          ("threads=0", "threads must be >= 1, got 0")])  # was torch's
+                                          ("threads=0", "threads must be >= 1, got 0"),  # was torch's
+                                          # a wrong type names its key, not the list of valid keys
+                                          ("deterministic=maybe",
+                                           "lfd eval: deterministic: Value 'maybe' is not a valid bool (type str)")])
 def test_numbers_out_of_range_are_one_line_and_write_nothing(lfd, run_dir, arg, message):
     result = lfd("eval", str(run_dir), arg)
     assert result.code == 2 and result.err == f"error: {message}\n", result.err
