@@ -167,9 +167,9 @@ def train_help(conf: Path, overrides: list[str]) -> str:
         with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
             cfg = compose(config_name="train", overrides=overrides, return_hydra_config=True)
     except Exception as exc:
-        from cli.compose_errors import one_line
+        from cli.compose_errors import compose_error
 
-        raise LfdError(one_line(exc)) from None
+        raise LfdError(compose_error(exc)) from None  # the same hints as lfd train's own check
     finally:
         GlobalHydra.instance().clear()
     choices = {k: v for k, v in cfg.hydra.runtime.choices.items() if k in GROUPS}

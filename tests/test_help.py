@@ -46,6 +46,9 @@ def test_train_help_follows_the_chosen_algo(lfd, monkeypatch):
 def test_train_help_errors_and_hydra_help(lfd, capsys):
     bad = lfd("train", "--help", "algo=nope")
     assert bad.code == 2 and "algo/nope" in bad.err and bad.err.strip().count("\n") == 0
+    misspelt = lfd("train", "--help", "trainer.total_stpes=1")  # the hints lfd train gives (was Hydra's '+' advice)
+    assert misspelt.code == 2 and misspelt.err == ("error: unknown config key trainer.total_stpes: TrainerConfig does "
+                                                   "not declare it; did you mean trainer.total_steps?\n")
     from cli.main import main
 
     assert main(["train", "--hydra-help"]) == 0  # (without the fixture's overrides) still Hydra's
