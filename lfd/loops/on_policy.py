@@ -26,10 +26,16 @@ class OnPolicyLoop(EnvLoop):
         super().__init__(cfg, run, envs, eval_env, spec, agent, policy, normalizer, rng, logger, display,
                          demo_resets, reward)
         agent.generator.manual_seed(cfg.seed)
-        rollout, total = self.algo.n_steps * self.n, cfg.trainer.total_steps
-        if total % rollout and self.counters.step < total:  # updates come per whole rollout: say where it ends
+
+    def _begin(self) -> None:
+        super()._begin()
+        # Updates come per whole rollout: where the last one ends past trainer.total_steps, say so. Here, not in
+        # __init__, because a resumed run's step is known only once its checkpoint is loaded.
+        rollout, step, total = self.algo.n_steps * self.n, self.counters.step, self.trainer.total_steps
+        end = step + -(-(total - step) // rollout) * rollout
+        if end != total:
             log.info("trainer.total_steps=%d is not a whole number of rollouts (algo.n_steps x env.num_envs = %d "
-                     "steps): the run ends at step %d", total, rollout, -(-total // rollout) * rollout)
+                     "steps): the run ends at step %d", total, rollout, end)
 
     def _iteration(self) -> None:
         agent, spec = self.agent, self.spec
