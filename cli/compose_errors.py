@@ -18,19 +18,21 @@ def one_line(exc: BaseException) -> str:
 
 
 def compose_error(exc: BaseException) -> str:
-    """A composition error as one line, in lfd's words where it knows the mistake."""
-    return (_unknown_key_hint(exc) or _group_value_hint(exc) or _value_key_hint(exc) or _missing_option_hint(exc)
-            or one_line(exc))
+    """A composition error as one line, in lfd's words where it knows the mistake. Each hint reads the
+    one-line text and answers None where it is not its case."""
+    line = one_line(exc)
+    return (_unknown_key_hint(line) or _group_value_hint(line) or _value_key_hint(line) or _missing_option_hint(line)
+            or line)
 
 
-def _missing_option_hint(exc: BaseException) -> str | None:
+def _missing_option_hint(line: str) -> str | None:
     """An unknown option inside a list of options (randomisation=[dynamics,nosuch]), with the valid ones:
     Hydra names it without them ("Could not load 'randomisation/nosuch'")."""
     import re
 
     from lfd.config import conf_dir
 
-    match = re.search(r"Could not load '(\w+)/([^']+)'", one_line(exc))
+    match = re.search(r"Could not load '(\w+)/([^']+)'", line)
     folder = match and conf_dir() / match.group(1)
     if not (folder and folder.is_dir()):
         return None
@@ -38,13 +40,12 @@ def _missing_option_hint(exc: BaseException) -> str | None:
     return f"{match.group(1)} has no option '{match.group(2)}'; options: {', '.join(options)}"
 
 
-def _unknown_key_hint(exc: BaseException) -> str | None:
+def _unknown_key_hint(line: str) -> str | None:
     """For an override of a key the chosen option does not declare, say which options declare it
     (e.g. reward.lam exists only under reward=mix), or the key it is most likely a misspelling of,
     instead of Hydra's advice to add it with '+'."""
     import re
 
-    line = one_line(exc)
     match = re.search(r"Key '(\w+)' not in '(\w+)'.*?full_key: ([\w.]+)", line)
     if not match:
         return None
@@ -110,13 +111,13 @@ def _group_key_paths(key: str) -> list[str]:
     return paths
 
 
-def _group_value_hint(exc: BaseException) -> str | None:
+def _group_value_hint(line: str) -> str | None:
     """For a value given to a key that holds a group of keys (logger.wandb=true, trainer=5), name the keys
     inside it, instead of omegaconf's 'bool is not a subclass of WandbConfig'."""
     import dataclasses
     import re
 
-    match = re.search(r"override ([\w.]+)=(\S*); Invalid type assigned: \w+ is not a subclass of (\w+)", one_line(exc))
+    match = re.search(r"override ([\w.]+)=(\S*); Invalid type assigned: \w+ is not a subclass of (\w+)", line)
     cls = match and _schema_class(match.group(3))
     if not cls:
         return None
@@ -126,7 +127,7 @@ def _group_value_hint(exc: BaseException) -> str | None:
             f"{key}.{names[0]}=..., rather than {key}={value}")
 
 
-def _value_key_hint(exc: BaseException) -> str | None:
+def _value_key_hint(line: str) -> str | None:
     """For a key set inside a key that takes one value (randomisation.dynamics.body_mass=[2,1], where
     randomisation.dynamics is a bool), say so and name the keys beside it that take named entries,
     instead of omegaconf's "Value '{}' is not a valid bool"."""
@@ -134,15 +135,15 @@ def _value_key_hint(exc: BaseException) -> str | None:
     import re
     import typing
 
-    match = re.search(r"override ([\w.]+)=(\S*); .*'\{\}'.*?full_key: ([\w.]+) .*?object_type=(\w+)", one_line(exc))
+    match = re.search(r"override ([\w.]+)=(\S*); .*'\{\}'.*?full_key: ([\w.]+) .*?object_type=(\w+)", line)
     if not match or not match.group(1).startswith(match.group(3) + "."):
         return None
     key, value, full_key, schema = match.groups()
-    parent = full_key.rsplit(".", 1)[0] if "." in full_key else ""
-    cls = _schema_class(schema)
-    hints = typing.get_type_hints(cls) if cls else {}
-    entries = [f"{parent}.{f.name}.<name>" if parent else f"{f.name}.<name>" for f in dataclasses.fields(cls or object)
-               if typing.get_origin(hints.get(f.name)) is dict] if cls else []
+    prefix = full_key.rsplit(".", 1)[0] + "." if "." in full_key else ""  # the schema's own path: randomisation.
+    cls, entries = _schema_class(schema), []
+    if cls is not None:
+        hints = typing.get_type_hints(cls)
+        entries = [f"{prefix}{f.name}.<name>" for f in dataclasses.fields(cls) if typing.get_origin(hints[f.name]) is dict]
     return (f"{full_key} takes one value, not keys under it: {key}={value} has nowhere to go"
             + (f" (keys here that take named entries: {', '.join(entries)})" if entries else ""))
 
