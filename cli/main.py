@@ -212,7 +212,7 @@ def check_overrides(args: list[str] | TrainArgs):
     jobs = _sweep_jobs(parsed.overrides) if parsed.multirun else [parsed.overrides]
     if jobs is None:
         return None
-    extra_dir = dict(zip(parsed.names, (value for _, _, value in parsed.given))).get("--config-dir")
+    extra_dir = next((value for _, long, value in parsed.given if long == "--config-dir"), None)
     for job in jobs:
         cfg = _checked(job, parsed.overrides, extra_dir)
     return None if parsed.flags else cfg
